@@ -1,0 +1,42 @@
+"""Shared fixtures: the real data folder beside the checkout, and a CLI runner."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+# ../shared/data beside the checkout (CI lays a copy of shared/ there too);
+# USDANIM_SHARED_DATA overrides it.
+SHARED_DATA = Path(os.environ.get("USDANIM_SHARED_DATA", REPO.parent / "shared" / "data"))
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    """The folder of real third-party files; skips the test when it is absent."""
+    if not SHARED_DATA.is_dir():
+        pytest.skip(f"real test data not found at {SHARED_DATA} (set USDANIM_SHARED_DATA)")
+    return SHARED_DATA
+
+
+@dataclass
+class CliResult:
+    code: int
+    out: str
+    err: str
+
+
+@pytest.fixture
+def run_cli(capsys):
+    """Run ``usdanim`` in-process: ``run_cli("bvh2usd", "a.bvh", "-o", "a.usda")``."""
+    from usdanim.cli import main
+
+    def _run(*argv: str | os.PathLike[str]) -> CliResult:
+        code = main([str(a) for a in argv])
+        captured = capsys.readouterr()
+        return CliResult(code, captured.out, captured.err)
+
+    return _run

@@ -1,0 +1,27 @@
+"""The CLI frame: help, usage errors, version."""
+
+from usdanim.cli import COMMANDS, main
+
+
+def test_help_lists_every_command(capsys):
+    assert main(["--help"]) == 0
+    out = capsys.readouterr().out
+    for name in COMMANDS:
+        assert name in out
+
+
+def test_every_command_help_has_an_example(capsys):
+    for name in COMMANDS:
+        assert main([name, "--help"]) == 0
+        out = capsys.readouterr().out
+        assert "example:" in out and f"usdanim {name}" in out
+
+
+def test_usage_error_exits_2(capsys):
+    assert main(["no-such-command"]) == 2
+    assert main([]) == 2
+
+
+def test_version(capsys):
+    assert main(["--version"]) == 0
+    assert "usdanim" in capsys.readouterr().out

@@ -1,0 +1,41 @@
+"""The reversible name sanitiser."""
+
+import pytest
+from pxr import Sdf
+
+from usdanim.names import sanitize_name, sanitize_names, unsanitize_name
+
+CASES = [
+    "Hips",
+    "mixamorig:Hips",
+    "Left Arm",
+    "1stJoint",
+    "joint_Root",
+    "a_xb",
+    "__x",
+    "_x41_",
+    "Hips/End Site",
+    "Ünïcødé",
+    "a.b-c",
+]
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_sanitized_is_identifier_and_reversible(name):
+    token = sanitize_name(name)
+    assert Sdf.Path.IsValidIdentifier(token), token
+    assert unsanitize_name(token) == name
+
+
+def test_valid_identifiers_unchanged():
+    for name in ("Hips", "LeftUpLeg", "joint_Root", "_private"):
+        assert sanitize_name(name) == name
+
+
+def test_duplicates_get_suffixes():
+    assert sanitize_names(["a", "b", "a", "a"]) == ["a", "b", "a__2", "a__3"]
+
+
+def test_empty_name_rejected():
+    with pytest.raises(ValueError):
+        sanitize_name("")

@@ -1,0 +1,1 @@
+"""USD at the edges: the only subpackage that imports ``pxr``."""

@@ -1,0 +1,133 @@
+"""Stage creation, opening and atomic saving (``.usda``, ``.usdc``, ``.usdz``).
+
+Every stage we create has upAxis, metersPerUnit, defaultPrim and (for
+animated stages) timeCodesPerSecond, framesPerSecond and start/end time codes
+authored. Saving goes through a temporary file in the target folder that is
+renamed into place, so a failure leaves no partial output.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+from pxr import Sdf, Usd, UsdGeom, UsdUtils
+
+from usdanim.errors import InputError
+from usdanim.fileio import atomic_output, check_readable
+from usdanim.usd import schema
+
+__all__ = ["USD_SUFFIXES", "new_stage", "open_stage", "save_stage", "check_usd_suffix"]
+
+USD_SUFFIXES = (".usda", ".usdc", ".usd", ".usdz")
+
+
+def check_usd_suffix(path: str | os.PathLike[str]) -> str:
+    """Return the lower-case suffix of ``path`` or raise InputError if it is not USD."""
+    suffix = Path(path).suffix.lower()
+    if suffix not in USD_SUFFIXES:
+        raise InputError(
+            f"unsupported output format {suffix or '(none)'!r}; use one of "
+            + ", ".join(USD_SUFFIXES),
+            path=path,
+        )
+    return suffix
+
+
+def new_stage(
+    *,
+    up_axis: str = "Y",
+    meters_per_unit: float = 1.0,
+    time_codes_per_second: float | None = None,
+    start: float | None = None,
+    end: float | None = None,
+) -> Usd.Stage:
+    """An in-memory stage with its metadata set (defaultPrim is set by the writer).
+
+    Parameters
+    ----------
+    up_axis
+        ``"Y"`` or ``"Z"``.
+    meters_per_unit
+        Metres per scene unit (1.0 for our metric stages).
+    time_codes_per_second
+        Also used as framesPerSecond; leave None for a stage without animation.
+    start, end
+        Start and end time codes, if the stage is animated.
+    """
+    schema.register()
+    stage = Usd.Stage.CreateInMemory()
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y if up_axis.upper() == "Y" else UsdGeom.Tokens.z)
+    UsdGeom.SetStageMetersPerUnit(stage, float(meters_per_unit))
+    if time_codes_per_second is not None:
+        stage.SetTimeCodesPerSecond(float(time_codes_per_second))
+        stage.SetFramesPerSecond(float(time_codes_per_second))
+    if start is not None:
+        stage.SetStartTimeCode(float(start))
+    if end is not None:
+        stage.SetEndTimeCode(float(end))
+    return stage
+
+
+def open_stage(path: str | os.PathLike[str]) -> Usd.Stage:
+    """Open a USD file for reading, with our plugin registered; InputError if it fails."""
+    schema.register()
+    p = check_readable(path, "USD file")
+    try:
+        stage = Usd.Stage.Open(str(p))
+    except Exception as exc:  # pxr raises Tf.ErrorException with a multi-line text
+        first = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
+        raise InputError(f"cannot open as USD: {first}", path=p) from None
+    if stage is None:
+        raise InputError("cannot open as USD", path=p)
+    return stage
+
+
+def save_stage(stage: Usd.Stage, path: str | os.PathLike[str]) -> Path:
+    """Write ``stage``'s root layer to ``path`` atomically; ``.usdz`` is packaged.
+
+    For ``.usdz`` the stage is first exported as ``.usdc`` next to its
+    referenced assets (the caller's files, by relative path) and packaged with
+    ``UsdUtils.CreateNewUsdzPackage``, which collects every asset it references.
+    """
+    target = Path(path)
+    suffix = check_usd_suffix(target)
+    if suffix == ".usdz":
+        # Package from a sibling .usdc so relative asset paths resolve as they will for users.
+        with tempfile.TemporaryDirectory(dir=target.parent or ".", prefix=".usdz.") as tmpdir:
+            root = Path(tmpdir) / (target.stem + ".usdc")
+            stage.GetRootLayer().Export(str(root))
+            _copy_relative_assets(stage, target.parent, Path(tmpdir))
+            with atomic_output(target) as tmp:
+                if not UsdUtils.CreateNewUsdzPackage(Sdf.AssetPath(str(root)), str(tmp)):
+                    raise InputError("could not package usdz", path=target)
+        return target
+    with atomic_output(target) as tmp:
+        stage.GetRootLayer().Export(str(tmp))
+    return target
+
+
+def _copy_relative_assets(stage: Usd.Stage, src_dir: Path, dst_dir: Path) -> None:
+    """Copy the files that the root layer references by relative path into ``dst_dir``."""
+    layer = stage.GetRootLayer()
+    for ref in layer.GetCompositionAssetDependencies() + _asset_attribute_paths(stage):
+        if not ref or os.path.isabs(ref) or ref.startswith(("@", "anon:")):
+            continue
+        src = (src_dir / ref).resolve()
+        if src.is_file():
+            dst = dst_dir / ref
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src, dst)
+
+
+def _asset_attribute_paths(stage: Usd.Stage) -> list[str]:
+    paths: list[str] = []
+    for prim in stage.Traverse(Usd.TraverseInstanceProxies(Usd.PrimAllPrimsPredicate)):
+        for attr in prim.GetAttributes():
+            if attr.GetTypeName() == Sdf.ValueTypeNames.Asset:
+                value = attr.Get()
+                if value is not None and value.path:
+                    paths.append(value.path)
+    return paths
