@@ -1,0 +1,77 @@
+"""Authoring UsdSkel skeletons (shared by bvh2usd, templates and fitted characters).
+
+One function per authored thing; inputs are validated before anything is
+authored, so a failure leaves the stage untouched.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
+
+from usdanim.names import ATTR_ORIGINAL_JOINT_NAMES
+from usdanim.skeleton import Skeleton, joint_paths
+
+__all__ = ["define_skel_root", "define_skeleton", "matrices_to_vt", "vt_to_matrices"]
+
+
+def matrices_to_vt(matrices: np.ndarray) -> Vt.Matrix4dArray:
+    """(N, 4, 4) float64 row-vector matrices → ``Vt.Matrix4dArray`` (same layout as Gf)."""
+    arr = np.ascontiguousarray(matrices, dtype=np.float64)
+    if arr.ndim != 3 or arr.shape[1:] != (4, 4):
+        raise ValueError("matrices must have shape (N, 4, 4)")
+    return Vt.Matrix4dArray.FromNumpy(arr)
+
+
+def vt_to_matrices(values) -> np.ndarray:
+    """``Vt.Matrix4dArray`` (or a list of Gf.Matrix4d) → (N, 4, 4) float64."""
+    return np.array(values, dtype=np.float64).reshape(-1, 4, 4)
+
+
+def define_skel_root(stage: Usd.Stage, path: str, *, kind: str = "component") -> UsdSkel.Root:
+    """Define a SkelRoot at ``path`` (model kind ``component``)."""
+    root = UsdSkel.Root.Define(stage, Sdf.Path(path))
+    Usd.ModelAPI(root.GetPrim()).SetKind(kind)
+    return root
+
+
+def define_skeleton(
+    stage: Usd.Stage,
+    path: str,
+    skeleton: Skeleton,
+    *,
+    bind_world: np.ndarray | None = None,
+) -> UsdSkel.Skeleton:
+    """Define a Skeleton prim for ``skeleton``.
+
+    Parameters
+    ----------
+    path
+        Prim path, normally ``/Character/Skeleton``.
+    skeleton
+        Joint names (sanitised into joint paths), parents and local rest
+        transforms, which become ``restTransforms``.
+    bind_world
+        (J, 4, 4) world-space bind transforms; default: the rest pose in world
+        space (``skeleton.rest_world()``).
+
+    The original joint names are kept in ``usdanim:originalJointNames``.
+    """
+    tokens = joint_paths(skeleton)
+    bind = skeleton.rest_world() if bind_world is None else np.asarray(bind_world, np.float64)
+    if bind.shape != (skeleton.n_joints, 4, 4):
+        raise ValueError("bind_world must have shape (J, 4, 4)")
+    if not np.all(np.isfinite(bind)) or not np.all(np.isfinite(skeleton.rest_local)):
+        raise ValueError("skeleton transforms must be finite")
+
+    skel = UsdSkel.Skeleton.Define(stage, Sdf.Path(path))
+    skel.CreateJointsAttr(Vt.TokenArray(tokens))
+    skel.CreateJointNamesAttr(Vt.TokenArray([t.rsplit("/", 1)[-1] for t in tokens]))
+    skel.CreateRestTransformsAttr(matrices_to_vt(skeleton.rest_local))
+    skel.CreateBindTransformsAttr(matrices_to_vt(bind))
+    UsdGeom.Imageable(skel).CreatePurposeAttr(UsdGeom.Tokens.default_)
+    original = skel.GetPrim().CreateAttribute(
+        ATTR_ORIGINAL_JOINT_NAMES, Sdf.ValueTypeNames.StringArray, custom=True
+    )
+    original.Set(Vt.StringArray(list(skeleton.names)))
+    return skel
