@@ -1,0 +1,171 @@
+"""``usdanim bvh2usd``: BVH motion capture → UsdSkel Skeleton + SkelAnimation."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+NAME = "bvh2usd"
+HELP = "convert BVH motion capture to a UsdSkel Skeleton and SkelAnimation"
+EXAMPLES = """\
+  usdanim bvh2usd walk.bvh -o walk.usda
+  usdanim bvh2usd walk.bvh -o walk.usdz --units cm --fps 30 --start 10 --end 200
+  usdanim bvh2usd capture_zup.bvh -o capture.usdc --up z --no-root-motion
+  usdanim bvh2usd mocap/ more.bvh -o usd/ --format usdc --jobs 2
+
+Output: /Character (SkelRoot, defaultPrim) > Skeleton > Motion (SkelAnimation),
+Y up, metres (metersPerUnit 1), timeCodesPerSecond = the BVH frame rate, one
+time code per frame (frame N at time code N). End Sites become tip joints
+named <Parent>_end. With a folder or several inputs, -o is a folder (created
+if missing); a bad file is reported and the others still convert (exit 1).
+
+--units auto (default) guesses the unit from the figure's size (1.3-1.7 m for
+an adult): it logs its guess (-v shows it); pass --units or --scale when you
+know. --no-root-motion keeps the root's height and removes its horizontal
+(X/Z) travel: the figure moves in place."""
+
+log = logging.getLogger("usdanim.commands.bvh2usd")
+
+_UNITS = ("auto", "mm", "cm", "in", "cmu", "ft", "m")
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a positive number: {text!r}")
+    return value
+
+
+def _frame(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a frame number: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"frame numbers start at 0: {text!r}")
+    return value
+
+
+def _jobs(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1: {text!r}")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("inputs", nargs="+", metavar="INPUT", help="BVH files or folders")
+    parser.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="OUT",
+        help="output .usda/.usdc/.usdz file, or a folder for several inputs",
+    )
+    parser.add_argument(
+        "--units",
+        choices=_UNITS,
+        default="auto",
+        help="length unit of the BVH (default auto: guessed from the figure's size; "
+        "cmu = CMU ASF unit, inches/0.45)",
+    )
+    parser.add_argument(
+        "--scale",
+        type=_positive_float,
+        metavar="F",
+        help="metres per BVH unit (overrides --units)",
+    )
+    parser.add_argument(
+        "--up",
+        choices=("y", "z"),
+        default="y",
+        help="up axis of the capture (default y); z converts a Z-up capture to Y-up",
+    )
+    parser.add_argument("--start", type=_frame, metavar="N", help="first frame (0-based)")
+    parser.add_argument("--end", type=_frame, metavar="N", help="last frame (inclusive)")
+    parser.add_argument(
+        "--fps",
+        type=_positive_float,
+        metavar="F",
+        help="resample to this frame rate (slerp rotations, lerp translations)",
+    )
+    parser.add_argument(
+        "--no-root-motion",
+        dest="root_motion",
+        action="store_false",
+        help="keep the root's height, remove its horizontal travel",
+    )
+    parser.add_argument(
+        "--no-end-sites",
+        dest="end_sites",
+        action="store_false",
+        help="drop End Sites instead of keeping them as <Parent>_end tip joints",
+    )
+    parser.add_argument(
+        "--format",
+        choices=("usda", "usdc", "usdz"),
+        default="usdc",
+        help="output format when -o is a folder (default usdc)",
+    )
+    parser.add_argument(
+        "-j",
+        "--jobs",
+        type=_jobs,
+        default=1,
+        metavar="N",
+        help="worker processes for several files (default 1)",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from usdanim.convert import ConvertOptions, bvh_to_usd, convert_many, plan_batch
+    from usdanim.errors import InputError
+    from usdanim.progress import progress
+
+    options = ConvertOptions(
+        units=args.units,
+        scale=args.scale,
+        up=args.up,
+        start=args.start,
+        end=args.end,
+        fps=args.fps,
+        root_motion=args.root_motion,
+        end_sites=args.end_sites,
+    )
+    out = Path(args.output)
+    inputs = [Path(p) for p in args.inputs]
+    single = len(inputs) == 1 and not inputs[0].is_dir() and not out.is_dir()
+    if single:
+        bvh_to_usd(inputs[0], out, options)
+        log.info("wrote %s", out)
+        return 0
+
+    if out.suffix.lower() in (".usda", ".usdc", ".usd", ".usdz") or out.is_file():
+        raise InputError("with several inputs or a folder, -o must be a folder", path=out)
+    pairs = plan_batch(inputs, out, "." + args.format)
+    out.mkdir(parents=True, exist_ok=True)
+    order = {str(src): i for i, (src, _) in enumerate(pairs)}
+    failures = []
+    results = convert_many(pairs, options, jobs=args.jobs)
+    for result in progress(results, total=len(pairs), desc=NAME):
+        if result.error is not None:
+            failures.append(result)
+            if result.detail:
+                log.debug("%s", result.detail)
+        else:
+            log.info("wrote %s", result.dst)
+    failures.sort(key=lambda r: order[r.src])
+    for result in failures:
+        print(f"usdanim {NAME}: error: {result.error}", file=sys.stderr)
+    done = len(pairs) - len(failures)
+    if not args.quiet:
+        print(f"converted {done} of {len(pairs)} file(s) into {out}")
+    return 1 if failures else 0

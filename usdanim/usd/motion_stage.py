@@ -1,0 +1,83 @@
+"""A stage that plays one motion: SkelRoot → Skeleton → SkelAnimation (bvh2usd's output).
+
+Layout (DESIGN.md, "USD output")::
+
+    /Character              SkelRoot, kind component, defaultPrim, extent over the motion
+        Skeleton            joints (sanitised paths), restTransforms (local),
+                            bindTransforms (world rest pose), usdanim:originalJointNames,
+                            SkelBindingAPI with skel:animationSource → Motion
+            Motion          SkelAnimation: translations, rotations, scales per frame
+
+Stage metadata: upAxis Y, metersPerUnit 1, timeCodesPerSecond = framesPerSecond,
+start and end time codes, defaultPrim.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pxr import Usd, UsdSkel, Vt
+
+from usdanim.names import ANIMATION_NAME, CHARACTER_PATH, SKELETON_NAME
+from usdanim.skeleton import Motion
+from usdanim.usd.anim import define_skel_animation
+from usdanim.usd.skel import define_skel_root, define_skeleton
+from usdanim.usd.stage import new_stage
+
+__all__ = ["build_motion_stage", "SKELETON_PATH", "ANIMATION_PATH"]
+
+SKELETON_PATH = f"{CHARACTER_PATH}/{SKELETON_NAME}"
+ANIMATION_PATH = f"{SKELETON_PATH}/{ANIMATION_NAME}"
+
+
+def build_motion_stage(
+    motion: Motion,
+    *,
+    times: np.ndarray,
+    time_codes_per_second: float,
+    extent: np.ndarray,
+    comment: str | None = None,
+) -> Usd.Stage:
+    """An in-memory Y-up, metre stage playing ``motion``.
+
+    Parameters
+    ----------
+    motion
+        Local joint transforms in metres, Y up (see :mod:`usdanim.convert`).
+    times
+        (F,) time codes of the frames, strictly increasing.
+    time_codes_per_second
+        Also written as framesPerSecond.
+    extent
+        (2, 3) min/max corner (metres) covering the motion, the SkelRoot's extent.
+    comment
+        Written as the root layer's comment (e.g. the source file name).
+    """
+    times = np.asarray(times, dtype=np.float64)
+    box = np.asarray(extent, dtype=np.float64)
+    if times.shape != (motion.n_frames,) or motion.n_frames == 0:
+        raise ValueError("times must have one entry per frame (and at least one frame)")
+    if box.shape != (2, 3) or not np.all(np.isfinite(box)) or np.any(box[0] > box[1]):
+        raise ValueError("extent must be a finite (2, 3) min/max box")
+    if not time_codes_per_second > 0:
+        raise ValueError("time_codes_per_second must be positive")
+
+    stage = new_stage(
+        up_axis="Y",
+        meters_per_unit=1.0,
+        time_codes_per_second=time_codes_per_second,
+        start=float(times[0]),
+        end=float(times[-1]),
+    )
+    root = define_skel_root(stage, CHARACTER_PATH)
+    stage.SetDefaultPrim(root.GetPrim())
+    root.CreateExtentAttr(Vt.Vec3fArray.FromNumpy(box.astype(np.float32)))
+    skel = define_skeleton(stage, SKELETON_PATH, motion.skeleton)
+    define_skel_animation(stage, ANIMATION_PATH, motion, times=times, skeleton=skel)
+    if comment:
+        stage.GetRootLayer().comment = comment
+    return stage
+
+
+def skeleton_of(stage: Usd.Stage) -> UsdSkel.Skeleton:
+    """The Skeleton prim of a stage made by :func:`build_motion_stage`."""
+    return UsdSkel.Skeleton(stage.GetPrimAtPath(SKELETON_PATH))
