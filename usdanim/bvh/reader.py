@@ -454,7 +454,8 @@ def _parse_rows(block: bytes, n_frames: int, joints, first_line: int, frames_lin
     if bad.size:
         r, c = divmod(int(bad[0]), n_channels)
         raise InputError(
-            f"frame {r + 1}: {owners[c][1]} is {values[bad[0]]!r}, not a finite number",
+            f"frame {r + 1}: {owners[c][1]} value {float(values[bad[0]])!r} is not a finite "
+            "number (NaN or infinity)",
             path=where,
             line=first_line + int(rows[r]),
             element=owners[c][0],
