@@ -1,0 +1,367 @@
+"""Reading and writing pictures and masks with OpenImageIO.
+
+Working space
+-------------
+Every picture is read into **sRGB-encoded (display-referred) float32 RGB in
+[0, 1]**, shape (H, W, 3), rows top to bottom: the space in which drawings
+and photos are made and looked at, and the one OpenCV's GrabCut and
+inpainting expect (they are tuned for 8-bit display images).
+
+- 8-bit and 16-bit integer files are normalised to [0, 1]; their values are
+  taken as sRGB-encoded unless the file's ``oiio:ColorSpace`` says otherwise.
+- Float files (EXR, float TIFF, HDR) are taken as linear Rec.709 unless their
+  colour space says otherwise, converted to sRGB with OpenImageIO's colour
+  management, and clipped to [0, 1] (values above 1 are display white).
+- Grey is repeated into three channels; an alpha channel (grey+alpha, RGBA)
+  is kept separately as (H, W) float32 in [0, 1].
+- EXIF/TIFF orientation is applied (``ImageBufAlgo.reorient``), so row 0 is
+  the top of the picture as a viewer sees it.
+- Pictures larger than ``max_side`` pixels (default 2048) are resized (in
+  linear light) to a *working resolution* whose longer side is ``max_side``;
+  :attr:`Picture.scale` records working pixels per original pixel.
+
+Writing goes through :func:`usdanim.fileio.atomic_output`: PNG as 8-bit,
+EXR as half float; a failed write leaves nothing behind.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from usdanim.errors import InputError
+from usdanim.fileio import atomic_output, check_readable
+
+__all__ = [
+    "Picture",
+    "DEFAULT_MAX_SIDE",
+    "read_picture",
+    "read_mask",
+    "write_image",
+    "linear_to_srgb",
+    "srgb_to_linear",
+]
+
+log = logging.getLogger(__name__)
+
+#: Longest side of the working resolution, pixels.
+DEFAULT_MAX_SIDE = 2048
+_SRGB = "srgb_rec709_scene"
+_LINEAR = "lin_rec709_scene"
+
+
+@dataclass(frozen=True)
+class Picture:
+    """A picture at its working resolution.
+
+    Attributes
+    ----------
+    rgb
+        (H, W, 3) float32, sRGB-encoded, in [0, 1]; read-only.
+    alpha
+        (H, W) float32 in [0, 1], or None when the file has no alpha channel. The
+        colours are the file's own (unassociated, not premultiplied by alpha).
+    path
+        The file it was read from (None for pictures made in memory).
+    original_size
+        (width, height) of the file after orientation, before resizing.
+    scale
+        Working pixels per original pixel (1.0 unless the picture was resized).
+    colorspace
+        The colour space the file's values were interpreted in.
+    """
+
+    rgb: np.ndarray
+    alpha: np.ndarray | None = None
+    path: str | None = None
+    original_size: tuple[int, int] | None = None
+    scale: float = 1.0
+    colorspace: str = _SRGB
+
+    def __post_init__(self) -> None:
+        rgb = np.asarray(self.rgb, dtype=np.float32)
+        if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.shape[0] < 1 or rgb.shape[1] < 1:
+            raise ValueError(f"rgb must have shape (H, W, 3), got {rgb.shape}")
+        rgb = np.ascontiguousarray(rgb)
+        rgb.flags.writeable = False
+        object.__setattr__(self, "rgb", rgb)
+        if self.alpha is not None:
+            a = np.ascontiguousarray(self.alpha, dtype=np.float32)
+            if a.shape != rgb.shape[:2]:
+                raise ValueError(f"alpha must have shape {rgb.shape[:2]}, got {a.shape}")
+            a.flags.writeable = False
+            object.__setattr__(self, "alpha", a)
+        if self.original_size is None:
+            object.__setattr__(self, "original_size", (rgb.shape[1], rgb.shape[0]))
+        if not self.scale > 0:
+            raise ValueError("scale must be > 0")
+
+    @property
+    def width(self) -> int:
+        return int(self.rgb.shape[1])
+
+    @property
+    def height(self) -> int:
+        return int(self.rgb.shape[0])
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """(width, height) of the working picture, pixels."""
+        return self.width, self.height
+
+    def to_uint8(self) -> np.ndarray:
+        """(H, W, 3) uint8 copy (sRGB), as OpenCV wants it (RGB order, not BGR)."""
+        return np.round(self.rgb * 255.0).astype(np.uint8)
+
+
+def srgb_to_linear(x: np.ndarray) -> np.ndarray:
+    """sRGB-encoded values in [0, 1] -> linear light (IEC 61966-2-1)."""
+    x = np.asarray(x, dtype=np.float32)
+    return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4).astype(np.float32)
+
+
+def linear_to_srgb(x: np.ndarray) -> np.ndarray:
+    """Linear light -> sRGB-encoded values, clipped to [0, 1] (IEC 61966-2-1)."""
+    x = np.clip(np.asarray(x, dtype=np.float32), 0.0, 1.0)
+    return np.where(x <= 0.0031308, x * 12.92, 1.055 * x ** (1 / 2.4) - 0.055).astype(np.float32)
+
+
+@contextlib.contextmanager
+def _native_stderr_silenced() -> Iterator[None]:
+    """Silence C libraries (libpng, libjpeg) that print to file descriptor 2 while
+    OpenImageIO reads: their messages are collected through ``geterror`` instead."""
+    try:
+        saved = os.dup(2)
+    except OSError:  # no fd 2 (embedded interpreters)
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), 2)
+            yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
+def _first_line(text: str) -> str:
+    lines = [ln.strip() for ln in text.strip().splitlines() if ln.strip()]
+    return lines[0] if lines else "unknown error"
+
+
+def _read_buf(path: Path, what: str):
+    """Read a whole file into an ImageBuf (float), oriented; InputError on any failure."""
+    import OpenImageIO as oiio  # noqa: N813 (the conventional name)
+
+    # Keep the file's own (unassociated) colour values under a partial alpha.
+    config = oiio.ImageSpec()
+    config.attribute("oiio:UnassociatedAlpha", 1)
+    with _native_stderr_silenced():
+        buf = oiio.ImageBuf(str(path), 0, 0, config)
+        ok = buf.read(subimage=0, miplevel=0, force=True, convert=oiio.FLOAT)
+        err = buf.geterror() if (not ok or buf.has_error) else ""
+    if not ok or err:
+        raise InputError(
+            f"cannot read the {what} ({_first_line(err)}); is it a complete PNG, JPEG, TIFF "
+            "or EXR file?",
+            path=path,
+        )
+    spec = buf.spec()
+    if spec.width < 1 or spec.height < 1 or spec.nchannels < 1:
+        raise InputError(f"the {what} has no pixels", path=path)
+    file_format = spec.get_string_attribute("oiio:SourceFileFormat", "")
+    colorspace = _source_colorspace(buf.nativespec(), file_format)
+    orientation = spec.get_int_attribute("Orientation", 1)
+    if orientation != 1:
+        buf = oiio.ImageBufAlgo.reorient(buf)
+        if buf.has_error:
+            raise InputError(f"cannot apply the {what}'s orientation", path=path)
+    return buf, colorspace
+
+
+def _source_colorspace(nativespec, file_format: str) -> str:
+    """The declared colour space, else linear for float data and sRGB for integers."""
+    declared = nativespec.get_string_attribute("oiio:ColorSpace", "")
+    if declared:
+        return declared
+    if str(nativespec.format) in ("half", "float", "double") or file_format.lower() == "hdr":
+        return _LINEAR
+    return _SRGB
+
+
+def read_picture(
+    path: str | os.PathLike[str], *, max_side: int = DEFAULT_MAX_SIDE, what: str = "picture"
+) -> Picture:
+    """Read any picture OpenImageIO reads into the working space (see module notes).
+
+    Parameters
+    ----------
+    path
+        PNG, JPEG, TIFF, EXR, ... file.
+    max_side
+        Longest side of the working resolution in pixels; larger pictures are
+        resized down (in linear light) and :attr:`Picture.scale` records the
+        factor. ``0`` keeps the full resolution.
+
+    Raises
+    ------
+    InputError
+        The file is missing, unreadable, truncated or has no pixels.
+    """
+    import OpenImageIO as oiio  # noqa: N813 (the conventional name)
+
+    p = check_readable(path, what)
+    buf, colorspace = _read_buf(p, what)
+    spec = buf.spec()
+    nch = spec.nchannels
+    alpha_index = spec.alpha_channel
+    if alpha_index < 0 and nch in (2, 4):
+        alpha_index = nch - 1
+    colour = [c for c in range(nch) if c != alpha_index][:3]
+
+    pixels = np.asarray(buf.get_pixels(oiio.FLOAT), dtype=np.float32).reshape(
+        spec.height, spec.width, nch
+    )
+    rgb = pixels[..., colour]
+    if rgb.shape[2] == 1:
+        rgb = np.repeat(rgb, 3, axis=2)
+    elif rgb.shape[2] == 2:  # unusual two-colour-channel file: treat as grey
+        rgb = np.repeat(rgb[..., :1], 3, axis=2)
+    alpha = np.clip(pixels[..., alpha_index], 0.0, 1.0) if alpha_index >= 0 else None
+    if not np.all(np.isfinite(rgb)):
+        rgb = np.nan_to_num(rgb, nan=0.0, posinf=1.0, neginf=0.0)
+        log.warning("%s: non-finite pixel values replaced", p)
+
+    # Into linear light (for the resize), then to the sRGB working space.
+    same = oiio.ColorConfig().equivalent(colorspace, _SRGB)
+    if same:
+        linear = None
+    elif oiio.ColorConfig().equivalent(colorspace, _LINEAR):
+        linear = np.maximum(rgb, 0.0)
+    else:
+        conv = oiio.ImageBuf(oiio.ImageSpec(spec.width, spec.height, 3, oiio.FLOAT))
+        conv.set_pixels(oiio.ROI(), np.ascontiguousarray(rgb))
+        conv = oiio.ImageBufAlgo.colorconvert(conv, colorspace, _LINEAR)
+        if conv.has_error:
+            raise InputError(
+                f"unknown colour space {colorspace!r} in the {what}: "
+                + _first_line(conv.geterror()),
+                path=p,
+            )
+        linear = np.maximum(conv.get_pixels(oiio.FLOAT).reshape(spec.height, spec.width, 3), 0)
+
+    width, height = spec.width, spec.height
+    scale = 1.0
+    if max_side and max(width, height) > max_side:
+        scale = max_side / max(width, height)
+        new_w, new_h = max(1, round(width * scale)), max(1, round(height * scale))
+        lin = srgb_to_linear(rgb) if linear is None else linear
+        planes = [lin] if alpha is None else [lin, alpha[..., None]]
+        stacked = np.ascontiguousarray(np.concatenate(planes, axis=2))
+        src = oiio.ImageBuf(oiio.ImageSpec(width, height, stacked.shape[2], oiio.FLOAT))
+        src.set_pixels(oiio.ROI(), stacked)
+        dst = oiio.ImageBufAlgo.resize(src, roi=oiio.ROI(0, new_w, 0, new_h, 0, 1, 0, 4))
+        out = dst.get_pixels(oiio.FLOAT).reshape(new_h, new_w, stacked.shape[2])
+        linear = out[..., :3]
+        alpha = None if alpha is None else np.clip(out[..., 3], 0.0, 1.0)
+        log.info(
+            "%s: %dx%d resized to the working resolution %dx%d", p, width, height, new_w, new_h
+        )
+    rgb = np.clip(rgb, 0.0, 1.0) if linear is None else linear_to_srgb(linear)
+    return Picture(
+        rgb=rgb,
+        alpha=alpha,
+        path=str(p),
+        original_size=(width, height),
+        scale=scale,
+        colorspace=colorspace,
+    )
+
+
+def read_mask(
+    path: str | os.PathLike[str],
+    size: tuple[int, int],
+    *,
+    original_size: tuple[int, int] | None = None,
+    what: str = "mask",
+) -> np.ndarray:
+    """Read a mask image as (H, W) bool, True = character.
+
+    The mask is its colour channels' mean (or, when those are constant, its
+    alpha) thresholded at 0.5. It must be ``size`` = (width, height) pixels, or
+    ``original_size`` when the picture was resized (the mask is then resized
+    the same way).
+    """
+    import cv2
+
+    p = check_readable(path, what)
+    img = read_picture(p, max_side=0, what=what)
+    w, h = img.size
+    value = img.rgb.mean(axis=2)
+    if img.alpha is not None and float(np.ptp(value)) == 0.0:
+        value = img.alpha
+    if (w, h) != tuple(size):
+        if original_size is not None and (w, h) == tuple(original_size):
+            value = cv2.resize(value, tuple(size), interpolation=cv2.INTER_AREA)
+        else:
+            raise InputError(
+                f"the {what} is {w}x{h} pixels but the picture is {size[0]}x{size[1]}; "
+                "give a mask of the picture's size",
+                path=p,
+            )
+    return np.asarray(value >= 0.5)
+
+
+def write_image(path: str | os.PathLike[str], image: np.ndarray) -> Path:
+    """Write an image atomically; the format follows the suffix.
+
+    ``image`` is (H, W), (H, W, 1), (H, W, 3) or (H, W, 4): bool, uint8, or
+    float in [0, 1] (sRGB-encoded for PNG/JPEG/TIFF; EXR stores the values as
+    given, as half floats). PNG, JPEG and TIFF are written as 8-bit.
+    """
+    import OpenImageIO as oiio  # noqa: N813 (the conventional name)
+
+    target = Path(path)
+    arr = np.asarray(image)
+    if arr.ndim == 2:
+        arr = arr[..., None]
+    if arr.ndim != 3 or arr.shape[2] not in (1, 3, 4):
+        raise ValueError(f"image must be (H, W[, 1|3|4]), got {np.shape(image)}")
+    suffix = target.suffix.lower()
+    if suffix == ".exr":
+        data = np.ascontiguousarray(arr, dtype=np.float32)
+        fmt = oiio.HALF
+    elif suffix in (".png", ".jpg", ".jpeg", ".tif", ".tiff"):
+        if arr.dtype == bool:
+            data = arr.astype(np.uint8) * 255
+        elif arr.dtype == np.uint8:
+            data = arr
+        else:
+            data = np.round(np.clip(arr.astype(np.float64), 0, 1) * 255).astype(np.uint8)
+        data = np.ascontiguousarray(data)
+        fmt = oiio.UINT8
+    else:
+        raise InputError(
+            f"unsupported image format {suffix or '(none)'!r}; use .png, .exr, .jpg or .tif",
+            path=target,
+        )
+    h, w, c = data.shape
+    spec = oiio.ImageSpec(w, h, c, fmt)
+    if suffix == ".exr":
+        spec.attribute("compression", "zip")
+    with atomic_output(target) as tmp:
+        out = oiio.ImageOutput.create(str(tmp))
+        if out is None or not out.open(str(tmp), spec):
+            raise InputError(f"cannot write image: {_first_line(oiio.geterror())}", path=target)
+        ok = out.write_image(data)
+        err = out.geterror() if not ok else ""
+        out.close()
+        if not ok:
+            raise InputError(f"cannot write image: {_first_line(err)}", path=target)
+    return target
