@@ -278,6 +278,13 @@ def prepare_motion(
     n = motion.n_frames
     if n == 0:
         raise InputError("the motion has no frames", path=name)
+    start = 0 if options.start is None else int(options.start)
+    end = n - 1 if options.end is None else int(options.end)
+    if start > n - 1:
+        raise InputError(f"start frame {start} is past the last frame ({n - 1})", path=name)
+    if end > n - 1:
+        log.warning("%s: end frame %d is past the last frame; using %d", name, end, n - 1)
+        end = n - 1
     if options.scale is not None:
         mpu = float(options.scale)
     else:
@@ -288,13 +295,6 @@ def prepare_motion(
     if options.up == "y" and _tallest_axis(motion) == 2:
         log.warning("%s: the figure is tallest along Z; if it is a Z-up capture use --up z", name)
 
-    start = 0 if options.start is None else int(options.start)
-    end = n - 1 if options.end is None else int(options.end)
-    if start > n - 1:
-        raise InputError(f"start frame {start} is past the last frame ({n - 1})", path=name)
-    if end > n - 1:
-        log.warning("%s: end frame %d is past the last frame; using %d", name, end, n - 1)
-        end = n - 1
     out = Motion(
         motion.skeleton,
         motion.rotations[start : end + 1],
@@ -336,11 +336,18 @@ def prepare_motion(
     return PreparedMotion(out, times, tcps, extent, mpu)
 
 
-def motion_to_stage(motion: Motion, options: ConvertOptions | None = None, *, name: str = "motion"):
+def motion_to_stage(
+    motion: Motion,
+    options: ConvertOptions | None = None,
+    *,
+    name: str = "motion",
+    comment: str | None = None,
+):
     """A ``Usd.Stage`` (in memory) playing ``motion`` (in its BVH units and axes).
 
     The stage is Y-up, metersPerUnit 1, with ``/Character`` (SkelRoot,
-    defaultPrim) → ``Skeleton`` → ``Motion`` (SkelAnimation).
+    defaultPrim) → ``Skeleton`` → ``Motion`` (SkelAnimation). ``name`` names
+    the motion in messages; ``comment`` becomes the root layer's comment.
     """
     from usdanim.usd.motion_stage import build_motion_stage
 
@@ -350,7 +357,7 @@ def motion_to_stage(motion: Motion, options: ConvertOptions | None = None, *, na
         times=prepared.times,
         time_codes_per_second=prepared.time_codes_per_second,
         extent=prepared.extent,
-        comment=f"converted by usdanim from {name}",
+        comment=comment,
     )
 
 
@@ -373,7 +380,8 @@ def bvh_to_usd(
     check_not_input(dst, [src])
     bvh = read_bvh(src)
     motion = bvh.to_motion(end_sites=options.end_sites)
-    stage = motion_to_stage(motion, options, name=Path(src).name)
+    comment = f"converted by usdanim bvh2usd from {Path(src).name}"
+    stage = motion_to_stage(motion, options, name=str(src), comment=comment)
     return save_stage(stage, dst)
 
 

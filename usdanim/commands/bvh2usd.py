@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 from pathlib import Path
 
@@ -142,7 +143,8 @@ def run(args: argparse.Namespace) -> int:
     )
     out = Path(args.output)
     inputs = [Path(p) for p in args.inputs]
-    single = len(inputs) == 1 and not inputs[0].is_dir() and not out.is_dir()
+    wants_folder = out.is_dir() or args.output.endswith(("/", os.sep))
+    single = len(inputs) == 1 and not inputs[0].is_dir() and not wants_folder
     if single:
         bvh_to_usd(inputs[0], out, options)
         log.info("wrote %s", out)

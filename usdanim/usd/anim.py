@@ -361,7 +361,7 @@ def _to_world_metres(stage, skel_prim, times, parents, rotations, translations, 
     for t in sample_at:
         cache = UsdGeom.XformCache(Usd.TimeCode(float(t)))
         worlds.append(np.array(cache.GetLocalToWorldTransform(skel_prim), dtype=np.float64))
-    worlds = np.array(worlds) @ up  # (T, 4, 4), row vectors
+    worlds = np.array(worlds) @ up  # (T, 4, 4) row vectors, T = F or 1
     linear = worlds[:, :3, :3]
     scale = np.cbrt(np.linalg.det(linear))
     if np.any(scale <= 0):
@@ -371,30 +371,23 @@ def _to_world_metres(stage, skel_prim, times, parents, rotations, translations, 
     pure = linear / scale[:, None, None]
     if not np.allclose(pure @ np.transpose(pure, (0, 2, 1)), np.eye(3), atol=1e-5):
         log.warning("%s: non-uniform scale or shear in its transform dropped", skel_prim.GetPath())
-    world_rot = Rotation.from_matrix(np.transpose(pure, (0, 2, 1)))  # column-vector rotations
-    factor = scale * mpu  # metres per skeleton unit, per sample
-    roots = parents < 0
-    translations = translations * (factor[:, None, None] if times_varying else factor[0])
-    rotations = rotations.copy()
     n_frames = rotations.shape[0]
+    pick = np.arange(n_frames) if times_varying else np.zeros(n_frames, dtype=np.int64)
+    # Per frame: column-vector world rotation, metres per skeleton unit, world offset (m).
+    world_rot = Rotation.from_matrix(np.transpose(pure, (0, 2, 1))[pick])
+    factor = (scale * mpu)[pick]
+    offset = worlds[pick, 3, :3] * mpu
+    roots = parents < 0
+    translations = translations * factor[:, None, None]
+    rotations = rotations.copy()
     for j in np.flatnonzero(roots):
-        rot_j = (
-            world_rot
-            if times_varying
-            else Rotation.from_quat(np.tile(world_rot.as_quat()[0], (n_frames, 1)))
-        )
-        offset = (
-            worlds[:, 3, :3] * mpu
-            if times_varying
-            else np.tile(worlds[0, 3, :3] * mpu, (n_frames, 1))
-        )
-        translations[:, j] = rot_j.apply(translations[:, j]) + offset
-        rotations[:, j] = (rot_j * Rotation.from_quat(rotations[:, j])).as_quat()
+        translations[:, j] = world_rot.apply(translations[:, j]) + offset
+        rotations[:, j] = (world_rot * Rotation.from_quat(rotations[:, j])).as_quat()
     rest = rest_local.copy()
     rest[:, 3, :3] *= factor[0]
-    first = np.eye(4)
+    first = np.eye(4)  # the rest pose is placed with the first frame's transform
     first[:3, :3] = pure[0]
-    first[3, :3] = worlds[0, 3, :3] * mpu
+    first[3, :3] = offset[0]
     rest[roots] = rest[roots] @ first
     return rotations, translations, rest
 
