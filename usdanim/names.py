@@ -22,6 +22,48 @@ __all__ = [
     "PICTURE_PATH",
     "FIT_PATH",
     "ATTR_ORIGINAL_JOINT_NAMES",
+    "PICTURE_API",
+    "FIT_API",
+    "PICTURE_CAMERA_NAME",
+    "PLATE_NAME",
+    "CONTOURS_NAME",
+    "ATTR_PICTURE_SOURCE",
+    "ATTR_PICTURE_MASK",
+    "ATTR_PICTURE_PLATE",
+    "ATTR_PICTURE_SIZE",
+    "ATTR_PICTURE_WORKING_SIZE",
+    "ATTR_PICTURE_WORKING_SCALE",
+    "ATTR_PICTURE_KIND",
+    "ATTR_PICTURE_CUTOUT_METHOD",
+    "ATTR_PICTURE_RECT",
+    "REL_CAMERA",
+    "ATTR_CAMERA_METERS_PER_PIXEL",
+    "ATTR_CAMERA_CENTER",
+    "ATTR_CAMERA_PLANE_Z",
+    "ATTR_CAMERA_DISTANCE",
+    "ATTR_CONTOUR_POINTS",
+    "ATTR_CONTOUR_COUNTS",
+    "ATTR_CONTOUR_PARTS",
+    "ATTR_FIT_TEMPLATE",
+    "REL_FIT_SKELETON",
+    "REL_FIT_MESH",
+    "ATTR_FIT_PLACEMENT",
+    "ATTR_FIT_TEMPLATE_REST",
+    "ATTR_SILHOUETTE_INDICES",
+    "ATTR_SILHOUETTE_COUNTS",
+    "ATTR_SILHOUETTE_PARTS",
+    "ATTR_SILHOUETTE_TARGETS",
+    "ATTR_ANCHOR_VERTICES",
+    "ATTR_ANCHOR_POINTS",
+    "ATTR_ANCHOR_NAMES",
+    "ATTR_ANCHOR_SOURCE",
+    "ATTR_JOINT_TRIANGLES",
+    "ATTR_JOINT_BARYCENTRICS",
+    "ATTR_BONE_NAMES",
+    "ATTR_BONE_DISTANCE_BEFORE",
+    "ATTR_BONE_DISTANCE_AFTER",
+    "ATTR_BONE_RATIO",
+    "ATTR_VERTEX_THICKNESS_RATIO",
     "sanitize_name",
     "unsanitize_name",
     "sanitize_names",
@@ -38,6 +80,50 @@ FIT_PATH = "/Fit"
 
 # Custom attributes outside the applied schema.
 ATTR_ORIGINAL_JOINT_NAMES = "usdanim:originalJointNames"
+
+# The applied API schemas (schemas/schema.usda) and their properties.
+PICTURE_API = "UsdanimPictureAPI"
+FIT_API = "UsdanimFitAPI"
+PICTURE_CAMERA_NAME = "Camera"  # /Picture/Camera
+PLATE_NAME = "Plate"  # /Picture/Plate, the card showing the inpainted background
+CONTOURS_NAME = "Contours"  # /Fit/Contours/<part>: BasisCurves drawing the contour loops
+ATTR_PICTURE_SOURCE = "usdanim:picture:source"
+ATTR_PICTURE_MASK = "usdanim:picture:mask"
+ATTR_PICTURE_PLATE = "usdanim:picture:plate"
+ATTR_PICTURE_SIZE = "usdanim:picture:size"
+ATTR_PICTURE_WORKING_SIZE = "usdanim:picture:workingSize"
+ATTR_PICTURE_WORKING_SCALE = "usdanim:picture:workingScale"
+ATTR_PICTURE_KIND = "usdanim:picture:kind"
+ATTR_PICTURE_CUTOUT_METHOD = "usdanim:picture:cutoutMethod"
+ATTR_PICTURE_RECT = "usdanim:picture:rect"
+REL_CAMERA = "usdanim:camera"
+ATTR_CAMERA_METERS_PER_PIXEL = "usdanim:camera:metersPerPixel"
+ATTR_CAMERA_CENTER = "usdanim:camera:center"
+ATTR_CAMERA_PLANE_Z = "usdanim:camera:planeZ"
+ATTR_CAMERA_DISTANCE = "usdanim:camera:distance"
+ATTR_CONTOUR_POINTS = "usdanim:contour:points"
+ATTR_CONTOUR_COUNTS = "usdanim:contour:counts"
+ATTR_CONTOUR_PARTS = "usdanim:contour:parts"
+ATTR_FIT_TEMPLATE = "usdanim:fit:template"
+REL_FIT_SKELETON = "usdanim:fit:skeleton"
+REL_FIT_MESH = "usdanim:fit:mesh"
+ATTR_FIT_PLACEMENT = "usdanim:fit:placement"
+ATTR_FIT_TEMPLATE_REST = "usdanim:fit:templateRestTransforms"
+ATTR_SILHOUETTE_INDICES = "usdanim:fit:silhouette:indices"
+ATTR_SILHOUETTE_COUNTS = "usdanim:fit:silhouette:counts"
+ATTR_SILHOUETTE_PARTS = "usdanim:fit:silhouette:parts"
+ATTR_SILHOUETTE_TARGETS = "usdanim:fit:silhouette:targets"
+ATTR_ANCHOR_VERTICES = "usdanim:fit:anchors:vertices"
+ATTR_ANCHOR_POINTS = "usdanim:fit:anchors:points"
+ATTR_ANCHOR_NAMES = "usdanim:fit:anchors:names"
+ATTR_ANCHOR_SOURCE = "usdanim:fit:anchors:source"
+ATTR_JOINT_TRIANGLES = "usdanim:fit:joints:triangles"
+ATTR_JOINT_BARYCENTRICS = "usdanim:fit:joints:barycentrics"
+ATTR_BONE_NAMES = "usdanim:fit:bones:names"
+ATTR_BONE_DISTANCE_BEFORE = "usdanim:fit:bones:distanceBefore"
+ATTR_BONE_DISTANCE_AFTER = "usdanim:fit:bones:distanceAfter"
+ATTR_BONE_RATIO = "usdanim:fit:bones:ratio"
+ATTR_VERTEX_THICKNESS_RATIO = "usdanim:fit:vertices:thicknessRatio"
 
 _VALID = re.compile(r"[A-Za-z0-9_]")
 _ESCAPE = re.compile(r"_x([0-9a-f]+)_")
