@@ -40,3 +40,11 @@ def run_cli(capsys):
         return CliResult(code, captured.out, captured.err)
 
     return _run
+
+
+@pytest.fixture(scope="session")
+def builtin_small():
+    """The built-in template at 3000 vertices (built once per test session)."""
+    from usdanim.template.builtin import builtin_template
+
+    return builtin_template(3000)

@@ -1,0 +1,96 @@
+"""Linear blend skinning, checked analytically and against UsdSkel.BakeSkinning."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+from template_helpers import author_pose, baked_points, random_pose
+
+from usdanim.skeleton import local_to_world
+from usdanim.skinning import skin_frames, skin_points, skinning_matrices
+
+
+def _rigid(seed):
+    m = np.eye(4)
+    m[:3, :3] = Rotation.random(random_state=seed).as_matrix().T
+    m[3, :3] = np.random.default_rng(seed).normal(size=3)
+    return m
+
+
+def test_bind_pose_is_identity():
+    rng = np.random.default_rng(0)
+    pts = rng.normal(size=(50, 3))
+    bind = np.stack([_rigid(s) for s in range(5)])
+    idx = rng.integers(0, 5, size=(50, 3))
+    w = rng.random((50, 3))
+    w /= w.sum(axis=1, keepdims=True)
+    out = skin_points(pts, idx, w, skinning_matrices(bind, bind))
+    assert np.allclose(out, pts, atol=1e-12)
+
+
+def test_single_influence_is_rigid_motion():
+    rng = np.random.default_rng(1)
+    pts = rng.normal(size=(30, 3))
+    bind, posed = _rigid(2)[None], _rigid(3)[None]
+    out = skin_points(pts, np.zeros((30, 1), int), np.ones((30, 1)), skinning_matrices(bind, posed))
+    homog = np.c_[pts, np.ones(30)]
+    expected = (homog @ np.linalg.inv(bind[0]) @ posed[0])[:, :3]
+    assert np.allclose(out, expected)
+    # Distances are kept by a rigid motion.
+    assert np.allclose(
+        np.linalg.norm(out[1:] - out[0], axis=1), np.linalg.norm(pts[1:] - pts[0], axis=1)
+    )
+
+
+def test_blend_is_weighted_sum_of_rigid_results():
+    rng = np.random.default_rng(4)
+    pts = rng.normal(size=(20, 3))
+    skin = np.stack([_rigid(5), _rigid(6)])
+    w = np.c_[np.full(20, 0.25), np.full(20, 0.75)]
+    out = skin_points(pts, np.tile([0, 1], (20, 1)), w, skin)
+    homog = np.c_[pts, np.ones(20)]
+    assert np.allclose(out, 0.25 * (homog @ skin[0])[:, :3] + 0.75 * (homog @ skin[1])[:, :3])
+
+
+def test_frames_match_single_frames_and_float32():
+    rng = np.random.default_rng(7)
+    pts = rng.normal(size=(40, 3))
+    idx = rng.integers(0, 4, size=(40, 2))
+    w = np.c_[np.full(40, 0.6), np.full(40, 0.4)]
+    skins = np.stack([np.stack([_rigid(10 * t + j) for j in range(4)]) for t in range(3)])
+    frames = skin_points(pts, idx, w, skins)
+    assert frames.shape == (3, 40, 3)
+    for t in range(3):
+        assert np.allclose(frames[t], skin_points(pts, idx, w, skins[t]))
+    f32 = skin_frames(pts, idx, w, skins, dtype=np.float32)
+    assert f32.dtype == np.float32 and np.allclose(f32, frames, atol=1e-4)
+
+
+def test_shape_errors():
+    with pytest.raises(ValueError):
+        skin_points(np.zeros((3, 3)), np.zeros((2, 1), int), np.ones((2, 1)), np.eye(4)[None])
+
+
+@pytest.mark.parametrize("seed", [11, 12])
+def test_posed_builtin_matches_usdskel_bake(builtin_small, tmp_path, seed):
+    """Random joint rotations: our LBS equals UsdSkel.BakeSkinning on the stage we wrote."""
+    from pxr import Usd
+
+    from usdanim.usd.template_io import write_template_stage
+
+    template = builtin_small
+    path = write_template_stage(template, tmp_path / "t.usda")
+    stage = Usd.Stage.Open(str(path))
+    local = random_pose(template.skeleton, seed)
+    author_pose(stage, local)
+    usd = baked_points(stage)
+    posed = local_to_world(local, template.skeleton.parents)
+    ours = skin_points(
+        template.points,
+        template.joint_indices,
+        template.joint_weights,
+        skinning_matrices(template.bind_world, posed),
+    )
+    err = np.abs(ours - usd).max()
+    # The mesh really moved, and UsdSkel (float32 points and weights) agrees.
+    assert np.abs(ours - template.points).max() > 0.1 * template.height
+    assert err < 1e-5 * template.height, err

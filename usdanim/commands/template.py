@@ -1,0 +1,87 @@
+"""``usdanim template``: the built-in humanoid, or an imported rig, as a UsdSkel template."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+
+NAME = "template"
+HELP = "write the built-in template character, or import a rigged character, as UsdSkel"
+EXAMPLES = """\
+  usdanim template -o template.usda
+  usdanim template -o template.usdc --vertices 20000
+  usdanim template RiggedFigure.usdz -o figure.usda
+  usdanim template RobotExpressive.glb -o robot.usda
+  usdanim template base.obj --skeleton rig.cmu_mb.json --weights weights.cmu_mb.json -o mh.usda
+  usdanim template body.ply --skeleton joints.json -o body.usda   # automatic weights
+
+Without SRC: our generated adult humanoid (1.75 m, T pose, CMU MotionBuilder joint
+names, bone-heat weights), metres, Y up, facing +Z. With SRC: a UsdSkel asset
+(.usda .usdc .usdz), a rigged glTF 2.0 (.gltf .glb), or a bare mesh (.obj .ply .stl
+.off) with --skeleton (a joints JSON, or a MakeHuman/MPFB2 rig JSON) and optionally
+--weights (MakeHuman/MPFB2 weights JSON; default: automatic bone-heat weights).
+Units and axes are converted to metres / Y up; safe repairs are logged (-v)."""
+
+log = logging.getLogger("usdanim.commands.template")
+
+
+def _vertices(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if not 500 <= value <= 200_000:
+        raise argparse.ArgumentTypeError(f"must be between 500 and 200000: {text!r}")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "source", nargs="?", metavar="SRC", help="asset to import (default: the built-in)"
+    )
+    parser.add_argument(
+        "-o", "--output", required=True, metavar="OUT", help="output .usda/.usdc/.usdz"
+    )
+    parser.add_argument(
+        "--vertices",
+        type=_vertices,
+        default=None,
+        metavar="N",
+        help="vertex count of the built-in template (default 10000)",
+    )
+    parser.add_argument("--skeleton", metavar="JSON", help="skeleton for a bare mesh")
+    parser.add_argument("--weights", metavar="JSON", help="skin weights for a bare mesh")
+
+
+def run(args: argparse.Namespace) -> int:
+    from usdanim.errors import InputError
+    from usdanim.fileio import check_not_input
+    from usdanim.usd.stage import check_usd_suffix
+
+    check_usd_suffix(args.output)
+    inputs = [p for p in (args.source, args.skeleton, args.weights) if p]
+    check_not_input(args.output, inputs)
+    if args.source is None:
+        if args.skeleton or args.weights:
+            raise InputError("--skeleton/--weights need a mesh SRC to apply to")
+        from usdanim.template.builtin import DEFAULT_VERTICES, builtin_template
+
+        template = builtin_template(args.vertices or DEFAULT_VERTICES)
+    else:
+        if args.vertices is not None:
+            raise InputError("--vertices applies to the built-in template only (no SRC)")
+        from usdanim.template import load_template
+
+        template = load_template(args.source, skeleton=args.skeleton, weights=args.weights)
+    from usdanim.usd.template_io import write_template_stage
+
+    out = write_template_stage(template, args.output)
+    log.info(
+        "wrote %s: %d vertices, %d triangles, %d joints, height %.3f m",
+        out,
+        template.n_points,
+        len(template.faces),
+        template.n_joints,
+        template.height,
+    )
+    return 0

@@ -1,0 +1,272 @@
+"""Templates to and from UsdSkel stages.
+
+Writing (:func:`write_template_stage`, built from :func:`define_character_mesh`
+and :func:`define_material`, which the fitting stage reuses)::
+
+    /Character            SkelRoot (kind component)
+      Skeleton            joints, restTransforms, bindTransforms (= Template.bind_world)
+      Body                Mesh + SkelBindingAPI: primvars:skel:jointIndices/jointWeights
+                          (vertex, elementSize K), geomBindTransform (identity: the points
+                          are already in bind-pose world space), primvars:st, extent
+      Looks/<name>        UsdPreviewSurface (+ UsdUVTexture reading primvars:st when the
+                          material has a texture); several materials bind per GeomSubset
+
+Reading (:func:`read_template`): any UsdSkel asset (.usda/.usdc/.usdz) with
+one SkelRoot and one Skeleton. Every skinned mesh under the SkelRoot is read
+through ``UsdSkel.Cache`` / ``SkinningQuery`` (joint order, a mesh's own
+``skel:joints`` subset, influences of any elementSize, vertex or constant
+interpolation, geomBindTransform), triangulated, moved into skeleton space and
+merged into one body; UVs, materials and diffuse textures are kept. Units and
+up axis are converted to metres / y up (recorded in ``Template.conversion``).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
+
+from usdanim.errors import InputError
+from usdanim.names import BODY_NAME, CHARACTER_PATH, LOOKS_NAME, SKELETON_NAME, sanitize_names
+from usdanim.template.model import Material, Template
+from usdanim.usd.skel import define_skel_root, define_skeleton
+from usdanim.usd.stage import new_stage, save_stage
+
+__all__ = [
+    "ATTR_LEAF_TIPS",
+    "ATTR_CONVERSION",
+    "ATTR_SOURCE",
+    "define_character_mesh",
+    "define_material",
+    "author_template",
+    "write_template_stage",
+]
+
+logger = logging.getLogger(__name__)
+
+# Custom attributes keeping what UsdSkel has no slot for (so templates round-trip).
+ATTR_LEAF_TIPS = "usdanim:leafTips"
+ATTR_CONVERSION = "usdanim:importConversion"
+ATTR_SOURCE = "usdanim:templateSource"
+
+
+def define_character_mesh(
+    stage: Usd.Stage,
+    path: str,
+    points: np.ndarray,
+    faces: np.ndarray,
+    joint_indices: np.ndarray,
+    joint_weights: np.ndarray,
+    skeleton: UsdSkel.Skeleton,
+    *,
+    uv: np.ndarray | None = None,
+    uv_indices: np.ndarray | None = None,
+    normals: np.ndarray | None = None,
+    display_color: tuple[float, float, float] | None = None,
+) -> UsdGeom.Mesh:
+    """Define a skinned triangle Mesh bound to ``skeleton``.
+
+    Parameters
+    ----------
+    points : (V, 3) float
+        Bind-pose points in skeleton (= world) space; geomBindTransform is identity.
+    faces : (F, 3) int
+        Triangles.
+    joint_indices, joint_weights : (V, K)
+        Influences, indices into the skeleton's joint order.
+    skeleton : UsdSkel.Skeleton
+        Target of ``skel:skeleton``.
+    uv : (V, 2) or (U, 2) float, optional
+        ``primvars:st`` (vertex interpolation, or faceVarying through ``uv_indices``).
+    uv_indices : (F, 3) int, optional
+        Face-varying indices into ``uv`` (``primvars:st:indices``).
+    normals : (V, 3) float, optional
+        Vertex normals.
+    display_color : (3,) float, optional
+        Constant ``primvars:displayColor``.
+    """
+    pts = np.ascontiguousarray(points, dtype=np.float32)
+    tri = np.ascontiguousarray(faces, dtype=np.int32)
+    idx = np.ascontiguousarray(joint_indices, dtype=np.int32)
+    wts = np.ascontiguousarray(joint_weights, dtype=np.float32)
+    n = len(pts)
+    if pts.ndim != 2 or pts.shape[1] != 3 or tri.ndim != 2 or tri.shape[1] != 3:
+        raise ValueError("points must be (V, 3) and faces (F, 3)")
+    if idx.shape != wts.shape or idx.ndim != 2 or idx.shape[0] != n:
+        raise ValueError("joint_indices and joint_weights must both be (V, K)")
+    if len(tri) and (tri.min() < 0 or tri.max() >= n):
+        raise ValueError("faces index points that do not exist")
+    if uv is not None:
+        uv_arr = np.ascontiguousarray(uv, dtype=np.float32)
+        if uv_indices is None and uv_arr.shape != (n, 2):
+            raise ValueError("per-vertex uv must be (V, 2)")
+
+    mesh = UsdGeom.Mesh.Define(stage, Sdf.Path(path))
+    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts))
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(tri), 3, np.int32)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(tri.ravel()))
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    mesh.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*map(float, lo)), Gf.Vec3f(*map(float, hi))]))
+    if normals is not None:
+        mesh.CreateNormalsAttr(Vt.Vec3fArray.FromNumpy(np.asarray(normals, np.float32)))
+        mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+    api = UsdGeom.PrimvarsAPI(mesh)
+    if uv is not None:
+        interp = UsdGeom.Tokens.vertex if uv_indices is None else UsdGeom.Tokens.faceVarying
+        st = api.CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, interp)
+        st.Set(Vt.Vec2fArray.FromNumpy(uv_arr))
+        if uv_indices is not None:
+            st.SetIndices(Vt.IntArray.FromNumpy(np.ascontiguousarray(uv_indices, np.int32).ravel()))
+    if display_color is not None:
+        mesh.CreateDisplayColorPrimvar(UsdGeom.Tokens.constant).Set(
+            Vt.Vec3fArray([Gf.Vec3f(*map(float, display_color))])
+        )
+    binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+    binding.CreateSkeletonRel().SetTargets([skeleton.GetPath()])
+    k = idx.shape[1]
+    binding.CreateJointIndicesPrimvar(False, k).Set(Vt.IntArray.FromNumpy(idx.ravel()))
+    binding.CreateJointWeightsPrimvar(False, k).Set(Vt.FloatArray.FromNumpy(wts.ravel()))
+    binding.CreateGeomBindTransformAttr(Gf.Matrix4d(1.0))
+    return mesh
+
+
+def define_material(
+    stage: Usd.Stage,
+    path: str,
+    material: Material,
+    *,
+    texture_asset: str | None = None,
+) -> UsdShade.Material:
+    """Define a UsdPreviewSurface material; ``texture_asset`` (a relative asset path) is
+    read through ``primvars:st`` by a UsdUVTexture into diffuseColor."""
+    mat = UsdShade.Material.Define(stage, Sdf.Path(path))
+    shader = UsdShade.Shader.Define(stage, mat.GetPath().AppendChild("PreviewSurface"))
+    shader.CreateIdAttr("UsdPreviewSurface")
+    shader.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.8)
+    shader.CreateInput("metallic", Sdf.ValueTypeNames.Float).Set(0.0)
+    diffuse = shader.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f)
+    mat.CreateSurfaceOutput().ConnectToSource(shader.ConnectableAPI(), "surface")
+    if texture_asset is None:
+        diffuse.Set(Gf.Vec3f(*material.diffuse_color))
+        return mat
+    reader = UsdShade.Shader.Define(stage, mat.GetPath().AppendChild("PrimvarReader"))
+    reader.CreateIdAttr("UsdPrimvarReader_float2")
+    reader.CreateInput("varname", Sdf.ValueTypeNames.String).Set("st")
+    reader.CreateOutput("result", Sdf.ValueTypeNames.Float2)
+    tex = UsdShade.Shader.Define(stage, mat.GetPath().AppendChild("DiffuseTexture"))
+    tex.CreateIdAttr("UsdUVTexture")
+    tex.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(Sdf.AssetPath(texture_asset))
+    tex.CreateInput("sourceColorSpace", Sdf.ValueTypeNames.Token).Set("sRGB")
+    tex.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(
+        reader.ConnectableAPI(), "result"
+    )
+    tex.CreateOutput("rgb", Sdf.ValueTypeNames.Float3)
+    diffuse.ConnectToSource(tex.ConnectableAPI(), "rgb")
+    return mat
+
+
+def author_template(
+    stage: Usd.Stage,
+    template: Template,
+    *,
+    texture_assets: dict[int, str] | None = None,
+    root: str = CHARACTER_PATH,
+) -> UsdGeom.Mesh:
+    """Author ``template`` under ``root`` (SkelRoot, Skeleton, Body, Looks) and return Body.
+
+    ``texture_assets`` maps a material index to the asset path to write for its
+    texture (default: the template's path as is).
+    """
+    skel_root = define_skel_root(stage, root)
+    if not stage.GetDefaultPrim():
+        stage.SetDefaultPrim(skel_root.GetPrim())
+    skel_path = f"{root}/{SKELETON_NAME}"
+    skel = define_skeleton(stage, skel_path, template.skeleton, bind_world=template.bind_world)
+    if template.leaf_tips is not None:
+        attr = skel.GetPrim().CreateAttribute(
+            ATTR_LEAF_TIPS, Sdf.ValueTypeNames.Point3dArray, custom=True
+        )
+        attr.Set(Vt.Vec3dArray.FromNumpy(np.ascontiguousarray(template.leaf_tips)))
+    conv = skel.GetPrim().CreateAttribute(ATTR_CONVERSION, Sdf.ValueTypeNames.String, custom=True)
+    conv.Set(template.conversion.note)
+    if template.source:
+        src = skel.GetPrim().CreateAttribute(ATTR_SOURCE, Sdf.ValueTypeNames.String, custom=True)
+        src.Set(template.source)
+
+    textured = any(m.texture for m in template.materials)
+    mesh = define_character_mesh(
+        stage,
+        f"{root}/{BODY_NAME}",
+        template.points,
+        template.faces,
+        template.joint_indices,
+        template.joint_weights,
+        skel,
+        uv=template.uv,
+        uv_indices=template.uv_indices,
+        display_color=None if textured else template.materials[0].diffuse_color,
+    )
+    assets = texture_assets or {}
+    names = sanitize_names([m.name or "Material" for m in template.materials])
+    looks = f"{root}/{LOOKS_NAME}"
+    UsdGeom.Scope.Define(stage, Sdf.Path(looks))
+    mats = []
+    for i, (material, name) in enumerate(zip(template.materials, names, strict=True)):
+        asset = assets.get(i, material.texture) if material.texture else None
+        if asset is not None and template.uv is None:
+            logger.warning("material %s has a texture but the mesh has no UVs", material.name)
+            asset = None
+        mats.append(define_material(stage, f"{looks}/{name}", material, texture_asset=asset))
+    binding = UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim())
+    if template.face_material is None or len(mats) == 1:
+        binding.Bind(mats[0])
+        return mesh
+    binding.Bind(mats[0])
+    for i, (mat, name) in enumerate(zip(mats, names, strict=True)):
+        faces = np.flatnonzero(template.face_material == i).astype(np.int32)
+        if not len(faces):
+            continue
+        subset = UsdGeom.Subset.Define(stage, mesh.GetPath().AppendChild(name))
+        subset.CreateElementTypeAttr(UsdGeom.Tokens.face)
+        subset.CreateFamilyNameAttr(UsdShade.Tokens.materialBind)
+        subset.CreateIndicesAttr(Vt.IntArray.FromNumpy(faces))
+        UsdShade.MaterialBindingAPI.Apply(subset.GetPrim()).Bind(mat)
+    UsdGeom.Subset.SetFamilyType(mesh, UsdShade.Tokens.materialBind, UsdGeom.Tokens.nonOverlapping)
+    return mesh
+
+
+def write_template_stage(template: Template, path: str | os.PathLike[str]) -> Path:
+    """Write ``template`` as a UsdSkel stage at ``path`` (.usda/.usdc/.usdz), atomically.
+
+    Textures are copied beside the output as ``<stem>.<material>.<ext>`` and
+    referenced by relative path (packaged into a .usdz).
+    """
+    target = Path(path)
+    stage = new_stage(up_axis="Y", meters_per_unit=1.0)
+    copies: list[tuple[Path, Path]] = []
+    assets: dict[int, str] = {}
+    names = sanitize_names([m.name or "Material" for m in template.materials])
+    for i, material in enumerate(template.materials):
+        if material.texture:
+            src = Path(material.texture)
+            if not src.is_file():
+                raise InputError("texture file not found", path=src, element=material.name)
+            dst = target.parent / f"{target.stem}.{names[i]}{src.suffix.lower()}"
+            copies.append((src, dst))
+            assets[i] = dst.name
+    author_template(stage, template, texture_assets=assets)
+    for src, dst in copies:
+        if src.resolve() != dst.resolve():
+            shutil.copyfile(src, dst)
+    try:
+        return save_stage(stage, target)
+    finally:
+        if target.suffix.lower() == ".usdz":
+            for _src, dst in copies:
+                dst.unlink(missing_ok=True)
