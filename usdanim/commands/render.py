@@ -1,0 +1,218 @@
+"""``usdanim render``: draw a USD stage with the simple raster into frames, MP4, GIF or a sheet."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import re
+from pathlib import Path
+
+NAME = "render"
+HELP = "render a UsdSkel stage (through OpenUSD's skinning) to PNG/EXR frames, MP4, GIF or a sheet"
+EXAMPLES = """\
+  usdanim render walk.usda -o walk.mp4
+  usdanim render walk.usda -o walk.gif --size 320x320 --frames 0:47:2
+  usdanim render walk.usda -o frames/ --no-plate          # transparent PNG frames
+  usdanim render walk.usda -o frames/ --frame-format exr  # linear half-float EXR frames
+  usdanim render walk.usda -o sheet.png --contact-sheet 12 --view three-quarter --shadow
+  usdanim render walk.usda -o still.png --frames 10 --view side
+
+Camera: --camera PATH, else the stage's /Picture/Camera or first camera, else --view
+front. Through a stage camera with a picture plate (a textured card under /Picture
+filling the view), the plate image is composited directly behind the character;
+--no-plate leaves it out (transparent PNG/EXR, grey MP4/GIF). Free views
+(--view front|side|back|three-quarter|orbit) frame the character over all rendered
+frames and leave /Picture out. Frames: time codes a:b:step, inclusive (default: the
+stage's start to end time code, step 1); MP4/GIF play at timeCodesPerSecond / step.
+Size: --size WxH, default the plate's size, else 512 on the longer side."""
+
+log = logging.getLogger("usdanim.commands.render")
+
+_SIZE = re.compile(r"^\s*(\d+)\s*[xX]\s*(\d+)\s*$")
+_MAX_SIDE = 8192
+
+
+def _size(text: str) -> tuple[int, int]:
+    m = _SIZE.match(text)
+    if not m:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT such as 512x512, got {text!r}")
+    w, h = int(m.group(1)), int(m.group(2))
+    if not (1 <= w <= _MAX_SIDE and 1 <= h <= _MAX_SIDE):
+        raise argparse.ArgumentTypeError(f"width and height must be 1..{_MAX_SIDE}: {text!r}")
+    return w, h
+
+
+def _frames(text: str) -> tuple[float, float | None, float]:
+    parts = text.split(":")
+    try:
+        values = [float(p) if p.strip() else None for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a, a:b or a:b:step, got {text!r}") from None
+    if (
+        len(values) > 3
+        or values[0] is None
+        or not all(v is None or math.isfinite(v) for v in values)
+    ):
+        raise argparse.ArgumentTypeError(f"expected a, a:b or a:b:step, got {text!r}")
+    start = values[0]
+    end = start if len(values) == 1 else values[1]
+    step = values[2] if len(values) == 3 and values[2] is not None else 1.0
+    if step <= 0:
+        raise argparse.ArgumentTypeError(f"the step must be > 0, got {text!r}")
+    if end is not None and end < start:
+        raise argparse.ArgumentTypeError(f"the end comes before the start in {text!r}")
+    return start, end, step
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1: {text!r}")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from usdanim.render.camera_views import VIEWS
+
+    parser.add_argument("stage", metavar="STAGE", help="USD stage (.usda/.usdc/.usdz)")
+    parser.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="OUT",
+        help="out.mp4, out.gif, a folder (frames), out.png/.exr (one frame) or a sheet .png",
+    )
+    parser.add_argument("--camera", metavar="PATH", help="camera prim to look through")
+    parser.add_argument("--view", choices=VIEWS, help="a free camera instead of the stage's")
+    parser.add_argument("--size", type=_size, metavar="WxH", help="image size in pixels")
+    parser.add_argument("--frames", type=_frames, metavar="A:B:STEP", help="time codes")
+    parser.add_argument(
+        "--contact-sheet", type=_positive, metavar="N", help="write N frames as one .png grid"
+    )
+    parser.add_argument("--shadow", action="store_true", help="a soft shadow on the ground")
+    parser.add_argument("--no-plate", action="store_true", help="leave the picture plate out")
+    parser.add_argument("--unlit", action="store_true", help="show colours without lighting")
+    parser.add_argument(
+        "--samples", type=_positive, default=2, metavar="S", help="antialiasing: SxS (default 2)"
+    )
+    parser.add_argument(
+        "--frame-format",
+        choices=("png", "exr"),
+        default="png",
+        help="image format in a frames folder (default png)",
+    )
+
+
+def _output_kind(args) -> str:
+    from usdanim.errors import InputError
+
+    out = Path(args.output)
+    suffix = out.suffix.lower()
+    folder = args.output.endswith(("/", "\\")) or out.is_dir() or not suffix
+    if args.contact_sheet:
+        if suffix != ".png" or folder:
+            raise InputError("--contact-sheet writes one .png; give -o sheet.png", path=out)
+        return "sheet"
+    if folder:
+        return "folder"
+    if suffix in (".mp4", ".gif"):
+        return "movie"
+    if suffix in (".png", ".exr"):
+        return "image"
+    raise InputError(
+        f"unknown output type {suffix!r}; use .mp4, .gif, .png, .exr or a folder/", path=out
+    )
+
+
+def _times(args, stage) -> list[float]:
+    from usdanim.errors import InputError
+    from usdanim.usd.evaluate import time_range
+
+    start, end, _ = time_range(stage)
+    step = 1.0
+    if args.frames is not None:
+        start, given_end, step = args.frames
+        end = end if given_end is None else given_end
+    count = int(math.floor((end - start) / step + 1e-9)) + 1
+    if count < 1:
+        raise InputError(f"no frames between {start:g} and {end:g}", path=args.stage)
+    if count > 100_000:
+        raise InputError(f"{count} frames is too many; give --frames", path=args.stage)
+    return [start + i * step for i in range(count)]
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from usdanim import progress
+    from usdanim.errors import InputError
+    from usdanim.fileio import check_not_input
+    from usdanim.render import output
+    from usdanim.usd.render_stage import RenderSession
+    from usdanim.usd.stage import open_stage
+
+    kind = _output_kind(args)
+    check_not_input(args.output, [args.stage])
+    if args.view and args.camera:
+        raise InputError("give --camera or --view, not both")
+    stage = open_stage(args.stage)
+    times = _times(args, stage)
+    if kind == "image" and len(times) > 1 and args.frames is not None:
+        raise InputError(
+            f"--frames selects {len(times)} frames but {args.output} holds one; "
+            "write to a folder (-o frames/), a movie, or use --contact-sheet",
+            path=args.output,
+        )
+    if kind == "image":
+        times = times[:1]
+    if kind == "sheet" and args.contact_sheet < len(times):
+        pick = np.unique(np.round(np.linspace(0, len(times) - 1, args.contact_sheet)).astype(int))
+        times = [times[i] for i in pick]
+    transparent = kind in ("image", "folder")
+    session = RenderSession(
+        stage,
+        times,
+        camera=args.camera,
+        view=args.view,
+        size=args.size,
+        plate=not args.no_plate,
+        shadow=args.shadow,
+        lit=not args.unlit,
+        samples=args.samples,
+        transparent=transparent,
+        source=args.stage,
+    )
+    check_not_input(args.output, session.inputs)  # e.g. the plate or a texture
+    frames = progress.progress(
+        ((t, session.render(t)) for t in times), total=len(times), desc="render"
+    )
+    w, h = session.size
+    if kind == "movie":
+        fps = session.fps / (times[1] - times[0] if len(times) > 1 else 1.0)
+        with output.MovieWriter(args.output, fps) as movie:
+            for _, rgba in frames:
+                movie.write(rgba)
+        what = f"{movie.count} frames at {fps:g} fps"
+    elif kind == "folder":
+        stem = Path(args.stage).stem
+        with output.FrameFolderWriter(args.output, stem, "." + args.frame_format) as folder:
+            for t, rgba in frames:
+                folder.write(t, rgba)
+        what = f"{len(folder.written)} frames ({folder.name(times[0])} ...)"
+    elif kind == "sheet":
+        pairs = list(frames)
+        sw, sh = output.contact_sheet(
+            args.output, [f for _, f in pairs], [f"{t:g}" for t, _ in pairs]
+        )
+        what = f"contact sheet of {len(pairs)} frames, {sw}x{sh}"
+    else:
+        t, rgba = next(iter(frames))
+        output.write_frame(args.output, rgba)
+        what = f"frame {t:g}"
+    if not args.quiet:
+        print(f"wrote {args.output}: {what}, {w}x{h}, camera {session.camera_label}")
+    return 0

@@ -1,0 +1,485 @@
+"""Shading and compositing for the simple raster: texture, light, antialiasing, shadow.
+
+Shading is deferred: :func:`usdanim.render.raster.zbuffer` finds the visible
+triangle of every sample, then only visible samples are shaded, with
+perspective-correct barycentrics, bilinear texture look-ups (``cv2.remap``)
+and per-vertex Lambert + ambient light (Gouraud) from smooth vertex normals
+computed on the posed points.
+
+Antialiasing is supersampling: ``samples=s`` rasterises and shades an
+``s·W × s·H`` grid (``s × s`` sample centres on a regular sub-grid of each
+pixel) and averages each pixel's samples (a box filter) in linear light.
+
+Colours are linear RGB (see :mod:`usdanim.render.color`) and results are
+premultiplied RGBA. Texture coordinates are USD ``st``: (0, 0) is the
+bottom-left corner of the image, (1, 1) the top-right; texel centres at +0.5.
+Texture alpha is ignored (opaque surfaces only).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from usdanim.render.raster import EMPTY, Fragments, decode_zbuffer, project, vertex_normals, zbuffer
+
+__all__ = [
+    "Light",
+    "DEFAULT_LIGHT",
+    "GroundShadow",
+    "RasterMesh",
+    "RenderResult",
+    "render",
+    "shadow_mask",
+    "sample_texture",
+]
+
+_WRAP_BORDER = {"repeat": "WRAP", "clamp": "REPLICATE", "mirror": "REFLECT", "black": "CONSTANT"}
+
+
+def _unit(v) -> np.ndarray:
+    v = np.asarray(v, dtype=np.float64).reshape(3)
+    n = np.linalg.norm(v)
+    if not np.isfinite(n) or n == 0:
+        raise ValueError("a direction must be a non-zero finite 3-vector")
+    return v / n
+
+
+@dataclass(frozen=True)
+class Light:
+    """A directional light plus ambient: ``I = ambient + diffuse · max(0, n·l)``.
+
+    Attributes
+    ----------
+    direction : (3,) float64
+        World-space direction *towards* the light (normalised on construction).
+    ambient : float
+        Light every surface receives (0.35: the side away from the light keeps
+        about a third of its colour).
+    diffuse : float or None
+        Scale of the Lambert term; None means ``1 - ambient``, so a surface
+        facing the light shows its texture at full brightness.
+    """
+
+    direction: np.ndarray = field(default_factory=lambda: np.array([-1.0, 1.0, 1.0]))
+    ambient: float = 0.35
+    diffuse: float | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "direction", _unit(self.direction))
+        if not 0.0 <= self.ambient <= 1.0:
+            raise ValueError("ambient must be in [0, 1]")
+
+    @property
+    def diffuse_scale(self) -> float:
+        return 1.0 - self.ambient if self.diffuse is None else float(self.diffuse)
+
+
+# Upper front-left as seen from a camera on +z looking down -z (the picture's camera).
+DEFAULT_LIGHT = Light()
+
+
+@dataclass(frozen=True)
+class GroundShadow:
+    """A soft shadow of the shadow-casting meshes on the ground plane ``y = ground``.
+
+    The meshes are projected onto the plane along the light direction,
+    rasterised at half resolution and blurred (Gaussian, sigma = ``softness``
+    × image height). A *level* camera sees the ground edge-on, so for cameras
+    whose view direction is within 5 degrees of horizontal the ground is drawn
+    folded towards the camera: distance behind the character becomes height
+    on screen, times ``fold`` (the usual drop-shadow convention when
+    compositing over a picture taken from eye level).
+
+    Attributes
+    ----------
+    ground : float
+        World y of the ground (metres), e.g. the lowest point of the character.
+    strength : float
+        Darkening at the centre of the shadow, in [0, 1].
+    softness : float
+        Blur sigma as a fraction of the image height.
+    fold : float
+        Screen height per unit of depth for level cameras (0: no fold).
+    """
+
+    ground: float
+    strength: float = 0.45
+    softness: float = 0.012
+    fold: float = 0.25
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.strength <= 1.0:
+            raise ValueError("shadow strength must be in [0, 1]")
+        if self.softness < 0:
+            raise ValueError("shadow softness must be >= 0")
+
+
+@dataclass(frozen=True, eq=False)
+class RasterMesh:
+    """One triangle mesh with its surface, in world space.
+
+    Attributes
+    ----------
+    points : (V, 3) float64
+        World-space points (metres).
+    faces : (F, 3) int64
+        Counter-clockwise (right-handed) triangles, indices into ``points``.
+    uv : (V, 2) or (F, 3, 2) float32, optional
+        Texture coordinates per vertex or per face corner (USD ``st``).
+    texture : (H, W, 3) float32, optional
+        Linear RGB texture (needs ``uv``); a 4th channel is dropped.
+    color : (3,), (V, 3) or (F, 3, 3) float32
+        Linear RGB colour (constant, per vertex or per face corner), used when
+        there is no texture. Default: 18 % grey (USD's diffuseColor default).
+    double_sided : bool
+        False: back-facing triangles are culled (USD's ``doubleSided`` default).
+    lit : bool
+        False: the colour is shown as is (an emissive card such as a plate).
+    wrap : (str, str)
+        Texture wrap in s and t: ``repeat``, ``clamp``, ``mirror`` or ``black``.
+    casts_shadow : bool
+        Whether the mesh casts the ground shadow.
+    name : str
+        For messages (e.g. the prim path).
+    """
+
+    points: np.ndarray
+    faces: np.ndarray
+    uv: np.ndarray | None = None
+    texture: np.ndarray | None = None
+    color: np.ndarray | None = None
+    double_sided: bool = False
+    lit: bool = True
+    wrap: tuple[str, str] = ("repeat", "repeat")
+    casts_shadow: bool = True
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        what = self.name or "mesh"
+        pts = np.ascontiguousarray(self.points, dtype=np.float64)
+        faces = np.ascontiguousarray(self.faces, dtype=np.int64)
+        if pts.ndim != 2 or pts.shape[1] != 3:
+            raise ValueError(f"{what}: points must have shape (V, 3)")
+        if faces.ndim != 2 or faces.shape[1] != 3:
+            raise ValueError(f"{what}: faces must have shape (F, 3)")
+        if faces.size and (faces.min() < 0 or faces.max() >= len(pts)):
+            raise ValueError(f"{what}: a face index is out of range")
+        object.__setattr__(self, "points", pts)
+        object.__setattr__(self, "faces", faces)
+        nv, nf = len(pts), len(faces)
+        if self.uv is not None:
+            uv = np.ascontiguousarray(self.uv, dtype=np.float32)
+            if uv.shape not in ((nv, 2), (nf, 3, 2)):
+                raise ValueError(f"{what}: uv must be (V, 2) or (F, 3, 2), got {uv.shape}")
+            object.__setattr__(self, "uv", uv)
+        if self.texture is not None:
+            tex = np.asarray(self.texture, dtype=np.float32)
+            if tex.ndim != 3 or tex.shape[2] not in (3, 4) or self.uv is None:
+                raise ValueError(f"{what}: a texture must be (H, W, 3) and needs uv")
+            object.__setattr__(self, "texture", np.ascontiguousarray(tex[..., :3]))
+        color = np.array([0.18, 0.18, 0.18]) if self.color is None else self.color
+        color = np.ascontiguousarray(color, dtype=np.float32)
+        if color.shape not in ((3,), (nv, 3), (nf, 3, 3)):
+            raise ValueError(f"{what}: color must be (3,), (V, 3) or (F, 3, 3)")
+        object.__setattr__(self, "color", color)
+        for w in self.wrap:
+            if w not in _WRAP_BORDER:
+                raise ValueError(f"unknown texture wrap {w!r}; use one of {sorted(_WRAP_BORDER)}")
+
+    def corner_uv(self) -> np.ndarray:
+        """(F, 3, 2) float32 texture coordinates per face corner (zeros without uv)."""
+        if self.uv is None:
+            return np.zeros((len(self.faces), 3, 2), np.float32)
+        return self.uv if self.uv.ndim == 3 else self.uv[self.faces]
+
+    def corner_color(self) -> np.ndarray:
+        """(F, 3, 3) float32 linear colour per face corner."""
+        c = self.color
+        if c.ndim == 1:
+            return np.broadcast_to(c, (len(self.faces), 3, 3))
+        return c if c.ndim == 3 else c[self.faces]
+
+
+@dataclass(frozen=True, eq=False)
+class RenderResult:
+    """A rendered frame.
+
+    Attributes
+    ----------
+    rgba : (H, W, 4) float32
+        Linear, premultiplied RGBA composited over the background (alpha 0
+        where neither geometry, shadow nor background is).
+    alpha : (H, W) float32
+        Coverage of the geometry alone, in [0, 1] (antialiased).
+    samples : int
+        Supersampling factor per axis the frame was rendered with.
+    zbuffer : (samples·H · samples·W,) int64
+        The packed z-buffer (see :func:`usdanim.render.raster.zbuffer`).
+    triangle_mesh : (F_total,) int32
+        Mesh index of each triangle of the concatenated triangle list that
+        the z-buffer indexes (meshes in the order given).
+    """
+
+    rgba: np.ndarray
+    alpha: np.ndarray
+    samples: int
+    zbuffer: np.ndarray
+    triangle_mesh: np.ndarray
+
+    @property
+    def fragments(self) -> Fragments:
+        """Triangle index and depth per sample, ``(samples·H, samples·W)``."""
+        h, w = self.alpha.shape
+        return decode_zbuffer(self.zbuffer, w * self.samples, h * self.samples)
+
+
+def sample_texture(
+    texture: np.ndarray, s: np.ndarray, t: np.ndarray, wrap: tuple[str, str] = ("repeat", "repeat")
+) -> np.ndarray:
+    """Bilinear look-up of ``st`` coordinates (each (S,)) in an (H, W, C) texture → (S, C).
+
+    Texel centres sit at ``((i + 0.5) / W, 1 - (j + 0.5) / H)``; outside [0, 1]
+    the ``wrap`` modes of UsdUVTexture apply per axis.
+    """
+    import cv2
+
+    h, w = texture.shape[:2]
+    coords = []
+    for c, size, mode in ((s, w, wrap[0]), (1.0 - t, h, wrap[1])):
+        c = np.asarray(c, dtype=np.float32) * np.float32(size) - np.float32(0.5)
+        if mode == "repeat":
+            c = np.mod(c + 0.5, size) - 0.5
+        elif mode == "clamp":
+            c = np.clip(c, 0, size - 1)
+        elif mode == "mirror":
+            c = np.mod(c + 0.5, 2 * size)
+            c = np.where(c >= size, 2 * size - c, c) - 0.5
+        coords.append(c)
+    border = getattr(cv2, "BORDER_" + _WRAP_BORDER[wrap[0] if wrap[0] == wrap[1] else "clamp"])
+    n = len(coords[0])
+    cols = 4096  # cv2 maps are images; keep them well inside its size limits
+    rows = max(1, -(-n // cols))
+    maps = [np.zeros(rows * cols, np.float32) for _ in range(2)]
+    for m, c in zip(maps, coords, strict=True):
+        m[:n] = c
+    out = cv2.remap(
+        np.ascontiguousarray(texture, dtype=np.float32),
+        maps[0].reshape(rows, cols),
+        maps[1].reshape(rows, cols),
+        interpolation=cv2.INTER_LINEAR,
+        borderMode=border,
+        borderValue=(0, 0, 0, 0),
+    )
+    return out.reshape(rows * cols, -1)[:n]
+
+
+def _view_direction(world_to_clip: np.ndarray) -> np.ndarray:
+    """The camera's world-space view direction (towards increasing depth)."""
+    inv = np.linalg.inv(world_to_clip)
+    near = np.array([0.0, 0.0, -1.0, 1.0]) @ inv
+    far = np.array([0.0, 0.0, 1.0, 1.0]) @ inv
+    return _unit(far[:3] / far[3] - near[:3] / near[3])
+
+
+def _ground_points(points, shadow: GroundShadow, light, world_to_clip) -> np.ndarray | None:
+    """Points projected along the light onto ``y = ground`` (folded for level cameras)."""
+    if light[1] <= 1e-3:  # light at or below the horizon: no ground shadow
+        return None
+    q = points - np.outer((points[:, 1] - shadow.ground) / light[1], light)
+    q[:, 1] = shadow.ground
+    view = _view_direction(world_to_clip)
+    if abs(view[1]) < np.sin(np.radians(5.0)) and shadow.fold > 0:
+        horizontal = _unit([view[0], 0.0, view[2]])
+        depth = (q - np.median(points, axis=0)) @ horizontal  # > 0: behind the character
+        q = q - np.outer(depth, horizontal)
+        q[:, 1] += depth * shadow.fold
+    return q
+
+
+def shadow_mask(
+    meshes: Sequence[RasterMesh],
+    shadow: GroundShadow,
+    light: Light,
+    world_to_clip: np.ndarray,
+    width: int,
+    height: int,
+) -> np.ndarray:
+    """(H, W) float32 darkening in [0, strength] by the ground shadow (:class:`GroundShadow`)."""
+    import cv2
+
+    hw, hh = max(1, width // 2), max(1, height // 2)
+    pts, faces, off = [], [], 0
+    for m in meshes:
+        if m.casts_shadow and len(m.faces):
+            q = _ground_points(m.points, shadow, light.direction, world_to_clip)
+            if q is not None:
+                pts.append(q)
+                faces.append(m.faces + off)
+                off += len(q)
+    if not pts:
+        return np.zeros((height, width), np.float32)
+    xy, z, w = project(np.concatenate(pts), world_to_clip, hw, hh)
+    keys = zbuffer(xy, np.clip(z, -1, 1), np.concatenate(faces), hw, hh, w=w)
+    mask = (keys != EMPTY).astype(np.float32).reshape(hh, hw)
+    sigma = shadow.softness * hh
+    if sigma > 0.3:
+        mask = cv2.GaussianBlur(mask, (0, 0), sigma)
+    mask = cv2.resize(mask, (width, height), interpolation=cv2.INTER_LINEAR)
+    return np.clip(mask, 0, 1) * np.float32(shadow.strength)
+
+
+def render(
+    meshes: Sequence[RasterMesh],
+    world_to_clip: np.ndarray,
+    width: int,
+    height: int,
+    *,
+    light: Light | None = DEFAULT_LIGHT,
+    samples: int = 2,
+    background: np.ndarray | None = None,
+    shadow: GroundShadow | None = None,
+) -> RenderResult:
+    """Render meshes through a camera into linear, premultiplied RGBA.
+
+    Parameters
+    ----------
+    meshes
+        World-space meshes; they share one z-buffer.
+    world_to_clip : (4, 4) float
+        Row-vector world → OpenGL clip matrix (orthographic or perspective).
+    width, height : int
+        Output size in pixels.
+    light
+        Directional + ambient light; None renders every mesh unlit.
+    samples
+        Supersampling factor per axis (1: no antialiasing; 2: 4 samples per pixel).
+    background : (H, W, 3) or (H, W, 4) float32, optional
+        Linear RGB (opaque) or premultiplied RGBA image behind the geometry;
+        None: transparent.
+    shadow
+        Ground shadow (needs a light): darkens an opaque background, or is
+        black and partly transparent over a transparent one.
+    """
+    if width < 1 or height < 1:
+        raise ValueError("image size must be at least 1x1")
+    if samples < 1:
+        raise ValueError("samples must be >= 1")
+    m = np.asarray(world_to_clip, dtype=np.float64)
+    if m.shape != (4, 4) or not np.isfinite(m).all():
+        raise ValueError("world_to_clip must be a finite 4x4 matrix")
+    sw, sh = width * samples, height * samples
+    offsets = np.cumsum([0] + [len(x.faces) for x in meshes]).astype(np.int64)
+    voff = np.cumsum([0] + [len(x.points) for x in meshes])
+    tri_mesh = np.repeat(np.arange(len(meshes), dtype=np.int32), np.diff(offsets))
+    if offsets[-1]:
+        points = np.concatenate([x.points for x in meshes])
+        faces = np.concatenate([x.faces + voff[i] for i, x in enumerate(meshes)])
+    else:
+        points, faces = np.zeros((0, 3)), np.zeros((0, 3), np.int64)
+    xy, z, w = project(points, m, sw, sh)
+    cull = np.repeat([not x.double_sided for x in meshes], np.diff(offsets)).astype(bool)
+    keys = zbuffer(xy, z, faces, sw, sh, w=w, cull_back=cull)
+    fg = _shade(keys, sw, samples, meshes, offsets, xy, w, faces, light)
+    fg = fg.reshape(height, width, 4)
+    alpha = fg[..., 3].copy()
+
+    if background is None:
+        bg = np.zeros((height, width, 4), np.float32)
+    else:
+        bg = np.asarray(background, dtype=np.float32)
+        if bg.ndim != 3 or bg.shape[:2] != (height, width) or bg.shape[2] not in (3, 4):
+            raise ValueError(f"background must be ({height}, {width}, 3 or 4), got {bg.shape}")
+        if bg.shape[2] == 3:
+            bg = np.concatenate([bg, np.ones((height, width, 1), np.float32)], axis=2)
+    if shadow is not None and light is not None and offsets[-1]:
+        s = shadow_mask(meshes, shadow, light, m, width, height)[..., None]
+        # Darken an opaque background; where there is none, add black with alpha s.
+        black = np.concatenate([np.zeros_like(bg[..., :3]), s], axis=2)
+        bg = bg * (1.0 - s) + black * (1.0 - bg[..., 3:4])
+    rgba = fg + (1.0 - alpha[..., None]) * bg
+    return RenderResult(rgba.astype(np.float32), alpha, samples, keys, tri_mesh)
+
+
+def _corner_intensity(mesh: RasterMesh, light: Light | None, front: np.ndarray) -> np.ndarray:
+    """(F, 3) float32 Lambert + ambient light at each face corner (Gouraud)."""
+    if light is None or not mesh.lit:
+        return np.ones((len(mesh.faces), 3), np.float32)
+    nl = vertex_normals(mesh.points, mesh.faces) @ light.direction
+    amb, dif = light.ambient, light.diffuse_scale
+    i_front = (amb + dif * np.maximum(nl, 0.0)).astype(np.float32)[mesh.faces]
+    i_back = (amb + dif * np.maximum(-nl, 0.0)).astype(np.float32)[mesh.faces]
+    return np.where(front[:, None], i_front, i_back)  # seen from behind: the other side's normal
+
+
+# Rows of the per-triangle table gathered for every visible sample.
+_X0, _Y0, _M, _IW, _ST, _LIGHT, _RGB = 0, 1, 2, 6, 9, 15, 18
+
+
+def _shade(keys, sw, samples, meshes, offsets, xy, w, faces, light) -> np.ndarray:
+    """(H·W, 4) premultiplied linear RGBA: visible samples shaded and box-filtered."""
+    sh = len(keys) // sw
+    width, height = sw // samples, sh // samples
+    out = np.zeros((height * width, 4), np.float32)
+    idx = np.flatnonzero(keys != EMPTY)
+    if not len(idx):
+        return out
+    t = (keys[idx] & 0xFFFFFF).astype(np.intp)
+    # One column per triangle (rows: x0, y0, 4 inverse-edge coefficients, 1/w per corner,
+    # st per corner, light per corner, colour per corner); np.take per row is the fast gather.
+    p = xy[faces]
+    e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    den = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    front = den < 0
+    den = np.where(den == 0, 1.0, den)
+    untextured = any(x.texture is None for x in meshes)
+    table = np.empty((_RGB + (9 if untextured else 0), len(faces)), np.float32)
+    table[_X0], table[_Y0] = p[:, 0, 0], p[:, 0, 1]
+    table[_M : _M + 4] = [e2[:, 1] / den, -e2[:, 0] / den, -e1[:, 1] / den, e1[:, 0] / den]
+    table[_IW : _IW + 3] = (1.0 / w[faces]).T
+    for i, mesh in enumerate(meshes):
+        cols = slice(offsets[i], offsets[i + 1])
+        table[_ST : _ST + 6, cols] = mesh.corner_uv().reshape(-1, 6).T
+        table[_LIGHT : _LIGHT + 3, cols] = _corner_intensity(mesh, light, front[cols]).T
+        if untextured:
+            table[_RGB : _RGB + 9, cols] = mesh.corner_color().reshape(-1, 9).T
+
+    def g(row: int) -> np.ndarray:
+        return np.take(table[row], t)
+
+    ys, xs = np.divmod(idx, sw)
+    px = xs.astype(np.float32) + np.float32(0.5) - g(_X0)
+    py = ys.astype(np.float32) + np.float32(0.5) - g(_Y0)
+    b1 = g(_M) * px + g(_M + 1) * py
+    b2 = g(_M + 2) * px + g(_M + 3) * py
+    b0 = np.float32(1.0) - b1 - b2
+    if not np.allclose(w, 1.0):  # perspective: attributes are affine in 3D, weight by 1/w
+        b0, b1, b2 = b0 * g(_IW), b1 * g(_IW + 1), b2 * g(_IW + 2)
+        norm = np.float32(1.0) / (b0 + b1 + b2)
+        b0, b1, b2 = b0 * norm, b1 * norm, b2 * norm
+
+    def interp(row: int, stride: int) -> np.ndarray:
+        return b0 * g(row) + b1 * g(row + stride) + b2 * g(row + 2 * stride)
+
+    rgb = np.empty((3, len(idx)), np.float32)
+    sample_mesh = np.searchsorted(offsets, t, side="right") - 1 if len(meshes) > 1 else None
+    for i, mesh in enumerate(meshes):
+        sel = slice(None) if sample_mesh is None else np.flatnonzero(sample_mesh == i)
+        if sample_mesh is not None and not len(sel):
+            continue
+        if mesh.texture is not None:
+            s_, t_ = interp(_ST, 2)[sel], interp(_ST + 1, 2)[sel]
+            rgb[:, sel] = sample_texture(mesh.texture, s_, t_, mesh.wrap).T
+        else:
+            for c in range(3):
+                rgb[c, sel] = interp(_RGB + c, 3)[sel]
+    rgb *= interp(_LIGHT, 1)
+    # Box filter: every sample adds 1/s² of its colour to its pixel.
+    pixel = (ys // samples) * width + xs // samples
+    scale = 1.0 / (samples * samples)
+    for c in range(3):
+        out[:, c] = np.bincount(pixel, weights=rgb[c], minlength=height * width) * scale
+    out[:, 3] = np.bincount(pixel, minlength=height * width) * scale
+    return out

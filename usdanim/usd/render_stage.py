@@ -1,0 +1,228 @@
+"""Rendering a USD stage: camera choice, plate compositing, framing, light and shadow.
+
+:class:`RenderSession` is what ``usdanim render`` runs, usable from Python::
+
+    from usdanim.usd.stage import open_stage
+    from usdanim.usd.render_stage import RenderSession
+
+    stage = open_stage("walk.usda")
+    session = RenderSession(stage, times=[0, 1, 2], view="three-quarter", shadow=True)
+    rgba = session.render(1.0)  # (H, W, 4) linear premultiplied float32
+
+Choices (documented in ``usdanim render --help``):
+
+- **Camera**: ``camera`` (a prim path), else ``/Picture/Camera`` when the
+  stage has it, else its first camera, else the free ``front`` view. Free
+  views (:mod:`usdanim.render.camera_views`) frame the union of the meshes'
+  bounds over ``times`` and leave everything under ``/Picture`` out.
+- **Plate**: through a stage camera, the plate is the textured mesh under
+  ``/Picture``. When that card exactly fills the view (its corners project
+  within half a pixel of the image corners, its ``st`` running from (0, 0)
+  at the bottom-left to (1, 1) at the top-right) the card is left out and its
+  texture is resized to the image and composited directly behind everything,
+  pixel for pixel; otherwise the card is drawn as an unlit mesh. ``plate=False``
+  leaves it out.
+- **Light**: from the upper front-left of the first frame's camera, fixed in
+  the world for the whole session (so an orbit shows the shading turn);
+  ambient 0.35.
+- **Shadow**: on the ground at the lowest point of the (non-plate) meshes
+  over ``times``.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+
+import numpy as np
+from pxr import Usd
+
+from usdanim.errors import InputError
+from usdanim.names import PICTURE_PATH
+from usdanim.render.camera_views import camera_relative_light, view_camera
+from usdanim.render.shade import GroundShadow, Light, render
+from usdanim.usd.evaluate import StageScene, list_cameras, read_camera, time_range
+
+__all__ = ["RenderSession", "DEFAULT_LONG_SIDE", "PICTURE_CAMERA"]
+
+log = logging.getLogger(__name__)
+
+DEFAULT_LONG_SIDE = 512
+PICTURE_CAMERA = PICTURE_PATH + "/Camera"
+_BOUNDS_FRAMES = 60  # frames sampled for the bounds of free views and the ground
+
+
+class RenderSession:
+    """Everything fixed for a run of frames; :meth:`render` draws one time code.
+
+    Parameters
+    ----------
+    stage
+        An open stage.
+    times
+        The time codes that will be rendered (for framing, the ground and orbits).
+    camera
+        Camera prim path; None: see the module notes.
+    view
+        A free view name instead of a stage camera.
+    size
+        (width, height) in pixels; None: the plate's size, else 512 on the
+        longer side with the camera's aspect ratio.
+    plate, shadow, lit, samples
+        Plate compositing, ground shadow, lighting, supersampling factor.
+    transparent
+        Nothing behind the character is transparent (else the caller flattens).
+    source
+        The stage's file, for messages.
+    """
+
+    def __init__(
+        self,
+        stage: Usd.Stage,
+        times: Sequence[float] | None = None,
+        *,
+        camera: str | None = None,
+        view: str | None = None,
+        size: tuple[int, int] | None = None,
+        plate: bool = True,
+        shadow: bool = False,
+        lit: bool = True,
+        samples: int = 2,
+        transparent: bool = True,
+        source: str | None = None,
+    ) -> None:
+        self.stage = stage
+        start, end, self.fps = time_range(stage)
+        self.times = list(times) if times is not None else [start]
+        if not self.times:
+            raise ValueError("no time codes to render")
+        self.samples = samples
+        self.transparent = transparent
+        self._source = source or stage.GetRootLayer().identifier
+        self.scene = StageScene(stage)
+        #: Files the render reads (the stage's layers and textures): never to be overwritten.
+        self.inputs = [
+            layer.realPath for layer in stage.GetUsedLayers() if layer.realPath
+        ] + sorted({m.surface.texture_path for m in self.scene.meshes if m.surface.texture_path})
+        picture = [m for m in self.scene.meshes if m.in_picture]
+        self.skip: set[str] = set()
+
+        if view is None and camera is None:
+            cams = list_cameras(stage)
+            camera = PICTURE_CAMERA if PICTURE_CAMERA in cams else (cams[0] if cams else None)
+            if camera is None:
+                view = "front"
+                log.info("the stage has no camera: using the free front view")
+        self.view, self.camera_path = view, camera
+        self.background: np.ndarray | None = None
+        plate_mesh = next((m for m in picture if m.surface.texture is not None), None)
+
+        if view is not None:
+            self.skip |= {m.path for m in picture}
+            self.size = size or (DEFAULT_LONG_SIDE, DEFAULT_LONG_SIDE)
+        else:
+            cam0 = read_camera(stage, camera, self.times[0])
+            if size is None:
+                if plate_mesh is not None:  # the picture's size, with or without the plate
+                    th, tw = plate_mesh.surface.texture.shape[:2]
+                    size = (tw, th)
+                else:
+                    a = cam0.aperture_aspect
+                    long = DEFAULT_LONG_SIDE
+                    size = (long, max(1, round(long / a))) if a >= 1 else (round(long * a), long)
+            self.size = size
+            if not plate:
+                self.skip |= {m.path for m in picture}
+            elif plate_mesh is not None and self._fills_view(plate_mesh):
+                self.skip.add(plate_mesh.path)
+                self.background = self._plate_image(plate_mesh)
+        width, height = self.size
+        self.aspect = width / height
+
+        self._bounds()
+        first = self.matrix(0)
+        self.light = Light(direction=camera_relative_light(first)) if lit else None
+        self.shadow = (
+            GroundShadow(ground=self.ground) if shadow and self.ground is not None else None
+        )
+
+    # -- set-up -----------------------------------------------------------------
+    def _fills_view(self, plate_mesh) -> bool:
+        """Whether the plate card covers exactly the camera's view with upright st."""
+        pts = self.scene.points(self.times[0])[self.scene.meshes.index(plate_mesh)]
+        if pts is None or plate_mesh.uv is None:
+            return False
+        width, height = self.size
+        m = read_camera(self.stage, self.camera_path, self.times[0], width / height).world_to_clip
+        clip = pts @ m[:3] + m[3]
+        ndc = clip[:, :2] / clip[:, 3:4]
+        lo, hi = ndc.min(0), ndc.max(0)
+        tol = np.array([1.0 / width, 1.0 / height])  # half a pixel in NDC units
+        if not (np.abs(lo + 1) <= tol).all() or not (np.abs(hi - 1) <= tol).all():
+            return False
+        # st must be the affine image of NDC: s = (x + 1) / 2, t = (y + 1) / 2 at every corner.
+        used = ndc[plate_mesh.faces].reshape(-1, 2)
+        st = plate_mesh.uv.reshape(-1, 2)
+        return bool(np.allclose(st, (used + 1) / 2, atol=0.01))
+
+    def _plate_image(self, plate_mesh) -> np.ndarray:
+        import cv2
+
+        tex = plate_mesh.surface.texture
+        width, height = self.size
+        if tex.shape[1] == width and tex.shape[0] == height:
+            return tex
+        shrink = width < tex.shape[1] or height < tex.shape[0]
+        interp = cv2.INTER_AREA if shrink else cv2.INTER_LINEAR
+        return cv2.resize(tex, (width, height), interpolation=interp)
+
+    def _bounds(self) -> None:
+        """Bounding box and ground height of the drawn, non-picture meshes over the times."""
+        picks = np.unique(np.round(np.linspace(0, len(self.times) - 1, _BOUNDS_FRAMES)))
+        lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+        for i in picks.astype(int):
+            for src, pts in zip(
+                self.scene.meshes, self.scene.points(self.times[i], skip=self.skip), strict=True
+            ):
+                if pts is None or src.in_picture or not len(pts):
+                    continue
+                lo, hi = np.minimum(lo, pts.min(0)), np.maximum(hi, pts.max(0))
+        if not np.isfinite(lo).all():
+            if self.view is not None:
+                raise InputError(
+                    "nothing to frame: the stage has no visible mesh", path=self._source
+                )
+            self.bbox, self.ground = None, None
+            return
+        self.bbox = (lo, hi)
+        self.ground = float(lo[1])
+
+    # -- per frame ------------------------------------------------------------------
+    @property
+    def camera_label(self) -> str:
+        return f"view {self.view}" if self.view else str(self.camera_path)
+
+    def matrix(self, index: int) -> np.ndarray:
+        """World → clip matrix for the ``index``-th time code."""
+        if self.view is not None:
+            phase = index / len(self.times)
+            return view_camera(self.view, *self.bbox, self.aspect, phase=phase)
+        t = self.times[index]
+        return read_camera(self.stage, self.camera_path, t, self.aspect).world_to_clip
+
+    def render(self, time: float) -> np.ndarray:
+        """(H, W, 4) linear premultiplied RGBA of ``time`` (one of ``times`` for orbits)."""
+        index = self.times.index(time) if time in self.times else 0
+        meshes = self.scene.raster_meshes(time, skip=self.skip)
+        width, height = self.size
+        result = render(
+            meshes,
+            self.matrix(index),
+            width,
+            height,
+            light=self.light,
+            samples=self.samples,
+            background=self.background,
+            shadow=self.shadow,
+        )
+        return result.rgba
