@@ -428,3 +428,14 @@ def test_write_is_atomic(tmp_path, monkeypatch):
         write_bvh(bvh, target)
     assert target.read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.bvh"]
+
+
+@pytest.mark.parametrize("eol", ["\n", "\r\n", "\r"])
+def test_checked_path_reads_the_same_values_as_the_fast_path(monkeypatch, eol):
+    from usdanim.bvh import reader
+
+    text, _, values = generated_bvh(2, eol=eol, frames=40)
+    fast = parse_bvh(text).frames
+    monkeypatch.setattr(reader, "_fast_rows", lambda *a: None)
+    checked = parse_bvh(text).frames
+    assert np.array_equal(fast, values) and np.array_equal(checked, values)

@@ -189,59 +189,49 @@ class BvhFile:
             Rotations (F, J, 4) xyzw; translations (F, J, 3) in file units × scale.
         """
         f = self.n_frames
-        starts = self.channel_starts()
-        n = len(self.joints)
-        rot = np.zeros((f, n, 4))
+        # Output layout: each file joint, then its End Site tips.
+        tips = iter(_tip_names(self.joints))
+        out_names: list[str] = []
+        parents: list[int] = []
+        rest_t: list[tuple[float, float, float]] = []
+        where = np.empty(len(self.joints), dtype=np.int64)  # file joint -> output index
+        for i, j in enumerate(self.joints):
+            where[i] = len(out_names)
+            out_names.append(j.name)
+            parents.append(-1 if j.parent < 0 else int(where[j.parent]))
+            rest_t.append(j.offset)
+            for e in j.end_sites:
+                name = next(tips)
+                if end_sites:
+                    out_names.append(name)
+                    parents.append(int(where[i]))
+                    rest_t.append(e)
+        n_out = len(out_names)
+        rest = np.array(rest_t, dtype=np.float64).reshape(n_out, 3) * scale
+        rot = np.zeros((f, n_out, 4))
         rot[..., 3] = 1.0
-        tra = np.empty((f, n, 3))
-        tra[:] = np.array([j.offset for j in self.joints])
+        tra = np.empty((f, n_out, 3))
+        tra[:] = rest
+        starts = self.channel_starts()
         by_order: dict[str, tuple[list[int], list[list[int]]]] = {}
         for i, j in enumerate(self.joints):
-            rot_cols, pos_cols = [], []
+            rot_cols = []
             for k, c in enumerate(j.channels):
-                (rot_cols if c.endswith("rotation") else pos_cols).append((c[0], starts[i] + k))
-            for axis, col in pos_cols:
-                tra[:, i, _AXIS[axis]] = self.frames[:, col]
+                col = int(starts[i]) + k
+                if c.endswith("rotation"):
+                    rot_cols.append((c[0], col))
+                else:
+                    tra[:, where[i], _AXIS[c[0]]] = self.frames[:, col] * scale
             if rot_cols:
                 idx, cols = by_order.setdefault("".join(a for a, _ in rot_cols), ([], []))
-                idx.append(i)
+                idx.append(int(where[i]))
                 cols.append([col for _, col in rot_cols])
         for order, (idx, cols) in by_order.items():
             rot[:, idx] = euler_to_quat(self.frames[:, np.array(cols)], order)
-        tra *= scale
-
-        names = list(self.names)
-        tip_names = _tip_names(self.joints)
-        order: list[tuple[int, tuple[float, float, float] | None]] = []
-        for i, j in enumerate(self.joints):
-            order.append((i, None))
-            if end_sites:
-                order.extend((i, e) for e in j.end_sites)
-        new_index: dict[int, int] = {}
-        out_names, parents, rest_t = [], [], []
-        f_rot, f_tra = [], []
-        tips = iter(tip_names)
-        for i, tip in order:
-            if tip is None:
-                new_index[i] = len(out_names)
-                p = self.joints[i].parent
-                out_names.append(names[i])
-                parents.append(-1 if p < 0 else new_index[p])
-                rest_t.append(self.joints[i].offset)
-                f_rot.append(rot[:, i])
-                f_tra.append(tra[:, i])
-            else:
-                out_names.append(next(tips))
-                parents.append(new_index[i])
-                rest_t.append(tip)
-                f_rot.append(np.broadcast_to([0.0, 0.0, 0.0, 1.0], (f, 4)))
-                f_tra.append(np.broadcast_to(np.multiply(tip, scale), (f, 3)))
-        rest_q = np.zeros((len(out_names), 4))
+        rest_q = np.zeros((n_out, 4))
         rest_q[:, 3] = 1.0
-        skeleton = Skeleton(
-            tuple(out_names), np.array(parents), compose(rest_q, np.array(rest_t) * scale)
-        )
-        return Motion(skeleton, np.stack(f_rot, 1), np.stack(f_tra, 1), self.frame_time)
+        skeleton = Skeleton(tuple(out_names), np.array(parents), compose(rest_q, rest))
+        return Motion(skeleton, rot, tra, self.frame_time)
 
     @classmethod
     def from_motion(
@@ -358,21 +348,6 @@ def _check_order(order: str) -> str:
     return up
 
 
-def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of (..., 4) xyzw quaternions."""
-    ax, ay, az, aw = np.moveaxis(a, -1, 0)
-    bx, by, bz, bw = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ],
-        axis=-1,
-    )
-
-
 def euler_to_quat(angles: np.ndarray, order: str) -> np.ndarray:
     """Intrinsic Euler angles in degrees → (..., 4) xyzw quaternions.
 
@@ -384,15 +359,23 @@ def euler_to_quat(angles: np.ndarray, order: str) -> np.ndarray:
     angles = np.asarray(angles, dtype=np.float64)
     half = np.radians(angles) * 0.5
     s, c = np.sin(half), np.cos(half)
-    q = None
+    q = np.zeros(angles.shape[:-1] + (4,))
+    q[..., 3] = 1.0
     for k, axis in enumerate(order.upper()):
-        qk = np.zeros(angles.shape[:-1] + (4,))
-        qk[..., _AXIS[axis]] = s[..., k]
-        qk[..., 3] = c[..., k]
-        q = qk if q is None else _qmul(q, qk)
-    if q is None:
-        q = np.zeros(angles.shape[:-1] + (4,))
-        q[..., 3] = 1.0
+        if k == 0:
+            q[..., _AXIS[axis]] = s[..., 0]
+            q[..., 3] = c[..., 0]
+            continue
+        # q ⊗ (s·e_axis + c): only two non-zero terms in the right-hand factor.
+        x, y, z, w = (q[..., i] for i in range(4))
+        sk, ck = s[..., k], c[..., k]
+        if axis == "X":
+            turned = (w, z, -y, -x)
+        elif axis == "Y":
+            turned = (-z, w, x, -y)
+        else:
+            turned = (y, -x, w, -z)
+        q = np.stack([ck * a + sk * b for a, b in zip((x, y, z, w), turned, strict=True)], -1)
     return q
 
 

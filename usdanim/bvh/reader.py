@@ -14,6 +14,7 @@ Rows after the declared ``Frames:`` count are ignored with a logged warning.
 
 from __future__ import annotations
 
+import io
 import logging
 import math
 import os
@@ -95,7 +96,7 @@ def parse_bvh(data: bytes | str, *, path: str | os.PathLike[str] | None = None) 
     where = "<bvh text>" if path is None else Path(path)
     if data.startswith(b"\xef\xbb\xbf"):
         data = data[3:]
-    if not data.strip():
+    if not data:
         raise InputError("file is empty; expected a BVH file starting with HIERARCHY", path=where)
     nul = data.find(b"\x00", 0, 1 << 16)
     if nul >= 0:
@@ -251,7 +252,10 @@ class _HeaderParser:
                     return self._motion(lines, number)
                 raise self.error(f"unexpected {_short(tok)!r} in the hierarchy", number)
         if not seen_hierarchy:
-            raise self.error("file is empty; expected HIERARCHY", None)
+            raise self.error(
+                "file is empty (only blank lines); expected a BVH file starting with HIERARCHY",
+                None,
+            )
         if pending is not None:
             raise self.error(f"file ends before the '{{' of '{_label(pending)}'", pending.line)
         if stack:
@@ -387,10 +391,35 @@ def _number(token: str) -> float:
     return value
 
 
+def _fast_rows(block: bytes, n_frames: int, n_channels: int) -> np.ndarray | None:
+    """The frame rows of a clean block with numpy's C text reader, or None.
+
+    None (the checked general path then runs and names any bad line) when the
+    block has anything unusual: a bad value or row, a NaN, rows beyond
+    ``Frames:``, CR-only line endings.
+    """
+    if n_frames * n_channels == 0:
+        return None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            values = np.loadtxt(
+                io.BytesIO(block), dtype=np.float64, comments=None, ndmin=2, encoding="latin-1"
+            )
+        except ValueError:
+            return None
+    if values.shape != (n_frames, n_channels) or not np.isfinite(values).all():
+        return None
+    return values
+
+
 def _parse_rows(block: bytes, n_frames: int, joints, first_line: int, frames_line: int, where):
     """The frame rows as an (F, C) array; every row checked, all in vectorised passes."""
     owners = [(j.name, c) for j in joints for c in j.channels]
     n_channels = len(owners)
+    fast = _fast_rows(block, n_frames, n_channels)
+    if fast is not None:
+        return fast
     buf = np.frombuffer(block, dtype=np.uint8)
     ws = _WHITESPACE[buf]
     starts = np.flatnonzero(~ws & np.concatenate(([True], ws[:-1])))
