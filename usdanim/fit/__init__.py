@@ -1,0 +1,44 @@
+"""Fitting the template to the picture (paper sections 3 and 4.1-4.4).
+
+Numerical core on plain numpy arrays, one module per step:
+
+- :mod:`~usdanim.fit.place` - step 1, similarity between template and picture;
+- :mod:`~usdanim.fit.silhouette` - step 3, the outer silhouette loop (Hertzmann);
+- :mod:`~usdanim.fit.correspond` - step 4 (4.1), anchors S' and the spreading rule;
+- :mod:`~usdanim.fit.skin` - step 5 (4.2), the T ⇒ I step of Igarashi et al.;
+- :mod:`~usdanim.fit.skeleton_fit` - step 6 (4.3), joints by barycentric coordinates;
+- :mod:`~usdanim.fit.thickness` - step 7 (4.4), depth scaled by D'/D;
+- :mod:`~usdanim.fit.polyline` - closed 2D polylines (arc length, foot points).
+
+Frames: world metres, y up, the picture camera orthographic looking down -z;
+2D quantities are the projection ``(x, y)``.
+"""
+
+from usdanim.fit.correspond import auto_anchors, loop_parameters, spread, user_anchors
+from usdanim.fit.place import Similarity2D, similarity_from_bounds, similarity_from_points
+from usdanim.fit.silhouette import outer_silhouette_loop, silhouette_edges
+from usdanim.fit.skeleton_fit import JointBinding, apply_binding, bind_joints
+from usdanim.fit.skin import SkinFit, fit_skin, prepare_skin_fit
+from usdanim.fit.thickness import Thickness, adjust_depth, bone_distances, thickness_ratios
+
+__all__ = [
+    "Similarity2D",
+    "similarity_from_bounds",
+    "similarity_from_points",
+    "outer_silhouette_loop",
+    "silhouette_edges",
+    "auto_anchors",
+    "loop_parameters",
+    "spread",
+    "user_anchors",
+    "SkinFit",
+    "prepare_skin_fit",
+    "fit_skin",
+    "JointBinding",
+    "bind_joints",
+    "apply_binding",
+    "Thickness",
+    "bone_distances",
+    "thickness_ratios",
+    "adjust_depth",
+]

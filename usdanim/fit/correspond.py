@@ -1,0 +1,444 @@
+"""Silhouette fitting (paper section 4.1): correspondences S' and the spreading rule.
+
+Both loops live in one 2D frame (world x, y in metres, y up, after placement)
+and run the same way round (counter-clockwise as seen by the camera, see
+:mod:`usdanim.fit.silhouette`); :func:`orient_like` turns a loop around when
+it does not.
+
+An **anchor** pairs a position ``i`` in the silhouette loop ``S`` (0..n-1)
+with an arc length ``t`` along the contour loop ``C`` (measured from ``C[0]``,
+see :mod:`usdanim.fit.polyline`). Anchors must appear in the same cyclic
+order on both loops.
+
+The paper's rule (4.1): between consecutive anchors ``i(p)`` and ``i(p+1)``
+every silhouette vertex ``s_j`` is placed so that
+
+    length(s_j, s_{j+1}) = length(s_i(p), s_i(p+1)) / (i(p+1) - i(p)),
+
+i.e. at equal contour length. :func:`spread` implements exactly that
+(``spacing="paper"``) and, as an option, spacing in proportion to the
+silhouette's own projected arc length (``spacing="length"``), which keeps
+unevenly spaced silhouette vertices where they are when the contour is the
+template's own outline.
+
+Automatic anchors (:func:`auto_anchors`) come from landmarks found the same
+way on both loops - convexity-defect notches (neck, armpits, crotch) and the
+tips between consecutive notches (top of the head, hands, feet) - matched in
+cyclic order by a small dynamic programme. Hand-written because OpenCV's
+``convexityDefects`` needs integer points and rejects some valid loops
+("hull indices are not monotonous").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from usdanim.errors import InputError
+from usdanim.fit.polyline import as_loop, cumulative_length, points_at, project_onto, signed_area
+
+__all__ = [
+    "TIP",
+    "NOTCH",
+    "orient_like",
+    "find_landmarks",
+    "match_landmarks",
+    "auto_anchors",
+    "check_anchors",
+    "spread",
+    "loop_parameters",
+    "user_anchors",
+]
+
+#: Landmark kinds.
+TIP, NOTCH = 1, -1
+
+
+def orient_like(loop: np.ndarray, reference: np.ndarray) -> tuple[np.ndarray, bool]:
+    """``loop`` reversed when its orientation differs from ``reference``'s; and whether it was."""
+    if (signed_area(loop) > 0) != (signed_area(reference) > 0):
+        return np.ascontiguousarray(np.asarray(loop)[::-1]), True
+    return np.asarray(loop), False
+
+
+def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    ab = b - a
+    den = float(ab @ ab)
+    u = np.clip((p - a) @ ab / den, 0.0, 1.0) if den > 0 else np.zeros(len(p))
+    return np.linalg.norm(p - (a + u[:, None] * ab), axis=1)
+
+
+def find_landmarks(loop: np.ndarray, *, min_depth: float = 0.04) -> tuple[np.ndarray, np.ndarray]:
+    """Landmarks of a closed, counter-clockwise 2D loop.
+
+    Notches are the deepest point of each pocket between consecutive convex
+    hull vertices, kept when deeper than ``min_depth`` times the loop's larger
+    bounding-box side. Tips are, between consecutive notches, the point
+    farthest from the segment joining them (with a single notch: farthest from
+    it). Without two notches (a blob) the tips are the extreme points up,
+    left, down and right.
+
+    Returns
+    -------
+    index : (K,) int64
+        Loop positions, increasing.
+    kind : (K,) int64
+        :data:`TIP` or :data:`NOTCH` for each.
+    """
+    from scipy.spatial import ConvexHull
+
+    q = as_loop(loop)
+    n = len(q)
+    size = float(np.max(np.ptp(q, axis=0)))
+    hull = np.sort(ConvexHull(q).vertices)
+    notches = []
+    for k, h0 in enumerate(hull):
+        h1 = hull[(k + 1) % len(hull)]
+        span = (h1 - h0) % n
+        if span < 2:
+            continue
+        idx = (h0 + np.arange(1, span)) % n
+        depth = _point_segment_distance(q[idx], q[h0], q[h1])
+        best = int(np.argmax(depth))
+        if depth[best] > min_depth * size:
+            notches.append(int(idx[best]))
+    notches.sort()
+    tips = []
+    if len(notches) >= 2:
+        for k, a in enumerate(notches):
+            b = notches[(k + 1) % len(notches)]
+            span = (b - a) % n
+            idx = (a + np.arange(1, span)) % n
+            if len(idx):
+                d = _point_segment_distance(q[idx], q[a], q[b])
+                tips.append(int(idx[int(np.argmax(d))]))
+    elif len(notches) == 1:
+        a = notches[0]
+        tips.append(int(np.argmax(np.linalg.norm(q - q[a], axis=1))))
+    else:
+        tips = [int(np.argmax(q[:, 1])), int(np.argmin(q[:, 0]))]
+        tips += [int(np.argmin(q[:, 1])), int(np.argmax(q[:, 0]))]
+    index = np.array(notches + tips, dtype=np.int64)
+    kind = np.array([NOTCH] * len(notches) + [TIP] * len(tips), dtype=np.int64)
+    index, first = np.unique(index, return_index=True)
+    return index, kind[first]
+
+
+def match_landmarks(
+    a_xy: np.ndarray,
+    a_kind: np.ndarray,
+    b_xy: np.ndarray,
+    b_kind: np.ndarray,
+    *,
+    scale: float,
+    skip_cost: float = 0.2,
+) -> np.ndarray:
+    """Cyclic-order-preserving matching of two landmark sequences.
+
+    Minimises ``Σ |a - b| / scale`` over matched pairs (same kind only) plus
+    ``skip_cost`` per unmatched landmark, over every monotone matching of the
+    two cycles (each rotation of ``b`` aligned by dynamic programming).
+
+    Returns
+    -------
+    (P, 2) int64
+        Pairs ``(index into a, index into b)``, increasing in ``a`` and cyclically in ``b``.
+    """
+    na, nb = len(a_xy), len(b_xy)
+    if na == 0 or nb == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    cost = np.linalg.norm(a_xy[:, None, :] - b_xy[None, :, :], axis=2) / scale
+    cost[a_kind[:, None] != b_kind[None, :]] = np.inf
+    best_total, best_pairs = np.inf, []
+    for r in range(nb):
+        order = (r + np.arange(nb)) % nb
+        c = cost[:, order]
+        dp = np.zeros((na + 1, nb + 1))
+        dp[:, 0] = np.arange(na + 1) * skip_cost
+        dp[0, :] = np.arange(nb + 1) * skip_cost
+        move = np.zeros((na + 1, nb + 1), dtype=np.int8)
+        move[1:, 0], move[0, 1:] = 1, 2
+        for i in range(1, na + 1):
+            for j in range(1, nb + 1):
+                options = (
+                    dp[i - 1, j - 1] + c[i - 1, j - 1],
+                    dp[i - 1, j] + skip_cost,
+                    dp[i, j - 1] + skip_cost,
+                )
+                m = int(np.argmin(options))
+                dp[i, j], move[i, j] = options[m], m
+        if dp[na, nb] < best_total - 1e-12:
+            pairs, i, j = [], na, nb
+            while i > 0 or j > 0:
+                m = move[i, j]
+                if m == 0:
+                    pairs.append((i - 1, int(order[j - 1])))
+                    i, j = i - 1, j - 1
+                elif m == 1:
+                    i -= 1
+                else:
+                    j -= 1
+            best_total, best_pairs = dp[na, nb], pairs[::-1]
+    return np.array(best_pairs, dtype=np.int64).reshape(-1, 2)
+
+
+def check_anchors(
+    n: int,
+    positions: np.ndarray,
+    arcs: np.ndarray,
+    contour_length: float,
+    *,
+    names: Sequence[str] | None = None,
+    path: str | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Validate anchors and return them sorted by loop position.
+
+    Raises :class:`InputError` (naming the entry) for a position outside
+    ``0..n-1``, a repeated silhouette vertex or contour point, or anchors whose
+    cyclic order on the contour differs from their order on the silhouette.
+    """
+    pos = np.asarray(positions, dtype=np.int64).ravel()
+    arc = np.mod(np.asarray(arcs, dtype=np.float64).ravel(), contour_length)
+    labels = list(names) if names is not None else [f"anchor {k}" for k in range(len(pos))]
+    if len(pos) == 0:
+        raise InputError("no correspondences: give at least one", path=path)
+    for k, p in enumerate(pos):
+        if not 0 <= p < n:
+            raise InputError(
+                f"loop position {p} is outside the loop (0..{n - 1})", path=path, element=labels[k]
+            )
+    order = np.argsort(pos, kind="stable")
+    pos, arc = pos[order], arc[order]
+    labels = [labels[k] for k in order]
+    for k in range(1, len(pos)):
+        if pos[k] == pos[k - 1]:
+            raise InputError(
+                "this silhouette vertex is given twice; keep one entry",
+                path=path,
+                element=labels[k],
+            )
+    rel = np.mod(arc - arc[0], contour_length)
+    for k in range(1, len(pos)):
+        if rel[k] <= rel[k - 1] or rel[k] <= 0.0:
+            raise InputError(
+                f"out of cyclic order: along the silhouette it follows {labels[k - 1]}, "
+                "but along the contour it does not; the correspondences must run round "
+                "both loops in the same order",
+                path=path,
+                element=labels[k],
+            )
+    return pos, arc
+
+
+def loop_parameters(
+    silhouette: np.ndarray, outline: np.ndarray | None = None
+) -> tuple[np.ndarray, float]:
+    """Arc-length parameter of each silhouette loop vertex, and its period.
+
+    Without ``outline``: the cumulative length of the silhouette polyline.
+    With ``outline`` (a dense closed polyline of the template's projected
+    outline, same orientation): the arc length of each vertex's foot point on
+    it, made non-decreasing along the loop from vertex 0 (ties where vertices
+    project to the same place). The second form measures the silhouette the way
+    the contour is measured, which is what makes a template fitted to its own
+    outline stay put.
+    """
+    s = np.asarray(silhouette, dtype=np.float64)
+    if outline is None:
+        return cumulative_length(s)
+    o = as_loop(outline, "outline")
+    _, total = cumulative_length(o)
+    _, foot = project_onto(s, o)
+    rel = np.mod(foot - foot[0], total)
+    # unwrap small backward steps (a vertex a hair behind its predecessor)
+    rel = np.maximum.accumulate(rel)
+    return foot[0] + rel, total
+
+
+def spread(
+    n: int,
+    positions: np.ndarray,
+    arcs: np.ndarray,
+    contour: np.ndarray,
+    *,
+    spacing: str = "paper",
+    parameters: tuple[np.ndarray, float] | None = None,
+) -> np.ndarray:
+    """Targets on the contour for all ``n`` silhouette vertices (paper 4.1).
+
+    Parameters
+    ----------
+    n
+        Number of silhouette loop vertices.
+    positions, arcs : (m,)
+        Anchors: loop positions (distinct) and contour arc lengths, in the same
+        cyclic order (checked by :func:`check_anchors`). One anchor is enough:
+        the whole loop is then one interval.
+    contour : (N, 2)
+        The contour loop C.
+    spacing
+        ``"paper"``: equal contour length between consecutive silhouette
+        vertices of each interval (the paper's constraint, exactly).
+        ``"length"``: contour length in proportion to the silhouette's own
+        arc length ``parameters`` (from :func:`loop_parameters`).
+
+    Returns
+    -------
+    (n, 2) float
+        Target position of each silhouette vertex, anchors exactly at theirs.
+    """
+    c = as_loop(contour, "contour")
+    _, total = cumulative_length(c)
+    pos, arc = check_anchors(n, positions, arcs, total)
+    if spacing == "length":
+        if parameters is None:
+            raise ValueError('spacing="length" needs the silhouette parameters')
+        s_par, s_total = np.asarray(parameters[0], dtype=np.float64), float(parameters[1])
+        if s_par.shape != (n,):
+            raise ValueError(f"parameters must have shape ({n},)")
+    elif spacing != "paper":
+        raise ValueError(f'spacing must be "paper" or "length", got {spacing!r}')
+    t = np.empty(n)
+    m = len(pos)
+    for p in range(m):
+        i0, t0 = pos[p], arc[p]
+        i1 = pos[(p + 1) % m] + (n if p == m - 1 else 0)
+        t1 = arc[(p + 1) % m]
+        t1 = t0 + (np.mod(t1 - t0, total) or total)  # forward; a lone anchor spans the loop
+        j = np.arange(i0, i1)
+        if spacing == "paper":
+            frac = (j - i0) / (i1 - i0)
+        else:
+            s0 = s_par[i0]
+            sj = s0 + np.mod(s_par[j % n] - s0, s_total)
+            sj[0] = s0
+            s1 = s0 + (np.mod(s_par[i1 % n] - s0, s_total) or s_total)
+            frac = np.clip((sj - s0) / (s1 - s0), 0.0, 1.0)
+            frac = np.maximum.accumulate(frac)
+        t[j % n] = t0 + frac * (t1 - t0)
+    return points_at(c, t)
+
+
+def auto_anchors(
+    silhouette: np.ndarray,
+    contour: np.ndarray,
+    *,
+    outline: np.ndarray | None = None,
+    min_depth: float = 0.04,
+    skip_cost: float = 0.2,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Automatic anchors between a projected silhouette loop and a contour loop.
+
+    Parameters
+    ----------
+    silhouette : (n, 2)
+        Projected silhouette loop points (world x, y), counter-clockwise.
+    contour : (N, 2)
+        Contour loop in the same frame and orientation.
+    outline : (K, 2), optional
+        The template's projected outline traced the way the contour was
+        (same orientation). Landmarks are then found on it rather than on the
+        silhouette polyline, so that like is compared with like, and each
+        anchor's contour position is corrected by how far its silhouette
+        vertex lies from the landmark along the outline.
+
+    Returns
+    -------
+    positions : (m,) int64, arcs : (m,) float
+        Anchors in loop order, m >= 1. Falls back to one anchor pairing the
+        topmost points when no landmark matches.
+    """
+    s = np.asarray(silhouette, dtype=np.float64)
+    c = as_loop(contour, "contour")
+    ref = s if outline is None else as_loop(outline, "outline")
+    for what, loop in (("silhouette", s), ("outline", ref)):
+        if (signed_area(loop) > 0) != (signed_area(c) > 0):
+            raise ValueError(f"{what} and contour run in opposite directions (see orient_like)")
+    cum, total = cumulative_length(c)
+    r_cum, r_total = cumulative_length(ref)
+    par, period = loop_parameters(s, None if outline is None else ref)
+    ri, rk = find_landmarks(ref, min_depth=min_depth)
+    ci, ck = find_landmarks(c, min_depth=min_depth)
+    scale = float(np.max(np.ptp(c, axis=0)))
+    pairs = match_landmarks(ref[ri], rk, c[ci], ck, scale=scale, skip_cost=skip_cost)
+    if len(pairs) == 0:
+        lm_ref = np.array([r_cum[int(np.argmax(ref[:, 1]))]])
+        lm_c = np.array([cum[int(np.argmax(c[:, 1]))]])
+    else:
+        lm_ref, lm_c = r_cum[ri[pairs[:, 0]]], cum[ci[pairs[:, 1]]]
+    # the loop vertex nearest (in arc) to each landmark of the reference loop
+    gap = np.abs(np.mod(par[None, :] - lm_ref[:, None] + period / 2, period) - period / 2)
+    pos = np.argmin(gap, axis=1)
+    arc = lm_c
+    if outline is not None:
+        offset = np.mod(par[pos] - lm_ref + period / 2, period) - period / 2
+        arc = lm_c + offset * (total / period)
+    pos, keep = np.unique(pos, return_index=True)
+    return check_anchors(len(s), pos, arc[keep], total)
+
+
+def user_anchors(
+    loop: np.ndarray,
+    contour: np.ndarray,
+    vertices: Sequence[int],
+    points: np.ndarray,
+    *,
+    tolerance: float | None = None,
+    names: Sequence[str] | None = None,
+    path: str | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Anchors from user correspondences: template vertex ids and their contour positions.
+
+    Parameters
+    ----------
+    loop : (n,) int
+        The silhouette loop (template vertex indices).
+    contour : (N, 2)
+        Contour loop, same frame as ``points``.
+    vertices : (m,) int
+        Template vertex index of each correspondence.
+    points : (m, 2)
+        Where each should go; snapped to the nearest contour point.
+    tolerance
+        Largest accepted distance of a point from the contour (same units);
+        ``None`` accepts any.
+    names
+        How to name each entry in errors (default ``correspondence k``).
+
+    Raises
+    ------
+    InputError
+        A vertex not on the loop, a point too far from the contour, repeats,
+        or an order that differs between the loops - naming the entry.
+    """
+    lp = np.asarray(loop, dtype=np.int64)
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    verts = [int(v) for v in vertices]
+    labels = list(names) if names is not None else [f"correspondence {k}" for k in range(len(pts))]
+    if len(verts) != len(pts):
+        raise ValueError("vertices and points must have the same length")
+    where = {int(v): k for k, v in enumerate(lp)}
+    pos = []
+    for k, v in enumerate(verts):
+        if v not in where:
+            raise InputError(
+                f"vertex {v} is not on the silhouette loop; use one of the loop's vertices "
+                "(the fitting record's silhouette loop lists them)",
+                path=path,
+                element=labels[k],
+            )
+        pos.append(where[v])
+    c = as_loop(contour, "contour")
+    dist, arc = project_onto(pts, c)
+    if tolerance is not None:
+        for k in np.flatnonzero(dist > tolerance):
+            raise InputError(
+                f"point {tuple(float(x) for x in pts[k])} is {dist[k]:.3g} from the contour "
+                f"(more than {tolerance:.3g}); place it on the character's outline",
+                path=path,
+                element=labels[k],
+            )
+    return check_anchors(
+        len(lp), np.array(pos), arc, cumulative_length(c)[1], names=labels, path=path
+    )

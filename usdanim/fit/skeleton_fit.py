@@ -1,0 +1,209 @@
+"""Skeleton fitting (paper section 4.3): joints keep barycentric coordinates.
+
+Before the skin fit every joint, projected on the view plane (x, y; the camera
+looks down -z), is recorded by the barycentric coordinates ``(a, b, c)`` of a
+projected triangle; after the fit its new position is ``a v1' + b v2' + c v3'``
+in the fitted triangle. Since barycentric coordinates are affine invariants,
+a joint follows any affine map of the mesh exactly.
+
+Which triangle (the paper: "the one nearest to the joint in original 3D space,
+and belongs to that bone"), defined precisely:
+
+- A triangle **contains** the joint when the projected joint lies inside or on
+  it (all barycentric coordinates >= -``eps``); triangles seen edge-on (zero
+  projected area) contain nothing.
+- A triangle's **dominant joint** is the joint with the largest sum of skin
+  weights over its three vertices. Weights on joint ``k`` move a vertex with
+  ``k``'s frame, i.e. with the bone that *starts* at ``k``; the joints ``j``
+  and ``parent(j)`` are the two whose bones meet at ``j``. So a triangle
+  **belongs** to joint ``j`` when its dominant joint is ``j`` or ``parent(j)``.
+- Its **3D distance** to the joint is the depth difference between the joint
+  and the triangle's point on the same view ray (same x, y),
+  ``|a z1 + b z2 + c z3 - z_joint|``.
+
+The chosen triangle is, in order of preference: the nearest (3D) containing
+triangle that belongs to the joint; the nearest containing triangle of any
+joint; when no triangle contains the projected joint (a joint outside the
+projected mesh, e.g. between the legs), the triangle nearest to it in the view
+plane, preferring those that belong to it. In that last case the coordinates
+are the affine (possibly negative) barycentric coordinates, which still follow
+an affine map exactly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "JointBinding",
+    "dominant_joints",
+    "bind_joints",
+    "apply_binding",
+]
+
+
+@dataclass(frozen=True)
+class JointBinding:
+    """Where each joint sits in the projected mesh.
+
+    Attributes
+    ----------
+    triangles : (J,) int64
+        Index of each joint's triangle in ``faces``.
+    barycentric : (J, 3) float64
+        Coordinates with respect to that triangle's vertices, summing to 1.
+    inside : (J,) bool
+        False for joints that no triangle contained (nearest-triangle fallback).
+    belongs : (J,) bool
+        Whether the triangle belongs to the joint (see the module docstring).
+    """
+
+    triangles: np.ndarray
+    barycentric: np.ndarray
+    inside: np.ndarray
+    belongs: np.ndarray
+
+
+def dominant_joints(
+    faces: np.ndarray, joint_indices: np.ndarray, joint_weights: np.ndarray, n_joints: int
+) -> np.ndarray:
+    """(F,) int64 joint with the largest summed weight over each triangle's vertices.
+
+    ``joint_indices`` and ``joint_weights`` are (V, k): k influences per
+    vertex (UsdSkel's ``jointIndices``/``jointWeights`` with elementSize k).
+    Ties go to the lower joint index.
+    """
+    import scipy.sparse as sp
+
+    f = np.asarray(faces, dtype=np.int64)
+    idx = np.asarray(joint_indices, dtype=np.int64)
+    w = np.asarray(joint_weights, dtype=np.float64)
+    if idx.ndim == 1:
+        idx, w = idx[:, None], w[:, None]
+    n_v, k = idx.shape
+    vw = sp.csr_matrix(
+        (w.ravel(), (np.repeat(np.arange(n_v), k), idx.ravel())), shape=(n_v, n_joints)
+    )
+    inc = sp.csr_matrix(
+        (np.ones(f.size), (np.repeat(np.arange(len(f)), 3), f.ravel())), shape=(len(f), n_v)
+    )
+    tw = (inc @ vw).toarray() if n_joints * len(f) <= 50_000_000 else None
+    if tw is not None:
+        return np.argmax(tw, axis=1).astype(np.int64)
+    return np.asarray((inc @ vw).argmax(axis=1)).ravel().astype(np.int64)
+
+
+def _barycentric(p: np.ndarray, tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Affine coordinates (T, 3) of point p (2,) in triangles (T, 3, 2), and doubled areas."""
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    e1, e2, q = b - a, c - a, p - a
+    den = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    safe = np.where(den != 0, den, 1.0)
+    lb = (q[:, 0] * e2[:, 1] - q[:, 1] * e2[:, 0]) / safe
+    lc = (e1[:, 0] * q[:, 1] - e1[:, 1] * q[:, 0]) / safe
+    return np.stack([1 - lb - lc, lb, lc], axis=1), den
+
+
+def _point_triangle_distance(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """2D distance (T,) from point p to each triangle (0 inside)."""
+    bary, den = _barycentric(p, tri)
+    inside = np.all(bary >= 0, axis=1) & (den != 0)
+    d = np.full(len(tri), np.inf)
+    for i, j in ((0, 1), (1, 2), (2, 0)):
+        a, b = tri[:, i], tri[:, j]
+        ab = b - a
+        den2 = np.einsum("ij,ij->i", ab, ab)
+        u = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.where(den2 > 0, den2, 1.0), 0, 1)
+        d = np.minimum(d, np.linalg.norm(p - (a + u[:, None] * ab), axis=1))
+    return np.where(inside, 0.0, d)
+
+
+def bind_joints(
+    points: np.ndarray,
+    faces: np.ndarray,
+    joints: np.ndarray,
+    parents: np.ndarray,
+    joint_indices: np.ndarray,
+    joint_weights: np.ndarray,
+    *,
+    eps: float = 1e-9,
+    min_area: float = 1e-10,
+) -> JointBinding:
+    """Record each joint in a projected triangle (see the module docstring).
+
+    Parameters
+    ----------
+    points : (V, 3) float
+        Rest mesh, world metres (as placed in front of the picture camera).
+    faces : (F, 3) int
+        Triangles.
+    joints : (J, 3) float
+        Joint world positions in the same pose.
+    parents : (J,) int
+        Parent of each joint, -1 for roots.
+    joint_indices, joint_weights : (V, k)
+        Skin influences.
+    eps
+        Tolerance on barycentric coordinates for "inside or on".
+    min_area
+        Triangles with projected area at most this times the mean are ignored.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    jt = np.asarray(joints, dtype=np.float64)
+    par = np.asarray(parents, dtype=np.int64)
+    n_j = len(jt)
+    if jt.ndim != 2 or jt.shape[1] != 3 or par.shape != (n_j,):
+        raise ValueError("joints must be (J, 3) and parents (J,)")
+    dom = dominant_joints(f, joint_indices, joint_weights, n_j)
+    tri2 = p[f][:, :, :2]
+    tri_z = p[f][:, :, 2]
+    area2 = np.abs(
+        (tri2[:, 1, 0] - tri2[:, 0, 0]) * (tri2[:, 2, 1] - tri2[:, 0, 1])
+        - (tri2[:, 1, 1] - tri2[:, 0, 1]) * (tri2[:, 2, 0] - tri2[:, 0, 0])
+    )
+    valid = area2 > 2 * min_area * float(area2.mean()) if len(f) else np.zeros(0, bool)
+    lo, hi = tri2.min(axis=1), tri2.max(axis=1)
+    span = float(np.max(hi - lo)) if len(f) else 0.0
+    tri_out = np.zeros(n_j, dtype=np.int64)
+    bary_out = np.zeros((n_j, 3))
+    inside_out = np.zeros(n_j, dtype=bool)
+    belongs_out = np.zeros(n_j, dtype=bool)
+    for j in range(n_j):
+        q = jt[j, :2]
+        own = (dom == j) | ((dom == par[j]) if par[j] >= 0 else False)
+        slack = eps * span
+        box = valid & np.all(lo <= q + slack, axis=1) & np.all(hi >= q - slack, axis=1)
+        cand = np.flatnonzero(box)
+        chosen = None
+        if len(cand):
+            bary, _ = _barycentric(q, tri2[cand])
+            ok = np.all(bary >= -eps, axis=1)
+            cand, bary = cand[ok], bary[ok]
+            if len(cand):
+                depth = np.abs(np.einsum("ij,ij->i", bary, tri_z[cand]) - jt[j, 2])
+                pool = own[cand] if np.any(own[cand]) else np.ones(len(cand), dtype=bool)
+                k = np.flatnonzero(pool)[np.argmin(depth[pool])]
+                chosen, inside_out[j] = cand[k], True
+        if chosen is None:
+            pool = np.flatnonzero(valid & own)
+            if not len(pool):
+                pool = np.flatnonzero(valid)
+            d = _point_triangle_distance(q, tri2[pool])
+            chosen = pool[int(np.argmin(d))]
+        tri_out[j] = chosen
+        bary_out[j] = _barycentric(q, tri2[[chosen]])[0][0]
+        belongs_out[j] = bool(own[chosen])
+    for arr in (tri_out, bary_out, inside_out, belongs_out):
+        arr.setflags(write=False)
+    return JointBinding(tri_out, bary_out, inside_out, belongs_out)
+
+
+def apply_binding(binding: JointBinding, faces: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(J, 2) joint positions in the view plane after the mesh moved to ``points`` (V, 2|3)."""
+    f = np.asarray(faces, dtype=np.int64)
+    p = np.asarray(points, dtype=np.float64)[:, :2]
+    tri = p[f[binding.triangles]]
+    return np.einsum("jk,jkd->jd", binding.barycentric, tri)

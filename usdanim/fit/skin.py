@@ -1,0 +1,247 @@
+"""Skin fitting (paper section 4.2): the T ⇒ I step of Igarashi et al. 2005.
+
+The projected template is treated as a 2D triangle mesh (z kept). Igarashi's
+first, "scale-free" step expresses each vertex ``v_a`` of a triangle in the
+frame of its opposite edge ``(v_o, v_b)``::
+
+    v_a = v_o + x (v_b - v_o) + y R90 (v_b - v_o)
+
+with ``(x, y)`` taken from the rest shape, and minimises the squared distance
+of every vertex to where its two neighbours put it. Writing 2D points as
+complex numbers (``R90`` is multiplication by ``i``) the local coordinate is
+``c = x + iy = (p_a - p_o) / (p_b - p_o)`` and the error of ``v_a`` is
+``|z_a - z_o - c (z_b - z_o)|² = |r_t|² / |p_b - p_o|²`` where
+
+    r_t = (p_2 - p_1) z_0 + (p_0 - p_2) z_1 + (p_1 - p_0) z_2
+
+is the *same* complex residual for all three vertices of the triangle: it is
+zero exactly when the deformed triangle is similar (rotated, scaled, moved,
+never mirrored) to the rest one. So the energy is rotation- and scale-free and
+limbs may grow fatter or thinner, as the paper wants.
+
+Weighting (what the projection forces on us). Igarashi weights the three
+vertex errors equally, i.e. triangle ``t`` by ``Σ_k 1/|e_k|²``: triangles seen
+edge-on at the silhouette have edges of ~zero projected length and that weight
+explodes (NaNs, a singular matrix). We weight vertex ``k``'s error by
+``|e_k|² / (48 |A_t|)`` (``A_t`` the projected area), which turns the triangle's
+energy into ``|r_t|² / (16 |A_t|) = |A_t| |∂f/∂z̄|²``: the area-integrated
+conformal distortion of the piecewise-linear map. Triangles whose projected
+area is below ``min_area`` (relative to the mean) are skipped; they carry no
+shape. With the outer silhouette fixed this energy equals half the Dirichlet
+energy minus a term that depends only on the fixed loop and on silhouette edges
+inside the outline, so on each sheet it is the cotangent Laplacian: it has
+linear precision (an affine move of the outline moves the sheet by exactly
+that affine map) and, measured on ellipsoids, flips no triangle where equal or
+area weights flip 1-3 % of them at the silhouette.
+
+Total energy, minimised over the free vertices with the handle vertices
+(the silhouette loop) hard-constrained to their targets::
+
+    E(z) = Σ_t |r_t(z)|² / (16 |A_t|)  +  μ Σ_i |z_i - (a p_i + b)|²
+
+where ``a p + b`` is the similarity that best maps the handles' rest
+positions to their targets and ``μ`` is a tiny regulariser (relative 1e-9)
+that makes the system positive definite even for vertices no kept triangle
+reaches, while leaving the exact answers untouched: every similarity of the
+handles is reproduced exactly by both terms.
+
+Front and back sheets of a closed mesh are solved together in this one
+system: they share the silhouette loop, and every triangle keeps its own
+orientation (a back-facing triangle stays back-facing because the residual
+forbids mirroring), so neither sheet folds across the other.
+
+One sparse Hermitian system ``M_ff z_f = -M_fc z_c + μ g_f`` with one complex
+unknown per free vertex (x and y together: the decoupled form of the 2-unknown
+real system), factorised once with SuperLU in symmetric mode (the matrix is
+Hermitian positive definite, so no pivoting is needed; this is ~8x faster than
+SuperLU's default partial pivoting, measured in ``benchmarks/bench_fit.py``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["conformal_matrix", "SkinFit", "prepare_skin_fit", "fit_skin", "best_similarity"]
+
+
+def _as_complex(points: np.ndarray) -> np.ndarray:
+    p = np.asarray(points, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] < 2:
+        raise ValueError(f"points must have shape (V, 2) or (V, 3), got {p.shape}")
+    return p[:, 0] + 1j * p[:, 1]
+
+
+def conformal_matrix(points: np.ndarray, faces: np.ndarray, *, min_area: float = 1e-10):
+    """Hermitian (V, V) complex csc matrix ``M`` with ``E(z) = z^H M z`` (no regulariser).
+
+    Parameters
+    ----------
+    points : (V, 2) or (V, 3) float
+        Rest positions; only x, y (the projection) are used.
+    faces : (F, 3) int
+        Triangles.
+    min_area : float
+        Triangles with ``|A_t| <= min_area * mean|A|`` are left out.
+
+    Returns
+    -------
+    M : scipy.sparse.csc_matrix, complex128
+        Entry ``(i, j)`` sums ``conj(c_ti) c_tj / (16 |A_t|)`` over the kept triangles,
+        ``c_t = (p_2 - p_1, p_0 - p_2, p_1 - p_0)``.
+    kept : (F,) bool
+        Which triangles contribute.
+    """
+    import scipy.sparse as sp
+
+    z = _as_complex(points)
+    f = np.asarray(faces, dtype=np.int64)
+    if f.ndim != 2 or f.shape[1] != 3:
+        raise ValueError(f"faces must have shape (F, 3), got {f.shape}")
+    z0, z1, z2 = z[f[:, 0]], z[f[:, 1]], z[f[:, 2]]
+    c = np.stack([z2 - z1, z0 - z2, z1 - z0], axis=1)
+    area = 0.5 * np.abs(np.imag(np.conj(z1 - z0) * (z2 - z0)))
+    mean_area = float(area.mean()) if len(area) else 0.0
+    kept = area > min_area * mean_area
+    w = np.zeros(len(f))
+    w[kept] = 1.0 / (16.0 * area[kept])
+    ck, fk, wk = c[kept], f[kept], w[kept]
+    rows = np.repeat(fk, 3, axis=1).ravel()
+    cols = np.tile(fk, (1, 3)).ravel()
+    vals = (wk[:, None, None] * np.conj(ck)[:, :, None] * ck[:, None, :]).ravel()
+    n = len(z)
+    m = sp.coo_matrix((vals, (rows, cols)), shape=(n, n)).tocsc()
+    m.sum_duplicates()
+    return m, kept
+
+
+def best_similarity(src: np.ndarray, dst: np.ndarray) -> tuple[complex, complex]:
+    """Least-squares similarity ``dst ≈ a * src + b`` of complex points (rotation, scale, shift)."""
+    s = np.asarray(src, dtype=np.complex128)
+    d = np.asarray(dst, dtype=np.complex128)
+    sc, dc = s - s.mean(), d - d.mean()
+    den = np.vdot(sc, sc).real
+    a = complex(np.vdot(sc, dc) / den) if den > 0 else 1.0 + 0j
+    return a, complex(d.mean() - a * s.mean())
+
+
+@dataclass(frozen=True, eq=False)
+class SkinFit:
+    """The factorised T ⇒ I system for one mesh and one set of handle vertices.
+
+    Build it with :func:`prepare_skin_fit`; call :meth:`solve` for any number of
+    handle targets (precompute once, solve many).
+
+    Attributes
+    ----------
+    rest : (V, 2) float
+        Rest positions (projected), metres.
+    handles : (H,) int64
+        Constrained vertices (the silhouette loop).
+    free : (V - H,) int64
+        The other vertices, in increasing order.
+    kept : (F,) bool
+        Triangles that contribute (projected area above the threshold).
+    """
+
+    rest: np.ndarray
+    handles: np.ndarray
+    free: np.ndarray
+    kept: np.ndarray
+    mu: float
+    _lu: object = field(repr=False)
+    _m_fc: object = field(repr=False)
+
+    def solve(self, targets: np.ndarray) -> np.ndarray:
+        """(V, 2) fitted positions with ``handles`` exactly at ``targets`` (H, 2)."""
+        q = np.asarray(targets, dtype=np.float64)
+        if q.shape != (len(self.handles), 2):
+            raise ValueError(f"targets must have shape ({len(self.handles)}, 2), got {q.shape}")
+        if not np.all(np.isfinite(q)):
+            raise ValueError("targets must be finite")
+        zr = self.rest[:, 0] + 1j * self.rest[:, 1]
+        zc = q[:, 0] + 1j * q[:, 1]
+        a, b = best_similarity(zr[self.handles], zc)
+        out = a * zr + b
+        if len(self.free):
+            rhs = -(self._m_fc @ zc) + self.mu * out[self.free]
+            out[self.free] = self._lu.solve(rhs)
+        out[self.handles] = zc
+        return np.stack([out.real, out.imag], axis=1)
+
+
+def prepare_skin_fit(
+    points: np.ndarray,
+    faces: np.ndarray,
+    handles: np.ndarray,
+    *,
+    min_area: float = 1e-10,
+    regularization: float = 1e-9,
+) -> SkinFit:
+    """Assemble and factorise the T ⇒ I system (see the module docstring).
+
+    Parameters
+    ----------
+    points : (V, 2) or (V, 3) float
+        Rest positions, metres (projected: x, y).
+    faces : (F, 3) int
+        Triangles (front- and back-facing alike).
+    handles : (H,) int
+        Distinct vertex indices that will be constrained, H >= 2.
+    min_area, regularization
+        Relative thresholds: triangles with a projected area at most
+        ``min_area`` times the mean are skipped; ``μ`` is ``regularization``
+        times the mean diagonal of ``M``.
+    """
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    p = np.asarray(points, dtype=np.float64)
+    n = len(p)
+    h = np.asarray(handles, dtype=np.int64).ravel()
+    if len(h) < 2:
+        raise ValueError("at least two handle vertices are needed")
+    if h.min() < 0 or h.max() >= n:
+        raise ValueError("handle indices out of range")
+    if len(np.unique(h)) != len(h):
+        raise ValueError("handle indices must be distinct")
+    m, kept = conformal_matrix(p, faces, min_area=min_area)
+    is_free = np.ones(n, dtype=bool)
+    is_free[h] = False
+    free = np.flatnonzero(is_free)
+    diag = np.abs(m.diagonal())
+    mu = regularization * (float(diag[diag > 0].mean()) if np.any(diag > 0) else 1.0)
+    m_rows = m[free]
+    m_ff = (m_rows[:, free] + mu * sp.identity(len(free), format="csc")).tocsc()
+    m_fc = m_rows[:, h].tocsc()
+    lu = None
+    if len(free):
+        # Hermitian positive definite: symmetric mode, no pivoting, AMD on A^T + A.
+        lu = spla.splu(
+            m_ff,
+            permc_spec="MMD_AT_PLUS_A",
+            diag_pivot_thresh=0.0,
+            options={"SymmetricMode": True},
+        )
+    rest = np.ascontiguousarray(p[:, :2])
+    for arr in (rest, h, free, kept):
+        arr.setflags(write=False)
+    return SkinFit(rest, h, free, kept, mu, lu, m_fc)
+
+
+def fit_skin(
+    points: np.ndarray, faces: np.ndarray, handles: np.ndarray, targets: np.ndarray, **options
+) -> np.ndarray:
+    """(V, 3) points with x, y fitted so ``handles`` land on ``targets`` (H, 2); z kept.
+
+    One-shot convenience around :func:`prepare_skin_fit` and :meth:`SkinFit.solve`;
+    ``options`` go to :func:`prepare_skin_fit`.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"points must have shape (V, 3), got {p.shape}")
+    xy = prepare_skin_fit(p, faces, handles, **options).solve(targets)
+    out = p.copy()
+    out[:, :2] = xy
+    return out
