@@ -470,15 +470,12 @@ def _parse_rows(block: bytes, n_frames: int, joints, first_line: int, frames_lin
             first_line + int(rows[n_frames]),
         )
     text = block[:end]
-    values = None
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DeprecationWarning)
-        try:
-            values = np.fromstring(text, dtype=np.float64, sep=" ")
-        except ValueError:
-            values = None
+    values = _convert(text)
     if values is None or values.size != n_frames * n_channels:
-        values = _slow_values(text, first_line, owners, where)
+        line_starts = np.concatenate(([0], breaks + 1))
+        line_ends = np.concatenate((breaks, [buf.size]))
+        spans = np.stack([line_starts[rows[:n_frames]], line_ends[rows[:n_frames]]], 1)
+        values = _checked_values(text, spans, rows[:n_frames] + first_line, owners, where)
     bad = np.flatnonzero(~np.isfinite(values))
     if bad.size:
         r, c = divmod(int(bad[0]), n_channels)
@@ -492,21 +489,43 @@ def _parse_rows(block: bytes, n_frames: int, joints, first_line: int, frames_lin
     return values.reshape(n_frames, n_channels)
 
 
-def _slow_values(text: bytes, first_line: int, owners, where) -> np.ndarray:
-    """Token-by-token conversion, used only to locate what the fast pass rejected."""
-    out = []
+def _convert(text: bytes) -> np.ndarray | None:
+    """All numbers in ``text`` (one C pass), or None if some token is not a number."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)  # numpy < 2 warns, then stops
+        try:
+            return np.fromstring(text, dtype=np.float64, sep=" ")
+        except ValueError:
+            return None
+
+
+def _checked_values(text: bytes, spans: np.ndarray, lines: np.ndarray, owners, where):
+    """Convert rows chunk by chunk to find the first bad value and its line.
+
+    ``spans`` (F, 2) are the rows' byte ranges in ``text``, ``lines`` their file
+    line numbers. Only a chunk that fails is checked token by token, so a bad
+    value near the end of a huge file is found in about one extra pass.
+    """
     n = len(owners)
-    for k, raw in enumerate(_BREAK.split(text)):
-        for token in raw.split():
-            tok = token.decode("latin-1")
-            c = len(out) % n
-            if not _NUMBER.fullmatch(tok) and not _NONFINITE.fullmatch(tok):
-                raise InputError(
-                    f"frame {len(out) // n + 1}: {owners[c][1]} value {_short(tok)!r} is not "
-                    "a number",
-                    path=where,
-                    line=first_line + k,
-                    element=owners[c][0],
-                )
-            out.append(float(tok))
-    return np.array(out, dtype=np.float64)
+    chunk = 2048
+    parts = []
+    for r0 in range(0, len(spans), chunk):
+        r1 = min(r0 + chunk, len(spans))
+        values = _convert(text[spans[r0, 0] : spans[r1 - 1, 1]])
+        if values is not None and values.size == (r1 - r0) * n:
+            parts.append(values)
+            continue
+        out = []
+        for r in range(r0, r1):
+            for c, token in enumerate(text[spans[r, 0] : spans[r, 1]].split()):
+                tok = token.decode("latin-1")
+                if not _NUMBER.fullmatch(tok) and not _NONFINITE.fullmatch(tok):
+                    raise InputError(
+                        f"frame {r + 1}: {owners[c][1]} value {_short(tok)!r} is not a number",
+                        path=where,
+                        line=int(lines[r]),
+                        element=owners[c][0],
+                    )
+                out.append(float(tok))
+        parts.append(np.array(out, dtype=np.float64))
+    return np.concatenate(parts) if parts else np.zeros(0)
