@@ -310,7 +310,7 @@ def render_sample(params: SampleParams | None = None) -> SamplePicture:
     for _ in range(7):
         c = rng.uniform([0, 0], [w, h])
         r = rng.uniform(0.08, 0.22) * max(w, h)
-        tint = rng.uniform(-0.10, 0.10, size=3)
+        tint = rng.uniform(-0.06, 0.06)  # brightness only: no colours unique to one spot
         img += tint * np.exp(-((xx - c[0]) ** 2 + (yy - c[1]) ** 2) / (2 * r * r))[..., None]
     img += 0.03 * np.sin(xx / w * 23.0 + 2.0 * np.sin(yy / h * 9.0))[..., None]
 
