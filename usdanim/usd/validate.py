@@ -3,13 +3,25 @@
 :func:`validate_stage` runs all validators the ``UsdValidation`` registry
 knows (core, UsdGeom, UsdSkel, UsdShade, UsdUtils/usdz, UsdPhysics, UsdLux,
 UsdMedia …, whatever this OpenUSD build registers) through one
-``UsdValidation.ValidationContext`` over the whole stage and all time codes,
-and :func:`check_skeletons` adds what OpenUSD does not check: a valid
-``UsdSkel.Topology``, joint tokens that are valid prim paths (Topology accepts
-``mixamorig:Hips``), transform arrays of the right length, and SkelAnimations
-whose translations, rotations and scales are all authored on the same time
-samples with one value per joint (OpenUSD yields no joint transforms without
-scales). :func:`validate_file` opens a file (``.usdz`` included) and runs both.
+``UsdValidation.ValidationContext`` over the whole stage and all time codes.
+Ours add what OpenUSD does not check:
+
+- :func:`check_skeletons`: a valid ``UsdSkel.Topology``, joint tokens that are
+  valid prim paths (Topology accepts ``mixamorig:Hips``), transform arrays of
+  the right length, SkelAnimations whose translations, rotations and scales
+  are all authored on the same time samples with one value per joint (OpenUSD
+  yields no joint transforms without scales), animationSource targets that
+  are SkelAnimations.
+- :func:`check_skinning`: every prim with skinning influences: both
+  ``jointIndices`` and ``jointWeights``, the same elementSize and
+  interpolation, ``elementSize × points`` values, indices within the joint
+  order, finite non-negative weights summing to 1 per point, a bound Skeleton
+  that has bindTransforms.
+- :mod:`usdanim.usd.validate_record`: asset paths that do not resolve (named
+  by prim and attribute) and the fitting record on prims with our API schemas.
+
+:func:`validate` runs them all on a stage; :func:`validate_file` opens a file
+(``.usdz`` included) and runs them all.
 """
 
 from __future__ import annotations
@@ -17,11 +29,25 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
-from pxr import Sdf, Usd, UsdSkel, UsdValidation
+import numpy as np
+from pxr import Sdf, Usd, UsdGeom, UsdSkel, UsdValidation
 
 from usdanim.usd.stage import open_stage
 
-__all__ = ["Finding", "validate_stage", "check_skeletons", "validate_file", "errors_only"]
+__all__ = [
+    "Finding",
+    "WEIGHT_SUM_TOLERANCE",
+    "validate",
+    "validate_stage",
+    "check_skeletons",
+    "check_skinning",
+    "validate_file",
+    "errors_only",
+]
+
+#: How far a point's joint weights may sum away from 1 (float32 storage of 4-8
+#: weights is good to ~1e-6; a renormalisation error is much larger).
+WEIGHT_SUM_TOLERANCE = 1e-4
 
 _SEVERITY = {
     UsdValidation.ValidationErrorType.Error: "error",
@@ -140,6 +166,19 @@ def _check_skeleton(skel: UsdSkel.Skeleton) -> list[Finding]:
                     (f"{where}.{name}",),
                 )
             )
+    rel = UsdSkel.BindingAPI(skel.GetPrim()).GetAnimationSourceRel()
+    if rel:
+        for target in rel.GetForwardedTargets():
+            prim = skel.GetPrim().GetStage().GetPrimAtPath(target)
+            if not prim or not prim.IsA(UsdSkel.Animation):
+                out.append(
+                    Finding(
+                        "error",
+                        "usdanim:AnimationSource",
+                        f"skel:animationSource targets {target}, which is not a SkelAnimation",
+                        (str(rel.GetPath()),),
+                    )
+                )
     return out
 
 
@@ -195,10 +234,164 @@ def _check_animation(anim: UsdSkel.Animation) -> list[Finding]:
     return out
 
 
+_SKEL_PREFIXES = ("skel:", "primvars:skel:")
+
+
+def check_skinning(stage: Usd.Stage) -> list[Finding]:
+    """Our checks on every prim that carries skinning influences (see the module notes)."""
+    findings: list[Finding] = []
+    predicate = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
+    for prim in stage.Traverse(predicate):
+        binding = UsdSkel.BindingAPI(prim)
+        indices = binding.GetJointIndicesPrimvar()
+        weights = binding.GetJointWeightsPrimvar()
+        has_i = bool(indices) and indices.HasAuthoredValue()
+        has_w = bool(weights) and weights.HasAuthoredValue()
+        if has_i or has_w:
+            findings += _check_influences(
+                prim, binding, indices if has_i else None, weights if has_w else None
+            )
+    return _sort(findings)
+
+
+def _inherited_joints(prim: Usd.Prim) -> list[str] | None:
+    """``skel:joints`` authored on ``prim`` or its nearest ancestor (it is inherited)."""
+    while prim and not prim.IsPseudoRoot():
+        attr = UsdSkel.BindingAPI(prim).GetJointsAttr()
+        if attr and attr.HasAuthoredValue():
+            return [str(t) for t in attr.Get() or []]
+        prim = prim.GetParent()
+    return None
+
+
+def _check_influences(prim, binding, indices, weights) -> list[Finding]:
+    where = str(prim.GetPath())
+    out: list[Finding] = []
+
+    def add(severity, check, message, site=where):
+        out.append(Finding(severity, check, message, (site,)))
+
+    if indices is None or weights is None:
+        have, lack = (
+            ("jointIndices", "jointWeights")
+            if weights is None
+            else ("jointWeights", "jointIndices")
+        )
+        add(
+            "error",
+            "usdanim:SkinningInfluences",
+            f"primvars:skel:{have} is authored without primvars:skel:{lack}",
+        )
+        return out
+    skel = binding.GetInheritedSkeleton()
+    if not skel:
+        add(
+            "error",
+            "usdanim:SkinningSkeleton",
+            "has joint influences but no skel:skeleton binding on it or an ancestor "
+            "(bind it to a Skeleton)",
+        )
+    elif not skel.GetBindTransformsAttr().HasAuthoredValue():
+        add(
+            "error",
+            "usdanim:SkinningBindTransforms",
+            f"is skinned by {skel.GetPath()}, which has no bindTransforms (UsdSkel cannot "
+            "skin without them)",
+            str(skel.GetPath()),
+        )
+    i_size, w_size = indices.GetElementSize(), weights.GetElementSize()
+    i_interp, w_interp = indices.GetInterpolation(), weights.GetInterpolation()
+    if i_size != w_size or i_interp != w_interp:
+        add(
+            "error",
+            "usdanim:SkinningLayout",
+            f"jointIndices (elementSize {i_size}, {i_interp}) and jointWeights "
+            f"(elementSize {w_size}, {w_interp}) must have the same elementSize and "
+            "interpolation",
+        )
+        return out
+    if i_interp not in (UsdGeom.Tokens.vertex, UsdGeom.Tokens.constant):
+        add(
+            "error",
+            "usdanim:SkinningLayout",
+            f"joint influences have interpolation {i_interp!r}; UsdSkel needs vertex or constant",
+        )
+        return out
+    idx = np.asarray(indices.Get() or [], dtype=np.int64)
+    wts = np.asarray(weights.Get() or [], dtype=np.float64)
+    n_points = None
+    if prim.IsA(UsdGeom.PointBased):
+        n_points = len(UsdGeom.PointBased(prim).GetPointsAttr().Get() or [])
+    expected = (
+        i_size
+        if i_interp == UsdGeom.Tokens.constant
+        else (None if n_points is None else i_size * n_points)
+    )
+    for name, values in (("jointIndices", idx), ("jointWeights", wts)):
+        if expected is not None and len(values) != expected:
+            what = "constant" if i_interp == UsdGeom.Tokens.constant else f"{n_points} points"
+            add(
+                "error",
+                "usdanim:SkinningArraySize",
+                f"primvars:skel:{name} has {len(values)} values; elementSize {i_size} x "
+                f"{what} needs {expected}",
+                f"{where}.primvars:skel:{name}",
+            )
+    if len(idx) != len(wts) or len(idx) % max(i_size, 1):
+        return out
+    joints = _inherited_joints(prim)
+    if joints is None and skel:
+        joints = [str(t) for t in skel.GetJointsAttr().Get() or []]
+    if joints is not None and len(idx):
+        bad = np.flatnonzero((idx < 0) | (idx >= len(joints)))
+        if bad.size:
+            add(
+                "error",
+                "usdanim:SkinningJointIndices",
+                f"{bad.size} joint index(es) outside 0..{len(joints) - 1} (the joint order "
+                f"has {len(joints)} joints), first at element {int(bad[0])}",
+                f"{where}.primvars:skel:jointIndices",
+            )
+    w = wts.reshape(-1, max(i_size, 1))
+    if not np.all(np.isfinite(w)) or np.any(w < 0):
+        add(
+            "error",
+            "usdanim:SkinningWeights",
+            "joint weights must be finite and non-negative",
+            f"{where}.primvars:skel:jointWeights",
+        )
+    elif len(w):
+        error = np.abs(w.sum(axis=1) - 1.0)
+        bad = np.flatnonzero(error > WEIGHT_SUM_TOLERANCE)
+        if bad.size:
+            add(
+                "error",
+                "usdanim:SkinningWeights",
+                f"joint weights of {bad.size} of {len(w)} point(s) do not sum to 1 "
+                f"(worst {float(w.sum(axis=1)[bad[np.argmax(error[bad])]]):.6g} at point "
+                f"{int(bad[np.argmax(error[bad])])}); normalise them "
+                "(UsdSkel.NormalizeWeights)",
+                f"{where}.primvars:skel:jointWeights",
+            )
+    return out
+
+
+def validate(stage: Usd.Stage) -> list[Finding]:
+    """Every check: OpenUSD's validators and ours (sorted findings)."""
+    from usdanim.usd.validate_record import check_assets, check_fit_records
+
+    return _sort(
+        validate_stage(stage)
+        + check_skeletons(stage)
+        + check_skinning(stage)
+        + check_assets(stage)
+        + check_fit_records(stage)
+    )
+
+
 def validate_file(path: str | os.PathLike[str]) -> list[Finding]:
-    """Open ``path`` (InputError if it cannot be opened) and run both sets of checks."""
-    stage = open_stage(path)
-    return _sort(validate_stage(stage) + check_skeletons(stage))
+    """Open ``path`` (InputError if it cannot be opened) and run every check."""
+    return validate(open_stage(path))
 
 
 def errors_only(findings: list[Finding]) -> list[Finding]:
