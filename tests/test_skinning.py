@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
-from template_helpers import author_pose, baked_points, random_pose
+from template_helpers import author_pose, baked_points, flattened, random_pose
 
 from usdanim.skeleton import local_to_world
 from usdanim.skinning import skin_frames, skin_points, skinning_matrices
@@ -73,13 +73,11 @@ def test_shape_errors():
 @pytest.mark.parametrize("seed", [11, 12])
 def test_posed_builtin_matches_usdskel_bake(builtin_small, tmp_path, seed):
     """Random joint rotations: our LBS equals UsdSkel.BakeSkinning on the stage we wrote."""
-    from pxr import Usd
-
     from usdanim.usd.template_io import write_template_stage
 
     template = builtin_small
     path = write_template_stage(template, tmp_path / "t.usda")
-    stage = Usd.Stage.Open(str(path))
+    stage = flattened(path)
     local = random_pose(template.skeleton, seed)
     author_pose(stage, local)
     usd = baked_points(stage)

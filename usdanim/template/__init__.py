@@ -38,9 +38,11 @@ def load_template(
     *,
     skeleton: str | os.PathLike[str] | None = None,
     weights: str | os.PathLike[str] | None = None,
-    repair: bool = True,
 ) -> Template:
     """Read a template from ``source`` (see the module docstring), repaired where safe.
+
+    Every importer ends in :func:`usdanim.template.repair.finish`: safe fixes are
+    logged, anything else is one InputError naming the file and the element.
 
     Parameters
     ----------
@@ -49,9 +51,6 @@ def load_template(
     skeleton, weights
         For bare meshes only: the skeleton JSON (required) and a weights JSON
         (optional; without it weights are computed by bone heat).
-    repair
-        Run :func:`usdanim.template.repair.repair_template` (logged fixes, or an
-        InputError naming what cannot be fixed).
     """
     from usdanim.fileio import check_readable
 
@@ -80,8 +79,4 @@ def load_template(
         raise InputError(
             f"unsupported template format {suffix or '(none)'!r}; use {known}", path=path
         )
-    if repair:
-        from usdanim.template.repair import repair_template
-
-        template = repair_template(template, source=str(path))
     return template

@@ -1,0 +1,228 @@
+"""Template importers (UsdSkel, glTF, mesh + JSON): re-exported stages validate, and
+OpenUSD's skinning of them equals the source's, in the bind pose and a posed frame."""
+
+
+import numpy as np
+import pytest
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
+from template_helpers import author_pose, baked_points, flattened, the_skeleton, validation_errors
+
+from usdanim.template import load_template
+from usdanim.usd.template_io import write_template_stage
+
+
+def _matrices(values):
+    return np.array(values, dtype=np.float64).reshape(-1, 4, 4)
+
+
+def _bind_locals(skel: UsdSkel.Skeleton) -> np.ndarray:
+    bind = _matrices(skel.GetBindTransformsAttr().Get())
+    parents = UsdSkel.Topology(skel.GetJointsAttr().Get()).GetParentIndices()
+    return np.array(
+        [bind[j] @ np.linalg.inv(bind[p]) if p >= 0 else bind[j] for j, p in enumerate(parents)]
+    )
+
+
+def _our_locals(source_skel, source_locals, ours: Usd.Stage, conversion: np.ndarray):
+    """Source local joint transforms -> ours: names matched, the source Skeleton's world
+    transform folded into the roots, the unit/axis change applied by conjugation."""
+    tokens = [str(t) for t in source_skel.GetJointsAttr().Get()]
+    parents = UsdSkel.Topology(tokens).GetParentIndices()
+    world = np.array(UsdGeom.XformCache().GetLocalToWorldTransform(source_skel.GetPrim()))
+    c, ci = conversion, np.linalg.inv(conversion)
+    by_name = {}
+    for tok, parent, m in zip(tokens, parents, source_locals, strict=True):
+        m = m @ world if parent < 0 else m
+        by_name[tok.rsplit("/", 1)[-1]] = ci @ m @ c
+    return by_name
+
+
+def _check_round_trip(src, tmp_path, *, pose_time=None, conversion=None):
+    """Import ``src`` (a USD file), re-export, validate, compare baked points."""
+    conversion = np.eye(4) if conversion is None else conversion
+    template = load_template(src)
+    out = write_template_stage(template, tmp_path / "out.usda")
+    assert validation_errors(Usd.Stage.Open(str(out))) == []
+    ours = flattened(out)  # a private copy: baking edits the stage
+    tol = 1e-4 * template.height
+    # Bind pose.
+    source = flattened(src)
+    skel = the_skeleton(source)
+    bind_locals = _bind_locals(skel)
+    author_pose(source, bind_locals, 1.0)
+    expected = baked_points(source, 1.0) @ conversion[:3, :3] + conversion[3, :3]
+    author_pose(ours, _our_locals(skel, bind_locals, ours, conversion), 1.0)
+    got = baked_points(ours, 1.0)
+    assert got.shape == expected.shape
+    assert np.abs(got - expected).max() < tol
+    if pose_time is None:
+        return template
+    # The source's own animation at pose_time.
+    source = flattened(src)
+    skel = the_skeleton(source)
+    cache = UsdSkel.Cache()
+    for prim in source.Traverse():
+        if prim.IsA(UsdSkel.Root):
+            cache.Populate(UsdSkel.Root(prim), Usd.TraverseInstanceProxies())
+    query = cache.GetSkelQuery(skel)
+    local = _matrices(query.ComputeJointLocalTransforms(pose_time))
+    expected = baked_points(source, pose_time) @ conversion[:3, :3] + conversion[3, :3]
+    ours = flattened(out)
+    author_pose(ours, _our_locals(skel, local, ours, conversion), pose_time)
+    got = baked_points(ours, pose_time)
+    moved = np.abs(expected - template.points).max()
+    assert moved > 0.05 * template.height  # a real pose, not the bind pose
+    assert np.abs(got - expected).max() < tol
+    return template
+
+
+def test_rigged_figure_usdz(shared_data, tmp_path):
+    src = shared_data / "templates" / "RiggedFigure.usdz"
+    # t = 0 is the animation's first sample (t = 30 returns to the bind pose).
+    template = _check_round_trip(src, tmp_path, pose_time=0.0)
+    assert template.n_joints == 19 and template.n_points == 370
+    assert template.conversion.is_identity
+    assert 1.3 < template.height < 1.6
+
+
+# --- a synthetic UsdSkel asset exercising the reader's branches -------------------------
+
+
+def _synthetic_asset(path, *, up="Z", mpu=0.01, texture=None):
+    """Z-up centimetre stage: a 3-joint chain, two meshes under one SkelRoot (one with its
+    own skel:joints order, elementSize 2 and a geomBindTransform; one rigid with constant
+    interpolation and quads), face-varying UVs, two materials (one textured)."""
+    stage = Usd.Stage.CreateNew(str(path))
+    UsdGeom.SetStageUpAxis(stage, up)
+    UsdGeom.SetStageMetersPerUnit(stage, mpu)
+    root = UsdSkel.Root.Define(stage, "/Rig")
+    stage.SetDefaultPrim(root.GetPrim())
+    UsdGeom.Xform(root).AddTranslateOp().Set(Gf.Vec3d(5, 0, 0))  # moves everything
+    skel = UsdSkel.Skeleton.Define(stage, "/Rig/Skel")
+    joints = ["a", "a/b", "a/b/c"]
+    skel.CreateJointsAttr(joints)
+    rest = [Gf.Matrix4d(1).SetTranslate(Gf.Vec3d(0, 0, 100 if i == 0 else 40)) for i in range(3)]
+    skel.CreateRestTransformsAttr(rest)
+    bind = [Gf.Matrix4d(1).SetTranslate(Gf.Vec3d(0, 0, 100 + 40 * i)) for i in range(3)]
+    skel.CreateBindTransformsAttr(bind)
+    mats = []
+    for name, color, tex in (("Red", (1, 0, 0), None), ("Tex", (0, 1, 0), texture)):
+        mat = UsdShade.Material.Define(stage, f"/Rig/Looks/{name}")
+        sh = UsdShade.Shader.Define(stage, f"/Rig/Looks/{name}/S")
+        sh.CreateIdAttr("UsdPreviewSurface")
+        d = sh.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f)
+        if tex:
+            t = UsdShade.Shader.Define(stage, f"/Rig/Looks/{name}/T")
+            t.CreateIdAttr("UsdUVTexture")
+            t.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(tex)
+            d.ConnectToSource(t.ConnectableAPI(), "rgb")
+        else:
+            d.Set(Gf.Vec3f(*color))
+        mat.CreateSurfaceOutput().ConnectToSource(sh.ConnectableAPI(), "surface")
+        mats.append(mat)
+    # Mesh 1: a box along the chain, own joint order [c, a, b], 2 influences, geomBind.
+    xs, ys, zs = np.meshgrid([-10, 10], [-10, 10], np.linspace(0, 80, 5), indexing="ij")
+    pts = np.stack([xs.ravel(), ys.ravel(), zs.ravel()], 1)
+    m1 = UsdGeom.Mesh.Define(stage, "/Rig/Body")
+    m1.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts.astype(np.float32)))
+    faces = []
+    n = 5
+    for k in range(n - 1):
+        ring = [(0, 0), (1, 0), (1, 1), (0, 1)]
+        for r in range(4):
+            (i0, j0), (i1, j1) = ring[r], ring[(r + 1) % 4]
+            a0 = (i0 * 2 + j0) * n + k
+            a1 = (i1 * 2 + j1) * n + k
+            faces.append([a0, a1, a1 + 1, a0 + 1])
+    m1.CreateFaceVertexCountsAttr([4] * len(faces))
+    m1.CreateFaceVertexIndicesAttr(np.array(faces).ravel().tolist())
+    b1 = UsdSkel.BindingAPI.Apply(m1.GetPrim())
+    b1.CreateSkeletonRel().SetTargets([skel.GetPath()])
+    b1.CreateJointsAttr(["a/b/c", "a", "a/b"])
+    z = pts[:, 2] / 80.0
+    idx = np.stack([np.where(z < 0.5, 1, 2), np.where(z < 0.5, 2, 0)], 1)
+    w = np.stack([1 - 0.5 * np.abs(z - 0.25), 0.5 * np.abs(z - 0.25)], 1)
+    b1.CreateJointIndicesPrimvar(False, 2).Set(Vt.IntArray.FromNumpy(idx.ravel().astype(np.int32)))
+    b1.CreateJointWeightsPrimvar(False, 2).Set(
+        Vt.FloatArray.FromNumpy(w.ravel().astype(np.float32))
+    )
+    b1.CreateGeomBindTransformAttr(Gf.Matrix4d(1).SetTranslate(Gf.Vec3d(0, 0, 100)))
+    st = UsdGeom.PrimvarsAPI(m1).CreatePrimvar(
+        "st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.faceVarying
+    )
+    st.Set(
+        Vt.Vec2fArray.FromNumpy(
+            np.random.default_rng(0).random((4 * len(faces), 2)).astype(np.float32)
+        )
+    )
+    UsdShade.MaterialBindingAPI.Apply(m1.GetPrim()).Bind(mats[0])
+    sub = UsdGeom.Subset.Define(stage, "/Rig/Body/top")
+    sub.CreateElementTypeAttr("face")
+    sub.CreateFamilyNameAttr("materialBind")
+    sub.CreateIndicesAttr([len(faces) - 1, len(faces) - 2])
+    UsdShade.MaterialBindingAPI.Apply(sub.GetPrim()).Bind(mats[1])
+    # Mesh 2: a rigid triangle on joint c (constant interpolation), left-handed.
+    m2 = UsdGeom.Mesh.Define(stage, "/Rig/Hat")
+    m2.CreatePointsAttr([(0, 0, 180), (10, 0, 190), (0, 10, 185)])
+    m2.CreateFaceVertexCountsAttr([3])
+    m2.CreateFaceVertexIndicesAttr([0, 1, 2])
+    m2.CreateOrientationAttr(UsdGeom.Tokens.leftHanded)
+    b2 = UsdSkel.BindingAPI.Apply(m2.GetPrim())
+    b2.CreateSkeletonRel().SetTargets([skel.GetPath()])
+    b2.CreateJointIndicesPrimvar(True, 1).Set([2])
+    b2.CreateJointWeightsPrimvar(True, 1).Set([1.0])
+    stage.Save()
+    return path
+
+
+def _random_locals(skel: UsdSkel.Skeleton, seed: int) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    rest = _matrices(skel.GetRestTransformsAttr().Get())
+    rot = Rotation.from_rotvec(np.random.default_rng(seed).uniform(-0.7, 0.7, (len(rest), 3)))
+    out = rest.copy()
+    out[:, :3, :3] = rot.as_matrix().transpose(0, 2, 1) @ rest[:, :3, :3]
+    return out
+
+
+def test_synthetic_usd_asset_all_branches(tmp_path):
+    import cv2
+
+    tex = tmp_path / "skin.png"
+    cv2.imwrite(str(tex), np.full((8, 8, 3), 128, np.uint8))
+    src = _synthetic_asset(tmp_path / "rig.usda", texture="./skin.png")
+    c = np.eye(4)
+    c[:3, :3] = 0.01 * np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]])
+    (tmp_path / "out").mkdir()
+    template = _check_round_trip(src, tmp_path / "out", conversion=c)
+    assert template.conversion.source_up_axis == "Z"
+    assert template.conversion.source_meters_per_unit == pytest.approx(0.01)
+    assert np.allclose(template.conversion.matrix, c)
+    # Two meshes merged: 20 box points + 3 hat points; quads triangulated.
+    assert template.n_points == 23 and len(template.faces) == 2 * 16 + 1
+    assert template.uv is not None and template.uv_indices.shape == (33, 3)
+    assert [m.name for m in template.materials] == ["Red", "Tex", "Default"]
+    assert template.materials[1].texture.endswith("skin.png")
+    assert sorted(np.bincount(template.face_material).tolist()) == [1, 4, 28]
+    # Y up after conversion: the chain runs up +y, about 1.8 m above the root.
+    assert template.joint_positions()[:, 1].max() == pytest.approx(1.8)
+    # Posed by random rotations: OpenUSD agrees on source and on our re-export.
+    source = flattened(src)
+    skel = the_skeleton(source)
+    local = _random_locals(skel, 3)
+    author_pose(source, local, 1.0)
+    expected = baked_points(source, 1.0) @ c[:3, :3] + c[3, :3]
+    ours = flattened(tmp_path / "out" / "out.usda")
+    author_pose(ours, _our_locals(skel, local, ours, c), 1.0)
+    got = baked_points(ours, 1.0)
+    assert np.abs(got - template.points).max() > 0.1
+    assert np.abs(got - expected).max() < 1e-4 * template.height
+    # The texture was copied beside the output and bound through primvars:st.
+    assert (tmp_path / "out" / "out.Tex.png").is_file()
+    ours = Usd.Stage.Open(str(tmp_path / "out" / "out.usda"))
+    shader = ours.GetPrimAtPath("/Character/Looks/Tex/DiffuseTexture")
+    assert shader.GetAttribute("inputs:file").Get().path == "out.Tex.png"
+    subsets = UsdShade.MaterialBindingAPI(
+        ours.GetPrimAtPath("/Character/Body")
+    ).GetMaterialBindSubsets()
+    assert len(subsets) == 3
