@@ -238,3 +238,28 @@ def test_no_plate_and_free_view_leave_the_picture_out(tmp_path):
     assert free.skip == {"/Picture/Plate"} and free.size == (512, 512)
     lo, hi = free.bbox
     assert lo[1] == pytest.approx(0.05, abs=1e-5) and free.ground == pytest.approx(lo[1])
+
+
+def test_plate_written_by_usdanim_picture_is_composited(tmp_path):
+    """The plate as usdanim.usd.picture writes it (emissive, unlit) is found and shown as is."""
+    from usdanim.camera import PictureCamera
+    from usdanim.usd.picture import define_picture_camera, define_plate
+    from usdanim.usd.stage import new_stage
+
+    pixels = plate_pixels()
+    h, w = pixels.shape[:2]
+    write_texture(tmp_path / "plate.png", pixels)
+    stage = new_stage()
+    camera = PictureCamera(w, h, 0.01, center=(0.0, 1.0))
+    define_picture_camera(stage, camera)
+    define_plate(stage, camera, "plate.png")
+    path = tmp_path / "picture.usda"
+    stage.GetRootLayer().Export(str(path))
+    session = RenderSession(open_stage(path), [0.0])
+    assert session.size == (w, h) and session.background is not None
+    np.testing.assert_allclose(session.render(0.0)[..., :3], srgb8_to_linear(pixels), atol=1e-6)
+    # Through a wider image the card is drawn as geometry: unlit, its texels at pixel centres.
+    wide = RenderSession(open_stage(path), [0.0], size=(w + 32, h), samples=1)
+    assert wide.background is None
+    rgba = wide.render(0.0)
+    np.testing.assert_allclose(rgba[:, 16 : 16 + w, :3], srgb8_to_linear(pixels), atol=1e-4)

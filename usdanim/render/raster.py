@@ -123,24 +123,28 @@ def vertex_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 
 def _setup(xy, z, w, faces, width, height, cull_back):
-    """Per-triangle bounding boxes and edge functions of the drawable triangles."""
-    p = xy[faces]  # (F, 3, 2)
-    x, y = p[..., 0], p[..., 1]
-    area2 = (x[:, 1] - x[:, 0]) * (y[:, 2] - y[:, 0]) - (x[:, 2] - x[:, 0]) * (y[:, 1] - y[:, 0])
+    """Per-triangle bounding boxes and signed areas of the drawable triangles.
+
+    Per-corner arrays are (3, F) (one row per corner), which keeps every
+    operation on contiguous rows.
+    """
+    ft = faces.T
+    x, y = xy[:, 0][ft], xy[:, 1][ft]  # (3, F)
+    area2 = (x[1] - x[0]) * (y[2] - y[0]) - (x[2] - x[0]) * (y[1] - y[0])
     # Pixel y points down, so a counter-clockwise (front-facing) triangle has area2 < 0.
     front = area2 < 0
-    zt, wt = z[faces], w[faces]
-    keep = (np.abs(area2) > 1e-12) & (wt > 1e-9).all(1)
-    keep &= ~((zt > 1).all(1) | (zt < -1).all(1))
+    zt, wt = z[ft], w[ft]
+    keep = (np.abs(area2) > 1e-12) & (wt[0] > 1e-9) & (wt[1] > 1e-9) & (wt[2] > 1e-9)
+    keep &= ~(
+        ((zt[0] > 1) & (zt[1] > 1) & (zt[2] > 1)) | ((zt[0] < -1) & (zt[1] < -1) & (zt[2] < -1))
+    )
     keep &= ~(np.asarray(cull_back, bool) & ~front)
-    x0 = np.ceil(x.min(1) - 0.5)
-    x1 = np.floor(x.max(1) - 0.5)
-    y0 = np.ceil(y.min(1) - 0.5)
-    y1 = np.floor(y.max(1) - 0.5)
-    x0, y0 = np.maximum(x0, 0), np.maximum(y0, 0)
-    x1, y1 = np.minimum(x1, width - 1), np.minimum(y1, height - 1)
-    keep &= (x1 >= x0) & (y1 >= y0) & np.isfinite(area2)
-    keep &= np.isfinite(p).all((1, 2))
+    with np.errstate(invalid="ignore"):
+        x0 = np.maximum(np.ceil(np.minimum(np.minimum(x[0], x[1]), x[2]) - 0.5), 0)
+        x1 = np.minimum(np.floor(np.maximum(np.maximum(x[0], x[1]), x[2]) - 0.5), width - 1)
+        y0 = np.maximum(np.ceil(np.minimum(np.minimum(y[0], y[1]), y[2]) - 0.5), 0)
+        y1 = np.minimum(np.floor(np.maximum(np.maximum(y[0], y[1]), y[2]) - 0.5), height - 1)
+        keep &= (x1 >= x0) & (y1 >= y0) & np.isfinite(area2)
     box = [np.nan_to_num(b).astype(np.int64) for b in (x0, x1, y0, y1)]
     return np.flatnonzero(keep), x, y, zt, area2, box, front
 
@@ -220,19 +224,20 @@ def _fill(zbuf, xy, z, w, faces, width, height, cull_back) -> None:
     )
     if not len(kept):
         return
-    x, y, zt, a = x[kept], y[kept], zt[kept], area2[kept]
+    x, y, zt, a = x[:, kept], y[:, kept], zt[:, kept], area2[kept]
     bx0, bx1, by0 = bx0[kept], bx1[kept], by0[kept]
     # Barycentric b_i = cross(p_j - P, p_k - P) / area2 = c0 + dx·X + dy·Y (P = sample centre).
     c0 = np.empty((3, len(kept)))
     dx = np.empty((3, len(kept)))
     dy = np.empty((3, len(kept)))
     for i, (j, k) in enumerate(((1, 2), (2, 0), (0, 1))):
-        dx[i] = (y[:, j] - y[:, k]) / a
-        dy[i] = (x[:, k] - x[:, j]) / a
-        c0[i] = (x[:, j] * y[:, k] - x[:, k] * y[:, j]) / a
-    zc0 = np.einsum("ti,it->t", zt, c0)  # NDC depth is affine on screen: z = zc0 + zx·X + zy·Y
-    zx = np.einsum("ti,it->t", zt, dx)
-    zy = np.einsum("ti,it->t", zt, dy)
+        dx[i] = (y[j] - y[k]) / a
+        dy[i] = (x[k] - x[j]) / a
+        c0[i] = (x[j] * y[k] - x[k] * y[j]) / a
+    # NDC depth is affine on screen: z = zc0 + zx·X + zy·Y.
+    zc0 = (zt * c0).sum(0)
+    zx = (zt * dx).sum(0)
+    zy = (zt * dy).sum(0)
     # Rows are processed as (rows, triangles) arrays, one per row-count class.
     cls = np.searchsorted(_SIZES, by1[kept] - by0 + 1)
     rows = np.minimum(_SIZES[cls], height)

@@ -14,7 +14,8 @@ says, not what our in-memory arrays say:
 - Meshes are skipped when invisible at that time or of purpose ``guide`` or
   ``proxy``. Polygons are fan-triangulated (holes dropped, ``leftHanded``
   orientation flipped to counter-clockwise); subdivision is ignored.
-- **Surface**: the bound material's UsdPreviewSurface ``diffuseColor``; when
+- **Surface**: the bound material's UsdPreviewSurface ``diffuseColor`` (or,
+  for a black diffuse with an ``emissiveColor``, that, unlit); when
   it comes from a UsdUVTexture, its ``file`` (resolved by OpenUSD relative to
   the layer that authored it), ``wrapS``/``wrapT``, ``scale``/``bias`` and
   ``sourceColorSpace``, with the texture coordinates of the primvar its
@@ -72,12 +73,15 @@ class SurfaceInfo:
         Linear RGB colour when there is no texture.
     wrap : (str, str)
         Wrap modes in s and t.
+    emissive : bool
+        The colour is emitted (drawn unlit), e.g. the picture plate.
     """
 
     texture: np.ndarray | None
     texture_path: str | None
     color: np.ndarray
     wrap: tuple[str, str] = ("repeat", "repeat")
+    emissive: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -372,7 +376,8 @@ class StageScene:
             else:
                 texture = self._load_texture(file, info)
                 tex_path = file
-        return SurfaceInfo(texture, tex_path, colour, info.get("wrap", ("repeat", "repeat")))
+        wrap = info.get("wrap", ("repeat", "repeat"))
+        return SurfaceInfo(texture, tex_path, colour, wrap, bool(info.get("emissive")))
 
     def _load_texture(self, file: str, info: dict) -> np.ndarray:
         from usdanim.image.io import read_picture
@@ -450,7 +455,7 @@ class StageScene:
                     texture=s.texture,
                     color=s.color,
                     double_sided=source.double_sided,
-                    lit=not source.in_picture,
+                    lit=not (source.in_picture or s.emissive),
                     wrap=s.wrap,
                     casts_shadow=not source.in_picture,
                     name=source.path,
@@ -460,27 +465,43 @@ class StageScene:
 
 
 def _preview_surface(prim: Usd.Prim) -> dict:
-    """What the bound UsdPreviewSurface says about the diffuse colour (empty: no material)."""
+    """What the bound UsdPreviewSurface says about the mesh's colour (empty: no material).
+
+    The diffuse colour (constant or UsdUVTexture) is used, lit. A surface
+    whose diffuse colour is black and whose ``emissiveColor`` is a texture or
+    a non-black constant (an unlit card, as the picture plate) is drawn unlit
+    with the emissive colour instead (``info["emissive"]``).
+    """
     material, _ = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()
     if not material:
         return {}
     shader, _, _ = material.ComputeSurfaceSource()
     if not shader or shader.GetIdAttr().Get() != "UsdPreviewSurface":
         return {}
-    diffuse = shader.GetInput("diffuseColor")
-    info: dict = {"color": np.array([0.18, 0.18, 0.18], np.float32)}
-    if not diffuse:
+    diffuse = _shader_input(shader, "diffuseColor", (0.18, 0.18, 0.18))
+    emissive = _shader_input(shader, "emissiveColor", (0.0, 0.0, 0.0))
+    black = "file" not in diffuse and not np.any(diffuse["color"] > 0)
+    if black and ("file" in emissive or np.any(emissive["color"] > 0)):
+        emissive["emissive"] = True
+        return emissive
+    return diffuse
+
+
+def _shader_input(shader: UsdShade.Shader, name: str, default) -> dict:
+    """{"color": constant} or a UsdUVTexture's settings for a colour input of ``shader``."""
+    info: dict = {"color": np.array(default, np.float32)}
+    inp = shader.GetInput(name)
+    if not inp:
         return info
-    for attr in diffuse.GetValueProducingAttributes():
+    for attr in inp.GetValueProducingAttributes():
         if UsdShade.Input.IsInput(attr):
             value = attr.Get()
             if value is not None:
                 info["color"] = np.array(value, np.float32)
             continue
         source = UsdShade.Shader(attr.GetPrim())
-        if source.GetIdAttr().Get() != "UsdUVTexture":
-            continue
-        info.update(_uv_texture(source))
+        if source.GetIdAttr().Get() == "UsdUVTexture":
+            info.update(_uv_texture(source))
     return info
 
 
