@@ -1,7 +1,6 @@
 """Template importers (UsdSkel, glTF, mesh + JSON): re-exported stages validate, and
 OpenUSD's skinning of them equals the source's, in the bind pose and a posed frame."""
 
-
 import numpy as np
 import pytest
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
@@ -226,3 +225,157 @@ def test_synthetic_usd_asset_all_branches(tmp_path):
         ours.GetPrimAtPath("/Character/Body")
     ).GetMaterialBindSubsets()
     assert len(subsets) == 3
+
+
+# --- glTF: compared with skinning computed here from the glTF data -----------------------
+
+_GL_TYPES = {5120: "i1", 5121: "u1", 5122: "i2", 5123: "u2", 5125: "u4", 5126: "f4"}
+_GL_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
+
+
+def _acc(g, i):
+    a = g.accessors[i]
+    v = g.bufferViews[a.bufferView]
+    dt = np.dtype("<" + _GL_TYPES[a.componentType])
+    width = _GL_WIDTH[a.type]
+    stride = v.byteStride or dt.itemsize * width
+    base = (v.byteOffset or 0) + (a.byteOffset or 0)
+    blob = g.binary_blob()
+    rows = [np.frombuffer(blob, dt, width, base + r * stride) for r in range(a.count)]
+    out = np.array(rows, dtype=np.float64)
+    if a.normalized:
+        out /= np.iinfo(dt).max
+    return out
+
+
+def _trs(t, r, s):
+    from scipy.spatial.transform import Rotation
+
+    m = np.eye(4)  # column-vector T @ R @ S
+    m[:3, :3] = Rotation.from_quat(r).as_matrix() * np.asarray(s)
+    m[:3, 3] = t
+    return m
+
+
+def _gltf_worlds(g, anim=None, time=None):
+    """Column-vector world matrices of every node, at rest or with an animation sampled."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    trs = {}
+    for i, n in enumerate(g.nodes):
+        if n.matrix:
+            trs[i] = np.array(n.matrix, dtype=float).reshape(4, 4).T
+        else:
+            trs[i] = [
+                list(n.translation or [0, 0, 0]),
+                list(n.rotation or [0, 0, 0, 1]),
+                list(n.scale or [1, 1, 1]),
+            ]
+    if anim is not None:
+        for ch in anim.channels:
+            smp = anim.samplers[ch.sampler]
+            times = _acc(g, smp.input).ravel()
+            vals = _acc(g, smp.output)
+            if smp.interpolation == "CUBICSPLINE":
+                vals = vals[1::3]
+            k = int(np.clip(np.searchsorted(times, time) - 1, 0, len(times) - 2))
+            u = float(np.clip((time - times[k]) / (times[k + 1] - times[k]), 0, 1))
+            if smp.interpolation == "STEP":
+                u = 0.0
+            path = ch.target.path
+            if path == "rotation":
+                value = Slerp([0, 1], Rotation.from_quat(vals[k : k + 2]))(u).as_quat()
+            elif path in ("translation", "scale"):
+                value = (1 - u) * vals[k] + u * vals[k + 1]
+            else:
+                continue
+            slot = {"translation": 0, "rotation": 1, "scale": 2}[path]
+            trs[ch.target.node][slot] = list(value)
+    local = {i: (v if isinstance(v, np.ndarray) else _trs(*v)) for i, v in trs.items()}
+    world = {}
+
+    def visit(i, parent):
+        world[i] = parent @ local[i]
+        for c in g.nodes[i].children or []:
+            visit(c, world[i])
+
+    for r in g.scenes[g.scene or 0].nodes:
+        visit(r, np.eye(4))
+    return world
+
+
+def _gltf_points(g, world):
+    """Reference positions (V, 3): skinned Σ w · W_j · IBM_j · v, rigid W_node · v."""
+    out = []
+    for i, n in sorted(world.items(), key=lambda kv: kv[0]):
+        del n
+        node = g.nodes[i]
+        if node.mesh is None:
+            continue
+        for prim in g.meshes[node.mesh].primitives:
+            v = np.c_[
+                _acc(g, prim.attributes.POSITION),
+                np.ones(g.accessors[prim.attributes.POSITION].count),
+            ]
+            if node.skin is None:
+                out.append((v @ world[i].T)[:, :3])
+                continue
+            skin = g.skins[node.skin]
+            ibm = _acc(g, skin.inverseBindMatrices).reshape(-1, 4, 4).transpose(0, 2, 1)
+            mats = np.stack([world[j] @ ibm[k] for k, j in enumerate(skin.joints)])
+            ji = _acc(g, prim.attributes.JOINTS_0).astype(int)
+            wt = _acc(g, prim.attributes.WEIGHTS_0)
+            p = np.einsum("vkij,vj->vki", mats[ji], v)[..., :3]
+            out.append((p * wt[..., None]).sum(1) / wt.sum(1, keepdims=True))
+    return np.concatenate(out)
+
+
+def _locals_from_gltf(g, world, ours):
+    """Our joints' local transforms (row vectors) from glTF node worlds, by joint name."""
+    node_of = {n.name: i for i, n in enumerate(g.nodes)}
+    skel = the_skeleton(ours)
+    tokens = [str(t) for t in skel.GetJointsAttr().Get()]
+    names = list(skel.GetPrim().GetAttribute("usdanim:originalJointNames").Get())
+    by_token = dict(zip(tokens, names, strict=True))
+    out = []
+    for tok in tokens:
+        w = world[node_of[by_token[tok]]]
+        parent = tok.rsplit("/", 1)[0] if "/" in tok else None
+        if parent is not None:
+            w = np.linalg.inv(world[node_of[by_token[parent]]]) @ w
+        out.append(w.T)
+    return np.array(out)
+
+
+def test_robot_expressive_glb(shared_data, tmp_path):
+    import pygltflib
+    from scipy.spatial import cKDTree
+
+    src = shared_data / "templates" / "RobotExpressive.glb"
+    g = pygltflib.GLTF2().load(str(src))
+    template = load_template(src)
+    assert template.n_joints == 43 and len(template.materials) == 3
+    out = write_template_stage(template, tmp_path / "robot.usda")
+    assert validation_errors(Usd.Stage.Open(str(out))) == []
+    tol = 1e-4 * template.height
+    # Rest pose: UsdSkel on our stage vs the glTF formula, vertices matched by position
+    # (the importer dropped 4 unreferenced vertices of 3 degenerate triangles).
+    rest = _gltf_worlds(g)
+    expected_rest = _gltf_points(g, rest)
+    assert len(expected_rest) == 7214
+    ours = flattened(out)
+    author_pose(ours, _locals_from_gltf(g, rest, ours), 1.0)
+    got_rest = baked_points(ours, 1.0)
+    dist, match = cKDTree(expected_rest).query(got_rest)
+    assert dist.max() < tol
+    # An animated frame of 'Wave' (a clip that moves the arms), halfway through.
+    anim = next(a for a in g.animations if a.name == "Wave")
+    times = _acc(g, anim.samplers[0].input).ravel()
+    t = float(times[len(times) // 2])
+    posed = _gltf_worlds(g, anim, t)
+    expected = _gltf_points(g, posed)[match]
+    ours = flattened(out)
+    author_pose(ours, _locals_from_gltf(g, posed, ours), 1.0)
+    got = baked_points(ours, 1.0)
+    assert np.abs(expected - expected_rest[match]).max() > 0.05 * template.height
+    assert np.abs(got - expected).max() < tol

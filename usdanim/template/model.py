@@ -76,12 +76,16 @@ class Material:
     diffuse_color : (3,) float64
         Linear RGB in [0, 1], used when there is no texture.
     texture : str or None
-        Path of a diffuse image file (absolute, or as the source spelt it).
+        Path of a diffuse image file (absolute, or as the source spelt it); for an
+        image embedded in the source, just a file name (its bytes in ``texture_data``).
+    texture_data : bytes or None
+        The encoded image (PNG, JPEG ...) when it was embedded in the source.
     """
 
     name: str = "Skin"
     diffuse_color: tuple[float, float, float] = (0.8, 0.65, 0.55)
     texture: str | None = None
+    texture_data: bytes | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         color = tuple(float(c) for c in self.diffuse_color)

@@ -249,7 +249,7 @@ def write_template_stage(template: Template, path: str | os.PathLike[str]) -> Pa
     """
     target = Path(path)
     stage = new_stage(up_axis="Y", meters_per_unit=1.0)
-    copies: list[tuple[Path, Path]] = []
+    copies: list[tuple[str | bytes, Path]] = []
     assets: dict[int, str] = {}
     names = sanitize_names([m.name or "Material" for m in template.materials])
     for i, material in enumerate(template.materials):
@@ -257,11 +257,14 @@ def write_template_stage(template: Template, path: str | os.PathLike[str]) -> Pa
             src = material.texture
             suffix = Path(src.rstrip("]").replace("[", "/")).suffix.lower() or ".png"
             dst = target.parent / f"{target.stem}.{names[i]}{suffix}"
-            copies.append((src, dst))
+            copies.append((material.texture_data or src, dst))
             assets[i] = dst.name
     author_template(stage, template, texture_assets=assets)
     for src, dst in copies:
-        _copy_asset(src, dst)
+        if isinstance(src, bytes):
+            dst.write_bytes(src)
+        else:
+            _copy_asset(src, dst)
     try:
         return save_stage(stage, target)
     finally:
