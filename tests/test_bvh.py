@@ -439,3 +439,12 @@ def test_checked_path_reads_the_same_values_as_the_fast_path(monkeypatch, eol):
     monkeypatch.setattr(reader, "_fast_rows", lambda *a: None)
     checked = parse_bvh(text).frames
     assert np.array_equal(fast, values) and np.array_equal(checked, values)
+
+
+def test_writer_refuses_names_other_readers_cannot_split():
+    bvh = parse_bvh(
+        "HIERARCHY\nROOT Left Arm\n{\nOFFSET 0 0 0\n}\nMOTION\nFrames: 1\nFrame Time: 1\n\n"
+    )
+    assert bvh.names == ("Left Arm",) and bvh.frames.shape == (1, 0)
+    with pytest.raises(ValueError, match="without spaces"):
+        format_bvh(bvh)

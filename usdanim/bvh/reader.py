@@ -1,15 +1,20 @@
 """Reading BVH files: a line parser for the hierarchy, one vectorised pass for the motion.
 
 The hierarchy is short and parsed line by line. The motion block can hold
-millions of values: it is checked and converted with whole-array numpy
-operations (token starts and line breaks found on the raw bytes, values
-converted by one ``np.fromstring`` call); only when that finds a problem does
-a slow path walk the lines to name the exact line and value.
+millions of values: a clean block is read by numpy's C text reader
+(``np.loadtxt``) in one call; if that reports anything (a bad value, a short
+or long row, NaN, CR-only line endings), a checked path finds token starts and
+line breaks on the raw bytes with whole-array numpy operations, validates
+every row's length at once, converts the values with one ``np.fromstring``
+call and only then, chunk by chunk, locates the exact line and value of an
+error.
 
 Accepted variations: tabs, CRLF / LF / CR and mixed line endings, blank lines,
 extra or trailing spaces, a UTF-8 byte-order mark, keywords in any case,
-``{`` on the ROOT/JOINT line, numbers like ``.5``, ``-1.``, ``1e-3``.
-Rows after the declared ``Frames:`` count are ignored with a logged warning.
+``{`` on the ROOT/JOINT line, joint names with spaces, numbers like ``.5``,
+``-1.``, ``1e-3``. ``Frames:`` must be at least 1. Rows after the declared
+``Frames:`` count are ignored with a logged warning (many exporters append a
+stray row; the count is what the header promises).
 """
 
 from __future__ import annotations

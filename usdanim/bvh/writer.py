@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -40,6 +41,12 @@ def format_bvh(bvh: BvhFile, *, precision: int = 6) -> str:
     """
     if not 0 <= precision <= 17:
         raise ValueError("precision must be between 0 and 17 decimals")
+    for j in bvh.joints:
+        if not j.name or re.search(r"[\s{}]", j.name):
+            raise ValueError(
+                f"joint name {j.name!r} cannot be written to BVH: names must be non-empty, "
+                "without spaces or braces (most BVH readers split on whitespace)"
+            )
     children: list[list[int]] = [[] for _ in bvh.joints]
     for i, j in enumerate(bvh.joints):
         if j.parent >= 0:
