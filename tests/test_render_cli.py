@@ -177,3 +177,15 @@ def test_missing_stage_usage_errors_and_input_protection(stage_file, tmp_path, r
     assert (stage_file.parent / "plate.png").read_bytes() == before
     r = run_cli("render", stage_file, "-o", stage_file)
     assert r.code == 1 and "unknown output type" in r.err
+
+
+def test_outputs_are_deterministic(stage_file, tmp_path, run_cli):
+    for name in ("a.png", "a.exr", "a.mp4", "a.gif"):
+        digests = []
+        for run in ("1", "2"):
+            (tmp_path / run).mkdir(exist_ok=True)
+            out = tmp_path / run / name
+            frames = ["--frames", "0:1:0.5"] if name.endswith(("mp4", "gif")) else []
+            assert run_cli("render", stage_file, "-o", out, "--shadow", *frames).code == 0
+            digests.append(out.read_bytes())
+        assert digests[0] == digests[1], name

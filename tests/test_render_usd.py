@@ -263,3 +263,30 @@ def test_plate_written_by_usdanim_picture_is_composited(tmp_path):
     assert wide.background is None
     rgba = wide.render(0.0)
     np.testing.assert_allclose(rgba[:, 16 : 16 + w, :3], srgb8_to_linear(pixels), atol=1e-4)
+
+
+def test_z_up_stage_is_seen_upright_and_its_camera_as_authored():
+    stage = Usd.Stage.CreateInMemory()
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
+    pts, quads = column(width=0.3, height=1.8)
+    pts = pts[:, [0, 2, 1]] * [1, -1, 1]  # stand the column along +z (y-up -> z-up)
+    mesh = UsdGeom.Mesh.Define(stage, "/Column")
+    mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(pts.astype(np.float32)))
+    mesh.GetFaceVertexCountsAttr().Set(Vt.IntArray([4] * len(quads)))
+    mesh.GetFaceVertexIndicesAttr().Set(Vt.IntArray.FromNumpy(quads.ravel().astype(np.int32)))
+    cam = UsdGeom.Camera.Define(stage, "/Cam")  # looks along +y from y = -10, z up
+    cam.AddTranslateOp().Set(Gf.Vec3d(0.2, -10, 0.9))
+    cam.AddRotateXOp().Set(90.0)
+    cam.GetProjectionAttr().Set(UsdGeom.Tokens.orthographic)
+    cam.GetHorizontalApertureAttr().Set(30.0)
+    cam.GetVerticalApertureAttr().Set(30.0)
+    front = RenderSession(stage, [0.0], view="front", size=(64, 64)).render(0.0)
+    ys, xs = np.nonzero(front[..., 3] > 0)
+    assert np.ptp(ys) > 4 * np.ptp(xs)  # upright: tall and thin
+    through = RenderSession(stage, [0.0], size=(64, 64), samples=1).render(0.0)
+    # Reference: the stage as authored (no up-axis turn), through its own camera.
+    raw = StageScene(stage).raster_meshes(0.0)
+    m = read_camera(stage, "/Cam", 0.0, 1.0).world_to_clip
+    direct = render(raw, m, 64, 64, samples=1, light=None)
+    np.testing.assert_array_equal(through[..., 3], direct.alpha)
+    assert direct.alpha.sum() > 100

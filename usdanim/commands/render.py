@@ -30,7 +30,7 @@ Size: --size WxH, default the plate's size, else 512 on the longer side."""
 log = logging.getLogger("usdanim.commands.render")
 
 _SIZE = re.compile(r"^\s*(\d+)\s*[xX]\s*(\d+)\s*$")
-_MAX_SIDE = 8192
+_MAX_SIDE = 4096
 
 
 def _size(text: str) -> tuple[int, int]:

@@ -87,6 +87,7 @@ def view_camera(
     *,
     phase: float = 0.0,
     margin: float = 0.08,
+    points: np.ndarray | None = None,
 ) -> np.ndarray:
     """World → clip matrix of a named free camera framing a box.
 
@@ -102,6 +103,10 @@ def view_camera(
         For ``orbit``: the fraction of the turn, in [0, 1).
     margin
         Empty border around the box, as a fraction of its framed size.
+    points : (N, 3) float, optional
+        Points inside the box (e.g. a subsample of the character over its
+        frames): when given, the view is fitted to them instead of to the
+        box's corners, which frames thin shapes (outstretched arms) tighter.
 
     Returns
     -------
@@ -118,6 +123,10 @@ def view_camera(
     centre = (lo + hi) / 2
     corners = _corners(lo, hi) - centre
     radius = float(np.linalg.norm(hi - lo) / 2)
+    if points is not None:
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        if len(pts):
+            corners = pts - centre
     if view in ("front", "side", "back"):
         azimuth = {"front": 0.0, "side": 90.0, "back": 180.0}[view]
         d = _direction(azimuth, 0.0)

@@ -73,6 +73,7 @@ def _write_oiio(path: Path, pixels: np.ndarray, fmt) -> None:
 
     h, w, c = pixels.shape
     spec = oiio.ImageSpec(w, h, c, fmt)
+    spec.attribute("DateTime", "")  # no time stamp: the same frame gives the same bytes
     if c == 4:
         spec.channelnames = ("R", "G", "B", "A")
         spec.alpha_channel = 3
@@ -176,6 +177,7 @@ class MovieWriter:
 
         h, w = pixels.shape[:2]
         spec = oiio.ImageSpec(w, h, 3, oiio.UINT8)
+        spec.attribute("DateTime", "")
         num, den = _rational(self.fps)
         spec.attribute("FramesPerSecond", oiio.TypeDesc("rational"), (num, den))
         spec.attribute("gif:LoopCount", 0)  # loop forever

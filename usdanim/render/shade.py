@@ -34,8 +34,12 @@ __all__ = [
     "render",
     "shadow_mask",
     "sample_texture",
+    "MAX_SAMPLES",
 ]
 
+#: Largest number of samples per frame; supersampling is reduced above it (a 4096 x 4096
+#: image is rendered with one sample per pixel).
+MAX_SAMPLES = 1 << 24
 _WRAP_BORDER = {"repeat": "WRAP", "clamp": "REPLICATE", "mirror": "REFLECT", "black": "CONSTANT"}
 
 
@@ -355,7 +359,8 @@ def render(
     light
         Directional + ambient light; None renders every mesh unlit.
     samples
-        Supersampling factor per axis (1: no antialiasing; 2: 4 samples per pixel).
+        Supersampling factor per axis (1: no antialiasing; 2: 4 samples per
+        pixel); lowered when the frame would exceed :data:`MAX_SAMPLES` samples.
     background : (H, W, 3) or (H, W, 4) float32, optional
         Linear RGB (opaque) or premultiplied RGBA image behind the geometry;
         None: transparent.
@@ -370,6 +375,8 @@ def render(
     m = np.asarray(world_to_clip, dtype=np.float64)
     if m.shape != (4, 4) or not np.isfinite(m).all():
         raise ValueError("world_to_clip must be a finite 4x4 matrix")
+    while samples > 1 and (width * samples) * (height * samples) > MAX_SAMPLES:
+        samples -= 1  # bound the memory of the sample buffers (~40 bytes per sample)
     sw, sh = width * samples, height * samples
     offsets = np.cumsum([0] + [len(x.faces) for x in meshes]).astype(np.int64)
     voff = np.cumsum([0] + [len(x.points) for x in meshes])

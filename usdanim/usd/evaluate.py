@@ -52,6 +52,7 @@ __all__ = [
     "triangulate",
     "read_camera",
     "list_cameras",
+    "y_up_matrix",
     "time_range",
 ]
 
@@ -183,6 +184,17 @@ def triangulate(counts, indices, holes=(), *, left_handed: bool = False, path: s
     return indices[corners], corners, polygon
 
 
+def y_up_matrix(stage: Usd.Stage) -> np.ndarray:
+    """(4, 4) row-vector rotation from the stage's up axis to y up (identity for Y-up stages).
+
+    Z up: ``(x, y, z) → (x, z, -y)``, so a Z-up character facing -y faces +z.
+    """
+    m = np.eye(4)
+    if UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z:
+        m[:3, :3] = [[1, 0, 0], [0, 0, -1], [0, 1, 0]]
+    return m
+
+
 def list_cameras(stage: Usd.Stage) -> list[str]:
     """Paths of every UsdGeom.Camera on the stage, in traversal order."""
     return [str(p.GetPath()) for p in stage.Traverse() if p.IsA(UsdGeom.Camera)]
@@ -240,11 +252,17 @@ class StageScene:
         An open stage.
     exclude
         Prim paths whose subtrees are left out (e.g. ``/Picture``).
+    world : (4, 4) float, optional
+        Applied after each mesh's local-to-world transform (e.g.
+        :func:`y_up_matrix` to see a Z-up stage in usdanim's y-up world).
     """
 
-    def __init__(self, stage: Usd.Stage, *, exclude: tuple[str, ...] = ()) -> None:
+    def __init__(
+        self, stage: Usd.Stage, *, exclude: tuple[str, ...] = (), world: np.ndarray | None = None
+    ) -> None:
         self.stage = stage
         self.exclude = tuple(exclude)
+        self.world = None if world is None else np.asarray(world, dtype=np.float64)
         self._cache = UsdSkel.Cache()
         self._textures: dict[str, np.ndarray] = {}
         self._skinning: dict[str, tuple[UsdSkel.SkeletonQuery, UsdSkel.SkinningQuery]] = {}
@@ -433,6 +451,8 @@ class StageScene:
                 to_world = xf_cache.GetLocalToWorldTransform(prim)
             p = np.asarray(pts, dtype=np.float64).reshape(-1, 3)
             m = np.array(to_world, dtype=np.float64)
+            if self.world is not None:
+                m = m @ self.world
             out.append(p @ m[:3, :3] + m[3, :3])
         return out
 

@@ -13,8 +13,8 @@ Choices (documented in ``usdanim render --help``):
 
 - **Camera**: ``camera`` (a prim path), else ``/Picture/Camera`` when the
   stage has it, else its first camera, else the free ``front`` view. Free
-  views (:mod:`usdanim.render.camera_views`) frame the union of the meshes'
-  bounds over ``times`` and leave everything under ``/Picture`` out.
+  views (:mod:`usdanim.render.camera_views`) frame the meshes' points over
+  (up to 60 of) the ``times`` and leave everything under ``/Picture`` out.
 - **Plate**: through a stage camera, the plate is the textured mesh under
   ``/Picture``. When that card exactly fills the view (its corners project
   within half a pixel of the image corners, its ``st`` running from (0, 0)
@@ -22,6 +22,8 @@ Choices (documented in ``usdanim render --help``):
   texture is resized to the image and composited directly behind everything,
   pixel for pixel; otherwise the card is drawn as an unlit mesh. ``plate=False``
   leaves it out.
+- **Up axis**: a Z-up stage is turned to y up (``(x, y, z) → (x, z, -y)``)
+  for the free views, the light and the shadow; stage cameras see it as authored.
 - **Light**: from the upper front-left of the first frame's camera, fixed in
   the world for the whole session (so an orbit shows the shading turn);
   ambient 0.35.
@@ -41,7 +43,7 @@ from usdanim.errors import InputError
 from usdanim.names import PICTURE_PATH
 from usdanim.render.camera_views import camera_relative_light, view_camera
 from usdanim.render.shade import GroundShadow, Light, render
-from usdanim.usd.evaluate import StageScene, list_cameras, read_camera, time_range
+from usdanim.usd.evaluate import StageScene, list_cameras, read_camera, time_range, y_up_matrix
 
 __all__ = ["RenderSession", "DEFAULT_LONG_SIDE", "PICTURE_CAMERA"]
 
@@ -99,7 +101,9 @@ class RenderSession:
         self.samples = samples
         self.transparent = transparent
         self._source = source or stage.GetRootLayer().identifier
-        self.scene = StageScene(stage)
+        # Everything is seen in usdanim's y-up world; stage cameras are converted to match.
+        self.to_y_up = y_up_matrix(stage)
+        self.scene = StageScene(stage, world=self.to_y_up)
         #: Files the render reads (the stage's layers and textures): never to be overwritten.
         self.inputs = [
             layer.realPath for layer in stage.GetUsedLayers() if layer.realPath
@@ -153,7 +157,7 @@ class RenderSession:
         if pts is None or plate_mesh.uv is None:
             return False
         width, height = self.size
-        m = read_camera(self.stage, self.camera_path, self.times[0], width / height).world_to_clip
+        m = self._stage_camera(self.times[0], width / height)
         clip = pts @ m[:3] + m[3]
         ndc = clip[:, :2] / clip[:, 3:4]
         lo, hi = ndc.min(0), ndc.max(0)
@@ -180,6 +184,7 @@ class RenderSession:
         """Bounding box and ground height of the drawn, non-picture meshes over the times."""
         picks = np.unique(np.round(np.linspace(0, len(self.times) - 1, _BOUNDS_FRAMES)))
         lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+        cloud = []
         for i in picks.astype(int):
             for src, pts in zip(
                 self.scene.meshes, self.scene.points(self.times[i], skip=self.skip), strict=True
@@ -187,6 +192,8 @@ class RenderSession:
                 if pts is None or src.in_picture or not len(pts):
                     continue
                 lo, hi = np.minimum(lo, pts.min(0)), np.maximum(hi, pts.max(0))
+                cloud.append(pts[:: max(1, len(pts) // 2000)])  # framing needs no more
+        self.framing_points = np.concatenate(cloud) if cloud else None
         if not np.isfinite(lo).all():
             if self.view is not None:
                 raise InputError(
@@ -206,9 +213,14 @@ class RenderSession:
         """World → clip matrix for the ``index``-th time code."""
         if self.view is not None:
             phase = index / len(self.times)
-            return view_camera(self.view, *self.bbox, self.aspect, phase=phase)
-        t = self.times[index]
-        return read_camera(self.stage, self.camera_path, t, self.aspect).world_to_clip
+            return view_camera(
+                self.view, *self.bbox, self.aspect, phase=phase, points=self.framing_points
+            )
+        return self._stage_camera(self.times[index], self.aspect)
+
+    def _stage_camera(self, time: float, aspect: float) -> np.ndarray:
+        m = read_camera(self.stage, self.camera_path, time, aspect).world_to_clip
+        return np.linalg.inv(self.to_y_up) @ m  # points arrive already turned to y up
 
     def render(self, time: float) -> np.ndarray:
         """(H, W, 4) linear premultiplied RGBA of ``time`` (one of ``times`` for orbits)."""
