@@ -48,3 +48,12 @@ def builtin_small():
     from usdanim.template.builtin import builtin_template
 
     return builtin_template(3000)
+
+
+def pytest_configure(config):
+    """Register usdanim's schema plugin before any test touches OpenUSD: the schema
+    registry is built on the first stage or schema query, and a plugin registered
+    after that is never seen (DESIGN.md pitfalls), so test order must not matter."""
+    from usdanim.usd import schema
+
+    schema.register()

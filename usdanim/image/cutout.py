@@ -385,23 +385,23 @@ def cut_out(
     """
     if kind not in KINDS:
         raise InputError(f"--kind {kind!r}: use one of {', '.join(KINDS)}")
-    h, w = rgb.shape[:2]
-    if mask is not None:
-        return Cutout(check_mask(mask), "mask", "photo" if kind == "auto" else kind)
-    if alpha is not None and rect is None and float(alpha.min()) < 0.5 <= float(alpha.max()):
-        return Cutout(check_mask(alpha >= 0.5, "picture's alpha"), "alpha",
-                      "photo" if kind == "auto" else kind)  # fmt: skip
     resolved = classify_kind(rgb) if kind == "auto" else kind
+    if mask is not None:
+        return Cutout(check_mask(mask), "mask", resolved)
+    if alpha is not None and rect is None and float(alpha.min()) < 0.5 <= float(alpha.max()):
+        return Cutout(check_mask(alpha >= 0.5, "picture's alpha"), "alpha", resolved)
     if rect is None:
+        if resolved == "drawing":
+            guess = Cutout(_check_separated(drawing_mask(rgb, None, fg=fg, bg=bg), None),
+                           "guess", resolved)  # fmt: skip
+        else:
+            rect = guess_rect(rgb)
+            region = _check_separated(grabcut(rgb, rect, fg=fg, bg=bg), rect)
+            guess = Cutout(region, "guess", resolved, rect)
         log.warning(
             "no --mask or --rect given: the cut-out is an automatic guess; check the overlay"
         )
-        if resolved == "drawing":
-            region = _check_separated(drawing_mask(rgb, None, fg=fg, bg=bg), None)
-            return Cutout(region, "guess", resolved)
-        rect = guess_rect(rgb)
-        region = _check_separated(grabcut(rgb, rect, fg=fg, bg=bg), rect)
-        return Cutout(region, "guess", resolved, rect)
+        return guess
     if resolved == "drawing":
         region = drawing_mask(rgb, rect, fg=fg, bg=bg)
         return Cutout(_check_separated(region, rect), "drawing", resolved, rect)
