@@ -15,8 +15,10 @@ The gait, per cycle phase φ = 2π·t/T (left leg φ, right leg φ + π): hip fl
 near flat, pelvis yaw and roll, spine counter-rotation, and arms swinging
 opposite the legs (the left arm forward with the right leg). The hips' height
 is set every frame so that the lowest point of the feet touches y = 0, and
-their forward motion so that the supporting foot does not slide. A motion of
-whole cycles loops: the pose after the last frame is the first frame's.
+their forward motion follows the supporting foot (smoothed to four harmonics,
+so it slides by under 3 cm). The hip joints (LHipJoint, RHipJoint) undo the
+pelvis rotation so the legs swing in the walking direction. A motion of whole
+cycles loops: the pose after the last frame is the first frame's.
 """
 
 from __future__ import annotations
