@@ -151,3 +151,20 @@ def test_stage_with_the_schema_opens_with_its_values_without_the_plugin(tmp_path
     assert lines[0] == "['UsdanimPictureAPI']"
     assert lines[1] == "[Gf.Vec2f(10.0, 5.0), Gf.Vec2f(5.0, 20.0), Gf.Vec2f(20.0, 20.0)]"
     assert lines[2] == "['body']" and lines[3] == "pic_plate.png" and lines[4] == "0.01"
+
+
+def test_pxr_pluginpath_name_makes_other_usd_apps_see_the_schema(tmp_path):
+    """What the README tells usdview users: PXR_PLUGINPATH_NAME=<usdanim>/usd/plugin."""
+    import os
+
+    code = (
+        "from pxr import Usd\n"
+        "d = Usd.SchemaRegistry().FindAppliedAPIPrimDefinition('UsdanimPictureAPI')\n"
+        "print(d.GetAttributeDefinition('usdanim:contour:points').GetTypeName())\n"
+    )
+    env = dict(os.environ, PXR_PLUGINPATH_NAME=str(schema.PLUGIN_DIR))
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=tmp_path
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "float2[]"
