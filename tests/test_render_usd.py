@@ -290,3 +290,27 @@ def test_z_up_stage_is_seen_upright_and_its_camera_as_authored():
     direct = render(raw, m, 64, 64, samples=1, light=None)
     np.testing.assert_array_equal(through[..., 3], direct.alpha)
     assert direct.alpha.sum() > 100
+
+
+def test_material_subsets_become_parts_with_their_own_colour():
+    stage, mesh = quad_stage("vertex")
+    mesh.GetFaceVertexCountsAttr().Set([3, 3])  # two triangles: left-bottom and right-top
+    mesh.GetFaceVertexIndicesAttr().Set([0, 1, 3, 1, 2, 3])
+    for name, colour, face in (("Red", (1, 0, 0), 0), ("Blue", (0, 0, 1), 1)):
+        mat = UsdShade.Material.Define(stage, f"/Looks/{name}")
+        surf = UsdShade.Shader.Define(stage, f"/Looks/{name}/Surface")
+        surf.CreateIdAttr("UsdPreviewSurface")
+        surf.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(*colour))
+        mat.CreateSurfaceOutput().ConnectToSource(
+            surf.CreateOutput("surface", Sdf.ValueTypeNames.Token)
+        )
+        subset = UsdShade.MaterialBindingAPI(mesh.GetPrim()).CreateMaterialBindSubset(
+            name, Vt.IntArray([face])
+        )
+        UsdShade.MaterialBindingAPI.Apply(subset.GetPrim()).Bind(mat)
+    scene = StageScene(stage)
+    assert [m.subset for m in scene.meshes] == ["/Q/Red", "/Q/Blue"]
+    res = render(scene.raster_meshes(0.0), np.diag([1, 1, -0.5, 1.0]), 32, 32, light=None)
+    assert np.allclose(res.rgba[28, 3, :3], [1, 0, 0]) and np.allclose(
+        res.rgba[3, 28, :3], [0, 0, 1]
+    )

@@ -148,6 +148,9 @@ class RasterMesh:
         Whether the mesh casts the ground shadow.
     name : str
         For messages (e.g. the prim path).
+    normals : (V, 3) float64, optional
+        Unit vertex normals for the light; default: smooth normals of
+        ``faces`` (pass a whole mesh's when this is one of its material parts).
     """
 
     points: np.ndarray
@@ -160,6 +163,7 @@ class RasterMesh:
     wrap: tuple[str, str] = ("repeat", "repeat")
     casts_shadow: bool = True
     name: str = ""
+    normals: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         what = self.name or "mesh"
@@ -189,6 +193,11 @@ class RasterMesh:
         if color.shape not in ((3,), (nv, 3), (nf, 3, 3)):
             raise ValueError(f"{what}: color must be (3,), (V, 3) or (F, 3, 3)")
         object.__setattr__(self, "color", color)
+        if self.normals is not None:
+            normals = np.ascontiguousarray(self.normals, dtype=np.float64)
+            if normals.shape != pts.shape:
+                raise ValueError(f"{what}: normals must be (V, 3) like points")
+            object.__setattr__(self, "normals", normals)
         for w in self.wrap:
             if w not in _WRAP_BORDER:
                 raise ValueError(f"unknown texture wrap {w!r}; use one of {sorted(_WRAP_BORDER)}")
@@ -414,7 +423,8 @@ def _corner_intensity(mesh: RasterMesh, light: Light | None, front: np.ndarray) 
     """(F, 3) float32 Lambert + ambient light at each face corner (Gouraud)."""
     if light is None or not mesh.lit:
         return np.ones((len(mesh.faces), 3), np.float32)
-    nl = vertex_normals(mesh.points, mesh.faces) @ light.direction
+    normals = mesh.normals if mesh.normals is not None else vertex_normals(mesh.points, mesh.faces)
+    nl = normals @ light.direction
     amb, dif = light.ambient, light.diffuse_scale
     i_front = (amb + dif * np.maximum(nl, 0.0)).astype(np.float32)[mesh.faces]
     i_back = (amb + dif * np.maximum(-nl, 0.0)).astype(np.float32)[mesh.faces]

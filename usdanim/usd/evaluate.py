@@ -11,6 +11,8 @@ says, not what our in-memory arrays say:
   not applied (a warning says so).
 - **Other meshes**: ``points`` at the time code times the mesh's
   local-to-world transform (time-sampled points and transforms both work).
+- A mesh whose faces are bound to several materials through GeomSubsets
+  (family ``materialBind``) becomes one part per subset.
 - Meshes are skipped when invisible at that time or of purpose ``guide`` or
   ``proxy``. Polygons are fan-triangulated (holes dropped, ``leftHanded``
   orientation flipped to counter-clockwise); subdivision is ignored.
@@ -42,6 +44,7 @@ from pxr import Gf, Usd, UsdGeom, UsdShade, UsdSkel
 from usdanim.errors import InputError
 from usdanim.names import PICTURE_PATH
 from usdanim.render.color import srgb_to_linear
+from usdanim.render.raster import vertex_normals
 from usdanim.render.shade import RasterMesh
 
 __all__ = [
@@ -87,7 +90,7 @@ class SurfaceInfo:
 
 @dataclass(frozen=True, eq=False)
 class MeshSource:
-    """The time-independent part of one mesh prim, triangulated.
+    """The time-independent part of one mesh prim (or of one of its material subsets).
 
     Attributes
     ----------
@@ -103,6 +106,9 @@ class MeshSource:
         True when OpenUSD's skinning poses it.
     in_picture : bool
         True for meshes under ``/Picture`` (the plate card).
+    subset : str or None
+        The material-bind GeomSubset this part is, if any (a mesh with
+        several materials has one part per subset, sharing its points).
     """
 
     path: str
@@ -112,6 +118,7 @@ class MeshSource:
     double_sided: bool
     skinned: bool
     in_picture: bool
+    subset: str | None = None
 
 
 @dataclass(frozen=True)
@@ -281,10 +288,9 @@ class StageScene:
                 purpose = UsdGeom.Imageable(prim).ComputePurpose()
                 if purpose in (UsdGeom.Tokens.guide, UsdGeom.Tokens.proxy):
                     continue
-                source = self._read_mesh(prim)
-                if source is not None:
-                    self.meshes.append(source)
-                    self._prims.append(prim)
+                parts = self._read_mesh(prim)
+                self.meshes.extend(parts)
+                self._prims.extend([prim] * len(parts))
 
     # -- skinning --------------------------------------------------------------
     def _add_skel_root(self, root: UsdSkel.Root) -> None:
@@ -303,14 +309,15 @@ class StageScene:
                     self._skinning[str(target.GetPrim().GetPath())] = (skel_query, target)
 
     # -- topology and surface ----------------------------------------------------
-    def _read_mesh(self, prim: Usd.Prim) -> MeshSource | None:
+    def _read_mesh(self, prim: Usd.Prim) -> list[MeshSource]:
+        """The mesh's parts: one per material-bind GeomSubset, plus the rest of its faces."""
         mesh = UsdGeom.Mesh(prim)
         path = str(prim.GetPath())
         counts = mesh.GetFaceVertexCountsAttr().Get()
         indices = mesh.GetFaceVertexIndicesAttr().Get()
         points = mesh.GetPointsAttr().Get(Usd.TimeCode.EarliestTime())
         if counts is None or indices is None or points is None or not len(counts):
-            return None
+            return []
         holes = mesh.GetHoleIndicesAttr().Get() or []
         left = mesh.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded
         faces, corners, polygon = triangulate(counts, indices, holes, left_handed=left, path=path)
@@ -320,27 +327,50 @@ class StageScene:
                 path=_name(self.stage),
                 element=path,
             )
-        shader_info = _preview_surface(prim)
-        varname = shader_info.get("varname", "st")
-        uv = None
-        if shader_info.get("file") is not None:
-            uv = self._primvar_corners(prim, varname, 2, faces, corners, polygon)
-            if uv is None:
-                log.warning(
-                    "%s: the texture needs primvars:%s, which is missing; using its colour",
-                    path,
-                    varname,
+        # One part per GeomSubset of the materialBind family, plus the faces left to the mesh.
+        groups: list[tuple[Usd.Prim, np.ndarray, str | None]] = []
+        assigned = np.zeros(len(counts), bool)
+        for subset in UsdShade.MaterialBindingAPI(prim).GetMaterialBindSubsets():
+            ids = np.asarray(subset.GetIndicesAttr().Get() or [], dtype=np.int64)
+            ids = ids[(ids >= 0) & (ids < len(counts))]
+            member = np.zeros(len(counts), bool)
+            member[ids] = True
+            member &= ~assigned
+            assigned |= member
+            groups.append((subset.GetPrim(), member[polygon], str(subset.GetPath())))
+        rest = ~assigned[polygon]
+        if rest.any() or not groups:
+            groups.insert(0, (prim, rest, None))
+        double_sided = bool(mesh.GetDoubleSidedAttr().Get())
+        in_picture = path == PICTURE_PATH or path.startswith(PICTURE_PATH + "/")
+        parts = []
+        for bind_prim, tri, subset_path in groups:
+            f, c, pg = faces[tri], corners[tri], polygon[tri]
+            shader_info = _preview_surface(bind_prim)
+            varname = shader_info.get("varname", "st")
+            uv = None
+            if shader_info.get("file") is not None:
+                uv = self._primvar_corners(prim, varname, 2, f, c, pg)
+                if uv is None:
+                    log.warning(
+                        "%s: the texture needs primvars:%s, which is missing; using its colour",
+                        subset_path or path,
+                        varname,
+                    )
+            surface = self._surface(prim, shader_info, f, c, pg, uv is not None)
+            parts.append(
+                MeshSource(
+                    path=path,
+                    faces=f,
+                    uv=uv,
+                    surface=surface,
+                    double_sided=double_sided,
+                    skinned=path in self._skinning,
+                    in_picture=in_picture,
+                    subset=subset_path,
                 )
-        surface = self._surface(prim, shader_info, faces, corners, polygon, uv is not None)
-        return MeshSource(
-            path=path,
-            faces=faces,
-            uv=uv,
-            surface=surface,
-            double_sided=bool(mesh.GetDoubleSidedAttr().Get()),
-            skinned=path in self._skinning,
-            in_picture=path == PICTURE_PATH or path.startswith(PICTURE_PATH + "/"),
-        )
+            )
+        return parts
 
     def _primvar_corners(self, prim, name, width, faces, corners, polygon):
         """Primvar ``name`` expanded to (F, 3, width) float32 per triangle corner, or None."""
@@ -425,10 +455,15 @@ class StageScene:
         tc = Usd.TimeCode(time)
         xf_cache = UsdGeom.XformCache(tc)
         out: list[np.ndarray | None] = []
+        done: dict[str, np.ndarray | None] = {}  # parts of one prim share its points
         for source, prim in zip(self.meshes, self._prims, strict=True):
             if source.path in skip:
                 out.append(None)
                 continue
+            if source.path in done:
+                out.append(done[source.path])
+                continue
+            done[source.path] = None
             if UsdGeom.Imageable(prim).ComputeVisibility(tc) == UsdGeom.Tokens.invisible:
                 out.append(None)
                 continue
@@ -453,7 +488,8 @@ class StageScene:
             m = np.array(to_world, dtype=np.float64)
             if self.world is not None:
                 m = m @ self.world
-            out.append(p @ m[:3, :3] + m[3, :3])
+            done[source.path] = p @ m[:3, :3] + m[3, :3]
+            out.append(done[source.path])
         return out
 
     def raster_meshes(self, time: float, *, skip=()) -> list[RasterMesh]:
@@ -463,10 +499,17 @@ class StageScene:
         Meshes under ``/Picture`` (the plate card) are unlit and cast no shadow.
         """
         out = []
+        normals: dict[str, np.ndarray] = {}  # per prim, over all its parts' faces
         for source, pts in zip(self.meshes, self.points(time, skip=skip), strict=True):
             if pts is None:
                 continue
             s = source.surface
+            n = None
+            if source.subset is not None or self._multi_part(source.path):
+                if source.path not in normals:
+                    faces = np.concatenate([m.faces for m in self.meshes if m.path == source.path])
+                    normals[source.path] = vertex_normals(pts, faces)
+                n = normals[source.path]
             out.append(
                 RasterMesh(
                     pts,
@@ -478,10 +521,14 @@ class StageScene:
                     lit=not (source.in_picture or s.emissive),
                     wrap=s.wrap,
                     casts_shadow=not source.in_picture,
-                    name=source.path,
+                    name=source.subset or source.path,
+                    normals=n,
                 )
             )
         return out
+
+    def _multi_part(self, path: str) -> bool:
+        return sum(m.path == path for m in self.meshes) > 1
 
 
 def _preview_surface(prim: Usd.Prim) -> dict:
