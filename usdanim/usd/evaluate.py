@@ -60,7 +60,7 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
-_WRAPS = {"repeat": "repeat", "clamp": "clamp", "mirror": "mirror", "black": "black"}
+_WRAPS = ("repeat", "clamp", "mirror", "black")  # UsdUVTexture's; anything else: repeat
 
 
 @dataclass(frozen=True, eq=False)
@@ -257,18 +257,13 @@ class StageScene:
     ----------
     stage
         An open stage.
-    exclude
-        Prim paths whose subtrees are left out (e.g. ``/Picture``).
     world : (4, 4) float, optional
         Applied after each mesh's local-to-world transform (e.g.
         :func:`y_up_matrix` to see a Z-up stage in usdanim's y-up world).
     """
 
-    def __init__(
-        self, stage: Usd.Stage, *, exclude: tuple[str, ...] = (), world: np.ndarray | None = None
-    ) -> None:
+    def __init__(self, stage: Usd.Stage, *, world: np.ndarray | None = None) -> None:
         self.stage = stage
-        self.exclude = tuple(exclude)
         self.world = None if world is None else np.asarray(world, dtype=np.float64)
         self._cache = UsdSkel.Cache()
         self._textures: dict[str, np.ndarray] = {}
@@ -278,12 +273,7 @@ class StageScene:
                 self._add_skel_root(UsdSkel.Root(prim))
         self.meshes: list[MeshSource] = []
         self._prims: list[Usd.Prim] = []
-        it = iter(Usd.PrimRange(stage.GetPseudoRoot(), Usd.TraverseInstanceProxies()))
-        for prim in it:
-            path = str(prim.GetPath())
-            if any(path == e or path.startswith(e.rstrip("/") + "/") for e in self.exclude):
-                it.PruneChildren()
-                continue
+        for prim in Usd.PrimRange(stage.GetPseudoRoot(), Usd.TraverseInstanceProxies()):
             if prim.IsA(UsdGeom.Mesh):
                 purpose = UsdGeom.Imageable(prim).ComputePurpose()
                 if purpose in (UsdGeom.Tokens.guide, UsdGeom.Tokens.proxy):
@@ -588,7 +578,9 @@ def _uv_texture(tex: UsdShade.Shader) -> dict:
         "file": (asset.resolvedPath or "") if asset is not None else "",
         "asset": asset.path if asset is not None else "",
         "colorspace": str(value("sourceColorSpace", "auto")),
-        "wrap": tuple(_WRAPS.get(str(value(n, "repeat")), "repeat") for n in ("wrapS", "wrapT")),
+        "wrap": tuple(
+            w if w in _WRAPS else "repeat" for w in (str(value(n)) for n in ("wrapS", "wrapT"))
+        ),
     }
     scale, bias = value("scale"), value("bias")
     info["scale"] = None if scale is None else tuple(scale)
