@@ -303,6 +303,14 @@ def test_ground_shadow_falls_below_a_lifted_square():
     xs = np.nonzero(dark)[1]
     # World x 0.6..1.3 is pixel 41.6..64: ~22 x 26 pixels of shadow, all right of the square.
     assert 450 < dark.sum() < 650 and xs.min() >= 40
+    assert np.all(shifted.rgba[..., 3] == 1.0)  # the background stays opaque under the shadow
+    # Over nothing, the shadow is black with alpha = strength.
+    clear = render(
+        [RasterMesh(sq, f)], cam, 64, 64, light=Light(direction=[-1, 1, 0]), shadow=shadow
+    )
+    np.testing.assert_allclose(
+        clear.rgba[dark], np.broadcast_to([0, 0, 0, 0.5], (dark.sum(), 4)), atol=0.02
+    )
     assert np.isclose(res.rgba[res.alpha == 0][:, 0], 0.8).mean() > 0.95
 
 

@@ -403,20 +403,24 @@ def render(
     alpha = fg[..., 3].copy()
 
     if background is None:
-        bg = np.zeros((height, width, 4), np.float32)
+        bg_rgb = np.zeros((height, width, 3), np.float32)
+        bg_a = np.zeros((height, width), np.float32)
     else:
         bg = np.asarray(background, dtype=np.float32)
         if bg.ndim != 3 or bg.shape[:2] != (height, width) or bg.shape[2] not in (3, 4):
             raise ValueError(f"background must be ({height}, {width}, 3 or 4), got {bg.shape}")
-        if bg.shape[2] == 3:
-            bg = np.concatenate([bg, np.ones((height, width, 1), np.float32)], axis=2)
+        bg_rgb = bg[..., :3]
+        bg_a = np.ones((height, width), np.float32) if bg.shape[2] == 3 else bg[..., 3]
     if shadow is not None and light is not None and offsets[-1]:
-        s = shadow_mask(meshes, shadow, light, m, width, height)[..., None]
-        # Darken an opaque background; where there is none, add black with alpha s.
-        black = np.concatenate([np.zeros_like(bg[..., :3]), s], axis=2)
-        bg = bg * (1.0 - s) + black * (1.0 - bg[..., 3:4])
-    rgba = fg + (1.0 - alpha[..., None]) * bg
-    return RenderResult(rgba.astype(np.float32), alpha, samples, keys, tri_mesh)
+        # The shadow is a black layer of alpha s laid over the background ("over").
+        s = shadow_mask(meshes, shadow, light, m, width, height)
+        bg_rgb = bg_rgb * (1.0 - s)[..., None]
+        bg_a = s + (1.0 - s) * bg_a
+    rgba = np.empty((height, width, 4), np.float32)
+    rest = 1.0 - alpha
+    rgba[..., :3] = fg[..., :3] + rest[..., None] * bg_rgb
+    rgba[..., 3] = alpha + rest * bg_a
+    return RenderResult(rgba, alpha, samples, keys, tri_mesh)
 
 
 def _corner_intensity(mesh: RasterMesh, light: Light | None, front: np.ndarray) -> np.ndarray:
