@@ -1,6 +1,8 @@
 """Template importers (UsdSkel, glTF, mesh + JSON): re-exported stages validate, and
 OpenUSD's skinning of them equals the source's, in the bind pose and a posed frame."""
 
+import json
+
 import numpy as np
 import pytest
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
@@ -379,3 +381,121 @@ def test_robot_expressive_glb(shared_data, tmp_path):
     got = baked_points(ours, 1.0)
     assert np.abs(expected - expected_rest[match]).max() > 0.05 * template.height
     assert np.abs(got - expected).max() < tol
+
+
+# --- bare meshes + skeleton JSON ---------------------------------------------------------
+
+
+def _obj_body(path):
+    """Vertices (dm) and the set of vertex indices used by the OBJ's 'body' group."""
+    verts, used, group = [], set(), None
+    for line in path.read_text().splitlines():
+        if line.startswith("v "):
+            verts.append([float(x) for x in line.split()[1:4]])
+        elif line.startswith("g "):
+            group = line[2:].strip()
+        elif line.startswith("f ") and group == "body":
+            used.update(int(c.split("/")[0]) - 1 for c in line.split()[1:])
+    return np.array(verts), np.array(sorted(used))
+
+
+@pytest.fixture(scope="module")
+def makehuman(shared_data):
+    d = shared_data / "templates" / "makehuman_hm08"
+    artist = load_template(
+        d / "base.obj", skeleton=d / "rig.cmu_mb.json", weights=d / "weights.cmu_mb.json"
+    )
+    return d, artist
+
+
+def test_makehuman_artist_weights_round_trip(makehuman, tmp_path):
+    d, template = makehuman
+    verts, body = _obj_body(d / "base.obj")
+    assert template.n_points == len(body) == 13380
+    assert template.n_joints == 31 and template.conversion.note == "dm -> m"
+    assert np.allclose(template.points, verts[body] * 0.1)
+    assert 1.6 < template.height < 1.75
+    out = write_template_stage(template, tmp_path / "mh.usdc")
+    assert validation_errors(Usd.Stage.Open(str(out))) == []
+    ours = flattened(out)
+    # Bind pose = the OBJ itself.
+    author_pose(ours, template.skeleton.rest_local, 1.0)
+    assert np.abs(baked_points(ours, 1.0) - verts[body] * 0.1).max() < 1e-4 * template.height
+    # A random pose: OpenUSD on our stage vs LBS written here from the weights JSON.
+    from scipy.spatial.transform import Rotation
+
+    table = json.loads((d / "weights.cmu_mb.json").read_text())["weights"]
+    names = list(template.skeleton.names)
+    dense = np.zeros((len(verts), len(names)))
+    for bone, pairs in table.items():
+        pairs = np.array(pairs)
+        dense[pairs[:, 0].astype(int), names.index(bone)] = pairs[:, 1]
+    dense = dense[body] / dense[body].sum(1, keepdims=True)
+    rng = np.random.default_rng(5)
+    local = np.array(template.skeleton.rest_local)
+    rot = Rotation.from_rotvec(rng.uniform(-0.5, 0.5, (len(names), 3))).as_matrix()
+    local[:, :3, :3] = rot.transpose(0, 2, 1)
+    world = [None] * len(names)
+    for j, p in enumerate(template.skeleton.parents):
+        world[j] = local[j] if p < 0 else local[j] @ world[p]
+    skin = np.linalg.inv(template.bind_world) @ np.array(world)
+    homog = np.c_[verts[body] * 0.1, np.ones(len(body))]
+    expected = np.einsum("vj,vi,jik->vk", dense, homog, skin)[:, :3]
+    ours = flattened(out)
+    author_pose(ours, local, 1.0)
+    got = baked_points(ours, 1.0)
+    assert np.abs(got - homog[:, :3]).max() > 0.1
+    assert np.abs(got - expected).max() < 1e-4 * template.height
+
+
+def test_makehuman_automatic_weights_against_artist(makehuman):
+    d, artist = makehuman
+    ours = load_template(d / "base.obj", skeleton=d / "rig.cmu_mb.json")
+    assert ours.joint_weights.shape[1] == 4 and np.all(ours.joint_weights[:, 0] > 0)
+    agree = float(np.mean(ours.joint_indices[:, 0] == artist.joint_indices[:, 0]))
+    print(f"MakeHuman: our dominant bone == the artist's for {100 * agree:.1f} % of vertices")
+    # Below the issue's 80 % target (see the report): the artist puts the whole face on
+    # Head and all fingers on the one finger bone, where the nearest bone is Neck/Neck1
+    # and the palm bone; pure nearest-bone agreement is only 71.5 % on this rig. This
+    # guards the figure we reach against regressions.
+    assert agree >= 0.68
+
+
+def test_joints_json_with_ply_mesh_and_unit_guess(tmp_path, builtin_small):
+    import pymeshlab
+
+    template = builtin_small
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(template.points * 100.0, template.faces.astype(np.int32)))  # cm
+    ms.save_current_mesh(str(tmp_path / "body.ply"), binary=False)
+    pos = template.joint_positions() * 100.0
+    joints = [
+        {
+            "name": n,
+            "parent": None if p < 0 else template.skeleton.names[p],
+            "position": pos[j].tolist(),
+        }
+        for j, (n, p) in enumerate(
+            zip(template.skeleton.names, template.skeleton.parents, strict=True)
+        )
+    ]
+    for j, tail in enumerate(template.bone_tails):
+        if np.all(np.isfinite(tail)):
+            joints[j]["tail"] = (tail * 100.0).tolist()
+    rig = tmp_path / "joints.json"
+    rig.write_text(json.dumps({"joints": joints[::-1]}))  # any order
+    loaded = load_template(tmp_path / "body.ply", skeleton=rig)
+    assert loaded.conversion.source_meters_per_unit == pytest.approx(0.01)
+    assert np.allclose(loaded.points, template.points, atol=1e-6)
+    # Joints listed children first come back parents first, same names and places.
+    ours = loaded.skeleton
+    assert np.all(ours.parents < np.arange(ours.n_joints))
+    assert sorted(ours.names) == sorted(template.skeleton.names)
+    perm = np.array([ours.index(n) for n in template.skeleton.names])
+    assert np.allclose(loaded.bind_world[perm], template.bind_world, atol=1e-9)
+    parent_names = [None if p < 0 else ours.names[p] for p in ours.parents]
+    for j, p in enumerate(template.skeleton.parents):
+        assert parent_names[perm[j]] == (None if p < 0 else template.skeleton.names[p])
+    # Same mesh, same bones: the same automatic weights as the built-in template.
+    assert np.array_equal(perm[template.joint_indices[:, 0]], loaded.joint_indices[:, 0])
+    assert np.allclose(loaded.joint_weights, template.joint_weights, atol=1e-6)

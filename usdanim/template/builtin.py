@@ -105,7 +105,7 @@ def builtin_skeleton() -> tuple[Skeleton, np.ndarray]:
     -------
     skeleton : Skeleton
         31 CMU joints, identity rest rotations, translations in metres.
-    leaf_tips : (31, 3) float64
+    bone_tails : (31, 3) float64
         World position of each leaf bone's far end (NaN for non-leaves).
     """
     names = [n for n, _, _ in JOINTS]
@@ -286,7 +286,7 @@ def builtin_template(vertices: int = DEFAULT_VERTICES) -> Template:
         bind_world=bind,
         joint_indices=np.zeros((len(points), 1), dtype=np.int64),
         joint_weights=np.ones((len(points), 1)),
-        leaf_tips=tips,
+        bone_tails=tips,
     )
     idx, wts = heat_weights(points, faces, bones(bare), n_joints=skeleton.n_joints)
     return Template(
@@ -297,6 +297,6 @@ def builtin_template(vertices: int = DEFAULT_VERTICES) -> Template:
         joint_indices=idx,
         joint_weights=wts,
         materials=(Material(name="Skin", diffuse_color=(0.8, 0.62, 0.5)),),
-        leaf_tips=tips,
+        bone_tails=tips,
         source="builtin",
     )

@@ -121,9 +121,10 @@ class Template:
         At least one.
     face_material : (F,) int64, optional
         Index into ``materials`` per face; None means every face uses ``materials[0]``.
-    leaf_tips : (J, 3) float64, optional
-        World position of the far end of each leaf joint's bone (NaN for joints
-        with children, or unknown), used by :func:`bones`.
+    bone_tails : (J, 3) float64, optional
+        World position of the far end of each joint's bone where the source
+        defines it (a Blender/MakeHuman bone tail, a BVH End Site); NaN where
+        unknown. Used by :func:`bones`.
     conversion : Conversion
         The unit/axis change applied on import.
     source : str
@@ -140,7 +141,7 @@ class Template:
     uv_indices: np.ndarray | None = None
     materials: tuple[Material, ...] = (Material(),)
     face_material: np.ndarray | None = None
-    leaf_tips: np.ndarray | None = None
+    bone_tails: np.ndarray | None = None
     conversion: Conversion = field(default_factory=Conversion)
     source: str = ""
 
@@ -190,11 +191,11 @@ class Template:
             if fm.shape != (len(faces),) or fm.min() < 0 or fm.max() >= len(materials):
                 raise ValueError("face_material must be (F,) indices into materials")
             object.__setattr__(self, "face_material", _frozen(fm))
-        if self.leaf_tips is not None:
-            tips = np.asarray(self.leaf_tips, dtype=np.float64)
+        if self.bone_tails is not None:
+            tips = np.asarray(self.bone_tails, dtype=np.float64)
             if tips.shape != (n_joint, 3):
-                raise ValueError("leaf_tips must be (J, 3)")
-            object.__setattr__(self, "leaf_tips", _frozen(tips))
+                raise ValueError("bone_tails must be (J, 3)")
+            object.__setattr__(self, "bone_tails", _frozen(tips))
 
     def _check_uv(self, n_face: int, n_vert: int) -> None:
         if self.uv is None:
@@ -265,32 +266,34 @@ class Bones:
 
 
 def bones(template: Template, *, min_length: float = 1e-6) -> Bones:
-    """The bone segments of a template: joint -> each child, and leaves -> their tip.
+    """The bone segments of a template, each owned by the joint that rotates it.
 
-    A leaf joint's tip comes from ``template.leaf_tips`` when known, else the
-    leaf continues its parent's bone direction for half that bone's length.
+    A joint with a known tail (``template.bone_tails``) has one bone, joint ->
+    tail. Otherwise it has one bone to each child; a leaf without a tail
+    continues its parent's bone direction for half that bone's length.
     Segments shorter than ``min_length`` (metres) are dropped: a joint whose
     children all sit on it (the CMU ``LHipJoint``-style helpers) has no bone.
     """
     pos = template.joint_positions()
     parents = template.skeleton.parents
+    n = len(parents)
+    tails = template.bone_tails if template.bone_tails is not None else np.full((n, 3), np.nan)
+    has_tail = np.all(np.isfinite(tails), axis=1)
     starts, ends, owner = [], [], []
-    for child, parent in enumerate(parents):
-        if parent >= 0:
-            starts.append(pos[parent])
-            ends.append(pos[child])
-            owner.append(parent)
-    has_child = np.zeros(len(parents), dtype=bool)
-    has_child[parents[parents >= 0]] = True
-    for j in np.flatnonzero(~has_child):
-        tip = None
-        if template.leaf_tips is not None and np.all(np.isfinite(template.leaf_tips[j])):
-            tip = template.leaf_tips[j]
-        elif parents[j] >= 0:
-            tip = pos[j] + 0.5 * (pos[j] - pos[parents[j]])
-        if tip is not None:
+    for j in range(n):
+        if has_tail[j]:
             starts.append(pos[j])
-            ends.append(tip)
+            ends.append(tails[j])
+            owner.append(j)
+            continue
+        children = np.flatnonzero(parents == j)
+        for c in children:
+            starts.append(pos[j])
+            ends.append(pos[c])
+            owner.append(j)
+        if not len(children) and parents[j] >= 0:
+            starts.append(pos[j])
+            ends.append(pos[j] + 0.5 * (pos[j] - pos[parents[j]]))
             owner.append(j)
     start = np.array(starts, dtype=np.float64).reshape(-1, 3)
     end = np.array(ends, dtype=np.float64).reshape(-1, 3)

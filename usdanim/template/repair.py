@@ -54,7 +54,7 @@ class RawTemplate:
     uv_indices: np.ndarray | None = None
     materials: tuple[Material, ...] = (Material(),)
     face_material: np.ndarray | None = None
-    leaf_tips: np.ndarray | None = None
+    bone_tails: np.ndarray | None = None
     conversion: Conversion = field(default_factory=Conversion)
     source: str = ""
     parts: list[tuple[str, int, int]] = field(default_factory=list)
@@ -249,7 +249,7 @@ def finish(raw: RawTemplate, *, max_influences: int = 4) -> Template:
             bind_world=raw.bind_world,
             joint_indices=np.zeros((len(raw.points), 1), dtype=np.int64),
             joint_weights=np.ones((len(raw.points), 1)),
-            leaf_tips=raw.leaf_tips,
+            bone_tails=raw.bone_tails,
         )
         try:
             idx, wts = heat_weights(
@@ -276,7 +276,7 @@ def finish(raw: RawTemplate, *, max_influences: int = 4) -> Template:
             uv_indices=raw.uv_indices,
             materials=tuple(raw.materials),
             face_material=raw.face_material,
-            leaf_tips=raw.leaf_tips,
+            bone_tails=raw.bone_tails,
             conversion=raw.conversion,
             source=raw.source,
         )

@@ -37,7 +37,7 @@ from usdanim.usd.skel import define_skel_root, define_skeleton
 from usdanim.usd.stage import new_stage, save_stage
 
 __all__ = [
-    "ATTR_LEAF_TIPS",
+    "ATTR_BONE_TAILS",
     "ATTR_CONVERSION",
     "ATTR_SOURCE",
     "define_character_mesh",
@@ -49,7 +49,7 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 # Custom attributes keeping what UsdSkel has no slot for (so templates round-trip).
-ATTR_LEAF_TIPS = "usdanim:leafTips"
+ATTR_BONE_TAILS = "usdanim:boneTails"
 ATTR_CONVERSION = "usdanim:importConversion"
 ATTR_SOURCE = "usdanim:templateSource"
 
@@ -188,11 +188,11 @@ def author_template(
         stage.SetDefaultPrim(skel_root.GetPrim())
     skel_path = f"{root}/{SKELETON_NAME}"
     skel = define_skeleton(stage, skel_path, template.skeleton, bind_world=template.bind_world)
-    if template.leaf_tips is not None:
+    if template.bone_tails is not None:
         attr = skel.GetPrim().CreateAttribute(
-            ATTR_LEAF_TIPS, Sdf.ValueTypeNames.Point3dArray, custom=True
+            ATTR_BONE_TAILS, Sdf.ValueTypeNames.Point3dArray, custom=True
         )
-        attr.Set(Vt.Vec3dArray.FromNumpy(np.ascontiguousarray(template.leaf_tips)))
+        attr.Set(Vt.Vec3dArray.FromNumpy(np.ascontiguousarray(template.bone_tails)))
     conv = skel.GetPrim().CreateAttribute(ATTR_CONVERSION, Sdf.ValueTypeNames.String, custom=True)
     conv.Set(template.conversion.note)
     if template.source:
@@ -613,7 +613,7 @@ def read_raw_template(stage: Usd.Stage, *, source: str = ""):
         uv_indices=np.concatenate(uv_faces) if any_uv else None,
         materials=tuple(materials) if materials else (Material(),),
         face_material=np.concatenate(face_mats) if len(materials) > 1 else None,
-        leaf_tips=_leaf_tips(skel, skeleton, token_index, c),
+        bone_tails=_bone_tails(skel, skeleton, token_index, c),
         conversion=conv,
         source=source,
         parts=parts,
@@ -643,8 +643,8 @@ def _face_materials(mesh, n_faces, tri_face, materials, keys) -> np.ndarray:
     return per_face[tri_face]
 
 
-def _leaf_tips(skel, skeleton, token_index, c) -> np.ndarray | None:
-    attr = skel.GetPrim().GetAttribute(ATTR_LEAF_TIPS)
+def _bone_tails(skel, skeleton, token_index, c) -> np.ndarray | None:
+    attr = skel.GetPrim().GetAttribute(ATTR_BONE_TAILS)
     if not attr or not attr.HasAuthoredValue():
         return None
     tips = np.array(attr.Get(), dtype=np.float64).reshape(-1, 3)
