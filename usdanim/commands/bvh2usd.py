@@ -147,7 +147,8 @@ def run(args: argparse.Namespace) -> int:
     single = len(inputs) == 1 and not inputs[0].is_dir() and not wants_folder
     if single:
         bvh_to_usd(inputs[0], out, options)
-        log.info("wrote %s", out)
+        if not args.quiet:
+            print(f"wrote {out}")
         return 0
 
     if out.suffix.lower() in (".usda", ".usdc", ".usd", ".usdz") or out.is_file():
