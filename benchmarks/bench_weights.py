@@ -1,7 +1,7 @@
 """Automatic weights and skinning of the built-in template.
 
 - Bone-heat weights (``heat_weights``) for the built-in body at 10k vertices with
-  its 31 CMU joints (34 bone segments; the 3 helper joints sitting on Hips have
+  its 31 CMU joints (34 bone segments; Hips, whose children all sit on it, has
   none). Target: under 2 s on the 2-core machine. Mesh generation is not timed.
 - Linear blend skinning of that mesh over 120 frames of random joint rotations:
   ours (``skin_points`` on (T, J, 4, 4), float64 and float32) side by side with

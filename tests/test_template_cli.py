@@ -43,3 +43,67 @@ def test_bad_arguments(run_cli, tmp_path):
     r = run_cli("template", tmp_path / "missing.glb", "-o", tmp_path / "t.usda")
     assert r.code == 1 and "not found" in r.err
     assert not list(tmp_path.iterdir())
+
+
+def test_import_each_shared_template(run_cli, shared_data, tmp_path):
+    d = shared_data / "templates"
+    mh = d / "makehuman_hm08"
+    cases = [
+        ([d / "RiggedFigure.usdz"], 19),
+        ([d / "RobotExpressive.glb"], 43),
+        (
+            [
+                mh / "base.obj",
+                "--skeleton",
+                mh / "rig.cmu_mb.json",
+                "--weights",
+                mh / "weights.cmu_mb.json",
+            ],
+            31,
+        ),
+    ]
+    for i, (args, joints) in enumerate(cases):
+        out = tmp_path / f"t{i}.usdz"
+        r = run_cli("template", *args, "-o", out)
+        assert r.code == 0, r.err
+        stage = Usd.Stage.Open(str(out))
+        assert validation_errors(stage) == []
+        skel = UsdSkel.Skeleton(stage.GetPrimAtPath("/Character/Skeleton"))
+        assert len(skel.GetJointsAttr().Get()) == joints
+
+
+def test_import_errors(run_cli, shared_data, tmp_path):
+    d = shared_data / "templates"
+    mh = d / "makehuman_hm08"
+    out = tmp_path / "o.usda"
+    r = run_cli("template", mh / "base.obj", "-o", out)
+    assert r.code == 1 and "needs a skeleton" in r.err
+    r = run_cli(
+        "template", d / "RobotExpressive.glb", "--skeleton", mh / "rig.cmu_mb.json", "-o", out
+    )
+    assert r.code == 1 and "only apply to bare meshes" in r.err
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    r = run_cli("template", mh / "base.obj", "--skeleton", bad, "-o", out)
+    assert r.code == 1 and "bad.json: cannot read as JSON" in r.err
+    weights = tmp_path / "w.json"
+    weights.write_text('{"weights": {"Tail": [[0, 1.0]]}}')
+    r = run_cli(
+        "template",
+        mh / "base.obj",
+        "--skeleton",
+        mh / "rig.cmu_mb.json",
+        "--weights",
+        weights,
+        "-o",
+        out,
+    )
+    assert r.code == 1 and "w.json: Tail: bone not in the skeleton" in r.err
+    r = run_cli("template", tmp_path / "bad.json", "-o", out)
+    assert r.code == 1 and "unsupported template format" in r.err
+    r = run_cli(
+        "template", "-o", tmp_path / "t.usda", "--vertices", "3000", d / "RiggedFigure.usdz"
+    )
+    assert r.code == 1 and "--vertices applies to the built-in" in r.err
+    assert r.err.count("\n") == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.json", "w.json"]
