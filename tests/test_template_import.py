@@ -91,8 +91,9 @@ def test_rigged_figure_usdz(shared_data, tmp_path):
 
 def _synthetic_asset(path, *, up="Z", mpu=0.01, texture=None):
     """Z-up centimetre stage: a 3-joint chain, two meshes under one SkelRoot (one with its
-    own skel:joints order, elementSize 2 and a geomBindTransform; one rigid with constant
-    interpolation and quads), face-varying UVs, two materials (one textured)."""
+    own skel:joints order, elementSize 2, a geomBindTransform and quads; one rigid with
+    constant interpolation, left-handed), mesh transforms, face-varying UVs, GeomSubset
+    materials (one textured), a transformed SkelRoot."""
     stage = Usd.Stage.CreateNew(str(path))
     UsdGeom.SetStageUpAxis(stage, up)
     UsdGeom.SetStageMetersPerUnit(stage, mpu)
@@ -168,6 +169,9 @@ def _synthetic_asset(path, *, up="Z", mpu=0.01, texture=None):
     m2.CreateFaceVertexCountsAttr([3])
     m2.CreateFaceVertexIndicesAttr([0, 1, 2])
     m2.CreateOrientationAttr(UsdGeom.Tokens.leftHanded)
+    # Transforms on skinned meshes, which UsdSkel ignores (skinning is in skeleton space).
+    m2.AddTranslateOp().Set(Gf.Vec3d(0, 0, 50))
+    m1.AddRotateXOp().Set(30.0)
     b2 = UsdSkel.BindingAPI.Apply(m2.GetPrim())
     b2.CreateSkeletonRel().SetTargets([skel.GetPath()])
     b2.CreateJointIndicesPrimvar(True, 1).Set([2])

@@ -160,7 +160,7 @@ def heat_weights(
     heat : float
         The constant ``c``. Baran & Popović use 1; we use 2, which on the built-in
         body keeps the short CMU hip and lower-back bones from being washed out by
-        their long neighbours (nearest-bone agreement 96.7 % instead of 94 %).
+        their long neighbours (nearest-bone agreement about 97 % instead of 94 %).
 
     Returns
     -------
