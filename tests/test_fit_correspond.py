@@ -159,7 +159,7 @@ EXPECTED = {
 
 def test_landmarks_of_a_figure_are_its_extremities_and_notches():
     outline = _figure_outline(T_POSE)
-    idx, kind = find_landmarks(outline)
+    idx, kind, _ = find_landmarks(outline)
     tips = outline[idx[kind == TIP]]
     notches = outline[idx[kind == NOTCH]]
     assert len(tips) == 5 and len(notches) == 5  # neck x2, armpits x2, crotch
@@ -181,8 +181,8 @@ def test_landmarks_match_across_a_reposed_reproportioned_figure():
     posed[5] = ((-0.2, 1.42, 0.0), (-0.72, 1.0, 0.0), 0.05)
     posed[6] = ((0.2, 1.42, 0.0), (0.72, 1.0, 0.0), 0.05)
     b = _figure_outline(tuple(posed)) + [0.03, -0.02]
-    ia, ka = find_landmarks(a)
-    ib, kb = find_landmarks(b)
+    ia, ka, _ = find_landmarks(a)
+    ib, kb, _ = find_landmarks(b)
     pairs = match_landmarks(a[ia], ka, b[ib], kb, scale=1.8)
     assert len(pairs) == 10
     for name, (k, where) in EXPECTED.items():

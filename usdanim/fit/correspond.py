@@ -45,6 +45,7 @@ __all__ = [
     "find_landmarks",
     "match_landmarks",
     "auto_anchors",
+    "register_landmarks",
     "check_anchors",
     "spread",
     "loop_parameters",
@@ -69,7 +70,34 @@ def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.n
     return np.linalg.norm(p - (a + u[:, None] * ab), axis=1)
 
 
-def find_landmarks(loop: np.ndarray, *, min_depth: float = 0.04) -> tuple[np.ndarray, np.ndarray]:
+def _distance_to(a: np.ndarray, b: np.ndarray):
+    """Distance of points to the segment ``a b`` (a point when ``a == b``), as a function."""
+    return lambda p: _point_segment_distance(p, a, b)
+
+
+def _along(axis: int, sign: float):
+    """Signed coordinate of points along one axis, as a function."""
+    return lambda p: sign * p[:, axis]
+
+
+def _refine(q: np.ndarray, i: int, value, cum: np.ndarray) -> float:
+    """Arc length of the maximum of ``value`` near sample ``i`` (parabola through 3 samples).
+
+    Landmarks then sit between samples, so the same curve sampled twice gives
+    the same landmark to a fraction of the sample spacing.
+    """
+    n = len(q)
+    v = value(q[[(i - 1) % n, i, (i + 1) % n]])
+    den = v[0] - 2 * v[1] + v[2]
+    delta = float(np.clip(0.5 * (v[0] - v[2]) / den, -0.5, 0.5)) if den < 0 else 0.0
+    j = i if delta >= 0 else (i - 1) % n
+    seg = float(np.linalg.norm(q[(j + 1) % n] - q[j]))
+    return float(cum[i] + delta * seg)
+
+
+def find_landmarks(
+    loop: np.ndarray, *, min_depth: float = 0.04
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Landmarks of a closed, counter-clockwise 2D loop.
 
     Notches are the deepest point of each pocket between consecutive convex
@@ -82,16 +110,20 @@ def find_landmarks(loop: np.ndarray, *, min_depth: float = 0.04) -> tuple[np.nda
     Returns
     -------
     index : (K,) int64
-        Loop positions, increasing.
+        Loop positions (the nearest sample), increasing.
     kind : (K,) int64
         :data:`TIP` or :data:`NOTCH` for each.
+    arc : (K,) float64
+        Arc length of each landmark refined between samples.
     """
     from scipy.spatial import ConvexHull
 
     q = as_loop(loop)
     n = len(q)
+    cum, _ = cumulative_length(q)
     size = float(np.max(np.ptp(q, axis=0)))
     hull = np.sort(ConvexHull(q).vertices)
+    found: dict[int, tuple[int, float]] = {}
     notches = []
     for k, h0 in enumerate(hull):
         h1 = hull[(k + 1) % len(hull)]
@@ -102,9 +134,10 @@ def find_landmarks(loop: np.ndarray, *, min_depth: float = 0.04) -> tuple[np.nda
         depth = _point_segment_distance(q[idx], q[h0], q[h1])
         best = int(np.argmax(depth))
         if depth[best] > min_depth * size:
-            notches.append(int(idx[best]))
+            i = int(idx[best])
+            notches.append(i)
+            found[i] = (NOTCH, _refine(q, i, _distance_to(q[h0], q[h1]), cum))
     notches.sort()
-    tips = []
     if len(notches) >= 2:
         for k, a in enumerate(notches):
             b = notches[(k + 1) % len(notches)]
@@ -112,17 +145,20 @@ def find_landmarks(loop: np.ndarray, *, min_depth: float = 0.04) -> tuple[np.nda
             idx = (a + np.arange(1, span)) % n
             if len(idx):
                 d = _point_segment_distance(q[idx], q[a], q[b])
-                tips.append(int(idx[int(np.argmax(d))]))
+                i = int(idx[int(np.argmax(d))])
+                found.setdefault(i, (TIP, _refine(q, i, _distance_to(q[a], q[b]), cum)))
     elif len(notches) == 1:
-        a = notches[0]
-        tips.append(int(np.argmax(np.linalg.norm(q - q[a], axis=1))))
+        a = q[notches[0]]
+        i = int(np.argmax(np.linalg.norm(q - a, axis=1)))
+        found.setdefault(i, (TIP, _refine(q, i, _distance_to(a, a), cum)))
     else:
-        tips = [int(np.argmax(q[:, 1])), int(np.argmin(q[:, 0]))]
-        tips += [int(np.argmin(q[:, 1])), int(np.argmax(q[:, 0]))]
-    index = np.array(notches + tips, dtype=np.int64)
-    kind = np.array([NOTCH] * len(notches) + [TIP] * len(tips), dtype=np.int64)
-    index, first = np.unique(index, return_index=True)
-    return index, kind[first]
+        for axis, sign in ((1, 1.0), (0, -1.0), (1, -1.0), (0, 1.0)):  # up, left, down, right
+            i = int(np.argmax(sign * q[:, axis]))
+            found.setdefault(i, (TIP, _refine(q, i, _along(axis, sign), cum)))
+    index = np.array(sorted(found), dtype=np.int64)
+    kind = np.array([found[i][0] for i in index], dtype=np.int64)
+    arc = np.array([found[i][1] for i in index], dtype=np.float64)
+    return index, kind, arc
 
 
 def match_landmarks(
@@ -239,10 +275,11 @@ def loop_parameters(
     Without ``outline``: the cumulative length of the silhouette polyline.
     With ``outline`` (a dense closed polyline of the template's projected
     outline, same orientation): the arc length of each vertex's foot point on
-    it, made non-decreasing along the loop from vertex 0 (ties where vertices
-    project to the same place). The second form measures the silhouette the way
-    the contour is measured, which is what makes a template fitted to its own
-    outline stay put.
+    it, unwrapped along the loop (each step the shorter way round, so a
+    vertex a hair behind its predecessor keeps its own foot point), and the
+    period is the outline's length when the loop goes round once. The second
+    form measures the silhouette the way the contour is measured, which is what
+    makes a template fitted to its own outline stay put.
     """
     s = np.asarray(silhouette, dtype=np.float64)
     if outline is None:
@@ -250,10 +287,12 @@ def loop_parameters(
     o = as_loop(outline, "outline")
     _, total = cumulative_length(o)
     _, foot = project_onto(s, o)
-    rel = np.mod(foot - foot[0], total)
-    # unwrap small backward steps (a vertex a hair behind its predecessor)
-    rel = np.maximum.accumulate(rel)
-    return foot[0] + rel, total
+    # unwrap: each step is the shorter way round (vertices a hair behind their
+    # predecessor keep their true foot point; the loop goes round once)
+    step = np.mod(np.diff(foot) + total / 2, total) - total / 2
+    par = foot[0] + np.r_[0.0, np.cumsum(step)]
+    closing = np.mod(foot[0] - foot[-1] + total / 2, total) - total / 2
+    return par, float(par[-1] - par[0] + closing)
 
 
 def spread(
@@ -310,14 +349,74 @@ def spread(
         if spacing == "paper":
             frac = (j - i0) / (i1 - i0)
         else:
-            s0 = s_par[i0]
-            sj = s0 + np.mod(s_par[j % n] - s0, s_total)
-            sj[0] = s0
-            s1 = s0 + (np.mod(s_par[i1 % n] - s0, s_total) or s_total)
-            frac = np.clip((sj - s0) / (s1 - s0), 0.0, 1.0)
-            frac = np.maximum.accumulate(frac)
+            # the parameters continued periodically past the end of the loop
+            sj = s_par[j % n] + (j // n) * s_total
+            s0, s1 = sj[0], s_par[i1 % n] + (i1 // n) * s_total
+            if not s1 > s0:
+                raise ValueError("silhouette parameters must increase between anchors")
+            frac = (sj - s0) / (s1 - s0)
         t[j % n] = t0 + frac * (t1 - t0)
     return points_at(c, t)
+
+
+def register_landmarks(
+    ref: np.ndarray,
+    ref_arcs: np.ndarray,
+    contour: np.ndarray,
+    arcs: np.ndarray,
+    *,
+    window: float = 0.03,
+    search: float = 0.015,
+) -> np.ndarray:
+    """Refine matched contour landmark arcs by aligning the curves around them.
+
+    For each pair, the offset ``δ`` (within ``search`` times the contour's
+    length) is chosen that best superimposes the contour around ``t + δ`` on
+    the reference around ``r`` (``±window`` times the reference length,
+    stretched by ``λ``, the ratio of the loops' lengths), with translation not
+    counting: the sum of the squared differences of the curve points relative
+    to the landmark point, and relative to the window's mean. It is found on a
+    grid through ``δ = 0`` and kept refined by a parabola when that is better.
+    A deepest or farthest point is ill-defined along a flat stretch and lands
+    on different samples of two tracings of one curve; the local shape does
+    not, so the same outline traced twice gets the same anchors.
+
+    Returns the refined arcs (K,).
+    """
+    r = as_loop(ref, "reference")
+    c = as_loop(contour, "contour")
+    _, r_total = cumulative_length(r)
+    _, c_total = cumulative_length(c)
+    lam = c_total / r_total
+    u = np.linspace(-window, window, 41) * r_total
+    step = c_total / len(c) / 2
+    half = int(np.ceil(search * c_total / step))
+    deltas = step * np.arange(-half, half + 1)  # 0 (the landmark itself) is on the grid
+    out = np.asarray(arcs, dtype=np.float64).copy()
+    for k, (ra, ca) in enumerate(zip(ref_arcs, arcs, strict=True)):
+        rp = points_at(r, ra + u)
+        r_rel = lam * (rp - points_at(r, np.array([ra])))
+        r_mean = lam * (rp - rp.mean(axis=0))
+
+        def cost(d: np.ndarray, ca=ca, r_rel=r_rel, r_mean=r_mean) -> np.ndarray:
+            cp = points_at(c, (ca + d[:, None] + lam * u[None, :]).ravel()).reshape(
+                len(d), len(u), 2
+            )
+            rel = cp - points_at(c, ca + d)[:, None, :] - r_rel[None]
+            mean = cp - cp.mean(axis=1, keepdims=True) - r_mean[None]
+            return np.sum(rel**2, axis=(1, 2)) + np.sum(mean**2, axis=(1, 2))
+
+        values = cost(deltas)
+        i = int(np.argmin(values))
+        delta = deltas[i]
+        if 0 < i < len(deltas) - 1:
+            den = values[i - 1] - 2 * values[i] + values[i + 1]
+            if den > 0:
+                refined = delta + step * 0.5 * (values[i - 1] - values[i + 1]) / den
+                if cost(np.array([refined]))[0] < values[i]:  # keep it only if it is better
+                    delta = refined
+        out[k] = ca + delta
+    return out
 
 
 def auto_anchors(
@@ -341,7 +440,8 @@ def auto_anchors(
         (same orientation). Landmarks are then found on it rather than on the
         silhouette polyline, so that like is compared with like, and each
         anchor's contour position is corrected by how far its silhouette
-        vertex lies from the landmark along the outline.
+        vertex lies from the landmark along the outline (without it, along the
+        silhouette polyline).
 
     Returns
     -------
@@ -358,22 +458,22 @@ def auto_anchors(
     cum, total = cumulative_length(c)
     r_cum, r_total = cumulative_length(ref)
     par, period = loop_parameters(s, None if outline is None else ref)
-    ri, rk = find_landmarks(ref, min_depth=min_depth)
-    ci, ck = find_landmarks(c, min_depth=min_depth)
+    ri, rk, ra = find_landmarks(ref, min_depth=min_depth)
+    ci, ck, ca = find_landmarks(c, min_depth=min_depth)
     scale = float(np.max(np.ptp(c, axis=0)))
     pairs = match_landmarks(ref[ri], rk, c[ci], ck, scale=scale, skip_cost=skip_cost)
     if len(pairs) == 0:
         lm_ref = np.array([r_cum[int(np.argmax(ref[:, 1]))]])
         lm_c = np.array([cum[int(np.argmax(c[:, 1]))]])
     else:
-        lm_ref, lm_c = r_cum[ri[pairs[:, 0]]], cum[ci[pairs[:, 1]]]
+        lm_ref, lm_c = ra[pairs[:, 0]], ca[pairs[:, 1]]
+        lm_c = register_landmarks(ref, lm_ref, c, lm_c)
     # the loop vertex nearest (in arc) to each landmark of the reference loop
     gap = np.abs(np.mod(par[None, :] - lm_ref[:, None] + period / 2, period) - period / 2)
     pos = np.argmin(gap, axis=1)
-    arc = lm_c
-    if outline is not None:
-        offset = np.mod(par[pos] - lm_ref + period / 2, period) - period / 2
-        arc = lm_c + offset * (total / period)
+    # the anchor vertex sits a little off its landmark: move its contour point alike
+    offset = np.mod(par[pos] - lm_ref + period / 2, period) - period / 2
+    arc = lm_c + offset * (total / period)
     pos, keep = np.unique(pos, return_index=True)
     return check_anchors(len(s), pos, arc[keep], total)
 

@@ -62,25 +62,36 @@ def points_at(loop: np.ndarray, arc: np.ndarray) -> np.ndarray:
 def project_onto(points: np.ndarray, loop: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Distance of each point (K, 2) to the closed polyline and the arc length of its foot.
 
-    Exact (every segment is tried), in blocks to bound memory.
+    Exact: the foot lies on a segment with an end within ``d + L/2`` of the
+    point (``d`` the distance to the nearest polyline point, ``L`` the longest
+    segment), and only those segments are tried (a KD-tree finds them).
     """
+    from scipy.spatial import cKDTree
+
     p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     q = np.asarray(loop, dtype=np.float64)
+    n = len(q)
     cum, _ = cumulative_length(q)
     seg = np.roll(q, -1, axis=0) - q
-    seg2 = np.maximum(np.einsum("ij,ij->i", seg, seg), 1e-300)
+    seg_len = np.linalg.norm(seg, axis=1)
+    tree = cKDTree(q)
+    d_near, _ = tree.query(p)
+    lists = tree.query_ball_point(p, d_near + 0.5 * float(seg_len.max()) + 1e-12)
+    counts = np.fromiter((len(x) for x in lists), dtype=np.int64, count=len(lists))
+    pi = np.repeat(np.arange(len(p)), counts)
+    vi = np.fromiter((v for x in lists for v in x), dtype=np.int64, count=int(counts.sum()))
+    # each nearby vertex stands for the segments that start and end at it
+    pi = np.r_[pi, pi]
+    si = np.r_[vi, (vi - 1) % n]
+    s2 = np.maximum(seg_len[si] ** 2, 1e-300)
+    u = np.clip(np.einsum("ij,ij->i", p[pi] - q[si], seg[si]) / s2, 0.0, 1.0)
+    d = np.linalg.norm(p[pi] - (q[si] + u[:, None] * seg[si]), axis=1)
+    order = np.lexsort((d, pi))
+    first = order[np.r_[True, pi[order][1:] != pi[order][:-1]]]
     dist = np.empty(len(p))
     arc = np.empty(len(p))
-    block = max(1, 2_000_000 // max(len(q), 1))
-    for s in range(0, len(p), block):
-        pp = p[s : s + block]
-        rel = pp[:, None, :] - q[None, :, :]
-        u = np.clip(np.einsum("kij,ij->ki", rel, seg) / seg2, 0.0, 1.0)
-        d2 = np.sum((rel - u[:, :, None] * seg[None]) ** 2, axis=2)
-        k = np.argmin(d2, axis=1)
-        rows = np.arange(len(pp))
-        dist[s : s + block] = np.sqrt(d2[rows, k])
-        arc[s : s + block] = cum[k] + u[rows, k] * np.sqrt(seg2[k])
+    dist[pi[first]] = d[first]
+    arc[pi[first]] = cum[si[first]] + u[first] * seg_len[si[first]]
     return dist, arc
 
 

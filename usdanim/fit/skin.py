@@ -23,38 +23,49 @@ Weighting (what the projection forces on us). Igarashi weights the three
 vertex errors equally, i.e. triangle ``t`` by ``Σ_k 1/|e_k|²``: triangles seen
 edge-on at the silhouette have edges of ~zero projected length and that weight
 explodes (NaNs, a singular matrix). We weight vertex ``k``'s error by
-``|e_k|² / (48 |A_t|)`` (``A_t`` the projected area), which turns the triangle's
-energy into ``|r_t|² / (16 |A_t|) = |A_t| |∂f/∂z̄|²``: the area-integrated
-conformal distortion of the piecewise-linear map. Triangles whose projected
-area is below ``min_area`` (relative to the mean) are skipped; they carry no
-shape. With the outer silhouette fixed this energy equals half the Dirichlet
-energy minus a term that depends only on the fixed loop and on silhouette edges
-inside the outline, so on each sheet it is the cotangent Laplacian: it has
-linear precision (an affine move of the outline moves the sheet by exactly
-that affine map) and, measured on ellipsoids, flips no triangle where equal or
-area weights flip 1-3 % of them at the silhouette.
+``|e_k|² / (48 A'_t)``, ``A'_t = max(|A_t|, area_floor · mean|A|)`` with
+``A_t`` the projected area, which turns the triangle's energy into
+``|r_t|² / (16 A'_t)``; for ``A'_t = |A_t|`` that is ``|A_t| |∂f/∂z̄|²``, the
+area-integrated conformal distortion of the piecewise-linear map. With the
+outer silhouette fixed it equals half the Dirichlet energy minus a term that
+depends only on the fixed loop and on silhouette edges inside the outline,
+so on each sheet it is the cotangent Laplacian: it has linear precision (an
+affine move of a convex outline moves the sheet by that affine map) and,
+measured on a 10k-vertex ellipsoid fitted to an affinely widened outline,
+flips no triangle where Igarashi's equal weights flip 1.1 % and
+area-times-equal weights 3.3 % (on the figure of ``benchmarks/bench_fit.py``,
+with a harder target, both leave a few dozen edge-on slivers flipped).
+Triangles seen exactly edge-on (zero area, e.g. a flat sole seen from the
+front) are kept with the floor weight: their residual keeps their vertices
+collinear in the same ratios, which ties such vertices to the rest of the
+mesh (dropping them left vertices held by the regulariser alone, and needles
+amplified 180-pixel target moves into 10^5-pixel ones). Only triangles
+collapsed to a point are dropped.
 
 Total energy, minimised over the free vertices with the handle vertices
 (the silhouette loop) hard-constrained to their targets::
 
-    E(z) = Σ_t |r_t(z)|² / (16 |A_t|)  +  μ Σ_i |z_i - (a p_i + b)|²
+    E(z) = Σ_t |r_t(z)|² / (16 A'_t)  +  μ Σ_i |z_i - (a p_i + b)|²
 
 where ``a p + b`` is the similarity that best maps the handles' rest
 positions to their targets and ``μ`` is a tiny regulariser (relative 1e-9)
-that makes the system positive definite even for vertices no kept triangle
-reaches, while leaving the exact answers untouched: every similarity of the
-handles is reproduced exactly by both terms.
+that makes the system positive definite even for parts no handle reaches,
+while leaving the exact answers untouched: every similarity of the handles is
+reproduced exactly by both terms. The solve is for the departure ``δ`` from
+``a p + b`` (``(M_ff + μ) δ = -M_fc (z_c - g_c)``, zero for a similarity), with
+one step of iterative refinement, because edge-on triangles make the matrix
+ill-conditioned.
 
 Front and back sheets of a closed mesh are solved together in this one
 system: they share the silhouette loop, and every triangle keeps its own
 orientation (a back-facing triangle stays back-facing because the residual
 forbids mirroring), so neither sheet folds across the other.
 
-One sparse Hermitian system ``M_ff z_f = -M_fc z_c + μ g_f`` with one complex
-unknown per free vertex (x and y together: the decoupled form of the 2-unknown
-real system), factorised once with SuperLU in symmetric mode (the matrix is
-Hermitian positive definite, so no pivoting is needed; this is ~8x faster than
-SuperLU's default partial pivoting, measured in ``benchmarks/bench_fit.py``).
+One sparse Hermitian system with one complex unknown per free vertex (x and
+y together: the decoupled form of the 2-unknown real system), factorised once
+with SuperLU in symmetric mode (the matrix is Hermitian positive definite, so
+no pivoting is needed; several times faster than SuperLU's default partial
+pivoting, see ``benchmarks/bench_fit.py``).
 """
 
 from __future__ import annotations
@@ -73,7 +84,7 @@ def _as_complex(points: np.ndarray) -> np.ndarray:
     return p[:, 0] + 1j * p[:, 1]
 
 
-def conformal_matrix(points: np.ndarray, faces: np.ndarray, *, min_area: float = 1e-10):
+def conformal_matrix(points: np.ndarray, faces: np.ndarray, *, area_floor: float = 1e-8):
     """Hermitian (V, V) complex csc matrix ``M`` with ``E(z) = z^H M z`` (no regulariser).
 
     Parameters
@@ -82,16 +93,16 @@ def conformal_matrix(points: np.ndarray, faces: np.ndarray, *, min_area: float =
         Rest positions; only x, y (the projection) are used.
     faces : (F, 3) int
         Triangles.
-    min_area : float
-        Triangles with ``|A_t| <= min_area * mean|A|`` are left out.
+    area_floor : float
+        Projected areas below ``area_floor * mean|A|`` count as that much.
 
     Returns
     -------
     M : scipy.sparse.csc_matrix, complex128
-        Entry ``(i, j)`` sums ``conj(c_ti) c_tj / (16 |A_t|)`` over the kept triangles,
+        Entry ``(i, j)`` sums ``conj(c_ti) c_tj / (16 A'_t)`` over the kept triangles,
         ``c_t = (p_2 - p_1, p_0 - p_2, p_1 - p_0)``.
     kept : (F,) bool
-        Which triangles contribute.
+        Which triangles contribute (all but those collapsed to a point).
     """
     import scipy.sparse as sp
 
@@ -103,9 +114,10 @@ def conformal_matrix(points: np.ndarray, faces: np.ndarray, *, min_area: float =
     c = np.stack([z2 - z1, z0 - z2, z1 - z0], axis=1)
     area = 0.5 * np.abs(np.imag(np.conj(z1 - z0) * (z2 - z0)))
     mean_area = float(area.mean()) if len(area) else 0.0
-    kept = area > min_area * mean_area
+    e2 = np.sum(np.abs(c) ** 2, axis=1)
+    kept = e2 > 1e-20 * (float(e2.mean()) if len(e2) else 0.0)  # not collapsed to a point
     w = np.zeros(len(f))
-    w[kept] = 1.0 / (16.0 * area[kept])
+    w[kept] = 1.0 / (16.0 * np.maximum(area[kept], area_floor * mean_area))
     ck, fk, wk = c[kept], f[kept], w[kept]
     rows = np.repeat(fk, 3, axis=1).ravel()
     cols = np.tile(fk, (1, 3)).ravel()
@@ -142,7 +154,7 @@ class SkinFit:
     free : (V - H,) int64
         The other vertices, in increasing order.
     kept : (F,) bool
-        Triangles that contribute (projected area above the threshold).
+        Triangles that contribute (all but those collapsed to a point).
     """
 
     rest: np.ndarray
@@ -152,6 +164,7 @@ class SkinFit:
     mu: float
     _lu: object = field(repr=False)
     _m_fc: object = field(repr=False)
+    _m_ff: object = field(repr=False)
 
     def solve(self, targets: np.ndarray) -> np.ndarray:
         """(V, 2) fitted positions with ``handles`` exactly at ``targets`` (H, 2)."""
@@ -165,8 +178,14 @@ class SkinFit:
         a, b = best_similarity(zr[self.handles], zc)
         out = a * zr + b
         if len(self.free):
-            rhs = -(self._m_fc @ zc) + self.mu * out[self.free]
-            out[self.free] = self._lu.solve(rhs)
+            # solve for the departure from the best similarity (exactly zero when
+            # the handles move by one), then one step of iterative refinement:
+            # edge-on triangles make the matrix ill-conditioned
+            # (M g = 0 for a similarity g, so the regulariser's pull cancels too)
+            rhs = -(self._m_fc @ (zc - out[self.handles]))
+            delta = self._lu.solve(rhs)
+            delta += self._lu.solve(rhs - self._m_ff @ delta)
+            out[self.free] += delta
         out[self.handles] = zc
         return np.stack([out.real, out.imag], axis=1)
 
@@ -176,7 +195,7 @@ def prepare_skin_fit(
     faces: np.ndarray,
     handles: np.ndarray,
     *,
-    min_area: float = 1e-10,
+    area_floor: float = 1e-8,
     regularization: float = 1e-9,
 ) -> SkinFit:
     """Assemble and factorise the T ⇒ I system (see the module docstring).
@@ -189,10 +208,9 @@ def prepare_skin_fit(
         Triangles (front- and back-facing alike).
     handles : (H,) int
         Distinct vertex indices that will be constrained, H >= 2.
-    min_area, regularization
-        Relative thresholds: triangles with a projected area at most
-        ``min_area`` times the mean are skipped; ``μ`` is ``regularization``
-        times the mean diagonal of ``M``.
+    area_floor, regularization
+        Relative: projected areas below ``area_floor`` times the mean count as
+        that much; ``μ`` is ``regularization`` times the mean diagonal of ``M``.
     """
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
@@ -206,7 +224,7 @@ def prepare_skin_fit(
         raise ValueError("handle indices out of range")
     if len(np.unique(h)) != len(h):
         raise ValueError("handle indices must be distinct")
-    m, kept = conformal_matrix(p, faces, min_area=min_area)
+    m, kept = conformal_matrix(p, faces, area_floor=area_floor)
     is_free = np.ones(n, dtype=bool)
     is_free[h] = False
     free = np.flatnonzero(is_free)
@@ -227,7 +245,7 @@ def prepare_skin_fit(
     rest = np.ascontiguousarray(p[:, :2])
     for arr in (rest, h, free, kept):
         arr.setflags(write=False)
-    return SkinFit(rest, h, free, kept, mu, lu, m_fc)
+    return SkinFit(rest, h, free, kept, mu, lu, m_fc, m_ff)
 
 
 def fit_skin(

@@ -1,0 +1,286 @@
+"""Fitting steps 1 and 3-7 on real objects: a :class:`Template` and a contour loop.
+
+``fit_template`` places the template in front of the picture camera (step 1),
+extracts its outer silhouette loop (3), pairs it with the contour (4, paper
+4.1), fits the skin (5, 4.2), the skeleton (6, 4.3) and the thickness (7,
+4.4). Step 2 (2D pose from given joints) and step 8 (texture) are not here
+yet; with 2D joints the placement uses them (least squares) instead of the
+bounds.
+
+Frames: the template keeps its metric size and stays where it is in the
+world; the :class:`~usdanim.camera.PictureCamera` absorbs the picture's scale
+(DESIGN.md). Contour and correspondence positions are picture pixels (x
+right, y down, pixel centres at +0.5) and are converted through the camera.
+
+The fitting works on the template's *welded* mesh (vertices at the same
+position merged, so UV seams and split parts do not tear the 2D fit); every
+result is returned per original vertex.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from usdanim.camera import PictureCamera
+from usdanim.errors import InputError
+from usdanim.fit.correspond import auto_anchors, loop_parameters, spread, user_anchors
+from usdanim.fit.place import similarity_from_points
+from usdanim.fit.polyline import as_loop, points_at, signed_area
+from usdanim.fit.silhouette import outer_silhouette_loop
+from usdanim.fit.skeleton_fit import JointBinding, apply_binding, bind_joints
+from usdanim.fit.skin import prepare_skin_fit
+from usdanim.fit.thickness import Thickness, adjust_depth, bone_distances, thickness_ratios
+
+__all__ = ["FitOptions", "FitResult", "template_mask", "weld", "fit_template"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class FitOptions:
+    """Options of :func:`fit_template`.
+
+    Attributes
+    ----------
+    spacing
+        4.1 spreading: ``"length"`` (default; contour length in proportion to
+        the silhouette's own outline length - the paper's rule assumes evenly
+        spaced silhouette vertices and, measured, moves a template fitted to its
+        own outline by tens of pixels) or ``"paper"`` (equal contour length
+        between the vertices of each anchor interval, exactly as 4.1).
+    min_depth
+        Landmark notch depth, as a fraction of the figure's larger side.
+    skip_cost
+        Landmark matching: cost of leaving a landmark unmatched (fraction of
+        the figure's size a matched pair may be apart is about twice this).
+    correspondence_tolerance
+        How far (pixels) a given correspondence may lie from the contour.
+    """
+
+    spacing: str = "length"
+    min_depth: float = 0.04
+    skip_cost: float = 0.2
+    correspondence_tolerance: float = 3.0
+
+    def __post_init__(self) -> None:
+        if self.spacing not in ("length", "paper"):
+            raise ValueError(f'spacing must be "length" or "paper", got {self.spacing!r}')
+
+
+@dataclass(frozen=True, eq=False)
+class FitResult:
+    """Everything the fit produced (world metres unless said otherwise).
+
+    Attributes
+    ----------
+    camera
+        The picture camera the template was placed in.
+    points : (V, 3)
+        Fitted mesh, per original template vertex.
+    joints : (J, 3)
+        Fitted joint positions.
+    bind_world : (J, 4, 4)
+        Fitted joint world transforms: the template's rotations, the fitted
+        translations (USD row-vector style).
+    silhouette : (n,) int64
+        Silhouette loop as original template vertex indices (one per welded vertex).
+    anchors : (m,) int64
+        Loop positions of the correspondences S'.
+    anchor_pixels : (m, 2)
+        Their positions on the contour, picture pixels.
+    targets_pixels : (n, 2)
+        Where every silhouette vertex was sent, picture pixels.
+    contour_pixels : (N, 2)
+        The contour loop used (picture pixels, same orientation as the silhouette).
+    binding : JointBinding
+        Joint triangles (indices into the welded faces) and barycentric coordinates.
+    thickness : Thickness
+        Per-bone D, D' and the ratios.
+    welded_faces : (F', 3) int64
+        The welded mesh's triangles, in original vertex indices (representatives).
+    """
+
+    camera: PictureCamera
+    points: np.ndarray
+    joints: np.ndarray
+    bind_world: np.ndarray
+    silhouette: np.ndarray
+    anchors: np.ndarray
+    anchor_pixels: np.ndarray
+    targets_pixels: np.ndarray
+    contour_pixels: np.ndarray
+    binding: JointBinding
+    thickness: Thickness
+    welded_faces: np.ndarray
+
+
+def weld(points: np.ndarray, faces: np.ndarray, *, tolerance: float = 1e-9):
+    """Merge vertices closer than ``tolerance`` times the mesh size (on a grid).
+
+    Returns ``(rep, inverse, faces)``: representative original index of each
+    welded vertex (W,), the welded index of each original vertex (V,), and the
+    welded triangles (F', 3) without collapsed ones.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    size = float(np.max(np.ptp(p, axis=0))) or 1.0
+    key = np.round(p / (tolerance * size)).astype(np.int64)
+    _, rep, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.ravel()
+    wf = inverse[np.asarray(faces, dtype=np.int64)]
+    ok = (wf[:, 0] != wf[:, 1]) & (wf[:, 1] != wf[:, 2]) & (wf[:, 2] != wf[:, 0])
+    return rep, inverse, wf[ok]
+
+
+def template_mask(points: np.ndarray, faces: np.ndarray, camera: PictureCamera) -> np.ndarray:
+    """(H, W) bool: picture pixels whose centre the projected mesh covers.
+
+    The same rule as the sample picture's mask and the raster (pixel centres
+    inside a triangle), so a template's own outline traced from this mask is
+    measured like a picture's contour.
+    """
+    from usdanim.render.raster import EMPTY, zbuffer
+
+    xy = camera.world_to_pixel(np.asarray(points, dtype=np.float64))
+    keys = zbuffer(xy, np.zeros(len(xy)), faces, camera.width, camera.height)
+    return (keys != EMPTY).reshape(camera.height, camera.width)
+
+
+def _camera_from_joints(template, joints2d: Mapping[str, Sequence[float]], width, height,
+                        plane_z) -> PictureCamera:  # fmt: skip
+    names = list(template.skeleton.names)
+    pos = template.joint_positions()
+    src, dst = [], []
+    for name, (u, v) in joints2d.items():
+        if name not in names:
+            raise InputError(f"joint {name!r} is not in the template", element=name)
+        src.append(pos[names.index(name), :2])
+        dst.append((float(u), -float(v)))
+    if len(src) < 2:
+        raise InputError("at least two 2D joints are needed to place the template")
+    sim = similarity_from_points(np.array(src), np.array(dst))
+    s = 1.0 / sim.scale
+    tx, ty = sim.translation
+    return PictureCamera(width, height, s, ((width / 2 - tx) * s, -(ty + height / 2) * s), plane_z)
+
+
+def fit_template(
+    template,
+    contour: np.ndarray,
+    size: tuple[int, int],
+    *,
+    joints2d: Mapping[str, Sequence[float]] | None = None,
+    correspondences: Sequence[tuple[int, Sequence[float]]] | None = None,
+    correspondence_names: Sequence[str] | None = None,
+    correspondence_path: str | None = None,
+    options: FitOptions | None = None,
+) -> FitResult:
+    """Fit ``template`` (a :class:`usdanim.template.Template`) to a contour loop.
+
+    Parameters
+    ----------
+    template
+        The rigged template, bind pose in world metres facing +z.
+    contour : (N, 2)
+        The character's outer contour loop, picture pixels (either orientation).
+    size
+        Picture ``(width, height)`` in pixels.
+    joints2d
+        Optional ``{joint name: (x, y) pixels}``; places the template by least
+        squares on them instead of by the bounds.
+    correspondences
+        Optional ``[(template vertex index, (x, y) pixels), ...]`` replacing the
+        automatic anchors; validated (:func:`usdanim.fit.correspond.user_anchors`).
+    correspondence_names, correspondence_path
+        How to name the entries and their file in errors.
+    """
+    opts = options or FitOptions()
+    width, height = int(size[0]), int(size[1])
+    c_px = as_loop(contour, "contour")
+    if signed_area(c_px) > 0:  # picture pixels: counter-clockwise on screen is negative
+        c_px = c_px[::-1].copy()
+    pts = np.asarray(template.points, dtype=np.float64)
+    parents = template.skeleton.parents
+    joints = template.joint_positions()
+    root = int(np.flatnonzero(parents < 0)[0])
+    plane_z = float(joints[root, 2])
+    extent = np.ptp(c_px, axis=0)
+    if min(extent) < 8:
+        raise InputError(
+            f"the contour is too small to fit ({extent[0]:.0f} x {extent[1]:.0f} pixels); "
+            "use a bigger picture or a tighter cut-out", element="contour")  # fmt: skip
+
+    # 1. placement: the camera under which the template covers the contour
+    if joints2d:
+        camera = _camera_from_joints(template, joints2d, width, height, plane_z)
+    else:
+        camera = PictureCamera.fit_to_pixels(width, height, c_px, pts[:, :2], plane_z=plane_z)
+    c_world = camera.pixel_to_world(c_px)
+
+    # 3. silhouette loop on the welded mesh
+    rep, inverse, wf = weld(pts, template.faces)
+    wp = pts[rep]
+    loop = outer_silhouette_loop(wp, wf)
+    s_xy = wp[loop, :2]
+
+    # 4. correspondences and the 4.1 spreading. The silhouette loop's own
+    # polyline is the reference: its vertices lie on the projection's exact
+    # outline, so a contour that is that outline gives targets on the vertices.
+    if correspondences is not None:
+        verts = []
+        for k, (v, _) in enumerate(correspondences):
+            if not 0 <= int(v) < len(pts):
+                label = correspondence_names[k] if correspondence_names else f"correspondence {k}"
+                raise InputError(f"vertex {v} does not exist (the template has {len(pts)})",
+                                 path=correspondence_path, element=label)  # fmt: skip
+            verts.append(int(rep[inverse[int(v)]]))  # a welded duplicate stands for its group
+        where = camera.pixel_to_world(np.array([p for _, p in correspondences], dtype=float))
+        pos, arcs = user_anchors(
+            rep[loop], c_world, verts, where,
+            tolerance=opts.correspondence_tolerance * camera.meters_per_pixel,
+            names=correspondence_names, path=correspondence_path,
+        )  # fmt: skip
+    else:
+        pos, arcs = auto_anchors(s_xy, c_world, min_depth=opts.min_depth,
+                                 skip_cost=opts.skip_cost)  # fmt: skip
+    params = loop_parameters(s_xy) if opts.spacing == "length" else None
+    targets = spread(len(loop), pos, arcs, c_world, spacing=opts.spacing, parameters=params)
+
+    # 5. skin fit (x, y), z kept
+    fitted_xy = prepare_skin_fit(wp, wf, loop).solve(targets)
+
+    # 6. skeleton fit
+    idx = np.asarray(template.joint_indices)[rep]
+    wts = np.asarray(template.joint_weights)[rep]
+    binding = bind_joints(wp, wf, joints, parents, idx, wts)
+    joints_xy = apply_binding(binding, wf, fitted_xy)
+
+    # 7. thickness
+    d0 = bone_distances(s_xy, loop, joints, parents, idx, wts)
+    d1 = bone_distances(fitted_xy[loop], loop, joints_xy, parents, idx, wts)
+    th = thickness_ratios(d0, d1, parents, min_distance=1e-3 * template.height)
+    new_wp, new_joints = adjust_depth(wp, fitted_xy, joints, joints_xy, parents, idx, wts,
+                                      th.ratio, depth_origin=plane_z)  # fmt: skip
+
+    bind = np.array(template.bind_world, dtype=np.float64)
+    bind[:, 3, :3] = new_joints
+    anchor_px = camera.world_to_pixel(points_at(c_world, arcs))
+    log.info("fit: %d silhouette vertices, %d anchors, camera %.4g m/px",
+             len(loop), len(pos), camera.meters_per_pixel)  # fmt: skip
+    return FitResult(
+        camera=camera,
+        points=new_wp[inverse],
+        joints=new_joints,
+        bind_world=bind,
+        silhouette=rep[loop],
+        anchors=pos,
+        anchor_pixels=anchor_px,
+        targets_pixels=camera.world_to_pixel(targets),
+        contour_pixels=c_px,
+        binding=binding,
+        thickness=th,
+        welded_faces=rep[wf],
+    )
