@@ -92,3 +92,18 @@ def test_posed_builtin_matches_usdskel_bake(builtin_small, tmp_path, seed):
     # The mesh really moved, and UsdSkel (float32 points and weights) agrees.
     assert np.abs(ours - template.points).max() > 0.1 * template.height
     assert err < 1e-5 * template.height, err
+
+
+def test_repeated_joint_in_a_row_sums_like_the_lbs_formula():
+    rng = np.random.default_rng(7)
+    pts = rng.normal(size=(5, 3))
+    idx = np.array([[1, 1, 0]] * 5)
+    w = np.array([[0.25, 0.25, 0.5]] * 5)
+    from scipy.spatial.transform import Rotation
+
+    skin = np.tile(np.eye(4), (2, 1, 1))
+    skin[:, :3, :3] = Rotation.random(2, random_state=3).as_matrix().transpose(0, 2, 1)
+    skin[:, 3, :3] = rng.normal(size=(2, 3))
+    hom = np.c_[pts, np.ones(5)]
+    expected = 0.5 * (hom @ skin[1])[:, :3] + 0.5 * (hom @ skin[0])[:, :3]
+    assert np.allclose(skin_points(pts, idx, w, skin), expected, atol=1e-12)
