@@ -165,3 +165,53 @@ def test_given_correspondences_are_used(template):
     assert [int(result.silhouette[i]) for i in result.anchors] == picks
     np.testing.assert_allclose(result.anchor_pixels, px, atol=0.75)
     assert _moves_px(result, template).max() < 3.0
+
+
+TURNS = {"LeftArm": -40.0, "LeftForeArm": 20.0, "RightArm": 45.0, "LeftUpLeg": 8.0,
+         "RightUpLeg": -6.0, "RightLeg": -12.0}  # fmt: skip
+COCO_LIKE = ["Head", "Neck", "LeftArm", "LeftForeArm", "LeftHand", "RightArm", "RightForeArm",
+             "RightHand", "LeftUpLeg", "LeftLeg", "LeftFoot", "RightUpLeg", "RightLeg",
+             "RightFoot"]  # fmt: skip
+
+
+def test_fit_to_a_reposed_reproportioned_copy_with_2d_joints(template):
+    from usdanim.skeleton import compose, local_to_world
+    from usdanim.skinning import skin_points, skinning_matrices
+
+    sk = template.skeleton
+    local = np.array(sk.rest_local)
+    for name, deg in TURNS.items():  # the truth's pose: local turns about z
+        j = sk.names.index(name)
+        half = np.radians(deg) / 2
+        local[j] = compose(np.array([0, 0, np.sin(half), np.cos(half)]), local[j, 3, :3])
+    world = local_to_world(local, sk.parents)
+    skin = skinning_matrices(template.bind_world, world)
+    points = skin_points(template.points, template.joint_indices, template.joint_weights, skin)
+    points[:, 0] *= 1.15  # and 15 % wider
+    joints = world[:, 3, :3] * [1.15, 1.0, 1.0]
+    camera = _camera(points)
+    truth = template_mask(points, template.faces, camera)
+    contour = _traced(points, template.faces, camera)
+    px = camera.world_to_pixel(joints)
+    given = {n: px[sk.names.index(n)] for n in COCO_LIKE}
+    result = fit_template(template, contour, (W, H), joints2d=given)
+    fitted = template_mask(result.points, template.faces, result.camera)
+    iou = np.sum(truth & fitted) / np.sum(truth | fitted)
+    err = np.linalg.norm(result.camera.world_to_pixel(result.joints) - px, axis=1)
+    body = float(np.ptp(np.argwhere(truth)[:, 0]))
+    print(f"reposed + 15 % wider, 2D joints: IoU {iou:.4f}, joint error mean "
+          f"{err.mean() / body:.2%} max {err.max() / body:.2%} of the height")  # fmt: skip
+    assert iou > 0.97
+    assert err.mean() / body < 0.02
+    # without the joints the rest pose cannot reach the lowered arms
+    plain = fit_template(template, contour, (W, H))
+    plain_err = np.linalg.norm(plain.camera.world_to_pixel(plain.joints) - px, axis=1)
+    assert plain_err.mean() > err.mean()
+
+
+def test_joints_outside_the_picture_are_refused(template):
+    camera = _camera(template.points)
+    contour = _traced(template.points, template.faces, camera)
+    with pytest.raises(InputError, match="outside the 1024x768 picture") as err:
+        fit_template(template, contour, (W, H), joints2d={"Head": (500, 40), "Hips": (-3, 400)})
+    assert err.value.element == "Hips"

@@ -3,12 +3,15 @@
 Numerical core on plain numpy arrays, one module per step:
 
 - :mod:`~usdanim.fit.place` - step 1, similarity between template and picture;
+- :mod:`~usdanim.fit.pose2d` - step 2, 2D IK in the view plane to given joints (LBS);
+- :mod:`~usdanim.fit.joints2d` - reading 2D joints (our JSON, char_cfg.yaml, COCO);
 - :mod:`~usdanim.fit.silhouette` - step 3, the outer silhouette loop (Hertzmann);
 - :mod:`~usdanim.fit.correspond` - step 4 (4.1), anchors S' and the spreading rule;
 - :mod:`~usdanim.fit.skin` - step 5 (4.2), the T ⇒ I step of Igarashi et al.;
 - :mod:`~usdanim.fit.skeleton_fit` - step 6 (4.3), joints by barycentric coordinates;
 - :mod:`~usdanim.fit.thickness` - step 7 (4.4), depth scaled by D'/D;
-- :mod:`~usdanim.fit.polyline` - closed 2D polylines (arc length, foot points).
+- :mod:`~usdanim.fit.polyline` - closed 2D polylines (arc length, foot points);
+- :mod:`~usdanim.fit.pipeline` - steps 1-7 on a Template and a contour (``fit_template``).
 
 Frames: world metres, y up, the picture camera orthographic looking down -z;
 2D quantities are the projection ``(x, y)``.
@@ -16,6 +19,7 @@ Frames: world metres, y up, the picture camera orthographic looking down -z;
 
 from usdanim.fit.correspond import auto_anchors, loop_parameters, spread, user_anchors
 from usdanim.fit.place import Similarity2D, similarity_from_bounds, similarity_from_points
+from usdanim.fit.pose2d import aim_in_view_plane, pose_template
 from usdanim.fit.silhouette import outer_silhouette_loop, silhouette_edges
 from usdanim.fit.skeleton_fit import JointBinding, apply_binding, bind_joints
 from usdanim.fit.skin import SkinFit, fit_skin, prepare_skin_fit
@@ -25,6 +29,8 @@ __all__ = [
     "Similarity2D",
     "similarity_from_bounds",
     "similarity_from_points",
+    "aim_in_view_plane",
+    "pose_template",
     "outer_silhouette_loop",
     "silhouette_edges",
     "auto_anchors",

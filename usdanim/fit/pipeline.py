@@ -1,11 +1,11 @@
 """Fitting steps 1 and 3-7 on real objects: a :class:`Template` and a contour loop.
 
 ``fit_template`` places the template in front of the picture camera (step 1),
-extracts its outer silhouette loop (3), pairs it with the contour (4, paper
-4.1), fits the skin (5, 4.2), the skeleton (6, 4.3) and the thickness (7,
-4.4). Step 2 (2D pose from given joints) and step 8 (texture) are not here
-yet; with 2D joints the placement uses them (least squares) instead of the
-bounds.
+poses it to given 2D joints (2, :mod:`usdanim.fit.pose2d`), extracts its
+outer silhouette loop (3), pairs it with the contour (4, paper 4.1), fits the
+skin (5, 4.2), the skeleton (6, 4.3) and the thickness (7, 4.4). Step 8
+(texture) is not here. With 2D joints the placement is least squares on
+them instead of the bounds.
 
 Frames: the template keeps its metric size and stays where it is in the
 world; the :class:`~usdanim.camera.PictureCamera` absorbs the picture's scale
@@ -81,6 +81,9 @@ class FitResult:
         The picture camera the template was placed in.
     points : (V, 3)
         Fitted mesh, per original template vertex.
+    posed : Template
+        The template as fitted from: posed to the 2D joints when given, else
+        the input template itself (its ``points`` are the mesh before the fit).
     joints : (J, 3)
         Fitted joint positions.
     bind_world : (J, 4, 4)
@@ -106,6 +109,7 @@ class FitResult:
 
     camera: PictureCamera
     points: np.ndarray
+    posed: object
     joints: np.ndarray
     bind_world: np.ndarray
     silhouette: np.ndarray
@@ -214,8 +218,27 @@ def fit_template(
             "use a bigger picture or a tighter cut-out", element="contour")  # fmt: skip
 
     # 1. placement: the camera under which the template covers the contour
+    # 2. with 2D joints: placed on them, posed to them (twice: the pose changes
+    #    where the joints are, and so the best placement)
     if joints2d:
+        from usdanim.fit.pose2d import pose_template
+
+        for name, (u, v) in joints2d.items():
+            if not (0 <= float(u) <= width and 0 <= float(v) <= height):
+                raise InputError(f"joint at ({float(u):g}, {float(v):g}) is outside the "
+                                 f"{width}x{height} picture", element=name)  # fmt: skip
+
         camera = _camera_from_joints(template, joints2d, width, height, plane_z)
+        for _ in range(2):
+            goal = {n: camera.pixel_to_world(np.array([xy], dtype=float))[0]
+                    for n, xy in joints2d.items()}  # fmt: skip
+            posed = pose_template(template, goal)
+            camera = _camera_from_joints(posed, joints2d, width, height, plane_z)
+        goal = {n: camera.pixel_to_world(np.array([xy], dtype=float))[0]
+                for n, xy in joints2d.items()}  # fmt: skip
+        template = pose_template(template, goal)
+        pts = np.asarray(template.points, dtype=np.float64)
+        joints = template.joint_positions()
     else:
         camera = PictureCamera.fit_to_pixels(width, height, c_px, pts[:, :2], plane_z=plane_z)
     c_world = camera.pixel_to_world(c_px)
@@ -273,6 +296,7 @@ def fit_template(
     return FitResult(
         camera=camera,
         points=new_wp[inverse],
+        posed=template,
         joints=new_joints,
         bind_world=bind,
         silhouette=rep[loop],

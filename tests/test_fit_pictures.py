@@ -1,0 +1,97 @@
+"""Fitting the built-in template to the real pictures in ../shared/data/pictures.
+
+Each case: the picture's mask -> contour loop (usdanim.image.contour), its 2D
+joints (char_cfg.yaml or COCO keypoints, usdanim.fit.joints2d) -> placement
+and pose, then steps 3-7. Scores: IoU of the fitted mesh seen through the
+stage's camera against the mask, and the mean distance of the fitted joints
+to the annotated ones, as a fraction of the figure's height in the mask.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from conftest import REPO
+
+from usdanim.fit.joints2d import joints_to_template, read_joints
+from usdanim.fit.pipeline import fit_template, template_mask
+from usdanim.image.contour import contour_loop
+
+
+@pytest.fixture(scope="module")
+def template():
+    from usdanim.template import load_template
+
+    return load_template(REPO / "samples" / "template.usda")
+
+
+def _contour(mask: np.ndarray) -> np.ndarray:
+    rough = contour_loop(mask).points
+    perimeter = float(np.sum(np.linalg.norm(rough - np.roll(rough, 1, axis=0), axis=1)))
+    return contour_loop(mask, count=int(perimeter)).points
+
+
+def _score(template, mask, joints, result):
+    fitted = template_mask(result.points, template.faces, result.camera)
+    iou = float(np.sum(fitted & mask) / np.sum(fitted | mask))
+    names = list(template.skeleton.names)
+    px = result.camera.world_to_pixel(result.joints)
+    err = [np.linalg.norm(px[names.index(n)] - np.asarray(xy)) for n, xy in joints.items()]
+    height = float(np.ptp(np.argwhere(mask)[:, 0]))
+    return iou, float(np.mean(err)) / height
+
+
+def _fit_ad(template, folder):
+    import yaml
+
+    from usdanim.image.io import read_mask
+
+    cfg = yaml.safe_load((folder / "char_cfg.yaml").read_text())
+    mask = read_mask(folder / "mask.png", (cfg["width"], cfg["height"]))
+    kind, roles = read_joints(folder / "char_cfg.yaml")
+    joints = joints_to_template(kind, roles, template.skeleton)
+    result = fit_template(template, _contour(mask), (cfg["width"], cfg["height"]), joints2d=joints)
+    return _score(template, mask, joints, result)
+
+
+@pytest.mark.parametrize("name", ["ad_char1", "ad_char2"])
+def test_animated_drawings_characters(template, shared_data, name):
+    iou, err = _fit_ad(template, shared_data / "pictures" / name)
+    print(f"{name}: IoU {iou:.4f}, mean joint error {err:.2%} of the height")
+    assert iou >= 0.93
+    assert err <= 0.05
+
+
+def test_six_armed_character_is_not_a_humanoid(shared_data):
+    kind, roles = read_joints(shared_data / "pictures" / "ad_char5" / "char_cfg.yaml")
+    # read for the record: it maps (its first arm pair has the usual names), but
+    # the drawing has three pairs of arms a two-armed template cannot fit
+    pytest.skip(f"ad_char5 is a six-armed bug (28 joints); {len(roles)} roles map to a humanoid")
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="the skier's left arm crosses the body: needs per-part contour loops (paper 3), "
+    "not done yet; measured IoU 0.81, joint error 9.5 % with the joints",
+)
+def test_coco_skier(template, shared_data):
+    import cv2
+
+    folder = shared_data / "pictures" / "coco_000000000785"
+    data = json.loads((folder / "test_coco.json").read_text())
+    image = next(im for im in data["images"] if im["file_name"] == "000000000785.jpg")
+    w, h = image["width"], image["height"]
+    person = next(a for a in data["annotations"] if a["image_id"] == image["id"])
+    mask = np.zeros((h, w), np.uint8)
+    for poly in person["segmentation"]:
+        pts = np.round(np.asarray(poly).reshape(-1, 2) * 16).astype(np.int32)
+        cv2.fillPoly(mask, [pts], 1, shift=4)
+    mask = mask > 0
+    kind, roles = read_joints(folder / "test_coco.json", picture="000000000785.jpg")
+    joints = joints_to_template(kind, roles, template.skeleton)
+    result = fit_template(template, _contour(mask), (w, h), joints2d=joints)
+    iou, err = _score(template, mask, joints, result)
+    print(f"coco 785: IoU {iou:.4f}, mean joint error {err:.2%} of the height")
+    assert iou >= 0.93 and err <= 0.05

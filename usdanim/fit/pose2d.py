@@ -1,0 +1,156 @@
+"""Pose to the picture (fitting step 2): 2D inverse kinematics in the view plane.
+
+Section 3 of the paper: "modify the template model's pose if it differs too
+much from the character pose in the image". Given 2D targets for some joints
+(world x, y after placement: the camera looks down -z), each bone is turned
+about the view axis (z) through its joint so that it points at its child's
+target; the mesh follows by linear blend skinning (:mod:`usdanim.skinning`).
+
+Rules, in topological order (parents first, so each joint is aimed after
+everything above it has moved):
+
+- A joint is turned only if at least one child (through zero-length helper
+  joints, which CMU-style skeletons have at the hips) has a target. With
+  several such children the turn is their length-weighted mean angle.
+- The turn aims the bone from the joint's *current* position at the child's
+  target (an "aim" step rather than copying the target direction, so a joint
+  that could not reach its own target still points the right way).
+- Roots are not turned: the global placement is step 1's.
+- Only directions change; bone lengths stay the template's (a picture's
+  foreshortening is not undone).
+
+Two passes are made; the second corrects for children whose own turn moved
+grandchildren that were aimed at.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import replace
+
+import numpy as np
+
+from usdanim.skinning import skin_points, skinning_matrices
+
+__all__ = ["rotate_about_z", "aim_in_view_plane", "pose_template"]
+
+
+def rotate_about_z(angle: float, pivot: np.ndarray) -> np.ndarray:
+    """(4, 4) row-vector matrix turning points by ``angle`` (radians, counter-clockwise
+    seen from +z) about the line through ``pivot`` (3,) parallel to z."""
+    c, s = np.cos(angle), np.sin(angle)
+    rot = np.eye(4)
+    rot[:2, :2] = [[c, s], [-s, c]]
+    to = np.eye(4)
+    to[3, :3] = -np.asarray(pivot, dtype=np.float64)
+    back = np.eye(4)
+    back[3, :3] = pivot
+    return to @ rot @ back
+
+
+def _subtrees(parents: np.ndarray) -> list[np.ndarray]:
+    n = len(parents)
+    desc = [[j] for j in range(n)]
+    for j in range(n - 1, -1, -1):  # children after parents: gather bottom-up
+        p = parents[j]
+        if p >= 0:
+            desc[p].extend(desc[j])
+    return [np.array(sorted(d), dtype=np.int64) for d in desc]
+
+
+def _aim_children(parents: np.ndarray, world: np.ndarray, has_target: np.ndarray,
+                  min_length: float) -> list[list[int]]:  # fmt: skip
+    """For each joint, the nearest descendants with a target along each child branch,
+    skipping zero-length helper bones."""
+    n = len(parents)
+    kids: list[list[int]] = [[] for _ in range(n)]
+    for c in range(n):
+        if parents[c] >= 0:
+            kids[parents[c]].append(c)
+    pos = world[:, 3, :2]
+    out: list[list[int]] = [[] for _ in range(n)]
+    for j in range(n):
+        stack = list(kids[j])
+        while stack:
+            c = stack.pop()
+            if np.linalg.norm(pos[c] - pos[j]) < min_length:
+                stack.extend(kids[c])  # a helper sitting on j: look through it
+            elif has_target[c]:
+                out[j].append(c)
+    return out
+
+
+def aim_in_view_plane(
+    world: np.ndarray,
+    parents: np.ndarray,
+    targets: Mapping[int, np.ndarray],
+    *,
+    passes: int = 2,
+    min_length: float = 1e-6,
+) -> np.ndarray:
+    """(J, 4, 4) world transforms with bones turned about z to aim at the targets.
+
+    Parameters
+    ----------
+    world : (J, 4, 4)
+        Joint world transforms to start from (USD row-vector convention).
+    parents : (J,)
+    targets : {joint index: (2,) world x, y}
+    """
+    w = np.array(world, dtype=np.float64)
+    par = np.asarray(parents, dtype=np.int64)
+    has = np.zeros(len(par), dtype=bool)
+    goal = np.zeros((len(par), 2))
+    for j, t in targets.items():
+        has[int(j)] = True
+        goal[int(j)] = np.asarray(t, dtype=np.float64)[:2]
+    subtree = _subtrees(par)
+    for _ in range(passes):
+        aims = _aim_children(par, w, has, min_length)
+        for j in range(len(par)):
+            if par[j] < 0 or not aims[j]:
+                continue
+            pj = w[j, 3, :3]
+            angles, weights = [], []
+            for c in aims[j]:
+                cur = w[c, 3, :2] - pj[:2]
+                want = goal[c] - pj[:2]
+                if np.linalg.norm(cur) < min_length or np.linalg.norm(want) < min_length:
+                    continue
+                d = np.arctan2(want[1], want[0]) - np.arctan2(cur[1], cur[0])
+                angles.append(np.arctan2(np.sin(d), np.cos(d)))
+                weights.append(np.linalg.norm(cur))
+            if not angles:
+                continue
+            z = np.sum(np.array(weights) * np.exp(1j * np.array(angles)))
+            m = rotate_about_z(float(np.angle(z)), pj)
+            sub = subtree[j]
+            w[sub] = w[sub] @ m
+    return w
+
+
+def pose_template(template, targets: Mapping[str, np.ndarray], **options):
+    """The template re-posed (bind pose = the picture's pose) to aim at 2D joint targets.
+
+    Parameters
+    ----------
+    template
+        A :class:`usdanim.template.Template`.
+    targets
+        ``{joint name: (x, y) world}`` (after placement); unknown names are
+        the caller's to report.
+    options
+        Passed to :func:`aim_in_view_plane`.
+
+    Returns
+    -------
+    Template
+        Same skeleton, weights and UVs; ``points`` skinned by LBS and
+        ``bind_world`` the posed joint transforms.
+    """
+    names = list(template.skeleton.names)
+    by_index = {names.index(n): np.asarray(t, dtype=np.float64) for n, t in targets.items()}
+    posed = aim_in_view_plane(template.bind_world, template.skeleton.parents, by_index, **options)
+    skin = skinning_matrices(template.bind_world, posed)
+    points = skin_points(template.points, template.joint_indices, template.joint_weights, skin)
+    return replace(template, points=points, bind_world=posed)
