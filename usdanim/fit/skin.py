@@ -64,8 +64,9 @@ forbids mirroring), so neither sheet folds across the other.
 One sparse Hermitian system with one complex unknown per free vertex (x and
 y together: the decoupled form of the 2-unknown real system), factorised once
 with SuperLU in symmetric mode (the matrix is Hermitian positive definite, so
-no pivoting is needed; several times faster than SuperLU's default partial
-pivoting, see ``benchmarks/bench_fit.py``).
+no pivoting is needed): measured 1.3x to 8x faster than SuperLU's default
+partial pivoting depending on the mesh, and 3.4x faster than the equivalent
+real 2n x 2n system (``benchmarks/bench_fit.py``).
 """
 
 from __future__ import annotations
