@@ -14,19 +14,11 @@ Run: ``python tools/bench.py bvh`` (or ``python benchmarks/bench_bvh.py``).
 from __future__ import annotations
 
 import tempfile
-import time
 from pathlib import Path
 
+from _timing import best
+
 N_FRAMES = 10_000
-
-
-def _best(fn, repeat: int) -> float:
-    best = float("inf")
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t)
-    return best
 
 
 def run() -> list[tuple[str, float, str | None, float | None, str]]:
@@ -44,15 +36,15 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
         size = path.stat().st_size / 2**20
         what = f"{N_FRAMES} frames, {len(bvh.joints)} joints, {bvh.n_channels} ch, {size:.1f} MiB"
 
-        ours_parse = _best(lambda: read_bvh(path), 5)
-        peer_parse = _best(lambda: bvhio.readAsBvh(str(path)), 2)
+        ours_parse = best(lambda: read_bvh(path), 5)
+        peer_parse = best(lambda: bvhio.readAsBvh(str(path)), 2)
         rows.append((f"BVH parse ({what})", ours_parse, "bvhio.readAsBvh", peer_parse, ""))
 
         def parse_fk():
             read_bvh(path).to_motion().world_matrices()
 
-        ours_fk = _best(parse_fk, 3)
-        peer_fk = _best(lambda: bvhio.readAsHierarchy(str(path)), 1)
+        ours_fk = best(parse_fk, 3)
+        peer_fk = best(lambda: bvhio.readAsHierarchy(str(path)), 1)
         rows.append(
             (
                 "BVH parse + FK, world matrices of all joints/frames",
@@ -64,8 +56,8 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
         )
 
         container = bvhio.readAsBvh(str(path))
-        ours_write = _best(lambda: write_bvh(bvh, Path(tmp) / "ours.bvh"), 3)
-        peer_write = _best(lambda: bvhio.writeBvh(str(Path(tmp) / "peer.bvh"), container), 1)
+        ours_write = best(lambda: write_bvh(bvh, Path(tmp) / "ours.bvh"), 3)
+        peer_write = best(lambda: bvhio.writeBvh(str(Path(tmp) / "peer.bvh"), container), 1)
         rows.append(("BVH write (6 decimals)", ours_write, "bvhio.writeBvh", peer_write, ""))
     return rows
 

@@ -18,19 +18,11 @@ Run: ``python tools/bench.py bvh2usd`` (or ``python benchmarks/bench_bvh2usd.py`
 from __future__ import annotations
 
 import tempfile
-import time
 from pathlib import Path
 
+from _timing import best
+
 N_FRAMES = 10_000
-
-
-def _best(fn, repeat: int = 3) -> float:
-    best = float("inf")
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t)
-    return best
 
 
 def run() -> list[tuple[str, float, str | None, float | None, str]]:
@@ -53,7 +45,7 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
 
         for suffix in (".usdc", ".usda", ".usdz"):
             dst = Path(tmp) / f"out{suffix}"
-            seconds = _best(lambda d=dst: bvh_to_usd(src, d, options))
+            seconds = best(lambda d=dst: bvh_to_usd(src, d, options))
             size = dst.stat().st_size / 2**20
             note = "target < 1 s" if suffix == ".usdc" else ""
             rows.append(
@@ -79,14 +71,14 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
             ("  part: save .usdc", lambda: save_stage(stage, Path(tmp) / "part.usdc")),
         ]
         for label, fn in parts:
-            rows.append((label, _best(fn), None, None, ""))
+            rows.append((label, best(fn), None, None, ""))
 
         usdc = Path(tmp) / "out.usdc"
         back = Path(tmp) / "back.bvh"
         rows.append(
             (
                 "usd2bvh <- .usdc (10,000 frames)",
-                _best(lambda: usd_to_bvh(usdc, back)),
+                best(lambda: usd_to_bvh(usdc, back)),
                 None,
                 None,
                 "",
@@ -95,7 +87,7 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
         rows.append(
             (
                 "validate .usdc (all UsdValidation + UsdSkel checks)",
-                _best(lambda: validate_file(usdc)),
+                best(lambda: validate_file(usdc)),
                 None,
                 None,
                 "",

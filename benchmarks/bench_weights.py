@@ -16,17 +16,9 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from _timing import best
 
 N_FRAMES = 120
-
-
-def _best(fn, repeat: int) -> float:
-    best = float("inf")
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t)
-    return best
 
 
 def _pose_stage(template, local):
@@ -63,7 +55,7 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
     template = builtin_template(10_000)
     b = bones(template)
     n = template.n_points
-    t_heat = _best(
+    t_heat = best(
         lambda: heat_weights(template.points, template.faces, b, n_joints=template.n_joints), 3
     )
     rows = [
@@ -82,8 +74,8 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
     local[..., :3, :3] = rot.reshape(N_FRAMES, j, 3, 3).transpose(0, 1, 3, 2)
     skin = skinning_matrices(template.bind_world, local_to_world(local, template.skeleton.parents))
     args = (template.points, template.joint_indices, template.joint_weights, skin)
-    t64 = _best(lambda: skin_points(*args), 3)
-    t32 = _best(lambda: skin_points(*args, dtype=np.float32), 3)
+    t64 = best(lambda: skin_points(*args), 3)
+    t32 = best(lambda: skin_points(*args, dtype=np.float32), 3)
     stage, _ = _pose_stage(template, local)
     t0 = time.perf_counter()
     UsdSkel.BakeSkinning(stage.Traverse(), Gf.Interval(0, N_FRAMES - 1))

@@ -7,6 +7,7 @@ Usage::
 
 Each ``benchmarks/bench_<name>.py`` defines ``run() -> list[Row]`` where a row
 is ``(operation, ours_seconds, peer_name_or_None, peer_seconds_or_None, note)``.
+The ratio column is peer seconds / our seconds: above 1, ours is faster.
 Figures go into BENCHMARKS.md together with this command and the machine.
 """
 
@@ -30,6 +31,7 @@ def _load(path: Path):
 
 
 def main(argv: list[str]) -> int:
+    sys.path.insert(0, str(BENCH_DIR))  # for the shared benchmarks/_timing.py
     files = sorted(BENCH_DIR.glob("bench_*.py"))
     if argv:
         files = [f for f in files if f.stem.removeprefix("bench_") in argv]
