@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from usdanim.color import linear_to_srgb, srgb_to_linear
 from usdanim.errors import InputError
 from usdanim.fileio import atomic_output, check_readable
 
@@ -118,18 +119,6 @@ class Picture:
     def to_uint8(self) -> np.ndarray:
         """(H, W, 3) uint8 copy (sRGB), as OpenCV wants it (RGB order, not BGR)."""
         return np.round(self.rgb * 255.0).astype(np.uint8)
-
-
-def srgb_to_linear(x: np.ndarray) -> np.ndarray:
-    """sRGB-encoded values in [0, 1] -> linear light (IEC 61966-2-1)."""
-    x = np.asarray(x, dtype=np.float32)
-    return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4).astype(np.float32)
-
-
-def linear_to_srgb(x: np.ndarray) -> np.ndarray:
-    """Linear light -> sRGB-encoded values, clipped to [0, 1] (IEC 61966-2-1)."""
-    x = np.clip(np.asarray(x, dtype=np.float32), 0.0, 1.0)
-    return np.where(x <= 0.0031308, x * 12.92, 1.055 * x ** (1 / 2.4) - 0.055).astype(np.float32)
 
 
 @contextlib.contextmanager

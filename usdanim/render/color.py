@@ -6,12 +6,14 @@ encoded back to sRGB only when it is written to an 8-bit file (PNG, MP4, GIF).
 EXR output stays linear. Lighting and antialiasing (averaging of subsamples)
 in linear light are what make edges and shading "gamma-correct".
 
-The transfer functions are the IEC 61966-2-1 piecewise sRGB curves.
+The transfer functions are the IEC 61966-2-1 curves of :mod:`usdanim.color`.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from usdanim.color import linear_to_srgb, srgb_to_linear
 
 __all__ = [
     "srgb_to_linear",
@@ -27,18 +29,6 @@ _DECODE8 = None
 # largest step of the table is below half an 8-bit level, and a table look-up
 # is ~10x faster than evaluating the power per pixel.
 _ENCODE16 = None
-
-
-def srgb_to_linear(values: np.ndarray) -> np.ndarray:
-    """sRGB-encoded values in [0, 1] → linear light (float32, same shape)."""
-    v = np.asarray(values, dtype=np.float32)
-    return np.where(v <= 0.04045, v / 12.92, ((v + 0.055) / 1.055) ** 2.4).astype(np.float32)
-
-
-def linear_to_srgb(values: np.ndarray) -> np.ndarray:
-    """Linear light → sRGB-encoded values (float32, clipped to [0, 1])."""
-    v = np.clip(np.asarray(values, dtype=np.float32), 0.0, 1.0)
-    return np.where(v <= 0.0031308, v * 12.92, 1.055 * v ** (1 / 2.4) - 0.055).astype(np.float32)
 
 
 def srgb8_to_linear(values: np.ndarray) -> np.ndarray:
