@@ -1,0 +1,345 @@
+"""Step 8 texture (paper 4.5): a synthetic body + head projected onto a known picture.
+
+The scene: an ellipsoid body and a sphere head (pymeshlab icospheres, see
+fit_shapes.py), seen through a known PictureCamera. The picture is drawn in the
+test from the same analytic shapes: a smooth colour pattern on the body, a
+"face" colour inside the head disc and a "hair" ring around it, an
+anti-aliased outline (4x4 supersampled coverage) over a green background.
+The atlas is read back with the raster's own texture look-up
+(``usdanim.render.shade.sample_texture``, USD's st convention) and through
+the raster itself (front and back views), never with the code under test.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from fit_shapes import ellipsoid
+
+from usdanim.camera import PictureCamera
+from usdanim.fit.texture import (
+    BACK,
+    FRONT,
+    HEAD_BACK,
+    TextureOptions,
+    build_texture,
+    face_front,
+    head_vertex_mask,
+    interior_core,
+)
+from usdanim.render.camera_views import look_at, orthographic
+from usdanim.render.shade import RasterMesh, render, sample_texture
+from usdanim.skeleton import Skeleton
+
+W, H = 200, 240
+CAMERA = PictureCamera(W, H, 0.01, center=(0.0, 0.0))
+BODY_C, BODY_AXES = np.array([0.0, -0.3, 0.0]), (0.5, 0.7, 0.3)
+HEAD_C, HEAD_R = np.array([0.0, 0.62, 0.0]), 0.3
+BG = np.array([0.1, 0.9, 0.1], np.float32)
+FACE = np.array([1.0, 0.8, 0.6], np.float32)
+HAIR = np.array([0.35, 0.15, 0.05], np.float32)
+HAIR_FROM = 0.7  # the hair ring is the outer 30 % of the head disc's radius
+BAND = 2.0
+
+
+def _scene():
+    """Points, faces, head vertex mask of body + head (one mesh, two closed parts)."""
+    bp, bf = ellipsoid(BODY_AXES, (0.0, 0.0, 0.0), 5)
+    hp, hf = ellipsoid((HEAD_R,) * 3, (0.0, 0.0, 0.0), 4)
+    points = np.concatenate([bp + BODY_C, hp + HEAD_C])
+    faces = np.concatenate([bf, hf + len(bp)])
+    head = np.zeros(len(points), bool)
+    head[len(bp) :] = True
+    return points, faces, head
+
+
+def _shade(x: np.ndarray, y: np.ndarray):
+    """Colour and coverage of world points (x, y) (arrays): head over body over nothing."""
+    body_col = np.stack(
+        [0.5 + 0.4 * np.sin(x * 14.0), 0.1 + 0.05 * np.cos(y * 11.0), 0.5 + 0.4 * np.cos(y * 20.0)],
+        axis=-1,
+    ).astype(np.float32)
+    rb = ((x - BODY_C[0]) / BODY_AXES[0]) ** 2 + ((y - BODY_C[1]) / BODY_AXES[1]) ** 2
+    rh = np.hypot(x - HEAD_C[0], y - HEAD_C[1]) / HEAD_R
+    col = np.where((rh <= HAIR_FROM)[..., None], FACE, HAIR)
+    col = np.where((rh <= 1.0)[..., None], col, body_col)
+    inside = (rb <= 1.0) | (rh <= 1.0)
+    return col, inside
+
+
+def _picture():
+    """(H, W, 3) anti-aliased picture and its mask (coverage >= 1/2)."""
+    n = 4
+    offs = (np.arange(n) + 0.5) / n
+    u, v = np.meshgrid(np.arange(W), np.arange(H))
+    col_acc = np.zeros((H, W, 3), np.float32)
+    cover = np.zeros((H, W), np.float32)
+    centre = CAMERA.pixel_to_world(np.column_stack([u.ravel() + 0.5, v.ravel() + 0.5]))
+    centre_col, _ = _shade(centre[:, 0].reshape(H, W), centre[:, 1].reshape(H, W))
+    for oy in offs:
+        for ox in offs:
+            w = CAMERA.pixel_to_world(np.column_stack([u.ravel() + ox, v.ravel() + oy]))
+            _, inside = _shade(w[:, 0].reshape(H, W), w[:, 1].reshape(H, W))
+            cover += inside / (n * n)
+    col_acc = centre_col * cover[..., None] + BG * (1.0 - cover[..., None])
+    return col_acc.astype(np.float32), cover >= 0.5
+
+
+@pytest.fixture(scope="module")
+def case():
+    points, faces, head = _scene()
+    picture, mask = _picture()
+    atlas = build_texture(
+        points, faces, picture, mask, camera=CAMERA, head=head, options=TextureOptions(band=BAND)
+    )
+    return points, faces, head, picture, mask, atlas
+
+
+def _picture_at(picture: np.ndarray, px: np.ndarray) -> np.ndarray:
+    """Bilinear look-up of the picture at pixel positions (N, 2) (centres at +0.5)."""
+    n = len(px)
+    rows = -(-n // 1024)
+    maps = [np.zeros(rows * 1024, np.float32) for _ in range(2)]
+    maps[0][:n], maps[1][:n] = px[:, 0] - 0.5, px[:, 1] - 0.5
+    mx, my = (m.reshape(rows, 1024) for m in maps)
+    out = cv2.remap(picture, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return out.reshape(-1, 3)[:n]
+
+
+def _atlas_at(atlas, uv: np.ndarray) -> np.ndarray:
+    return sample_texture(atlas.image, uv[:, 0], uv[:, 1], ("clamp", "clamp"))
+
+
+def _core_footprint(mask: np.ndarray, px: np.ndarray, band: float) -> np.ndarray:
+    """(N,) bool: all four pixels of the bilinear footprint lie > band px inside the outline."""
+    d = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    ok = np.ones(len(px), bool)
+    i0 = np.floor(px - 0.5).astype(int)
+    for dx in (0, 1):
+        for dy in (0, 1):
+            x = np.clip(i0[:, 0] + dx, 0, W - 1)
+            y = np.clip(i0[:, 1] + dy, 0, H - 1)
+            ok &= d[y, x] > band + 0.5
+    return ok
+
+
+def _outline_distance(mask: np.ndarray, px: np.ndarray) -> np.ndarray:
+    """(N,) approximate distance of pixel positions to the mask's outline."""
+    inside = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    outside = cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    d = np.where(mask, inside, outside) - 0.5
+    x = np.clip(np.floor(px[:, 0]).astype(int), 0, W - 1)
+    y = np.clip(np.floor(px[:, 1]).astype(int), 0, H - 1)
+    return d[y, x]
+
+
+def _corners(atlas, faces, points, which):
+    """Pixel positions and UVs of the corners of faces with ``face_panel == which``."""
+    sel = np.flatnonzero(atlas.face_panel == which)
+    uv = atlas.corner_uv()[sel].reshape(-1, 2)
+    px = CAMERA.world_to_pixel(points[faces[sel].ravel()])
+    return sel, px, uv
+
+
+def test_layout_and_classification(case):
+    points, faces, head, picture, mask, atlas = case
+    names = [p.name for p in atlas.panels]
+    assert names == ["front", "back", "head_back"]
+    # front / back from the world normals' z (independent of the projection's sign flip)
+    normal_z = np.cross(points[faces[:, 1]] - points[faces[:, 0]],
+                        points[faces[:, 2]] - points[faces[:, 0]])[:, 2]  # fmt: skip
+    clear = np.abs(normal_z) > 1e-9
+    front = atlas.face_panel == FRONT
+    assert np.array_equal(front[clear], normal_z[clear] > 0)
+    assert np.array_equal(face_front(points, faces)[clear], normal_z[clear] > 0)
+    head_face = head[faces].all(axis=1)
+    assert np.all(atlas.face_panel[~front & head_face] == HEAD_BACK)
+    assert np.all(atlas.face_panel[~front & ~head_face] == BACK)
+    # every UV inside its own panel, at least `pad` texels from its edges
+    aw, ah = atlas.size
+    pad = int(np.ceil(BAND)) + 2
+    for k, panel in enumerate(atlas.panels):
+        sel = np.flatnonzero(atlas.face_panel == k)
+        uv = atlas.corner_uv()[sel].reshape(-1, 2)
+        tx, ty = uv[:, 0] * aw, (1 - uv[:, 1]) * ah
+        x, y, w, h = panel.rect
+        assert tx.min() >= x + pad - 1e-6 and tx.max() <= x + w - pad + 1e-6, panel.name
+        assert ty.min() >= y + pad - 1e-6 and ty.max() <= y + h - pad + 1e-6, panel.name
+    assert atlas.image.dtype == np.float32 and atlas.image.shape == (ah, aw, 3)
+
+
+def test_front_samples_the_picture_at_the_projection(case):
+    points, faces, head, picture, mask, atlas = case
+    _, px, uv = _corners(atlas, faces, points, FRONT)
+    core = _core_footprint(mask, px, BAND)
+    assert core.sum() > 1000
+    got = _atlas_at(atlas, uv[core])
+    want = _picture_at(picture, px[core])
+    err = np.abs(got - want).max()
+    print(f"front: {core.sum()} corners, max |atlas - picture| = {err:.2e}")
+    assert err < 1e-4
+
+
+def test_back_is_the_front_at_the_same_projection(case):
+    points, faces, head, picture, mask, atlas = case
+    _, px, uv = _corners(atlas, faces, points, BACK)
+    core = _core_footprint(mask, px, BAND)
+    assert core.sum() > 1000
+    err = np.abs(_atlas_at(atlas, uv[core]) - _picture_at(picture, px[core])).max()
+    print(f"back: {core.sum()} corners, max |atlas - picture| = {err:.2e}")
+    assert err < 1e-4
+
+
+def _bary_samples(atlas, faces, points, sel):
+    """UVs and pixels at corners, edge midpoints and centroid of the faces ``sel``."""
+    bary = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [0.5, 0.5, 0], [0, 0.5, 0.5],
+                     [0.5, 0, 0.5], [1 / 3, 1 / 3, 1 / 3]])  # fmt: skip
+    cuv = atlas.corner_uv()[sel]  # (n, 3, 2)
+    cpx = CAMERA.world_to_pixel(points[faces[sel].ravel()]).reshape(-1, 3, 2)
+    uv = np.einsum("kc,ncd->nkd", bary, cuv).reshape(-1, 2)
+    px = np.einsum("kc,ncd->nkd", bary, cpx).reshape(-1, 2)
+    return uv, px
+
+
+def test_back_of_head_is_hair_not_face(case):
+    points, faces, head, picture, mask, atlas = case
+    sel = np.flatnonzero(atlas.face_panel == HEAD_BACK)
+    assert len(sel) > 100
+    uv, _ = _bary_samples(atlas, faces, points, sel)
+    col = _atlas_at(atlas, uv)
+    to_hair = np.linalg.norm(col - HAIR, axis=1)
+    to_face = np.linalg.norm(col - FACE, axis=1)
+    print(f"back of head: max distance to hair {to_hair.max():.3f}, "
+          f"min distance to face {to_face.min():.3f}")  # fmt: skip
+    assert to_hair.max() < 0.05
+    assert to_face.min() > 0.8
+    # the front of the head still shows the face in its middle
+    front_head = np.flatnonzero((atlas.face_panel == FRONT) & head[faces].all(axis=1))
+    uv_f, px_f = _bary_samples(atlas, faces, points, front_head)
+    centre = np.linalg.norm(CAMERA.pixel_to_world(px_f) - HEAD_C[:2], axis=1) < 0.5 * HEAD_R
+    assert centre.sum() > 50
+    assert np.linalg.norm(_atlas_at(atlas, uv_f[centre]) - FACE, axis=1).max() < 1e-4
+
+
+def test_silhouette_band_reads_no_background(case):
+    points, faces, head, picture, mask, atlas = case
+    px_all = CAMERA.world_to_pixel(points)
+    near = (np.abs(_outline_distance(mask, px_all))[faces] <= 2.0).any(axis=1)
+    sel = np.flatnonzero(near)
+    assert len(sel) > 200
+    uv, px = _bary_samples(atlas, faces, points, sel)
+    ours = np.linalg.norm(_atlas_at(atlas, uv) - BG, axis=1)
+    naive = np.linalg.norm(_picture_at(picture, px) - BG, axis=1)
+    fg_min = 0.75  # every foreground colour of the picture is at least this far from BG
+    print(
+        f"silhouette band ({len(sel)} faces, {len(uv)} samples): min distance to the "
+        f"background colour: ours {ours.min():.3f}, naive {naive.min():.3f}; samples "
+        f"closer than {fg_min}: ours {np.mean(ours < fg_min):.1%}, "
+        f"naive {np.mean(naive < fg_min):.1%}"
+    )
+    assert ours.min() >= fg_min - 1e-3
+    assert naive.min() < 0.45  # the naive projection reads half background there
+    assert np.mean(naive < fg_min) > 0.05
+
+
+def test_band_zero_keeps_the_cutout_pixels():
+    points, faces, head = _scene()
+    picture, mask = _picture()
+    atlas = build_texture(points, faces, picture, mask, camera=CAMERA,
+                          options=TextureOptions(band=0.0))  # fmt: skip
+    assert [p.name for p in atlas.panels] == ["front", "back"]
+    x0, y0, w, h = atlas.crop
+    front = atlas.image[:, :w][max(0, -y0) : H - y0, max(0, -x0) : W - x0]
+    assert np.array_equal(front[mask[y0 : y0 + h, x0 : x0 + w]], picture[mask])
+    # outside the cut-out: nearest cut-out colours, never the background (the cut-out's
+    # edge pixels are at least half foreground: coverage >= 1/2)
+    assert np.linalg.norm(atlas.image - BG, axis=2).min() > 0.35
+
+
+def _view(back: bool):
+    """Row-vector world -> clip of the picture camera's orthographic view, or its mirror
+    from behind (eye at -z looking +z)."""
+    cx, cy = CAMERA.center
+    eye = (cx, cy, -10.0 if back else 10.0)
+    hw, hh = CAMERA.world_size[0] / 2, CAMERA.world_size[1] / 2
+    return look_at(eye, (cx, cy, 0.0)) @ orthographic(-hw, hw, -hh, hh, 0.1, 20.0)
+
+
+def test_raster_front_view_is_the_picture_and_back_view_its_mirror(case):
+    points, faces, head, picture, mask, atlas = case
+    mesh = RasterMesh(points, faces, uv=atlas.corner_uv(), texture=atlas.image,
+                      wrap=("clamp", "clamp"))  # fmt: skip
+    front = render([mesh], _view(False), W, H, light=None, samples=1).rgba
+    seen = render([mesh], _view(True), W, H, light=None, samples=1)
+    back, visible = seen.rgba, seen.fragments.triangle  # the raster's own visibility
+    core = interior_core(mask, BAND + 1)
+    err_front = np.abs(front[..., :3] - picture)[core].max()
+    # seen from behind, pixel column i shows world column W-1-i
+    core_b = np.fliplr(core)
+    head_px = (visible >= 0) & head[faces].all(axis=1)[np.maximum(visible, 0)]
+    body = core_b & ~head_px
+    err_back = np.abs(back[..., :3] - np.fliplr(picture))[body].max()
+    hair = np.linalg.norm(back[..., :3] - HAIR, axis=2)[core_b & head_px]
+    print(f"raster: front max err {err_front:.2e}, back (body) max err {err_back:.2e}, "
+          f"back of head max distance to hair {hair.max():.3f} ({hair.size} px)")  # fmt: skip
+    assert body.sum() > 3000 and hair.size > 1000
+    assert err_front < 2e-3
+    assert err_back < 2e-3
+    assert hair.max() < 0.05
+    # and the back view is not the unflipped picture (the pattern is not symmetric)
+    assert np.abs(back[..., :3] - picture)[body].max() > 0.2
+
+
+def test_deterministic(case):
+    points, faces, head, picture, mask, atlas = case
+    again = build_texture(points, faces, picture, mask, camera=CAMERA, head=head,
+                          options=TextureOptions(band=BAND))  # fmt: skip
+    for name in ("image", "uv", "uv_indices", "face_panel"):
+        assert getattr(atlas, name).tobytes() == getattr(again, name).tobytes(), name
+    assert atlas.panels == again.panels and atlas.crop == again.crop
+
+
+def test_thin_parts_keep_their_colour():
+    """A 3-px line (a stick figure's arm) survives the band erosion with its own colour."""
+    picture = np.full((40, 60, 3), BG, np.float32)
+    mask = np.zeros((40, 60), bool)
+    mask[10:30, 5:25] = True  # a body
+    picture[10:30, 5:25] = (0.9, 0.1, 0.1)
+    mask[19:22, 25:55] = True  # a 3-px arm
+    picture[19:22, 25:55] = (0.1, 0.1, 0.9)
+    core = interior_core(mask, 2.0)
+    assert core[20, 30:52].all()  # its centre line is interior
+    # a square mesh over the arm's far end reads the arm's colour
+    pts = np.array([[48.0, 18.5], [54.0, 18.5], [54.0, 22.5], [48.0, 22.5]])
+    cam = PictureCamera(60, 40, 1.0)
+    world = np.column_stack([cam.pixel_to_world(pts), np.zeros(4)])
+    tri = np.array([[0, 2, 1], [0, 3, 2]])  # counter-clockwise in world (y up)
+    atlas = build_texture(world, tri, picture, mask, camera=cam, options=TextureOptions(band=2))
+    col = _atlas_at(atlas, atlas.corner_uv().reshape(-1, 2))
+    assert np.abs(col - (0.1, 0.1, 0.9)).max() < 1e-6
+
+
+def test_head_vertex_mask_follows_weights_and_descendants():
+    names = ("Hips", "Neck", "Head", "HeadTop_End")
+    sk = Skeleton(names, np.array([-1, 0, 1, 2]), np.tile(np.eye(4), (4, 1, 1)))
+    idx = np.array([[2, 1], [3, 0], [1, 2], [0, 1]])
+    wts = np.array([[0.6, 0.4], [1.0, 0.0], [0.7, 0.3], [1.0, 0.0]])
+    assert head_vertex_mask(sk, idx, wts, head="Head").tolist() == [True, True, False, False]
+    assert head_vertex_mask(sk, idx, wts).tolist() == [True, True, False, False]  # no Neck1
+    assert head_vertex_mask(sk, idx, wts, head=("Head", "Neck")).tolist() == [True] * 3 + [False]
+    with pytest.raises(ValueError, match="no joint named"):
+        head_vertex_mask(sk, idx, wts, head="Kopf")
+
+
+def test_bad_arguments():
+    points, faces, head = _scene()
+    picture, mask = _picture()
+    with pytest.raises(ValueError, match="mask is empty"):
+        build_texture(points, faces, picture, np.zeros_like(mask), camera=CAMERA)
+    with pytest.raises(ValueError, match="camera or the projected pixels"):
+        build_texture(points, faces, picture, mask)
+    with pytest.raises(ValueError, match="mask must be"):
+        build_texture(points, faces, picture, mask[:-1], camera=CAMERA)
+    with pytest.raises(ValueError, match="band"):
+        TextureOptions(band=-1)

@@ -1,0 +1,570 @@
+"""Step 8 (paper section 4.5, "Lost Texture Completion"): the fitted character's texture.
+
+The picture is the only source of colour. Every vertex's texture coordinate
+is its fitted projection: the pixel of the picture it lies on, seen through
+the picture camera (orthographic, so depth plays no part).
+
+The atlas
+---------
+One RGB image, at the picture's working resolution (one texel = one picture
+pixel), made of up to three panels side by side, each the picture crop
+``crop = (x0, y0, w, h)`` (the character's bounding box, grown to hold every
+projected vertex, plus a margin of ``pad`` pixels) or a part of it:
+
+====== ============================ =================================================
+panel  atlas texels                 content
+====== ============================ =================================================
+front  ``[0, w) x [0, h)``          the picture, with the silhouette band re-coloured
+back   ``[w, 2w) x [0, h)``         a copy of the front panel (the mirror, see below)
+head   ``[2w, 2w+hw) x [0, hh)``    the back of the head: the head's outline colours
+                                    (hair) extended over the head's whole projection
+====== ============================ =================================================
+
+The head panel covers the picture rectangle of the head's projection (plus
+``pad``); the texels below it in its column repeat its last row. Without a
+head mask there is no head panel.
+
+UVs are **face-varying** (one per face corner, ``primvars:st`` with
+``faceVarying`` interpolation and indices): a vertex on the edge between a
+front and a back face, the usual case on the silhouette, has one texture
+coordinate in the front panel and another in the back (or head) panel. Each
+face reads one panel, chosen by :attr:`TextureAtlas.face_panel`:
+
+- *front* (0): faces facing the camera (projected normal ``z >= 0``, or the
+  ``front`` array given);
+- *head* (2): faces facing away whose corners are mostly (2 of 3) head
+  vertices;
+- *back* (1): the other faces facing away.
+
+What "mirrored" means
+---------------------
+The back of the character carries the front picture *at the same projection*:
+a back face at world ``(x, y)`` shows the picture's colour at the pixel
+``(x, y)`` projects to, exactly like the front face in front of it. Seen from
+behind (a camera at -z looking +z, world +x on its left), the back therefore
+shows the front picture flipped left to right -- the drawing as seen through
+the paper. It is *not* mirrored about the body's centre line: the character's
+right side stays on its right. ``tests/test_fit_texture.py`` renders the back
+view with our raster and compares it with ``numpy.fliplr(picture)``.
+
+The back of the head (paper: "the backside of head part is usually hair, so
+we complete it by extend the boundary of the front side of head part")
+-----------------------------------------------------------------------------
+The head's region ``Hd`` is the projection of the head faces (rasterised). Its
+*outline ring* is the part of ``Hd`` inside the cut-out within ``band +
+ring`` pixels of the character's outline (``ring = hair_ring * sqrt(area of
+Hd)``): at the top and sides of a head seen from the front, that is hair. Every
+texel of the head panel takes the colour of its nearest ring pixel (a
+Euclidean distance transform with labels), the result is blurred lightly
+(Gaussian, ``sigma = hair_blur * sqrt(area)``), and the ring's own texels are
+put back unblurred. If the head does not touch the outline (a figure with its
+hands over its head), the ring is the head region's own boundary instead.
+
+Reducing the stretching at the silhouette (the paper's limitation)
+------------------------------------------------------------------
+Near the outline the fitted mesh turns edge-on: a thin sliver of picture
+pixels is spread over the whole side of a limb, and those pixels are the
+worst of the picture (anti-aliased or mis-cut edge pixels mixed with the
+background; vertices a fraction of a pixel outside the cut-out read the
+background itself). So the front panel is the picture with every texel
+closer than ``band`` pixels to the outline (and every texel outside the
+cut-out, up to the panel's edge) replaced by the colour of its nearest
+*interior* pixel -- one more than ``band`` pixels inside the outline. The
+edge-on triangles then show the colour of the character just inside its
+outline, constant across the band, and no triangle (nor its bilinear
+footprint, nor the seam between panels: each panel is filled to its edges and
+every UV lies at least ``pad`` texels inside it) can read the background.
+Parts thinner than ``2 * band`` (the lines of a stick figure) would vanish
+under that erosion, so their centre line (the ridge of the distance to the
+background) counts as interior too.
+
+Conventions: picture pixels x right, y down, origin at the top-left corner,
+pixel centres at +0.5; texture coordinates are USD's ``st``: ``s`` right,
+``t`` *up*, texel ``(i, j)`` (column, row from the top) centred at
+``((i + 0.5) / W, 1 - (j + 0.5) / H)`` -- what UsdUVTexture and our raster read.
+Colours stay in the picture's working space (sRGB-encoded float32 in [0, 1]);
+the material reads the file with ``sourceColorSpace = sRGB``.
+
+Hand-written rather than a library call: the atlas layout and the choice of
+which pixels count as interior are ours; the filling itself is OpenCV's
+distance transform and Gaussian blur.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from usdanim.camera import PictureCamera
+from usdanim.skeleton import Skeleton
+
+__all__ = [
+    "FRONT",
+    "BACK",
+    "HEAD_BACK",
+    "PANEL_NAMES",
+    "TextureOptions",
+    "Panel",
+    "TextureAtlas",
+    "default_band",
+    "face_front",
+    "head_vertex_mask",
+    "interior_core",
+    "extend_interior",
+    "build_texture",
+]
+
+#: Panel indices of :attr:`TextureAtlas.face_panel`.
+FRONT, BACK, HEAD_BACK = 0, 1, 2
+PANEL_NAMES = ("front", "back", "head_back")
+
+
+def default_band(size: tuple[int, int]) -> float:
+    """Default silhouette band (pixels) for a picture of ``size`` = (width, height).
+
+    2 px up to an 800-px picture, then 0.25 % of the longer side (5 px at 2048):
+    the width over which a cut-out's edge pixels mix character and background.
+    """
+    return max(2.0, 0.0025 * max(size))
+
+
+@dataclass(frozen=True)
+class TextureOptions:
+    """Options of :func:`build_texture` (lengths in picture pixels).
+
+    Attributes
+    ----------
+    band
+        Width of the silhouette band whose texels are replaced by interior
+        colours; None: :func:`default_band` of the picture size. 0 keeps the
+        picture as is inside the cut-out (only the outside is filled).
+    pad
+        Margin around the crop and the head panel, texels; None: ``ceil(band) + 2``.
+    hair_ring
+        Width of the head's outline ring, as a fraction of the square root of
+        the head region's area (0.1: about a fifth of a round head's radius).
+    hair_blur
+        Sigma of the blur of the back of the head, same unit.
+    """
+
+    band: float | None = None
+    pad: int | None = None
+    hair_ring: float = 0.1
+    hair_blur: float = 0.03
+
+    def __post_init__(self) -> None:
+        if self.band is not None and not (math.isfinite(self.band) and self.band >= 0):
+            raise ValueError(f"band must be >= 0 pixels, got {self.band}")
+        if self.pad is not None and (int(self.pad) != self.pad or self.pad < 1):
+            raise ValueError(f"pad must be a whole number >= 1, got {self.pad}")
+        if not (self.hair_ring > 0 and self.hair_blur >= 0):
+            raise ValueError("hair_ring must be > 0 and hair_blur >= 0")
+
+
+@dataclass(frozen=True)
+class Panel:
+    """One panel of the atlas.
+
+    Attributes
+    ----------
+    name
+        ``"front"``, ``"back"`` or ``"head_back"``.
+    rect
+        ``(x, y, w, h)`` in atlas texels (x right, y down from the top-left corner).
+    origin
+        Picture pixel ``(x, y)`` of the panel's top-left corner: picture pixel
+        ``(u, v)`` is atlas texel position ``(x + u - origin_x, y + v - origin_y)``.
+    """
+
+    name: str
+    rect: tuple[int, int, int, int]
+    origin: tuple[int, int]
+
+
+@dataclass(frozen=True, eq=False)
+class TextureAtlas:
+    """The character's texture and face-varying texture coordinates.
+
+    Attributes
+    ----------
+    image : (Ha, Wa, 3) float32
+        sRGB-encoded colours in [0, 1] (write it with
+        :func:`usdanim.image.io.write_image`; PNG stores 8 bits).
+    uv : (U, 2) float64
+        USD ``st`` values (s right, t up, [0, 1]).
+    uv_indices : (F, 3) int64
+        Index into ``uv`` of each face corner (``primvars:st:indices``).
+    face_panel : (F,) int8
+        :data:`FRONT`, :data:`BACK` or :data:`HEAD_BACK` per face.
+    panels : tuple of Panel
+        Front, back and (when there is a head) head panels, in that order.
+    crop : (x0, y0, w, h)
+        The picture rectangle of the front and back panels, pixels (may reach
+        outside the picture when vertices project outside it).
+    band : float
+        The silhouette band used, pixels.
+    """
+
+    image: np.ndarray
+    uv: np.ndarray
+    uv_indices: np.ndarray
+    face_panel: np.ndarray
+    panels: tuple[Panel, ...]
+    crop: tuple[int, int, int, int]
+    band: float
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """(width, height) of the atlas image, texels."""
+        return int(self.image.shape[1]), int(self.image.shape[0])
+
+    def corner_uv(self) -> np.ndarray:
+        """(F, 3, 2) ``st`` per face corner (what the raster's ``RasterMesh.uv`` takes)."""
+        return self.uv[self.uv_indices]
+
+    def panel(self, name: str) -> Panel | None:
+        """The panel called ``name``, or None."""
+        return next((p for p in self.panels if p.name == name), None)
+
+
+# -- classification ------------------------------------------------------------
+
+
+def face_front(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(F,) bool: True where a counter-clockwise triangle faces the camera (+z).
+
+    ``points`` (V, 3) world (or (V, 2) projected x, y with y up), ``faces``
+    (F, 3). Triangles seen exactly edge-on (zero projected area) count as front.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    a, b, c = p[f[:, 0], :2], p[f[:, 1], :2], p[f[:, 2], :2]
+    e1, e2 = b - a, c - a
+    return (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]) >= 0.0
+
+
+def head_vertex_mask(
+    skeleton: Skeleton,
+    joint_indices: np.ndarray,
+    joint_weights: np.ndarray,
+    *,
+    head: str | Sequence[str] = ("Head", "Neck1"),
+    threshold: float = 0.5,
+) -> np.ndarray:
+    """(V,) bool: vertices whose skin weight on the head joint(s) and their
+    descendants (a jaw, eyes, a head-top end joint) is at least ``threshold``.
+
+    ``joint_indices``/``joint_weights`` are (V, K) as in :class:`Template`.
+    The default includes CMU's upper neck (``Neck1``): seen from behind, hair
+    covers the nape, and on a drawing with a big head the fit stretches the
+    upper neck over the lower half of the drawn face (measured on ad_char1:
+    with ``Head`` alone its mouth showed on the back). Names the skeleton
+    lacks are ignored; ValueError if it has none of them.
+    """
+    names = [head] if isinstance(head, str) else list(head)
+    index = {n: i for i, n in enumerate(skeleton.names)}
+    roots = [index[n] for n in names if n in index]
+    if not roots:
+        raise ValueError(f"the skeleton has no joint named {' or '.join(names)}")
+    inside = np.zeros(skeleton.n_joints, dtype=bool)
+    inside[roots] = True
+    parents = np.asarray(skeleton.parents)
+    for j in range(skeleton.n_joints):  # parents come first (Skeleton's invariant)
+        if parents[j] >= 0 and inside[parents[j]]:
+            inside[j] = True
+    idx = np.asarray(joint_indices, dtype=np.int64)
+    w = np.asarray(joint_weights, dtype=np.float64)
+    return (w * inside[idx]).sum(axis=1) >= threshold
+
+
+# -- image operations -----------------------------------------------------------
+
+
+def _distance_to_background(mask: np.ndarray) -> np.ndarray:
+    """(h, w) float32 Euclidean distance of each mask pixel's centre to the nearest
+    background pixel's centre (0 on the background, 1 on the boundary pixels)."""
+    import cv2
+
+    return cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+
+
+def interior_core(mask: np.ndarray, band: float) -> np.ndarray:
+    """(h, w) bool: the pixels of ``mask`` that count as interior for a ``band``.
+
+    Pixels whose centre is more than ``band`` pixels inside the outline (the
+    outline runs half a pixel outside the boundary pixels' centres), plus the
+    centre line of parts too thin to have such pixels (see the module notes).
+    With ``band = 0`` this is the mask itself.
+    """
+    import cv2
+
+    m = np.asarray(mask, dtype=bool)
+    if band <= 0:
+        return m.copy()
+    d = _distance_to_background(m)
+    core = d > band + 0.5
+    if core.any():
+        to_core = cv2.distanceTransform((~core).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5)
+        thin = m & (to_core > band + 1.5)
+    else:
+        thin = m
+    if thin.any():
+        ridge = d >= cv2.dilate(d, np.ones((3, 3), np.uint8))
+        core |= thin & ridge
+    return core
+
+
+def _nearest_fill(image: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """Every pixel takes the value of its nearest ``known`` pixel (``known`` non-empty)."""
+    import cv2
+
+    src = np.where(known, 0, 1).astype(np.uint8)  # the transform measures distance to zeros
+    _, labels = cv2.distanceTransformWithLabels(
+        src, cv2.DIST_L2, cv2.DIST_MASK_5, labelType=cv2.DIST_LABEL_PIXEL
+    )
+    lut = np.zeros((int(labels.max()) + 1, image.shape[2]), dtype=image.dtype)
+    lut[labels[known]] = image[known]
+    return lut[labels]
+
+
+def extend_interior(rgb: np.ndarray, mask: np.ndarray, band: float) -> np.ndarray:
+    """The picture with every non-interior pixel given its nearest interior colour.
+
+    ``rgb`` (h, w, 3) float32, ``mask`` (h, w) bool (the cut-out); the interior
+    is :func:`interior_core` of ``mask`` for ``band`` pixels. Pixels outside
+    the cut-out are filled too, so the result holds no background colour.
+    """
+    core = interior_core(mask, band)
+    if not core.any():
+        raise ValueError("the cut-out mask is empty")
+    out = _nearest_fill(np.asarray(rgb, dtype=np.float32), core)
+    out[core] = rgb[core]
+    return out
+
+
+def _rasterize_faces(pixels: np.ndarray, faces: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """(h, w) bool union of the triangles ``pixels[faces]`` (pixel coordinates, corner origin)."""
+    import cv2
+
+    out = np.zeros(shape, dtype=np.uint8)
+    shift = 4  # sub-pixel vertex precision (1/16 px) for OpenCV's fixed-point filler
+    # pixel centres sit at +0.5: OpenCV's integer coordinate i is a pixel centre
+    tri = np.round((pixels[faces] - 0.5) * (1 << shift)).astype(np.int32)
+    for t in tri:  # fillPoly XORs overlapping polygons, so one convex fill per triangle
+        cv2.fillConvexPoly(out, t, 1, lineType=cv2.LINE_8, shift=shift)
+    return out.astype(bool)
+
+
+def _head_panel(
+    front: np.ndarray,
+    depth: np.ndarray,
+    head_region: np.ndarray,
+    band: float,
+    options: TextureOptions,
+) -> np.ndarray:
+    """The back of the head over the whole of ``front``'s area (see the module notes).
+
+    ``depth`` is the distance of each pixel to the background (0 outside the cut-out).
+    """
+    import cv2
+
+    area = float(head_region.sum())
+    scale = math.sqrt(max(area, 1.0))
+    ring_width = max(2.0, options.hair_ring * scale)
+    # The rasteriser's fill includes every pixel an edge touches; one pixel less keeps
+    # the ring off the neighbouring parts (the neck, a shoulder).
+    region = cv2.erode(head_region.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    if not region.any():
+        region = head_region
+    ring = region & (depth > 0) & (depth <= band + 0.5 + ring_width)
+    if not ring.any():  # the head does not touch the outline: use its own boundary
+        inner = cv2.distanceTransform(region.astype(np.uint8), cv2.DIST_L2, 5)
+        ring = region & (inner <= ring_width)
+    filled = _nearest_fill(front, ring)
+    sigma = options.hair_blur * scale
+    if sigma >= 0.3:
+        filled = cv2.GaussianBlur(filled, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
+    filled[ring] = front[ring]
+    return filled
+
+
+# -- the atlas ------------------------------------------------------------------
+
+
+def _bbox(mask: np.ndarray) -> tuple[int, int, int, int]:
+    """(x0, y0, x1, y1) half-open pixel bounds of a non-empty mask."""
+    ys = np.flatnonzero(mask.any(axis=1))
+    xs = np.flatnonzero(mask.any(axis=0))
+    return int(xs[0]), int(ys[0]), int(xs[-1]) + 1, int(ys[-1]) + 1
+
+
+def _canvas(image: np.ndarray, rect: tuple[int, int, int, int], fill=0) -> np.ndarray:
+    """The ``rect`` = (x0, y0, w, h) part of ``image``; where it lies outside, ``fill``."""
+    x0, y0, w, h = rect
+    out = np.full((h, w) + image.shape[2:], fill, dtype=image.dtype)
+    ih, iw = image.shape[:2]
+    sx0, sy0, sx1, sy1 = max(x0, 0), max(y0, 0), min(x0 + w, iw), min(y0 + h, ih)
+    if sx1 > sx0 and sy1 > sy0:
+        out[sy0 - y0 : sy1 - y0, sx0 - x0 : sx1 - x0] = image[sy0:sy1, sx0:sx1]
+    return out
+
+
+def build_texture(
+    points: np.ndarray,
+    faces: np.ndarray,
+    picture: np.ndarray,
+    mask: np.ndarray,
+    *,
+    camera: PictureCamera | None = None,
+    pixels: np.ndarray | None = None,
+    front: np.ndarray | None = None,
+    head: np.ndarray | None = None,
+    options: TextureOptions | None = None,
+) -> TextureAtlas:
+    """The texture atlas and UVs of a fitted character (paper 4.5; see the module notes).
+
+    Parameters
+    ----------
+    points : (V, 3) float
+        Fitted mesh vertices, world metres (the picture pose).
+    faces : (F, 3) int
+        Counter-clockwise triangles.
+    picture : (H, W, 3) float
+        The picture at its working resolution, sRGB in [0, 1] (``Picture.rgb``).
+    mask : (H, W) bool
+        The cut-out (True = character).
+    camera
+        The picture camera; used to project ``points`` when ``pixels`` is None.
+    pixels : (V, 2) float, optional
+        Each vertex's projection in picture pixels (x right, y down, centres at +0.5).
+    front : (F,) bool, optional
+        Which faces face the camera; default :func:`face_front` of the projection.
+    head : (V,) bool, optional
+        Head vertices (e.g. :func:`head_vertex_mask`); None: no head panel, the
+        back of the head is mirrored like the rest.
+    options
+        :class:`TextureOptions`.
+
+    Returns
+    -------
+    TextureAtlas
+        Deterministic: the same inputs give the same arrays.
+    """
+    import cv2
+
+    opts = options or TextureOptions()
+    pts = np.asarray(points, dtype=np.float64)
+    tri = np.asarray(faces, dtype=np.int64)
+    rgb = np.asarray(picture, dtype=np.float32)
+    cut = np.asarray(mask, dtype=bool)
+    if pts.ndim != 2 or pts.shape[1] != 3 or tri.ndim != 2 or tri.shape[1] != 3 or not len(tri):
+        raise ValueError("points must be (V, 3) and faces a non-empty (F, 3)")
+    if tri.min() < 0 or tri.max() >= len(pts):
+        raise ValueError("faces index points that do not exist")
+    if rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise ValueError(f"picture must be (H, W, 3), got {rgb.shape}")
+    if cut.shape != rgb.shape[:2]:
+        raise ValueError(f"mask must be {rgb.shape[:2]} like the picture, got {cut.shape}")
+    if not cut.any():
+        raise ValueError("the cut-out mask is empty")
+    if pixels is None:
+        if camera is None:
+            raise ValueError("give the camera or the projected pixels")
+        px = camera.world_to_pixel(pts)
+    else:
+        px = np.asarray(pixels, dtype=np.float64)
+        if px.shape != (len(pts), 2):
+            raise ValueError(f"pixels must be ({len(pts)}, 2), got {px.shape}")
+    if not np.all(np.isfinite(px)):
+        raise ValueError("projected vertices must be finite")
+    if front is None:
+        is_front = face_front(np.column_stack([px[:, 0], -px[:, 1]]), tri)
+    else:
+        is_front = np.asarray(front, dtype=bool)
+        if is_front.shape != (len(tri),):
+            raise ValueError(f"front must be ({len(tri)},), got {is_front.shape}")
+    is_head = None
+    if head is not None:
+        is_head = np.asarray(head, dtype=bool)
+        if is_head.shape != (len(pts),):
+            raise ValueError(f"head must be ({len(pts)},), got {is_head.shape}")
+
+    h_pic, w_pic = rgb.shape[:2]
+    band = default_band((w_pic, h_pic)) if opts.band is None else float(opts.band)
+    pad = int(math.ceil(band)) + 2 if opts.pad is None else int(opts.pad)
+
+    # The crop: the cut-out's box and every projected vertex, plus the margin.
+    mx0, my0, mx1, my1 = _bbox(cut)
+    x0 = min(mx0, math.floor(px[:, 0].min())) - pad
+    y0 = min(my0, math.floor(px[:, 1].min())) - pad
+    x1 = max(mx1, math.ceil(px[:, 0].max())) + pad
+    y1 = max(my1, math.ceil(px[:, 1].max())) + pad
+    crop = (int(x0), int(y0), int(x1 - x0), int(y1 - y0))
+    cw, ch = crop[2], crop[3]
+    crop_mask = _canvas(cut, crop, False)
+    front_img = extend_interior(_canvas(rgb, crop, 0.0), crop_mask, band)
+
+    panel_of_face = np.where(is_front, FRONT, BACK).astype(np.int8)
+    panels = [
+        Panel("front", (0, 0, cw, ch), (crop[0], crop[1])),
+        Panel("back", (cw, 0, cw, ch), (crop[0], crop[1])),
+    ]
+    columns = [front_img, front_img]
+    if is_head is not None:
+        head_faces = is_head[tri].sum(axis=1) >= 2
+        if head_faces.any():
+            local = px - np.array([crop[0], crop[1]], dtype=np.float64)
+            region = _rasterize_faces(local, tri[head_faces], (ch, cw))
+            if region.any():
+                hx0, hy0, hx1, hy1 = _bbox(region)
+                hx0, hy0 = max(hx0 - pad, 0), max(hy0 - pad, 0)
+                hx1, hy1 = min(hx1 + pad, cw), min(hy1 + pad, ch)
+                back_head = _head_panel(
+                    front_img[hy0:hy1, hx0:hx1],
+                    _distance_to_background(crop_mask)[hy0:hy1, hx0:hx1],
+                    region[hy0:hy1, hx0:hx1],
+                    band,
+                    opts,
+                )
+                column = cv2.copyMakeBorder(
+                    back_head, 0, ch - (hy1 - hy0), 0, 0, cv2.BORDER_REPLICATE
+                )
+                columns.append(column)
+                panels.append(
+                    Panel(
+                        "head_back",
+                        (2 * cw, 0, hx1 - hx0, hy1 - hy0),
+                        (crop[0] + hx0, crop[1] + hy0),
+                    )
+                )
+                panel_of_face[~is_front & head_faces] = HEAD_BACK
+    image = np.ascontiguousarray(np.concatenate(columns, axis=1), dtype=np.float32)
+    aw, ah = image.shape[1], image.shape[0]
+
+    # Face-varying UVs: one entry per (panel, vertex) pair that some corner uses.
+    n_vert = len(pts)
+    keys = panel_of_face.astype(np.int64)[:, None] * n_vert + tri
+    used, inverse = np.unique(keys.ravel(), return_inverse=True)
+    panel_idx, vert = np.divmod(used, n_vert)
+    ax = np.array([p.rect[0] for p in panels], dtype=np.float64)[panel_idx]
+    ay = np.array([p.rect[1] for p in panels], dtype=np.float64)[panel_idx]
+    ox = np.array([p.origin[0] for p in panels], dtype=np.float64)[panel_idx]
+    oy = np.array([p.origin[1] for p in panels], dtype=np.float64)[panel_idx]
+    s = (ax + px[vert, 0] - ox) / aw
+    t = 1.0 - (ay + px[vert, 1] - oy) / ah
+    uv = np.column_stack([s, t])
+    uv_indices = inverse.reshape(tri.shape).astype(np.int64)
+    for arr in (image, uv, uv_indices, panel_of_face):
+        arr.setflags(write=False)
+    return TextureAtlas(
+        image=image,
+        uv=uv,
+        uv_indices=uv_indices,
+        face_panel=panel_of_face,
+        panels=tuple(panels),
+        crop=crop,
+        band=band,
+    )
