@@ -343,3 +343,32 @@ def test_bad_arguments():
         build_texture(points, faces, picture, mask[:-1], camera=CAMERA)
     with pytest.raises(ValueError, match="band"):
         TextureOptions(band=-1)
+
+
+def test_usd_reads_the_face_varying_uvs(case, tmp_path):
+    """The UVs authored through the character mesh writer come back from OpenUSD's
+    own primvar evaluation as the same per-corner values, and the texture file
+    written as PNG holds the atlas to 8-bit precision."""
+    from pxr import UsdGeom
+
+    from usdanim.image.io import read_picture, write_image
+    from usdanim.usd.skel import define_skel_root, define_skeleton
+    from usdanim.usd.stage import new_stage
+    from usdanim.usd.template_io import define_character_mesh
+
+    points, faces, head, picture, mask, atlas = case
+    stage = new_stage()
+    define_skel_root(stage, "/Character")
+    sk = define_skeleton(stage, "/Character/Skeleton",
+                         Skeleton(("Root",), np.array([-1]), np.eye(4)[None]))  # fmt: skip
+    one = np.zeros((len(points), 1))
+    mesh = define_character_mesh(stage, "/Character/Body", points, faces, one.astype(int),
+                                 one + 1, sk, uv=atlas.uv, uv_indices=atlas.uv_indices)  # fmt: skip
+    st = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st")
+    assert st.GetInterpolation() == UsdGeom.Tokens.faceVarying
+    flat = np.asarray(st.ComputeFlattened(), dtype=np.float64)
+    assert np.abs(flat - atlas.corner_uv().reshape(-1, 2)).max() < 1e-6
+    png = write_image(tmp_path / "tex.png", atlas.image)
+    back = read_picture(png).rgb
+    assert back.shape == atlas.image.shape
+    assert np.abs(back - atlas.image).max() <= 0.5 / 255 + 1e-6
