@@ -38,8 +38,8 @@ right_foot          RightFoot
 AD's ``neck`` sits in the middle of the drawn head (on the nose in the three
 shared characters), not at its base, so ``Head`` (the base of the head) is
 the midpoint of ``torso`` and ``neck``: the drawn chins of ad_char1, 2 and 5
-lie at 0.39, 0.52 and 0.60 of the way from ``torso`` to ``neck`` (measured
-on the pictures). Other names (``ad_char5``'s six arms
+lie at about 0.4, 0.5 and 0.6 of the way from ``torso`` to ``neck`` (read
+by eye off the pictures). Other names (``ad_char5``'s six arms
 ``right_shoulder1..3`` ...) do not map; they are skipped with one warning.
 
 COCO (:data:`COCO_JOINTS`, :data:`COCO_DERIVED`):
