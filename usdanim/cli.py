@@ -18,7 +18,15 @@ from usdanim.errors import UsdanimError
 __all__ = ["main", "build_parser", "COMMANDS"]
 
 # Subcommand modules under usdanim.commands, in the order --help lists them.
-COMMANDS: tuple[str, ...] = ("bvh2usd", "usd2bvh", "template", "cutout", "render", "validate")
+COMMANDS: tuple[str, ...] = (
+    "bvh2usd",
+    "usd2bvh",
+    "template",
+    "cutout",
+    "animate",
+    "render",
+    "validate",
+)
 
 EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 

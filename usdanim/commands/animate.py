@@ -1,0 +1,152 @@
+"""``usdanim animate``: BVH motions retargeted onto a character, baked into its stage."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+
+NAME = "animate"
+HELP = "retarget BVH motion onto a character and bake it into a UsdSkel SkelAnimation"
+EXAMPLES = """\
+  usdanim animate character.usda --bvh walk.bvh -o walk.usda
+  usdanim animate character.usda --bvh dance.bvh -o dance.usdc --fps 24 --start 100 --end 400
+  usdanim animate character.usda --bvh walk.bvh --bvh run.bvh -o motions/
+  usdanim animate character.usda --bvh walk.bvh --bvh run.bvh --variants -o both.usda
+  usdanim animate robot.glb.usda --bvh capture.bvh --map map.json --in-place -o out.usda
+  usdanim animate character.usda --bvh walk.bvh --bake-points --usdz -o walk.usda
+
+The character is any rigged stage (a 'usdanim template' output, a fitted
+character, or another UsdSkel asset, re-authored in usdanim's layout). Joints
+are matched by name and hierarchy with no configuration (CMU, Mixamo, Rokoko,
+Bandai-Namco, Perfume, Left*/L_*/*_l/*.L styles); the mapping and the joints
+left unmapped are printed. --map takes a JSON object {"character joint":
+"BVH joint" or null} that overrides it (--print-map shows the automatic one
+as JSON). Rotations are transferred relative to each skeleton's rest pose;
+bones keep the character's lengths; the root's travel is scaled by the ratio
+of leg lengths and the feet are put on the ground (y = the character's lowest
+rest point, or --ground). The capture's up axis and facing are found from
+the motion (--up/--facing to say them). Time codes are BVH frame numbers at
+the BVH's frame rate (or --fps). Several --bvh: one stage each in the -o
+folder, or with --variants one stage with a 'motion' variant set.
+--bake-points writes time-sampled points on the Body instead of skinning,
+for tools that do not read UsdSkel."""
+
+log = logging.getLogger("usdanim.commands.animate")
+
+_AXES = ("auto", "+x", "-x", "+y", "-y", "+z", "-z", "x", "y", "z")
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (0 < value < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a positive number: {text!r}")
+    return value
+
+
+def _float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if value != value or value in (float("inf"), float("-inf")):
+        raise argparse.ArgumentTypeError(f"must be a finite number: {text!r}")
+    return value
+
+
+def _frame(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a frame number: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"frame numbers start at 0: {text!r}")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "character", metavar="CHARACTER", help="character stage (.usda/.usdc/.usdz)"
+    )
+    parser.add_argument(
+        "--bvh",
+        action="append",
+        required=True,
+        metavar="BVH",
+        help="BVH motion (repeat for several)",
+    )
+    parser.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="OUT",
+        help="output stage; a folder for several --bvh without --variants",
+    )
+    parser.add_argument("--fps", type=_positive_float, metavar="F", help="resample to this rate")
+    parser.add_argument("--start", type=_frame, metavar="N", help="first BVH frame (0-based)")
+    parser.add_argument("--end", type=_frame, metavar="N", help="last BVH frame (inclusive)")
+    parser.add_argument(
+        "--in-place", action="store_true", help="no horizontal root travel (keep the height)"
+    )
+    parser.add_argument("--map", metavar="JSON", help="joint map overriding the automatic one")
+    parser.add_argument(
+        "--print-map", action="store_true", help="print the joint map as JSON (for --map)"
+    )
+    parser.add_argument("--up", choices=_AXES, default="auto", help="the capture's up axis")
+    parser.add_argument(
+        "--facing", choices=_AXES, default="auto", help="where the capture faces at its start"
+    )
+    parser.add_argument(
+        "--ground", type=_float, metavar="Y", help="ground height in metres (default: feet at rest)"
+    )
+    parser.add_argument(
+        "--variants", action="store_true", help="several --bvh as a 'motion' variant set"
+    )
+    parser.add_argument(
+        "--bake-points", action="store_true", help="write a point cache instead of skinning"
+    )
+    parser.add_argument(
+        "--usdz", action="store_true", help="also package each output as a .usdz beside it"
+    )
+    parser.add_argument(
+        "--format",
+        choices=("usda", "usdc", "usdz"),
+        default="usdc",
+        help="output format when -o is a folder (default usdc)",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from usdanim.animate import AnimateOptions, animate
+    from usdanim.motion.joint_map import read_joint_map_json
+
+    overrides = read_joint_map_json(args.map) if args.map else None
+    options = AnimateOptions(
+        fps=args.fps,
+        start=args.start,
+        end=args.end,
+        in_place=args.in_place,
+        up=args.up,
+        facing=args.facing,
+        ground=args.ground,
+        joint_map=overrides,
+        bake_points=args.bake_points,
+    )
+    result = animate(
+        args.character,
+        args.bvh,
+        args.output,
+        options,
+        variants=args.variants,
+        suffix="." + args.format,
+        usdz=args.usdz,
+    )
+    if not args.quiet:
+        for clip in result.clips:
+            print(f"{clip.source} -> {args.character}:")
+            print(clip.joint_map.to_json() if args.print_map else clip.joint_map.report())
+        for path in result.outputs:
+            print(f"wrote {path}")
+    return 0
