@@ -64,6 +64,8 @@ log = logging.getLogger(__name__)
 VARIANT_SET = "motion"
 _SKELETON_PATH = f"{names.CHARACTER_PATH}/{names.SKELETON_NAME}"
 _BODY_PATH = f"{names.CHARACTER_PATH}/{names.BODY_NAME}"
+# Frames skinned at once for a point cache (a 20k-vertex chunk is ~50 MB).
+_BAKE_CHUNK = 100
 _SKIN_PROPERTIES = (
     "primvars:skel:jointIndices",
     "primvars:skel:jointWeights",
@@ -276,19 +278,22 @@ def _extent(template: Template, clips: list[Clip]) -> np.ndarray:
 
 
 def _write_point_cache(stage, body, template: Template, clip: Clip) -> None:
-    from usdanim.skinning import skin_points, skinning_matrices
+    from usdanim.skinning import skin_frames, skinning_matrices
 
     mesh = UsdGeom.Mesh(body)
     points, extent = mesh.GetPointsAttr(), mesh.GetExtentAttr()
     world = clip.motion.world_matrices()
     with Sdf.ChangeBlock():
-        for f, t in enumerate(clip.times):
-            skin = skinning_matrices(template.bind_world, world[f])
-            p = skin_points(template.points, template.joint_indices, template.joint_weights, skin)
-            code = Usd.TimeCode(float(t))
-            points.Set(Vt.Vec3fArray.FromNumpy(p.astype(np.float32)), code)
-            box = np.stack([p.min(axis=0), p.max(axis=0)]).astype(np.float32)
-            extent.Set(Vt.Vec3fArray.FromNumpy(box), code)
+        for a in range(0, len(world), _BAKE_CHUNK):
+            skin = skinning_matrices(template.bind_world, world[a : a + _BAKE_CHUNK])
+            frames = skin_frames(
+                template.points, template.joint_indices, template.joint_weights, skin
+            )
+            for f, p in enumerate(frames):
+                code = Usd.TimeCode(float(clip.times[a + f]))
+                points.Set(Vt.Vec3fArray.FromNumpy(p.astype(np.float32)), code)
+                box = np.stack([p.min(axis=0), p.max(axis=0)]).astype(np.float32)
+                extent.Set(Vt.Vec3fArray.FromNumpy(box), code)
 
 
 def _unskin(body: Usd.Prim) -> None:
