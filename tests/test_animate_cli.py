@@ -535,3 +535,34 @@ def test_other_bad_arguments(builtin_stage, shared_data, tmp_path, run_cli):
     assert r.code == 1 and "overwrite" in r.err and builtin_stage.read_bytes() == before
     assert run_cli("animate", builtin_stage, "-o", out).code == 2  # --bvh is required
     assert run_cli("animate", builtin_stage, "--bvh", bvh, "-o", out, "--up", "w").code == 2
+
+
+def test_same_inputs_same_bytes(builtin_stage, shared_data, tmp_path):
+    bvh = shared_data / "bvh" / "ad_rokoko_jesse_dance.bvh"
+    a, b = tmp_path / "a.usda", tmp_path / "b.usda"
+    animate(builtin_stage, [bvh], a, AnimateOptions(end=40))
+    animate(builtin_stage, [bvh], b, AnimateOptions(end=40))
+    assert a.read_bytes() == b.read_bytes()
+
+
+def test_the_picture_is_kept_and_walking_behind_the_plate_warns(
+    builtin_stage, shared_data, tmp_path, run_cli
+):
+    """A character stage with a /Picture plate (as a fitted one has) keeps it."""
+    stage = Usd.Stage.Open(str(builtin_stage))
+    flat = Usd.Stage.Open(stage.Flatten())
+    plate = UsdGeom.Mesh.Define(flat, "/Picture/Plate")
+    plate.CreatePointsAttr([(-2, 0, -0.5), (2, 0, -0.5), (2, 3, -0.5), (-2, 3, -0.5)])
+    plate.CreateFaceVertexCountsAttr([4])
+    plate.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+    plate.CreateExtentAttr([(-2, 0, -0.5), (2, 3, -0.5)])
+    character = tmp_path / "pictured.usda"
+    flat.GetRootLayer().Export(str(character))
+    bvh = shared_data / "bvh" / "cmu_12_01_walk.bvh"  # walks towards +z
+    out = tmp_path / "towards.usda"
+    r = run_cli("animate", character, "--bvh", bvh, "-o", out, "-q")
+    assert r.code == 0 and "plate" not in r.err
+    assert Usd.Stage.Open(str(out)).GetPrimAtPath("/Picture/Plate").IsA(UsdGeom.Mesh)
+    away = tmp_path / "away.usda"
+    r = run_cli("animate", character, "--bvh", bvh, "-o", away, "--facing=-z")
+    assert r.code == 0 and "behind the picture's plate" in r.err

@@ -10,11 +10,13 @@ The rest pose retargeting starts from is the template's (``restTransforms``;
 for a fitted character the template's own rest kept in its fitting record,
 ``usdanim:fit:templateRestTransforms``, when its bone offsets agree with the
 fitted skeleton's). The ground is a plane ``y = ground``: given, or the lowest
-point of the mesh in that rest pose. After retargeting, one constant vertical
+point of the mesh as bound (a template's rest pose; a fitted character's pose
+in its picture, where it stands). After retargeting, one constant vertical
 offset puts the lowest point of the feet (the vertices skinned mostly to
 the foot and toe joints, skinned with :mod:`usdanim.skinning` at every frame)
-on it, keeping their rest clearance: a standing character stands on the
-ground, a jumping one leaves it.
+on it, keeping their clearance in the bind pose: a standing character stands
+on the ground, a jumping one leaves it. The capture's own floor drift (a foot
+a few centimetres higher late in a take) is kept: there is no foot IK.
 
 Time codes are frame numbers (frame N of the BVH at time code N, so
 ``start``/``end`` keep the file's timing) at timeCodesPerSecond = the BVH's
@@ -182,24 +184,23 @@ def _skin(template: Template, vertices: np.ndarray, world: np.ndarray) -> np.nda
 
 def ground_offset(
     template: Template,
-    rest: Skeleton,
     motion: Motion,
     feet: Sequence[str],
     ground: float | None = None,
 ) -> float:
     """The vertical offset (metres) that puts the lowest foot vertex on the ground.
 
-    ``feet`` names the foot and toe joints; the feet keep the clearance above
-    the ground that they have in the ``rest`` pose (whose lowest mesh point is
-    the ground when ``ground`` is None).
+    ``feet`` names the foot and toe joints. The ground is ``ground``, else the
+    lowest point of the mesh as bound (the template's rest pose, or a fitted
+    character's pose in its picture: it stands where it stood); the feet keep
+    the clearance above it they have in that pose.
     """
     vertices = _foot_vertices(template, feet)
-    rest_points = _skin(template, np.arange(len(template.points)), rest.rest_world())
-    base = float(rest_points[:, 1].min())
     if not len(vertices):
         log.warning("no mesh vertex follows the feet; the ground offset uses the joints only")
         return 0.0
-    clearance = float(rest_points[vertices, 1].min()) - base
+    base = float(template.points[:, 1].min())
+    clearance = float(template.points[vertices, 1].min()) - base
     desired = (base if ground is None else float(ground)) + clearance
     lowest = np.inf
     for a in range(0, motion.n_frames, _CHUNK):
@@ -209,8 +210,7 @@ def ground_offset(
             motion.translations[a : a + _CHUNK],
             motion.frame_time,
         )
-        world = part.world_matrices()
-        pts = _skin(template, vertices, world)
+        pts = _skin(template, vertices, part.world_matrices())
         lowest = min(lowest, float(pts[..., 1].min()))
     return desired - lowest
 
@@ -282,7 +282,7 @@ def prepare_clip(
         cut, rest, joint_map, options.retarget_options(), rest_lowest=float(rest_points[:, 1].min())
     )
     motion = result.motion
-    offset = ground_offset(template, rest, motion, result.feet, options.ground)
+    offset = ground_offset(template, motion, result.feet, options.ground)
     if result.feet:
         translations = motion.translations.copy()
         root = 0 if rest.parents[0] < 0 else int(np.flatnonzero(rest.parents < 0)[0])

@@ -94,9 +94,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--print-map", action="store_true", help="print the joint map as JSON (for --map)"
     )
-    parser.add_argument("--up", choices=_AXES, default="auto", help="the capture's up axis")
     parser.add_argument(
-        "--facing", choices=_AXES, default="auto", help="where the capture faces at its start"
+        "--up",
+        choices=_AXES,
+        default="auto",
+        metavar="AXIS",
+        help="the capture's up axis: auto (default), x, y, z, +x ... -z (write --up=-z)",
+    )
+    parser.add_argument(
+        "--facing",
+        choices=_AXES,
+        default="auto",
+        metavar="AXIS",
+        help="where the capture faces at its first frame (auto, or an axis as for --up)",
     )
     parser.add_argument(
         "--ground", type=_float, metavar="Y", help="ground height in metres (default: feet at rest)"

@@ -296,6 +296,23 @@ def _write_point_cache(stage, body, template: Template, clip: Clip) -> None:
                 extent.Set(Vt.Vec3fArray.FromNumpy(box), code)
 
 
+def _warn_behind_plate(stage: Usd.Stage, box: np.ndarray) -> None:
+    """Warn when the motion's bounds reach behind the picture's plate card."""
+    plate = stage.GetPrimAtPath(f"{names.PICTURE_PATH}/{names.PLATE_NAME}")
+    if not plate:
+        return
+    purposes = [UsdGeom.Tokens.default_, UsdGeom.Tokens.render, UsdGeom.Tokens.proxy]
+    bound = UsdGeom.BBoxCache(Usd.TimeCode.Default(), purposes).ComputeWorldBound(plate)
+    plate_z = float(bound.ComputeAlignedRange().GetMax()[2])
+    if float(box[0, 2]) < plate_z:
+        log.warning(
+            "the motion reaches %.2f m behind the picture's plate (z %.2f): the character "
+            "will disappear behind the background; try --in-place",
+            plate_z - float(box[0, 2]),
+            plate_z,
+        )
+
+
 def _unskin(body: Usd.Prim) -> None:
     for name in _SKIN_PROPERTIES:
         if body.HasProperty(name):
@@ -390,6 +407,7 @@ def write_animated_stage(
     stage.SetStartTimeCode(first)
     stage.SetEndTimeCode(last)
     box = _extent(template, clips)
+    _warn_behind_plate(stage, box)
     UsdGeom.Boundable(root).CreateExtentAttr().Set(Vt.Vec3fArray.FromNumpy(box.astype(np.float32)))
     if stage.GetPrimAtPath(anim_path):
         stage.RemovePrim(anim_path)
