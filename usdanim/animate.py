@@ -127,7 +127,8 @@ class AnimatedClip:
     retargeted : Retargeted
         How the motion was retargeted (before the ground offset below).
     ground_offset : float
-        The vertical offset (metres) that put the feet on the ground.
+        The vertical offset (metres) added, after retargeting's own
+        joint-based one, so that the lowest foot vertex is on the ground.
     """
 
     name: str

@@ -109,7 +109,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="where the capture faces at its first frame (auto, or an axis as for --up)",
     )
     parser.add_argument(
-        "--ground", type=_float, metavar="Y", help="ground height in metres (default: feet at rest)"
+        "--ground",
+        type=_float,
+        metavar="Y",
+        help="ground height in metres (default: the lowest point of the mesh as bound)",
     )
     parser.add_argument(
         "--variants", action="store_true", help="several --bvh as a 'motion' variant set"
