@@ -102,6 +102,33 @@ def makehuman_stage(shared_data, tmp_path_factory):
     return path
 
 
+@pytest.fixture(scope="module")
+def fitted_stage(tmp_path_factory):
+    """The sample picture fitted by ``usdanim fit`` (the built-in template, 10k vertices)."""
+    from conftest import REPO
+
+    from usdanim.cli import COMMANDS, main
+
+    if "fit" not in COMMANDS:
+        pytest.skip("'usdanim fit' does not exist yet")
+    samples = REPO / "samples"
+    path = tmp_path_factory.mktemp("fitted") / "character.usda"
+    argv = [
+        "fit",
+        "--image",
+        str(samples / "picture.png"),
+        "--mask",
+        str(samples / "picture_mask.png"),
+        "--joints",
+        str(samples / "picture_joints.json"),
+        "-o",
+        str(path),
+        "-q",
+    ]
+    assert main(argv) == 0
+    return path
+
+
 def posed_template(template: Template, seed: int = 5) -> tuple[Template, Motion]:
     """The template bound in another pose (arms down, bent spine): rest != bind.
 
@@ -146,7 +173,7 @@ def test_a_motion_in_the_bind_pose_reproduces_the_bind_mesh(builtin_small, tmp_p
     character = tmp_path / "character.usda"
     write_template_stage(template, character)
     bvh = tmp_path / "pose.bvh"
-    write_bvh(BvhFile.from_motion(motion, rotation_order="ZXY"), bvh)
+    write_bvh(BvhFile.from_motion(motion, rotation_order="ZXY"), bvh, precision=12)
     out = tmp_path / "out.usda"
     animate(character, [bvh], out)
     stage = Usd.Stage.Open(str(out))
@@ -255,6 +282,33 @@ def test_every_capture_animates_the_builtin_template(builtin_stage, shared_data,
         assert np.ptp(hips[:, 2]) > 1.0
         # A constant offset keeps the capture's own floor drift (about 5 cm here).
         assert np.median(above) < 0.03 * height
+
+
+def test_a_motion_in_the_fitted_pose_reproduces_the_fitted_mesh(fitted_stage, tmp_path):
+    """The BVH stands in the template's T pose at rest and in the picture pose at frame 0."""
+    from usdanim.animate import rest_skeleton
+    from usdanim.usd.animated_stage import load_character
+
+    loaded = load_character(fitted_stage)
+    template = loaded.template
+    assert loaded.template_rest is not None and not loaded.rebuilt
+    rest = rest_skeleton(template, loaded.template_rest)
+    assert not np.allclose(rest.rest_local, template.skeleton.rest_local)  # T pose != picture
+    picture_pose = template.skeleton.rest_local  # rest = bind = the picture pose
+    rot = Rotation.from_matrix(np.transpose(picture_pose[:, :3, :3], (0, 2, 1))).as_quat()
+    bvh = tmp_path / "picture_pose.bvh"
+    pose = Motion(rest, rot[None], picture_pose[None, :, 3, :3], 1 / 30)
+    write_bvh(BvhFile.from_motion(pose), bvh, precision=12)  # metres: 6 decimals is 1 micron
+    out = tmp_path / "out.usda"
+    animate(fitted_stage, [bvh], out)
+    points = baked(Usd.Stage.Open(str(out)), [0.0])[0]
+    height = np.ptp(template.points[:, 1])
+    assert np.abs(points - template.points).max() < 1e-5 * height
+
+
+@pytest.mark.parametrize("name", BVHS)
+def test_every_capture_animates_a_fitted_character(fitted_stage, shared_data, tmp_path, name):
+    _check_capture(fitted_stage, shared_data / "bvh" / name, tmp_path / "out.usdc", end=240)
 
 
 @pytest.mark.parametrize("name", BVHS)
