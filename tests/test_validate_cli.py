@@ -375,3 +375,39 @@ def test_the_shipped_sample_template_passes(run_cli):
 
     r = run_cli("validate", REPO / "samples" / "template.usda", "--strict")
     assert r.code == 0, r.out
+
+
+def test_every_variant_is_checked(tmp_path, run_cli):
+    """A broken animation in a variant that is not selected is still found."""
+    path = _clean_stage(tmp_path, "variants.usda")
+    stage = Usd.Stage.Open(str(path))
+    root = stage.GetPrimAtPath("/Character")
+    vset = root.GetVariantSets().AddVariantSet("motion")
+    for name, scales in (("good", True), ("bad", False)):
+        vset.AddVariant(name)
+        vset.SetVariantSelection(name)
+        with vset.GetVariantEditContext():
+            anim = UsdSkel.Animation.Define(stage, f"/Character/Skeleton/{name}")
+            anim.CreateJointsAttr(["Hips", "Hips/Spine"])
+            anim.CreateTranslationsAttr().Set([Gf.Vec3f(0), Gf.Vec3f(0, 1, 0)], 0.0)
+            anim.CreateRotationsAttr().Set([Gf.Quatf(1), Gf.Quatf(1)], 0.0)
+            if scales:
+                anim.CreateScalesAttr().Set([Gf.Vec3h(1, 1, 1)] * 2, 0.0)
+            UsdSkel.BindingAPI(
+                stage.GetPrimAtPath("/Character/Skeleton")
+            ).GetAnimationSourceRel().SetTargets([anim.GetPath()])
+    vset.SetVariantSelection("good")
+    stage.Save()
+    findings = errors_only(validate_file(path))
+    assert [(f.check, "variant motion=bad" in f.message) for f in findings] == [
+        ("usdanim:AnimationComponents", True)
+    ]
+    assert (
+        Usd.Stage.Open(str(path))
+        .GetPrimAtPath("/Character")
+        .GetVariantSet("motion")
+        .GetVariantSelection()
+        == "good"
+    )  # the file is untouched
+    r = run_cli("validate", path)
+    assert r.code == 1 and "motion=bad" in r.out

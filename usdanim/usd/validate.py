@@ -19,6 +19,8 @@ Ours add what OpenUSD does not check:
   that has bindTransforms.
 - :mod:`usdanim.usd.validate_record`: asset paths that do not resolve (named
   by prim and attribute) and the fitting record on prims with our API schemas.
+- :func:`check_variants`: the UsdSkel checks again in every variant that is
+  not selected (one stage can hold several motions in a variant set).
 
 :func:`validate` runs them all on a stage; :func:`validate_file` opens a file
 (``.usdz`` included) and runs them all.
@@ -41,6 +43,7 @@ __all__ = [
     "validate_stage",
     "check_skeletons",
     "check_skinning",
+    "check_variants",
     "validate_file",
     "errors_only",
 ]
@@ -386,7 +389,40 @@ def validate(stage: Usd.Stage) -> list[Finding]:
         + check_skinning(stage)
         + check_assets(stage)
         + check_fit_records(stage)
+        + check_variants(stage)
     )
+
+
+def check_variants(stage: Usd.Stage) -> list[Finding]:
+    """Our UsdSkel checks in every variant that is not selected (e.g. ``motion`` variants).
+
+    Each variant is selected in turn in the session layer (the stage's layers
+    are not touched); findings name the variant. Nested variant sets are
+    checked one level deep.
+    """
+    findings: list[Finding] = []
+    predicate = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
+    holders = [p for p in stage.Traverse(predicate) if p.GetVariantSets().GetNames()]
+    for prim in holders:
+        path = prim.GetPath()
+        for set_name in prim.GetVariantSets().GetNames():
+            vset = prim.GetVariantSets().GetVariantSet(set_name)
+            selected = vset.GetVariantSelection()
+            for variant in vset.GetVariantNames():
+                if variant == selected:
+                    continue
+                with Usd.EditContext(stage, stage.GetSessionLayer()):
+                    stage.GetPrimAtPath(path).GetVariantSets().SetSelection(set_name, variant)
+                try:
+                    tag = f" (in variant {set_name}={variant})"
+                    for f in check_skeletons(stage) + check_skinning(stage):
+                        findings.append(Finding(f.severity, f.check, f.message + tag, f.sites))
+                finally:
+                    with Usd.EditContext(stage, stage.GetSessionLayer()):
+                        spec = stage.GetSessionLayer().GetPrimAtPath(path)
+                        if spec and set_name in spec.variantSelections:
+                            del spec.variantSelections[set_name]
+    return findings
 
 
 def validate_file(path: str | os.PathLike[str]) -> list[Finding]:
