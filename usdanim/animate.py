@@ -44,6 +44,7 @@ from usdanim.template.model import Template
 __all__ = [
     "AnimateOptions",
     "AnimatedClip",
+    "AnimateResult",
     "rest_skeleton",
     "prepare_clip",
     "ground_offset",
