@@ -23,6 +23,7 @@ COMMANDS: tuple[str, ...] = (
     "usd2bvh",
     "template",
     "cutout",
+    "fit",
     "animate",
     "render",
     "validate",

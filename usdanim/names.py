@@ -49,6 +49,10 @@ __all__ = [
     "REL_FIT_MESH",
     "ATTR_FIT_PLACEMENT",
     "ATTR_FIT_TEMPLATE_REST",
+    "ATTR_FIT_TEMPLATE_POINTS",
+    "ATTR_FIT_TEMPLATE_BIND",
+    "SILHOUETTES_NAME",
+    "ANCHORS_NAME",
     "ATTR_SILHOUETTE_INDICES",
     "ATTR_SILHOUETTE_COUNTS",
     "ATTR_SILHOUETTE_PARTS",
@@ -109,6 +113,10 @@ REL_FIT_SKELETON = "usdanim:fit:skeleton"
 REL_FIT_MESH = "usdanim:fit:mesh"
 ATTR_FIT_PLACEMENT = "usdanim:fit:placement"
 ATTR_FIT_TEMPLATE_REST = "usdanim:fit:templateRestTransforms"
+ATTR_FIT_TEMPLATE_POINTS = "usdanim:fit:templatePoints"
+ATTR_FIT_TEMPLATE_BIND = "usdanim:fit:templateBindTransforms"
+SILHOUETTES_NAME = "Silhouettes"  # /Fit/Silhouettes/<part>: guide curves of the silhouette loops
+ANCHORS_NAME = "Anchors"  # /Fit/Anchors: guide points at the correspondences on the contour
 ATTR_SILHOUETTE_INDICES = "usdanim:fit:silhouette:indices"
 ATTR_SILHOUETTE_COUNTS = "usdanim:fit:silhouette:counts"
 ATTR_SILHOUETTE_PARTS = "usdanim:fit:silhouette:parts"

@@ -181,6 +181,7 @@ def fit_template(
     correspondence_names: Sequence[str] | None = None,
     correspondence_path: str | None = None,
     options: FitOptions | None = None,
+    camera: PictureCamera | None = None,
 ) -> FitResult:
     """Fit ``template`` (a :class:`usdanim.template.Template`) to a contour loop.
 
@@ -200,6 +201,10 @@ def fit_template(
         automatic anchors; validated (:func:`usdanim.fit.correspond.user_anchors`).
     correspondence_names, correspondence_path
         How to name the entries and their file in errors.
+    camera
+        A picture camera to fit under instead of placing the template (step 1):
+        a re-run passes the stored camera with the template as it was posed.
+        With ``joints2d`` too, the template is posed once under this camera.
     """
     opts = options or FitOptions()
     width, height = int(size[0]), int(size[1])
@@ -220,6 +225,8 @@ def fit_template(
     # 1. placement: the camera under which the template covers the contour
     # 2. with 2D joints: placed on them, posed to them (twice: the pose changes
     #    where the joints are, and so the best placement)
+    if camera is not None and (camera.width, camera.height) != (width, height):
+        raise ValueError(f"camera is {camera.width}x{camera.height}, the picture {width}x{height}")
     if joints2d:
         from usdanim.fit.pose2d import pose_template
 
@@ -227,7 +234,14 @@ def fit_template(
             if not (0 <= float(u) <= width and 0 <= float(v) <= height):
                 raise InputError(f"joint at ({float(u):g}, {float(v):g}) is outside the "
                                  f"{width}x{height} picture", element=name)  # fmt: skip
-
+    if camera is not None:
+        if joints2d:
+            goal = {n: camera.pixel_to_world(np.array([xy], dtype=float))[0]
+                    for n, xy in joints2d.items()}  # fmt: skip
+            template = pose_template(template, goal)
+            pts = np.asarray(template.points, dtype=np.float64)
+            joints = template.joint_positions()
+    elif joints2d:
         camera = _camera_from_joints(template, joints2d, width, height, plane_z)
         for _ in range(2):
             goal = {n: camera.pixel_to_world(np.array([xy], dtype=float))[0]

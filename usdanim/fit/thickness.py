@@ -52,6 +52,7 @@ __all__ = [
     "bone_distances",
     "thickness_ratios",
     "adjust_depth",
+    "vertex_ratios",
 ]
 
 
@@ -246,3 +247,20 @@ def adjust_depth(
     new_joints[:, :2] = np.asarray(fitted_joints_xy, dtype=np.float64)[:, :2]
     new_joints[:, 2] = new_jz
     return out, new_joints
+
+
+def vertex_ratios(
+    joint_indices: np.ndarray, joint_weights: np.ndarray, ratio: np.ndarray
+) -> np.ndarray:
+    """(V,) R of equation (3): ``Σ w_b r_b`` per vertex (weights normalised), 1 without weights.
+
+    The factor :func:`adjust_depth` scales each vertex's depth offset by.
+    """
+    idx = np.asarray(joint_indices, dtype=np.int64)
+    rows, bones, w = _pairs(idx, joint_weights, np.arange(len(idx)))
+    out = np.zeros(len(idx))
+    np.add.at(out, rows, w * np.asarray(ratio, dtype=np.float64)[bones])
+    weighted = np.zeros(len(idx), dtype=bool)
+    weighted[rows] = True
+    out[~weighted] = 1.0
+    return out

@@ -8,7 +8,9 @@ renamed into place, so a failure leaves no partial output.
 
 from __future__ import annotations
 
+import logging
 import os
+import re
 import shutil
 import tempfile
 from pathlib import Path
@@ -22,6 +24,12 @@ from usdanim.usd import schema
 __all__ = ["USD_SUFFIXES", "new_stage", "open_stage", "save_stage", "check_usd_suffix"]
 
 USD_SUFFIXES = (".usda", ".usdc", ".usd", ".usdz")
+
+log = logging.getLogger(__name__)
+# The packager (usd-core 26.11) re-reads the layer it has just remapped and warns that
+# its own "<n>/file" paths do not resolve, though the package holds them and they
+# resolve inside it (measured): those warnings are noise, anything else is passed on.
+_REMAPPED = re.compile(r"Failed to resolve reference @\d+/")
 
 
 def check_usd_suffix(path: str | os.PathLike[str]) -> str:
@@ -101,7 +109,13 @@ def save_stage(stage: Usd.Stage, path: str | os.PathLike[str]) -> Path:
             stage.GetRootLayer().Export(str(root))
             _copy_relative_assets(stage, target.parent, Path(tmpdir))
             with atomic_output(target) as tmp:
-                if not UsdUtils.CreateNewUsdzPackage(Sdf.AssetPath(str(root)), str(tmp)):
+                diagnostics = UsdUtils.CoalescingDiagnosticDelegate()  # holds them off stderr
+                ok = UsdUtils.CreateNewUsdzPackage(Sdf.AssetPath(str(root)), str(tmp))
+                for d in diagnostics.TakeUncoalescedDiagnostics():
+                    spurious = _REMAPPED.match(d.commentary)
+                    (log.debug if spurious else log.warning)("usdz packaging: %s", d.commentary)
+                del diagnostics
+                if not ok:
                     raise InputError("could not package usdz", path=target)
         return target
     with atomic_output(target) as tmp:

@@ -1,0 +1,556 @@
+"""``usdanim fit`` as functions: picture -> cut-out -> template -> fit -> texture -> files.
+
+:func:`fit_picture` runs the whole fit for a picture file: the cut-out, its
+contour loop and the inpainted plate (:func:`usdanim.image.pipeline.prepare_picture`),
+the template (a file, or the built-in one, built once per process), the 2D
+joints (:mod:`usdanim.fit.joints2d`), steps 1-7 (:func:`usdanim.fit.pipeline.fit_template`)
+and the texture (step 8, :func:`usdanim.fit.texture.build_texture`).
+:func:`refit` re-runs steps 3-8 from a fitted stage: its stored contour, its
+camera, the template as the fit started from (``usdanim:fit:templatePoints``)
+and its - possibly edited - correspondences (``usdanim:fit:anchors:*``).
+:func:`write_fitted` writes the stage and the files beside it.
+
+Pixel coordinates of user files (joints, correspondences) are the picture
+file's pixels (x right, y down, origin at the top-left corner, pixel centres
+at +0.5); they are scaled to the working picture when the picture was
+reduced (``max_side``). Everything stored in the stage is in working pixels.
+
+Correspondences JSON (``--correspondences``)::
+
+    {"correspondences": [{"name": "headTop", "vertex": 1234, "point": [x, y]}, ...]}
+
+``vertex`` is a template vertex on the silhouette loop (the stage's
+``usdanim:fit:silhouette:indices`` lists them), ``point`` where it goes on the
+character's outline; ``name`` is optional. They must run round both loops in
+the same order.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import logging
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from usdanim.errors import InputError
+from usdanim.fit.pipeline import FitOptions, FitResult, fit_template
+from usdanim.fit.thickness import vertex_ratios
+from usdanim.image.contour import ContourLoop, contour_loop, loop_length
+from usdanim.skeleton import Skeleton
+from usdanim.template.model import Material, Template
+
+__all__ = [
+    "FittedCharacter",
+    "builtin",
+    "load_fit_template",
+    "read_correspondences",
+    "fitted_rest_transforms",
+    "bind_local",
+    "anchor_names",
+    "fit_contour",
+    "fit_picture",
+    "refit",
+    "write_fitted",
+]
+
+log = logging.getLogger(__name__)
+
+#: Vertices of the built-in template ``usdanim fit`` uses without ``--template``.
+BUILTIN_VERTICES = 10_000
+
+
+@dataclass(frozen=True, eq=False)
+class FittedCharacter:
+    """Everything a fitted stage is written from (no USD objects).
+
+    Attributes
+    ----------
+    result
+        The fit (steps 1-7); ``result.posed`` is the template as the fit started.
+    template_rest : (J, 4, 4)
+        The template's own rest pose, local transforms (only its rotations are
+        kept: see :func:`fitted_rest_transforms`).
+    material
+        The template's first material (its colour is used without a texture).
+    loops
+        Contour loops, working pixels; the first is the one fitted.
+    picture : (H, W, 3) float32
+        The working picture, sRGB in [0, 1].
+    mask : (H, W) bool
+        The cut-out.
+    plate : (H, W, 3) float32
+        The inpainted background.
+    source
+        The picture file (absolute path).
+    original_size, working_scale
+        The picture file's size and working pixels per file pixel.
+    kind, method, rect
+        How the cut-out was made (see :class:`usdanim.usd.picture.PictureRecord`).
+    texture
+        The step 8 :class:`~usdanim.fit.texture.TextureAtlas` or None.
+    anchor_names, anchor_source
+        A name per anchor and ``"auto"`` or ``"user"``.
+    template_source
+        The template file (absolute path), None for the built-in template.
+    timings
+        ``(step, seconds)`` of the steps run.
+    """
+
+    result: FitResult
+    template_rest: np.ndarray
+    material: Material
+    loops: tuple[ContourLoop, ...]
+    picture: np.ndarray
+    mask: np.ndarray
+    plate: np.ndarray
+    source: str
+    original_size: tuple[int, int]
+    working_scale: float = 1.0
+    kind: str = "photo"
+    method: str = "mask"
+    rect: tuple[int, int, int, int] | None = None
+    texture: object | None = None
+    anchor_names: tuple[str, ...] = ()
+    anchor_source: str = "auto"
+    template_source: str | None = None
+    timings: tuple[tuple[str, float], ...] = field(default=())
+
+    @property
+    def template(self) -> Template:
+        """The template as the fit started from (placed and posed)."""
+        return self.result.posed
+
+    @property
+    def skeleton(self) -> Skeleton:
+        """The fitted skeleton: rest = bind = the picture pose (local transforms)."""
+        sk = self.template.skeleton
+        return Skeleton(sk.names, sk.parents, bind_local(self.result.bind_world, sk.parents))
+
+    @property
+    def rest_transforms(self) -> np.ndarray:
+        """(J, 4, 4) ``usdanim:fit:templateRestTransforms`` of this character."""
+        return fitted_rest_transforms(
+            self.result.bind_world, self.template.skeleton.parents, self.template_rest
+        )
+
+    @property
+    def vertex_ratio(self) -> np.ndarray:
+        """(V,) R per vertex (equation 3): what scaled each vertex's depth offset."""
+        t = self.template
+        return vertex_ratios(t.joint_indices, t.joint_weights, self.result.thickness.ratio)
+
+
+def bind_local(bind_world: np.ndarray, parents: np.ndarray) -> np.ndarray:
+    """(J, 4, 4) local transforms of world transforms: ``W_j @ inv(W_parent)``."""
+    world = np.asarray(bind_world, dtype=np.float64)
+    local = world.copy()
+    for j, p in enumerate(np.asarray(parents)):
+        if p >= 0:
+            local[j] = world[j] @ np.linalg.inv(world[p])
+    return local
+
+
+def fitted_rest_transforms(
+    bind_world: np.ndarray, parents: np.ndarray, template_rest: np.ndarray
+) -> np.ndarray:
+    """The fitted character in the template's rest pose, as (J, 4, 4) local transforms.
+
+    Rotations (the upper 3x3) are the template's rest rotations; translations
+    are the fitted skeleton's own local bone offsets (from ``bind_world``, the
+    picture pose). Posing the fitted character to the picture (step 2) only
+    turned its bones, so this is the same character standing in the template's
+    rest pose (T or A), with its fitted bone lengths - what retargeting starts
+    from (DESIGN.md, "Poses").
+    """
+    out = np.array(template_rest, dtype=np.float64)
+    out[:, 3, :3] = bind_local(bind_world, parents)[:, 3, :3]
+    return out
+
+
+@functools.lru_cache(maxsize=2)
+def builtin(vertices: int = BUILTIN_VERTICES) -> Template:
+    """The built-in template (built once per process: it takes a few seconds)."""
+    from usdanim.template.builtin import builtin_template
+
+    return builtin_template(vertices)
+
+
+def load_fit_template(path: str | os.PathLike[str] | None) -> tuple[Template, str | None]:
+    """The template to fit and its file (absolute) - the built-in one for None."""
+    if path is None:
+        return builtin(), None
+    from usdanim.template import load_template
+
+    return load_template(path), str(Path(path).resolve())
+
+
+def read_correspondences(
+    path: str | os.PathLike[str], *, scale: float = 1.0
+) -> tuple[list[tuple[int, tuple[float, float]]], list[str]]:
+    """Read a correspondences JSON (see the module notes).
+
+    Returns ``[(vertex, (x, y) working pixels)]`` and a name per entry.
+    Raises :class:`InputError` naming the file and the entry.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise InputError(f"cannot read the correspondences ({exc.strerror})", path=p) from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"not valid JSON ({exc.msg})", path=p, line=exc.lineno) from None
+    items = data.get("correspondences") if isinstance(data, dict) else None
+    if not isinstance(items, list) or not items:
+        raise InputError(
+            'expected {"correspondences": [{"vertex": N, "point": [x, y]}, ...]}', path=p
+        )
+    out, names = [], []
+    for k, item in enumerate(items):
+        label = f"correspondences[{k}]"
+        if not isinstance(item, dict) or "vertex" not in item or "point" not in item:
+            raise InputError('each entry needs "vertex" and "point"', path=p, element=label)
+        name = str(item.get("name") or label)
+        v = item["vertex"]
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise InputError(f"vertex must be a whole number, got {v!r}", path=p, element=name)
+        try:
+            x, y = (float(c) for c in item["point"])
+        except (TypeError, ValueError):
+            raise InputError("point must be [x, y]", path=p, element=name) from None
+        if not (np.isfinite(x) and np.isfinite(y)):
+            raise InputError("point must be finite", path=p, element=name)
+        out.append((int(v), (x * scale, y * scale)))
+        names.append(name)
+    if len(set(names)) != len(names):
+        raise InputError("correspondence names must be unique", path=p)
+    return out, names
+
+
+def anchor_names(result: FitResult) -> tuple[str, ...]:
+    """A name per anchor: the joint its vertex is skinned to most (``_2``... on repeats)."""
+    t = result.posed
+    verts = result.silhouette[result.anchors]
+    joints = t.joint_indices[verts, 0]
+    seen: dict[str, int] = {}
+    out = []
+    for j in joints:
+        base = t.skeleton.names[int(j)]
+        seen[base] = seen.get(base, 0) + 1
+        out.append(base if seen[base] == 1 else f"{base}_{seen[base]}")
+    return tuple(out)
+
+
+def fit_contour(mask: np.ndarray, part: str = "body") -> ContourLoop:
+    """The contour loop the fit uses: the mask's outline at about 1-pixel spacing."""
+    rough = contour_loop(mask, part=part)
+    count = max(64, int(round(loop_length(rough.points))))
+    return contour_loop(mask, count=count, part=part)
+
+
+class _Clock:
+    def __init__(self) -> None:
+        self.rows: list[tuple[str, float]] = []
+        self._t = time.perf_counter()
+
+    def lap(self, step: str) -> None:
+        now = time.perf_counter()
+        self.rows.append((step, now - self._t))
+        log.debug("%s: %.2f s", step, now - self._t)
+        self._t = now
+
+
+def _texture(result: FitResult, picture: np.ndarray, mask: np.ndarray):
+    from usdanim.fit.texture import build_texture, head_vertex_mask
+
+    t = result.posed
+    try:
+        head = head_vertex_mask(t.skeleton, t.joint_indices, t.joint_weights)
+    except ValueError:  # no head joint: the back of the head is mirrored like the rest
+        head = None
+    return build_texture(result.points, t.faces, picture, mask, camera=result.camera, head=head)
+
+
+def _checked_joints(
+    joints_path, template: Template, picture_name: str, scale: float, size: tuple[int, int]
+) -> dict[str, tuple[float, float]]:
+    from usdanim.fit.joints2d import joints_to_template, read_joints
+
+    kind, raw = read_joints(joints_path, picture=picture_name)
+    joints = joints_to_template(kind, raw, template.skeleton, path=joints_path)
+    if len(joints) < 2:
+        raise InputError(
+            f"only {len(joints)} of the file's joints map to the template's joints; "
+            "at least two are needed",
+            path=joints_path,
+        )
+    out = {}
+    for name, (x, y) in joints.items():
+        wx, wy = float(x) * scale, float(y) * scale
+        if not (0 <= wx <= size[0] and 0 <= wy <= size[1]):
+            raise InputError(
+                f"joint at ({float(x):g}, {float(y):g}) is outside the picture "
+                f"({size[0] / scale:.0f}x{size[1] / scale:.0f} pixels)",
+                path=joints_path,
+                element=name,
+            )
+        out[name] = (wx, wy)
+    return out
+
+
+def fit_picture(
+    image: str | os.PathLike[str],
+    *,
+    template: str | os.PathLike[str] | Template | None = None,
+    mask: str | os.PathLike[str] | None = None,
+    rect: tuple[int, int, int, int] | None = None,
+    kind: str = "auto",
+    joints: str | os.PathLike[str] | None = None,
+    correspondences: str | os.PathLike[str] | None = None,
+    options: FitOptions | None = None,
+    texture: bool = True,
+) -> FittedCharacter:
+    """Fit a template to the character in ``image`` (the whole ``usdanim fit``, no writing).
+
+    Parameters
+    ----------
+    image
+        The picture file.
+    template
+        A template file, a :class:`Template`, or None for the built-in one.
+    mask, rect, kind
+        The cut-out (see :func:`usdanim.image.pipeline.prepare_picture`).
+    joints
+        Optional 2D joints file (our JSON, char_cfg.yaml, COCO keypoints).
+    correspondences
+        Optional correspondences JSON (module notes) replacing the automatic ones.
+    texture
+        Build the texture (step 8); without it the character keeps its colour.
+    """
+    from usdanim.image.pipeline import prepare_picture
+
+    clock = _Clock()
+    if isinstance(template, Template):
+        tpl, tpl_source = template, None
+    else:
+        tpl, tpl_source = load_fit_template(template)
+        clock.lap("template")
+    prepared = prepare_picture(image, mask=mask, rect=rect, kind=kind)
+    clock.lap("cut-out, contour and inpainting")
+    pic = prepared.picture
+    size = pic.size
+    loop = fit_contour(prepared.cutout.mask)
+    joints2d = None
+    if joints is not None:
+        joints2d = _checked_joints(joints, tpl, Path(image).name, pic.scale, size)
+    given = names = None
+    if correspondences is not None:
+        given, names = read_correspondences(correspondences, scale=pic.scale)
+    clock.lap("contour loop and inputs")
+    result = fit_template(
+        tpl,
+        loop.points,
+        size,
+        joints2d=joints2d,
+        correspondences=given,
+        correspondence_names=names,
+        correspondence_path=None if correspondences is None else str(correspondences),
+        options=options,
+    )
+    clock.lap("fit (steps 1-7)")
+    atlas = _texture(result, pic.rgb, prepared.cutout.mask) if texture else None
+    if texture:
+        clock.lap("texture (step 8)")
+    loops = (loop,) + tuple(lp for lp in prepared.loops if lp.part != loop.part)
+    cut = prepared.cutout
+    return FittedCharacter(
+        result=result,
+        template_rest=np.array(tpl.skeleton.rest_local),
+        material=tpl.materials[0],
+        loops=loops,
+        picture=np.asarray(pic.rgb),
+        mask=np.asarray(cut.mask, dtype=bool),
+        plate=np.asarray(prepared.plate),
+        source=str(Path(image).resolve()),
+        original_size=tuple(pic.original_size),
+        working_scale=float(pic.scale),
+        kind=cut.kind,
+        method=cut.method,
+        rect=cut.rect,
+        texture=atlas,
+        anchor_names=tuple(names) if given is not None else anchor_names(result),
+        anchor_source="user" if given is not None else "auto",
+        template_source=tpl_source,
+        timings=tuple(clock.rows),
+    )
+
+
+def refit(
+    stage_path: str | os.PathLike[str],
+    *,
+    correspondences: str | os.PathLike[str] | None = None,
+    options: FitOptions | None = None,
+    texture: bool = True,
+) -> FittedCharacter:
+    """Re-run steps 3-8 from a fitted stage (``usdanim fit --from``).
+
+    Reuses the stage's contour loop, camera, the template as the fit started
+    from and its correspondences (``usdanim:fit:anchors:vertices`` and
+    ``:points``, edited or not; a ``correspondences`` file replaces them).
+    The picture, mask and plate are read from the files the record names.
+    """
+    from usdanim.image.io import read_mask, read_picture
+    from usdanim.usd.fit_stage import read_fit_record
+
+    clock = _Clock()
+    stored = read_fit_record(stage_path)
+    where = str(stage_path)
+    rec = stored.picture
+    cam = rec.camera
+    size = (cam.width, cam.height)
+    for what, value in (
+        ("source picture", stored.source_path),
+        ("mask", stored.mask_path),
+        ("plate", stored.plate_path),
+    ):
+        if value is None:
+            raise InputError(
+                f"the fitting record names no {what} file (or it is missing); "
+                "fit from the picture again",
+                path=where,
+            )
+    max_side = 0 if rec.working_scale == 1.0 else max(size)
+    pic = read_picture(stored.source_path, max_side=max_side)
+    if pic.size != size:
+        raise InputError(
+            f"the picture is now {pic.size[0]}x{pic.size[1]} working pixels, the record "
+            f"{size[0]}x{size[1]}; fit from the picture again",
+            path=stored.source_path,
+        )
+    mask = read_mask(stored.mask_path, size)
+    plate = read_picture(stored.plate_path, max_side=0, what="plate")
+    if plate.size != size:
+        raise InputError(f"the plate is not {size[0]}x{size[1]}", path=stored.plate_path)
+    clock.lap("read the stage and its files")
+    if correspondences is not None:
+        given, names = read_correspondences(correspondences, scale=rec.working_scale)
+        c_path, labels, source = str(correspondences), names, "user"
+    else:
+        given = [
+            (int(v), (float(x), float(y)))
+            for v, (x, y) in zip(stored.anchor_vertices, stored.anchor_points, strict=True)
+        ]
+        names = list(stored.anchor_names)
+        labels = [f"anchor {n} (usdanim:fit:anchors entry {k})" for k, n in enumerate(names)]
+        c_path, source = where, stored.anchor_source
+    loop = rec.loops[0]
+    result = fit_template(
+        stored.template,
+        loop.points,
+        size,
+        correspondences=given,
+        correspondence_names=labels,
+        correspondence_path=c_path,
+        options=options,
+        camera=cam,
+    )
+    clock.lap("fit (steps 3-7)")
+    atlas = _texture(result, pic.rgb, mask) if texture else None
+    if texture:
+        clock.lap("texture (step 8)")
+    return FittedCharacter(
+        result=result,
+        template_rest=stored.template_rest,
+        material=stored.material,
+        loops=rec.loops,
+        picture=np.asarray(pic.rgb),
+        mask=mask,
+        plate=np.asarray(plate.rgb),
+        source=stored.source_path,
+        original_size=tuple(rec.original_size),
+        working_scale=rec.working_scale,
+        kind=rec.kind,
+        method=rec.method,
+        rect=rec.rect,
+        texture=atlas,
+        anchor_names=tuple(names),
+        anchor_source=source,
+        template_source=stored.template_path,
+        timings=tuple(clock.rows),
+    )
+
+
+def write_fitted(
+    character: FittedCharacter,
+    output: str | os.PathLike[str],
+    *,
+    inputs: Sequence[str | os.PathLike[str]] = (),
+    usdz: bool = False,
+) -> dict[str, Path]:
+    """Write the fitted stage and its files; returns what was written, by role.
+
+    Beside ``output`` (``<stem>`` its name without suffix): ``<stem>_texture.png``
+    (the atlas, when there is one), ``<stem>_plate.png``, ``<stem>_mask.png``
+    (assets the stage references by relative path), the overlays
+    ``<stem>_fit.png`` (paper Figure 2) and ``<stem>_skeleton.png`` (Figure 4),
+    and with ``usdz`` a packaged ``<stem>.usdz`` too. For a ``.usdz`` output
+    the assets are only inside the package. ``inputs`` are never overwritten.
+    Everything is computed before the first file is written; if writing
+    fails, the files written so far are removed.
+    """
+    from usdanim.fileio import check_not_input
+    from usdanim.fit.overlay import fit_overlay, skeleton_overlay
+    from usdanim.image.io import write_image
+    from usdanim.usd.fit_stage import write_fit_stage
+    from usdanim.usd.stage import check_usd_suffix
+
+    out = Path(output)
+    suffix = check_usd_suffix(out)
+    folder = out.parent if str(out.parent) else Path(".")
+    if not folder.is_dir():
+        raise InputError("output folder does not exist; create it first", path=folder)
+    files: dict[str, Path] = {"stage": out}
+    if character.texture is not None:
+        files["texture"] = folder / f"{out.stem}_texture.png"
+    files["plate"] = folder / f"{out.stem}_plate.png"
+    files["mask"] = folder / f"{out.stem}_mask.png"
+    files["overlay"] = folder / f"{out.stem}_fit.png"
+    files["skeleton"] = folder / f"{out.stem}_skeleton.png"
+    if usdz and suffix != ".usdz":
+        files["usdz"] = folder / f"{out.stem}.usdz"
+    protected = [*inputs, character.source]
+    if character.template_source:
+        protected.append(character.template_source)
+    for path in files.values():
+        check_not_input(path, protected)
+    images = {"plate": character.plate, "mask": character.mask}
+    if character.texture is not None:
+        images["texture"] = character.texture.image
+    images["overlay"] = fit_overlay(character)
+    images["skeleton"] = skeleton_overlay(character)
+    assets = {k: files[k].name for k in ("texture", "plate", "mask") if k in files}
+    written: list[Path] = []
+    try:
+        for key, image in images.items():
+            write_image(files[key], image)
+            written.append(files[key])
+        write_fit_stage(character, out, assets=assets)
+        written.append(out)
+        if "usdz" in files:
+            write_fit_stage(character, files["usdz"], assets=assets)
+            written.append(files["usdz"])
+    except BaseException:
+        for path in written:
+            path.unlink(missing_ok=True)
+        raise
+    if suffix == ".usdz":  # packaged: the loose assets are not needed beside it
+        for key in assets:
+            files.pop(key).unlink(missing_ok=True)
+    return files
