@@ -16,7 +16,9 @@ our procedural walk (31 CMU joints + End Sites) of 1,000 and 10,000 frames.
   (skinning the foot vertices on every frame), author the SkelAnimation and
   save .usdc. Target: under 2 s. Loading the character stage is shown apart.
 
-Best of 3 runs (1 for the 1,000-frame bakes). Run: ``python tools/bench.py animate``.
+Best of 3 runs (1 for the whole --bake-points command). Run:
+``python tools/bench.py animate``. The machine's 2 cores are shared: figures vary by
+up to 2x between runs; the side-by-side ratio is what to read.
 """
 
 from __future__ import annotations
@@ -76,13 +78,16 @@ def _bake_rows(tmp: Path) -> list:
                 dtype=dtype,
             )
 
-    t64 = best(ours, 1)
-    t32 = best(lambda: ours(np.float32), 1)
-    stage = Usd.Stage.Open(str(out))
-    root = UsdSkel.Root(stage.GetPrimAtPath("/Character"))
-    t0 = time.perf_counter()
-    assert UsdSkel.BakeSkinning(root, Gf.Interval(clip.times[0], clip.times[-1]))
-    t_usd = time.perf_counter() - t0
+    t64 = best(ours, 3)
+    t32 = best(lambda: ours(np.float32), 3)
+    t_usd = np.inf
+    for _ in range(3):  # the bake authors into the stage: a fresh one each time
+        stage = Usd.Stage.Open(str(out))
+        root = UsdSkel.Root(stage.GetPrimAtPath("/Character"))
+        t0 = time.perf_counter()
+        assert UsdSkel.BakeSkinning(root, Gf.Interval(clip.times[0], clip.times[-1]))
+        t_usd = min(t_usd, time.perf_counter() - t0)
+        del stage, root
     cached = tmp / "big_cached.usdc"
     t_cache = best(lambda: animate(character, [bvh], cached, AnimateOptions(bake_points=True)), 1)
     label = f"LBS {n} vertices x {len(world)} frames"
