@@ -59,6 +59,7 @@ from scipy.spatial.transform import Rotation
 
 from usdanim.errors import InputError
 from usdanim.motion.joint_map import JointMap
+from usdanim.motion.orient import AXES, detect_orientation, source_rotation
 from usdanim.motion.quat import (
     forward_kinematics,
     qbetween,
@@ -80,15 +81,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-#: Axis names accepted for the source's up and facing directions.
-AXES: dict[str, tuple[float, float, float]] = {
-    "+x": (1.0, 0.0, 0.0),
-    "-x": (-1.0, 0.0, 0.0),
-    "+y": (0.0, 1.0, 0.0),
-    "-y": (0.0, -1.0, 0.0),
-    "+z": (0.0, 0.0, 1.0),
-    "-z": (0.0, 0.0, -1.0),
-}
 _EPS = 1e-9
 # A foot joint (fallback without roles): rest height within this share of the
 # figure's height above its lowest joint.
@@ -189,55 +181,6 @@ class Retargeted:
     up: str = "+y"
     facing: str = "+z"
     rest_is_pose: bool = True
-
-
-# -- the source's orientation ---------------------------------------------------
-
-
-def _snap(v: np.ndarray, allowed: Sequence[str]) -> str:
-    """The axis name of :data:`AXES` among ``allowed`` closest to direction ``v``."""
-    return max(allowed, key=lambda a: float(np.dot(AXES[a], v)))
-
-
-def source_rotation(up: str, facing: str) -> np.ndarray:
-    """``C`` (3, 3), the column-vector rotation taking ``up`` to +y and ``facing`` to +z."""
-    u, f = np.array(AXES[up]), np.array(AXES[facing])
-    if abs(float(np.dot(u, f))) > 0.5:
-        raise InputError(f"up ({up}) and facing ({facing}) must be different axes")
-    return np.array([np.cross(u, f), u, f])
-
-
-def _detect_orientation(
-    positions: np.ndarray, roles: dict[str, int], options: RetargetOptions
-) -> tuple[str, str]:
-    """The source's up axis (over the motion) and facing (at its first frame).
-
-    ``positions`` (F, J, 3) world joint positions in the source's axes; ``roles``
-    role → joint index. Up: the median direction from the feet to the head
-    (else the axis along which the motion is tallest). Facing: perpendicular
-    to up and to the left-right line of the thighs (else of the upper arms).
-    """
-    up = options.up
-    if up == "auto":
-        feet = [roles[r] for r in ("foot.L", "foot.R", "toe.L", "toe.R") if r in roles]
-        if "head" in roles and feet:
-            v = np.median(positions[:, roles["head"]] - positions[:, feet].mean(axis=1), axis=0)
-            up = _snap(v, list(AXES))
-        else:
-            sides = np.median(positions.max(axis=1) - positions.min(axis=1), axis=0)
-            up = "+" + "xyz"[int(np.argmax(sides))]
-    facing = options.facing
-    if facing == "auto":
-        facing = "+z" if up not in ("+z", "-z") else "+y"
-        for part in ("thigh", "upper_arm", "hip_joint", "clavicle"):
-            if f"{part}.L" in roles and f"{part}.R" in roles:
-                left = positions[0, roles[f"{part}.L"]] - positions[0, roles[f"{part}.R"]]
-                forward = np.cross(left, AXES[up])
-                if np.linalg.norm(forward) > _EPS:
-                    allowed = [a for a in AXES if abs(np.dot(AXES[a], AXES[up])) < 0.5]
-                    facing = _snap(_unit(forward), allowed)
-                    break
-    return up, facing
 
 
 # -- retargeting ----------------------------------------------------------------
@@ -534,7 +477,7 @@ def retarget(
 
     # The source at every frame (its own axes), then turned by C.
     S, P = forward_kinematics(source.rotations, source.translations, source.skeleton.parents)
-    up, facing = _detect_orientation(P, s_role, options)
+    up, facing = detect_orientation(P, s_role, options.up, options.facing)
     C = source_rotation(up, facing)
     c_quat = Rotation.from_matrix(C).as_quat()
     S, P = qmul(c_quat, S), qrot(c_quat, P)
