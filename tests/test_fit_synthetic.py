@@ -1,0 +1,174 @@
+"""``usdanim fit`` against synthetic ground truth: pictures of a known 3D character.
+
+The truth is the built-in template re-proportioned (limb lengths +-20 %,
+girth +-30 %, by :func:`fit_cases.truth_character`) and re-posed, rendered
+with our raster into a picture, its exact mask (pixel centres covered) and
+its 2D joints. The fit runs through the command line; every score is taken
+on the WRITTEN stage: its character rendered through its ``/Picture/Camera``
+(alpha > 0.5) against the true mask, its Skeleton (UsdSkel) seen through
+that camera (GfCamera) against the true joints, its Body points against
+the true 3D points from the side.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from fit_cases import (
+    GIRTH,
+    LENGTHS,
+    TEMPLATE,
+    iou,
+    joint_error,
+    picture_camera_for,
+    project_with_stage_camera,
+    render_truth,
+    seen_through_camera,
+    truth_character,
+)
+
+W, H = 800, 800
+THIN = {k: 2.0 - v for k, v in GIRTH.items()}  # the opposite girths (torso -30 %, arms +30 %)
+SHORT = {k: 2.0 - v for k, v in LENGTHS.items()}  # arms -20 %, legs +15 %
+
+
+@pytest.fixture(scope="module")
+def template():
+    from usdanim.template import load_template
+
+    return load_template(TEMPLATE)
+
+
+def _fit(run_cli, folder, files, *extra):
+    out = folder / "fit.usda"
+    args = ["fit", "--image", files["picture"], "--mask", files["mask"], "--template", TEMPLATE]
+    if "joints" in files:
+        args += ["--joints", files["joints"]]
+    r = run_cli(*args, *extra, "-o", out)
+    assert r.code == 0, r.err
+    return out
+
+
+def _side_view(template, truth, camera, stage_path):
+    """Side-view (depth, height) silhouettes of the truth, the fit and the fit without its
+    thickness step, all in the truth's world; returns IoUs and row-width errors."""
+    from usdanim.camera import PictureCamera
+    from usdanim.fit.pipeline import template_mask
+    from usdanim.usd.fit_stage import read_fit_record
+
+    stored = read_fit_record(stage_path)
+    cam_f = stored.picture.camera
+    k = camera.meters_per_pixel / cam_f.meters_per_pixel
+
+    def to_truth(p):  # the fit's world -> the truth's, through the picture's pixels
+        xy = camera.pixel_to_world(cam_f.world_to_pixel(p))
+        return np.c_[xy, (p[:, 2] - cam_f.plane_z) * k + camera.plane_z]
+
+    fitted = to_truth(stored.fitted_points)
+    flat = to_truth(np.c_[stored.fitted_points[:, :2], stored.template.points[:, 2]])
+    side = [np.c_[p[:, 2], p[:, 1], p[:, 0]] for p in (truth, fitted, flat)]
+    lo, hi = np.vstack(side[:2]).min(0), np.vstack(side[:2]).max(0)
+    s = (hi[1] - lo[1]) / 700
+    cam = PictureCamera(int((hi[0] - lo[0]) / s) + 40, 740, s,
+                        ((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2))  # fmt: skip
+    masks = [template_mask(p, template.faces, cam) for p in side]
+    widths = [m.sum(axis=1) for m in masks]
+    rows = widths[0] > 0
+    err = [np.abs(w - widths[0])[rows].mean() / widths[0][rows].mean() for w in widths[1:]]
+    ratios = dict(zip(stored.bone_names, stored.bone_ratio, strict=True))
+    return iou(masks[0], masks[1]), iou(masks[0], masks[2]), err[0], err[1], ratios
+
+
+@pytest.mark.parametrize(
+    "label, lengths, girth",
+    [
+        ("long arms, thick torso", LENGTHS, GIRTH),
+        ("short arms, thin torso", SHORT, THIN),
+    ],  # fmt: skip
+)
+def test_reproportioned_reposed_character(template, run_cli, tmp_path, label, lengths, girth):
+    truth, joints = truth_character(template, lengths=lengths, girth=girth)
+    camera = picture_camera_for(truth, W, H)
+    files = render_truth(template, truth, camera, tmp_path, joints=joints)
+    out = _fit(run_cli, tmp_path, files)
+    mask = files["mask_array"]
+    score = iou(seen_through_camera(out), mask)
+    px = camera.world_to_pixel(joints)
+    every = {n: px[j] for j, n in enumerate(template.skeleton.names)}
+    err = joint_error(out, every, mask)
+    side_fit, side_flat, depth_fit, depth_flat, ratios = _side_view(template, truth, camera, out)
+    shown = ", ".join(f"{n} {girth[n]:.2f}->{ratios[n]:.2f}" for n in ("Spine", "LeftArm",
+                      "LeftUpLeg") if n in ratios)  # fmt: skip
+    print(f"\n{label}: IoU {score:.4f} through the stage's camera; mean joint error "
+          f"{err:.2%} of the height (all {len(every)} joints); side view (thickness): IoU "
+          f"{side_fit:.3f} (without step 7: {side_flat:.3f}), mean depth-width error "
+          f"{depth_fit:.1%} (without: {depth_flat:.1%}); true girth -> fitted D'/D: "
+          f"{shown}")  # fmt: skip
+    assert score >= 0.97
+    assert err <= 0.02
+    assert side_fit > side_flat and depth_fit < depth_flat  # step 7 moves depth the right way
+
+
+@pytest.fixture(scope="module")
+def own(template, tmp_path_factory):
+    """The template fitted to its own picture (1024 px, no joints), twice."""
+    from pxr import UsdGeom
+
+    from usdanim.cli import main
+    from usdanim.usd.stage import open_stage
+
+    tmp = tmp_path_factory.mktemp("own")
+    camera = picture_camera_for(template.points, 1024, 1024)
+    files = render_truth(template, template.points, camera, tmp)
+    runs = []
+    for name in ("a", "b"):
+        (tmp / name).mkdir()
+        out = tmp / name / "fit.usda"
+        argv = ["fit", "--image", files["picture"], "--mask", files["mask"], "--template",
+                TEMPLATE, "-o", out, "-q"]  # fmt: skip
+        assert main([str(a) for a in argv]) == 0
+        runs.append(out)
+    stage = open_stage(runs[0])
+    body = UsdGeom.Mesh(stage.GetPrimAtPath("/Character/Body"))
+    fitted = np.array(body.GetPointsAttr().Get(), dtype=np.float64)
+    px_fit = project_with_stage_camera(stage, fitted)
+    px_true = camera.world_to_pixel(template.points)
+    return runs, px_true, px_fit
+
+
+def test_fit_to_its_own_projection(template, own):
+    """The template's own picture: little should move; no front triangle flips (bar
+    edge-on slivers); the same run twice writes the same bytes."""
+    runs, px_true, px_fit = own
+    moves = np.linalg.norm(px_fit - px_true, axis=1)
+
+    def areas(px):  # signed areas as the camera sees them (y up)
+        a, b, c = (px[template.faces[:, i]] * [1, -1] for i in range(3))
+        u, v = b - a, c - a
+        return 0.5 * (u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
+
+    before, after = areas(px_true), areas(px_fit)
+    front = before > 0
+    flipped = front & (after <= 0)
+    flip_area = before[flipped].sum() / before[front].sum()
+    print(f"\nown projection: max move {moves.max():.3f} px, p99 "
+          f"{np.percentile(moves, 99):.3f}, median {np.median(moves):.4f}; front-facing flips "
+          f"{flipped.sum()} of {front.sum()} ({flip_area:.1e} of the front area; largest "
+          f"flipped {before[flipped].max() if flipped.any() else 0:.2e} px^2)")  # fmt: skip
+    assert moves.max() < 0.9 and np.median(moves) < 0.3
+    assert flip_area < 1e-4  # only slivers seen edge-on flip
+    # deterministic: every file written twice is byte-identical
+    for path in sorted(runs[0].parent.iterdir()):
+        assert path.read_bytes() == (runs[1].parent / path.name).read_bytes(), path.name
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="through a binary mask the contour is off the true outline by up to ~0.65 px "
+    "(pixel quantisation; the tracer is unbiased) and the 4.1 spreading drifts along it "
+    "between anchors (targets off by up to 0.83 px): measured max move 0.84 px. On the "
+    "exact outline the fit moves nothing (< 0.05 px, tests/test_fit_pipeline.py)",
+)
+def test_fit_to_its_own_projection_within_half_a_pixel(own):
+    _, px_true, px_fit = own
+    assert np.linalg.norm(px_fit - px_true, axis=1).max() <= 0.5
