@@ -1,0 +1,91 @@
+"""``usdanim fit`` on every picture in ../shared/data/pictures with a mask and 2D joints.
+
+Each case runs the command line with the built-in template (samples/template.usda
+is it, at 10k vertices) and scores the WRITTEN stage: its character rendered
+through its ``/Picture/Camera`` (alpha > 0.5) against the picture's mask (IoU),
+and its Skeleton as OpenUSD evaluates it, seen through that camera, against the
+annotated joints (mean distance over the mask's height).
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from fit_cases import TEMPLATE, iou, joint_error, seen_through_camera
+
+from usdanim.fit.joints2d import joints_to_template, read_joints
+
+
+@pytest.fixture(scope="module")
+def skeleton():
+    from usdanim.template import load_template
+
+    return load_template(TEMPLATE).skeleton
+
+
+def _fit_and_score(run_cli, tmp_path, picture, mask_path, joints_path, skeleton, size, *,
+                   picture_name=None):  # fmt: skip
+    from usdanim.image.io import read_mask
+
+    out = tmp_path / "character.usda"
+    r = run_cli("fit", "--image", picture, "--mask", mask_path, "--joints", joints_path,
+                "--template", TEMPLATE, "-o", out)  # fmt: skip
+    assert r.code == 0, r.err
+    mask = read_mask(mask_path, size)
+    kind, roles = read_joints(joints_path, picture=picture_name)
+    joints = joints_to_template(kind, roles, skeleton)
+    return iou(seen_through_camera(out), mask), joint_error(out, joints, mask)
+
+
+@pytest.mark.parametrize("name", ["ad_char1", "ad_char2"])
+def test_animated_drawings_characters(run_cli, tmp_path, shared_data, skeleton, name):
+    import yaml
+
+    folder = shared_data / "pictures" / name
+    cfg = yaml.safe_load((folder / "char_cfg.yaml").read_text())
+    score, err = _fit_and_score(run_cli, tmp_path, folder / "texture.png", folder / "mask.png",
+                                folder / "char_cfg.yaml", skeleton,
+                                (cfg["width"], cfg["height"]))  # fmt: skip
+    print(f"\n{name}: IoU {score:.4f} through the stage's camera, mean joint error "
+          f"{err:.2%} of the height")  # fmt: skip
+    assert score >= 0.93
+    assert err <= 0.05
+
+
+def test_six_armed_character_is_skipped(shared_data):
+    kind, roles = read_joints(shared_data / "pictures" / "ad_char5" / "char_cfg.yaml")
+    pytest.skip(
+        f"ad_char5 is a six-armed bug (28 joints, {len(roles)} of them map to humanoid roles): "
+        "a two-armed humanoid template cannot fit three pairs of arms"
+    )
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="the skier's left arm lies in front of the body, inside its outline: the "
+    "template's arm is pulled out to the body's contour. Needs per-part contour loops "
+    "(paper section 3), and COCO gives one polygon. Measured: IoU 0.811, joint error 9.5 %",
+)
+def test_coco_skier(run_cli, tmp_path, shared_data, skeleton):
+    import cv2
+
+    from usdanim.image.io import write_image
+
+    folder = shared_data / "pictures" / "coco_000000000785"
+    data = json.loads((folder / "test_coco.json").read_text())
+    image = next(im for im in data["images"] if im["file_name"] == "000000000785.jpg")
+    w, h = image["width"], image["height"]
+    person = next(a for a in data["annotations"] if a["image_id"] == image["id"])
+    mask = np.zeros((h, w), np.uint8)
+    for poly in person["segmentation"]:  # the polygon segmentation, rasterised
+        pts = np.round(np.asarray(poly).reshape(-1, 2) * 16).astype(np.int32)
+        cv2.fillPoly(mask, [pts], 1, shift=4)
+    write_image(tmp_path / "mask.png", mask > 0)
+    score, err = _fit_and_score(run_cli, tmp_path, folder / "000000000785.jpg",
+                                tmp_path / "mask.png", folder / "test_coco.json", skeleton,
+                                (w, h), picture_name="000000000785.jpg")  # fmt: skip
+    print(f"\ncoco 785: IoU {score:.4f} through the stage's camera, mean joint error "
+          f"{err:.2%} of the height")  # fmt: skip
+    assert score >= 0.93 and err <= 0.05
