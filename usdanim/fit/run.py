@@ -415,15 +415,18 @@ def refit(
     rec = stored.picture
     cam = rec.camera
     size = (cam.width, cam.height)
-    for what, value in (
-        ("source picture", stored.source_path),
-        ("mask", stored.mask_path),
-        ("plate", stored.plate_path),
+    for what, value, authored in (
+        ("source picture", stored.source_path, rec.source),
+        ("mask", stored.mask_path, rec.mask),
+        ("plate", stored.plate_path, rec.plate),
     ):
         if value is None:
+            found = f"names the {what} @{authored}@, which is not found"
+            if not authored:
+                found = f"names no {what}"
             raise InputError(
-                f"the fitting record names no {what} file (or it is missing); "
-                "fit from the picture again",
+                f"the fitting record {found} (paths are relative to the stage); put it back "
+                "or fit from the picture again",
                 path=where,
             )
     max_side = 0 if rec.working_scale == 1.0 else max(size)
