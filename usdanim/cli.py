@@ -19,6 +19,7 @@ __all__ = ["main", "build_parser", "COMMANDS"]
 
 # Subcommand modules under usdanim.commands, in the order --help lists them.
 COMMANDS: tuple[str, ...] = (
+    "demo",
     "bvh2usd",
     "usd2bvh",
     "template",

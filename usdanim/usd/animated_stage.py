@@ -38,16 +38,15 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pxr import Ar, Sdf, Usd, UsdGeom, UsdSkel, UsdUtils, Vt
+from pxr import Ar, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from usdanim import names
 from usdanim.errors import InputError
-from usdanim.fileio import atomic_output
 from usdanim.skeleton import Motion
 from usdanim.template.model import Template
 from usdanim.usd.anim import define_skel_animation
 from usdanim.usd.skel import vt_to_matrices
-from usdanim.usd.stage import check_usd_suffix, new_stage, open_stage, save_stage
+from usdanim.usd.stage import check_usd_suffix, new_stage, open_stage, package_usdz, save_stage
 
 __all__ = [
     "Clip",
@@ -450,12 +449,3 @@ def write_animated_stage(
         if suffix == ".usdz":
             for path in copies:
                 path.unlink(missing_ok=True)
-
-
-def package_usdz(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> Path:
-    """Package the stage file ``src`` and every asset it references as ``dst`` (.usdz)."""
-    target = Path(dst)
-    with atomic_output(target) as tmp:
-        if not UsdUtils.CreateNewUsdzPackage(Sdf.AssetPath(str(src)), str(tmp)):
-            raise InputError("could not package usdz", path=target)
-    return target

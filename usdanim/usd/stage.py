@@ -21,7 +21,14 @@ from usdanim.errors import InputError
 from usdanim.fileio import atomic_output, check_readable
 from usdanim.usd import schema
 
-__all__ = ["USD_SUFFIXES", "new_stage", "open_stage", "save_stage", "check_usd_suffix"]
+__all__ = [
+    "USD_SUFFIXES",
+    "new_stage",
+    "open_stage",
+    "save_stage",
+    "package_usdz",
+    "check_usd_suffix",
+]
 
 USD_SUFFIXES = (".usda", ".usdc", ".usd", ".usdz")
 
@@ -108,18 +115,29 @@ def save_stage(stage: Usd.Stage, path: str | os.PathLike[str]) -> Path:
             root = Path(tmpdir) / (target.stem + ".usdc")
             stage.GetRootLayer().Export(str(root))
             _copy_relative_assets(stage, target.parent, Path(tmpdir))
-            with atomic_output(target) as tmp:
-                diagnostics = UsdUtils.CoalescingDiagnosticDelegate()  # holds them off stderr
-                ok = UsdUtils.CreateNewUsdzPackage(Sdf.AssetPath(str(root)), str(tmp))
-                for d in diagnostics.TakeUncoalescedDiagnostics():
-                    spurious = _REMAPPED.match(d.commentary)
-                    (log.debug if spurious else log.warning)("usdz packaging: %s", d.commentary)
-                del diagnostics
-                if not ok:
-                    raise InputError("could not package usdz", path=target)
+            package_usdz(root, target)
         return target
     with atomic_output(target) as tmp:
         stage.GetRootLayer().Export(str(tmp))
+    return target
+
+
+def package_usdz(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> Path:
+    """Package the USD file ``src`` and every asset it references as ``dst`` (.usdz), atomically.
+
+    The packager's warnings about the paths it remaps itself are logged at
+    debug level; any other diagnostic is logged as a warning.
+    """
+    target = Path(dst)
+    with atomic_output(target) as tmp:
+        diagnostics = UsdUtils.CoalescingDiagnosticDelegate()  # holds them off stderr
+        ok = UsdUtils.CreateNewUsdzPackage(Sdf.AssetPath(str(src)), str(tmp))
+        for d in diagnostics.TakeUncoalescedDiagnostics():
+            spurious = _REMAPPED.match(d.commentary)
+            (log.debug if spurious else log.warning)("usdz packaging: %s", d.commentary)
+        del diagnostics
+        if not ok:
+            raise InputError("could not package usdz", path=target)
     return target
 
 

@@ -1,0 +1,83 @@
+"""`usdanim demo` end to end: every output exists, opens with its own reader and validates."""
+
+import cv2
+import OpenImageIO as oiio  # noqa: N813 (the conventional name)
+import pytest
+from pxr import Usd, UsdSkel
+
+from usdanim.demo import DEMO_FILES
+from usdanim.usd.validate import errors_only, validate_file
+
+
+@pytest.fixture(scope="module")
+def demo_dir(tmp_path_factory):
+    from usdanim.cli import main
+
+    out = tmp_path_factory.mktemp("demo") / "out"
+    assert main(["demo", "-q", "-o", str(out)]) == 0
+    return out
+
+
+def test_every_output_exists(demo_dir):
+    for name in DEMO_FILES.values():
+        assert (demo_dir / name).is_file(), name
+    for side in ("fit", "skeleton", "texture", "plate", "mask"):
+        assert (demo_dir / f"character_{side}.png").is_file(), side
+    leftovers = [p.name for p in demo_dir.iterdir() if p.name.startswith(".")]
+    assert leftovers == []
+
+
+@pytest.mark.parametrize("role", ["template", "character", "animated", "usdz"])
+def test_stages_open_and_validate(demo_dir, role):
+    path = demo_dir / DEMO_FILES[role]
+    stage = Usd.Stage.Open(str(path))
+    assert stage.GetDefaultPrim().GetPath().pathString == "/Character"
+    assert any(p.IsA(UsdSkel.Skeleton) for p in stage.Traverse())
+    assert errors_only(validate_file(path)) == []
+
+
+def test_animated_stage_plays_the_walk(demo_dir):
+    """One SkelAnimation with a sample on every frame the BVH declares."""
+    stage = Usd.Stage.Open(str(demo_dir / DEMO_FILES["animated"]))
+    anims = [p for p in stage.Traverse() if p.IsA(UsdSkel.Animation)]
+    assert len(anims) == 1
+    samples = UsdSkel.Animation(anims[0]).GetRotationsAttr().GetTimeSamples()
+    text = (demo_dir / DEMO_FILES["motion"]).read_text()
+    declared = int(text.split("Frames:")[1].split()[0])
+    assert len(samples) == declared == 108
+
+
+def _image_spec(path):
+    inp = oiio.ImageInput.open(str(path))
+    assert inp is not None, oiio.geterror()
+    spec = inp.spec()
+    n = 0
+    while inp.seek_subimage(n, 0):
+        n += 1
+    inp.close()
+    return spec, n
+
+
+def test_images_open_with_openimageio(demo_dir):
+    pic, _ = _image_spec(demo_dir / DEMO_FILES["picture"])
+    for name in ("sheet", "picture_mask"):
+        spec, _ = _image_spec(demo_dir / DEMO_FILES[name])
+        assert spec.width > 0 and spec.height > 0
+    fit, _ = _image_spec(demo_dir / "character_fit.png")  # paper Figure 2, on the picture
+    assert (fit.width, fit.height) == (pic.width, pic.height)
+    skel, _ = _image_spec(demo_dir / "character_skeleton.png")  # Figure 4: before | after
+    assert (skel.width, skel.height) == (2 * pic.width, pic.height)
+
+
+def test_movies_have_every_frame(demo_dir):
+    stage = Usd.Stage.Open(str(demo_dir / DEMO_FILES["animated"]))
+    frames = int(stage.GetEndTimeCode() - stage.GetStartTimeCode()) + 1
+    cap = cv2.VideoCapture(str(demo_dir / DEMO_FILES["mp4"]))
+    assert cap.isOpened()
+    count = 0
+    while cap.read()[0]:
+        count += 1
+    cap.release()
+    assert count == frames
+    _, gif_frames = _image_spec(demo_dir / DEMO_FILES["gif"])
+    assert gif_frames == frames
