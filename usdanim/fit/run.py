@@ -54,6 +54,7 @@ __all__ = [
     "bind_local",
     "anchor_names",
     "fit_contour",
+    "character_texture",
     "fit_picture",
     "refit",
     "write_fitted",
@@ -267,7 +268,8 @@ class _Clock:
         self._t = now
 
 
-def _texture(result: FitResult, picture: np.ndarray, mask: np.ndarray):
+def character_texture(result: FitResult, picture: np.ndarray, mask: np.ndarray):
+    """Step 8 for a fit: :func:`usdanim.fit.texture.build_texture` with the head panel."""
     from usdanim.fit.texture import build_texture, head_vertex_mask
 
     t = result.posed
@@ -365,7 +367,7 @@ def fit_picture(
         options=options,
     )
     clock.lap("fit (steps 1-7)")
-    atlas = _texture(result, pic.rgb, prepared.cutout.mask) if texture else None
+    atlas = character_texture(result, pic.rgb, prepared.cutout.mask) if texture else None
     if texture:
         clock.lap("texture (step 8)")
     loops = (loop,) + tuple(lp for lp in prepared.loops if lp.part != loop.part)
@@ -465,7 +467,7 @@ def refit(
         camera=cam,
     )
     clock.lap("fit (steps 3-7)")
-    atlas = _texture(result, pic.rgb, mask) if texture else None
+    atlas = character_texture(result, pic.rgb, mask) if texture else None
     if texture:
         clock.lap("texture (step 8)")
     return FittedCharacter(
