@@ -9,6 +9,9 @@ says, not what our in-memory arrays say:
   result is in skeleton space; the Skeleton prim's local-to-world brings it
   to the world (UsdSkel ignores the mesh's own transform). Blend shapes are
   not applied (a warning says so).
+- **Skeletons that pose no mesh** (a bvh2usd output) are drawn as
+  octahedral bones (:mod:`usdanim.render.bones`) from
+  ``SkeletonQuery.ComputeJointWorldTransforms``.
 - **Other meshes**: ``points`` at the time code times the mesh's
   local-to-world transform (time-sampled points and transforms both work).
 - A mesh whose faces are bound to several materials through GeomSubsets
@@ -43,6 +46,7 @@ from pxr import Gf, Usd, UsdGeom, UsdShade, UsdSkel
 
 from usdanim.errors import InputError
 from usdanim.names import PICTURE_PATH
+from usdanim.render.bones import BONE_COLOR, bone_faces, bone_pairs, bone_points
 from usdanim.render.color import srgb_to_linear
 from usdanim.render.raster import vertex_normals
 from usdanim.render.shade import RasterMesh
@@ -281,6 +285,8 @@ class StageScene:
                 parts = self._read_mesh(prim)
                 self.meshes.extend(parts)
                 self._prims.extend([prim] * len(parts))
+        self._bones: dict[str, tuple[UsdSkel.SkeletonQuery, np.ndarray]] = {}
+        self._add_bones()
 
     # -- skinning --------------------------------------------------------------
     def _add_skel_root(self, root: UsdSkel.Root) -> None:
@@ -297,6 +303,34 @@ class StageScene:
                             "%s: blend shapes are not applied by the raster", target.GetPrim()
                         )
                     self._skinning[str(target.GetPrim().GetPath())] = (skel_query, target)
+
+    def _add_bones(self) -> None:
+        """Skeletons that pose no mesh (e.g. bvh2usd output) are drawn as octahedral bones."""
+        skinned = {str(q.GetPrim().GetPath()) for q, _ in self._skinning.values()}
+        for prim in self.stage.Traverse():
+            path = str(prim.GetPath())
+            if not prim.IsA(UsdSkel.Skeleton) or path in skinned:
+                continue
+            if UsdGeom.Imageable(prim).ComputePurpose() in (UsdGeom.Tokens.guide, "proxy"):
+                continue
+            query = self._cache.GetSkelQuery(UsdSkel.Skeleton(prim))
+            if not query or not query.HasRestPose():
+                continue
+            rest = np.array(query.ComputeJointWorldTransforms(UsdGeom.XformCache(), True))
+            rest = rest.reshape(-1, 4, 4)
+            parents = np.array(query.GetTopology().GetParentIndices(), dtype=np.int64)
+            pos = rest[:, 3, :3]
+            size = float(np.ptp(pos, axis=0).max()) if len(pos) else 0.0
+            pairs = bone_pairs(rest, parents, min_length=1e-3 * size)
+            if not len(pairs):
+                continue
+            self._bones[path] = (query, pairs)
+            color = np.array(BONE_COLOR, dtype=np.float32)
+            surface = SurfaceInfo(texture=None, texture_path=None, color=color)
+            self.meshes.append(
+                MeshSource(path, bone_faces(len(pairs)), None, surface, False, False, False)
+            )
+            self._prims.append(prim)
 
     # -- topology and surface ----------------------------------------------------
     def _read_mesh(self, prim: Usd.Prim) -> list[MeshSource]:
@@ -456,6 +490,15 @@ class StageScene:
             done[source.path] = None
             if UsdGeom.Imageable(prim).ComputeVisibility(tc) == UsdGeom.Tokens.invisible:
                 out.append(None)
+                continue
+            if source.path in self._bones:
+                query, pairs = self._bones[source.path]
+                world = np.array(query.ComputeJointWorldTransforms(xf_cache)).reshape(-1, 4, 4)
+                p = bone_points(world, pairs)
+                done[source.path] = (
+                    p if self.world is None else p @ self.world[:3, :3] + (self.world[3, :3])
+                )
+                out.append(done[source.path])
                 continue
             pts = UsdGeom.Mesh(prim).GetPointsAttr().Get(tc)
             if pts is None:
