@@ -33,6 +33,9 @@ def _fit_and_score(run_cli, tmp_path, picture, mask_path, joints_path, skeleton,
     r = run_cli("fit", "--image", picture, "--mask", mask_path, "--joints", joints_path,
                 "--template", TEMPLATE, "-o", out)  # fmt: skip
     assert r.code == 0, r.err
+    from usdanim.usd.validate import errors_only, validate_file
+
+    assert errors_only(validate_file(out)) == []
     mask = read_mask(mask_path, size)
     kind, roles = read_joints(joints_path, picture=picture_name)
     joints = joints_to_template(kind, roles, skeleton)

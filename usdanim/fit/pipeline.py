@@ -203,8 +203,8 @@ def fit_template(
         How to name the entries and their file in errors.
     camera
         A picture camera to fit under instead of placing the template (step 1):
-        a re-run passes the stored camera with the template as it was posed.
-        With ``joints2d`` too, the template is posed once under this camera.
+        a re-run passes the stored camera with the template as it was posed
+        (so no ``joints2d``).
     """
     opts = options or FitOptions()
     width, height = int(size[0]), int(size[1])
@@ -236,11 +236,7 @@ def fit_template(
                                  f"{width}x{height} picture", element=name)  # fmt: skip
     if camera is not None:
         if joints2d:
-            goal = {n: camera.pixel_to_world(np.array([xy], dtype=float))[0]
-                    for n, xy in joints2d.items()}  # fmt: skip
-            template = pose_template(template, goal)
-            pts = np.asarray(template.points, dtype=np.float64)
-            joints = template.joint_positions()
+            raise ValueError("give joints2d (placement and pose) or camera (a re-run), not both")
     elif joints2d:
         camera = _camera_from_joints(template, joints2d, width, height, plane_z)
         for _ in range(2):
