@@ -316,3 +316,9 @@ def test_from_needs_a_fitted_stage_and_no_picture_options(run_cli, tmp_path, pic
     r = run_cli("fit", "--from", fitted, "-o", fitted)
     assert r.code == 1
     assert _files(out) == []
+
+
+def test_missing_output_folder_is_refused_before_fitting(run_cli, tmp_path, picture):
+    r = run_cli("fit", "--image", picture["picture"], "-o", tmp_path / "nope" / "c.usda")
+    _one_error(r, "output folder does not exist")
+    assert _files(tmp_path) == []

@@ -64,6 +64,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from usdanim.errors import InputError
     from usdanim.fileio import check_not_input, check_readable
     from usdanim.fit.run import fit_picture, refit, write_fitted
@@ -71,6 +73,9 @@ def run(args: argparse.Namespace) -> int:
     from usdanim.usd.stage import check_usd_suffix
 
     check_usd_suffix(args.output)
+    folder = Path(args.output).parent
+    if not folder.is_dir():  # before the fit, not after it
+        raise InputError("output folder does not exist; create it first", path=folder)
     if args.from_stage is not None:
         extra = [
             f"--{n}" for n in ("template", "mask", "rect", "joints") if getattr(args, n) is not None
