@@ -25,3 +25,12 @@ def test_usage_error_exits_2(capsys):
 def test_version(capsys):
     assert main(["--version"]) == 0
     assert "usdanim" in capsys.readouterr().out
+
+
+def test_main_leaves_the_host_programs_logging_as_it_was(tmp_path):
+    import logging
+
+    logger = logging.getLogger("usdanim")
+    before = (logger.handlers[:], logger.level, logger.propagate)
+    main(["bvh2usd", str(tmp_path / "missing.bvh"), "-o", str(tmp_path / "x.usda")])
+    assert (logger.handlers[:], logger.level, logger.propagate) == before

@@ -13,6 +13,6 @@ def test_ruff_clean():
     if not __import__("pathlib").Path(ruff).exists():
         pytest.skip("ruff is not installed (pip install -e '.[test]')")
     result = subprocess.run(
-        [ruff, "check", "usdanim", "tests", "tools"], cwd=REPO, capture_output=True, text=True
+        [ruff, "check", "usdanim", "tests", "tools", "benchmarks"], cwd=REPO, capture_output=True, text=True
     )
     assert result.returncode == 0, result.stdout + result.stderr

@@ -67,15 +67,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _configure_logging(quiet: bool, verbose: int) -> None:
+def _configure_logging(quiet: bool, verbose: int) -> tuple[list, int, bool]:
+    """Send usdanim's log to stderr at the chosen level; return the state to restore."""
     levels = (logging.WARNING, logging.INFO, logging.DEBUG)
     level = logging.ERROR if quiet else levels[min(verbose, 2)]
     handler = logging.StreamHandler(sys.stderr)
     handler.setFormatter(logging.Formatter("usdanim: %(levelname)s: %(message)s"))
     root = logging.getLogger("usdanim")
+    saved = (root.handlers[:], root.level, root.propagate)
     root.handlers[:] = [handler]
     root.setLevel(level)
     root.propagate = False
+    return saved
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -88,7 +91,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return EXIT_USAGE
-    _configure_logging(args.quiet, args.verbose)
+    saved = _configure_logging(args.quiet, args.verbose)
     from usdanim import progress
 
     progress.set_enabled(not args.quiet)
@@ -100,3 +103,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"usdanim {args.command}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    finally:
+        # main() may run inside a host program (or a test): leave its logging as it was.
+        logger = logging.getLogger("usdanim")
+        logger.handlers[:], level, logger.propagate = saved
+        logger.setLevel(level)
+        progress.set_enabled(True)
