@@ -270,12 +270,14 @@ def fit_template(
                 raise InputError(f"vertex {v} does not exist (the template has {len(pts)})",
                                  path=correspondence_path, element=label)  # fmt: skip
             verts.append(int(rep[inverse[int(v)]]))  # a welded duplicate stands for its group
-        where = camera.pixel_to_world(np.array([p for _, p in correspondences], dtype=float))
-        pos, arcs = user_anchors(
-            rep[loop], c_world, verts, where,
-            tolerance=opts.correspondence_tolerance * camera.meters_per_pixel,
+        # checked in picture pixels (what the user wrote); arc lengths along the
+        # contour scale by the camera's metres per pixel into the world frame
+        where = np.array([p for _, p in correspondences], dtype=float)
+        pos, arcs_px = user_anchors(
+            rep[loop], c_px, verts, where, tolerance=opts.correspondence_tolerance,
             names=correspondence_names, path=correspondence_path,
         )  # fmt: skip
+        arcs = arcs_px * camera.meters_per_pixel
     else:
         pos, arcs = auto_anchors(s_xy, c_world, min_depth=opts.min_depth,
                                  skip_cost=opts.skip_cost)  # fmt: skip
