@@ -229,7 +229,7 @@ def test_correspondences_out_of_order(run_cli, tmp_path, picture, small_template
     picks = [0, len(stored.anchor_vertices) // 3, 2 * len(stored.anchor_vertices) // 3]
     points = [stored.anchor_points[k].tolist() for k in (picks[0], picks[2], picks[1])]
     items = [{"name": f"a{i}", "vertex": int(stored.anchor_vertices[k]), "point": xy}
-             for i, (k, xy) in enumerate(zip(picks, points))]  # fmt: skip
+             for i, (k, xy) in enumerate(zip(picks, points, strict=True))]  # fmt: skip
     # the second and third vertices swapped their places: the orders no longer match
     c = _correspondences(tmp_path, items)
     r = _run_bad(run_cli, tmp_path, picture, small_template, "--correspondences", c,
