@@ -3,16 +3,16 @@
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from conftest import REPO
 
 
 def test_ruff_clean():
-    ruff = shutil.which("ruff") or str(__import__("pathlib").Path(sys.executable).parent / "ruff")
-    if not __import__("pathlib").Path(ruff).exists():
+    ruff = shutil.which("ruff") or str(Path(sys.executable).parent / "ruff")
+    if not Path(ruff).exists():
         pytest.skip("ruff is not installed (pip install -e '.[test]')")
-    result = subprocess.run(
-        [ruff, "check", "usdanim", "tests", "tools", "benchmarks"], cwd=REPO, capture_output=True, text=True
-    )
+    folders = ["usdanim", "tests", "tools", "benchmarks"]
+    result = subprocess.run([ruff, "check", *folders], cwd=REPO, capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr
