@@ -11,7 +11,6 @@ from __future__ import annotations
 import logging
 import os
 import re
-import shutil
 import tempfile
 from pathlib import Path
 
@@ -37,6 +36,7 @@ log = logging.getLogger(__name__)
 # its own "<n>/file" paths do not resolve, though the package holds them and they
 # resolve inside it (measured): those warnings are noise, anything else is passed on.
 _REMAPPED = re.compile(r"Failed to resolve reference @\d+/")
+_NOT_ADDED = re.compile(r"Failed to add file '([^']+)'")
 
 
 def check_usd_suffix(path: str | os.PathLike[str]) -> str:
@@ -103,23 +103,35 @@ def open_stage(path: str | os.PathLike[str]) -> Usd.Stage:
 def save_stage(stage: Usd.Stage, path: str | os.PathLike[str]) -> Path:
     """Write ``stage``'s root layer to ``path`` atomically; ``.usdz`` is packaged.
 
-    For ``.usdz`` the stage is first exported as ``.usdc`` next to its
-    referenced assets (the caller's files, by relative path) and packaged with
-    ``UsdUtils.CreateNewUsdzPackage``, which collects every asset it references.
+    For ``.usdz`` the root layer is exported as ``<stem>.usdc`` in a temporary
+    folder, its relative asset paths are anchored (made absolute) at the
+    output's folder, where the caller wrote the assets, and
+    ``UsdUtils.CreateNewUsdzPackage`` collects every one of them into the
+    package. Relative paths that reach outside the folder (``../``) work too.
     """
     target = Path(path)
     suffix = check_usd_suffix(target)
-    if suffix == ".usdz":
-        # Package from a sibling .usdc so relative asset paths resolve as they will for users.
-        with tempfile.TemporaryDirectory(dir=target.parent or ".", prefix=".usdz.") as tmpdir:
-            root = Path(tmpdir) / (target.stem + ".usdc")
-            stage.GetRootLayer().Export(str(root))
-            _copy_relative_assets(stage, target.parent, Path(tmpdir))
-            package_usdz(root, target)
+    if suffix != ".usdz":
+        with atomic_output(target) as tmp:
+            stage.GetRootLayer().Export(str(tmp))
         return target
-    with atomic_output(target) as tmp:
-        stage.GetRootLayer().Export(str(tmp))
+    folder = target.parent if str(target.parent) else Path(".")
+    with tempfile.TemporaryDirectory(dir=folder, prefix=".usdz.") as tmpdir:
+        root = Path(tmpdir) / (target.stem + ".usdc")
+        stage.GetRootLayer().Export(str(root))
+        layer = Sdf.Layer.FindOrOpen(str(root))
+        UsdUtils.ModifyAssetPaths(layer, lambda asset: _anchored(asset, folder))
+        layer.Save()
+        package_usdz(root, target)
     return target
+
+
+def _anchored(asset: str, folder: Path) -> str:
+    """``asset`` made absolute at ``folder`` if it is a relative path to an existing file."""
+    if not asset or os.path.isabs(asset) or ":" in asset or "[" in asset:
+        return asset  # absolute, anonymous, a URI or a path inside a package: leave it
+    candidate = (folder / asset).resolve()
+    return str(candidate) if candidate.is_file() else asset
 
 
 def package_usdz(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> Path:
@@ -132,34 +144,13 @@ def package_usdz(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> Pa
     with atomic_output(target) as tmp:
         diagnostics = UsdUtils.CoalescingDiagnosticDelegate()  # holds them off stderr
         ok = UsdUtils.CreateNewUsdzPackage(Sdf.AssetPath(str(src)), str(tmp))
+        missing = []
         for d in diagnostics.TakeUncoalescedDiagnostics():
             spurious = _REMAPPED.match(d.commentary)
             (log.debug if spurious else log.warning)("usdz packaging: %s", d.commentary)
+            missing += _NOT_ADDED.findall(d.commentary)
         del diagnostics
         if not ok:
-            raise InputError("could not package usdz", path=target)
+            why = f": referenced files not found: {', '.join(missing)}" if missing else ""
+            raise InputError(f"could not package usdz{why}", path=target)
     return target
-
-
-def _copy_relative_assets(stage: Usd.Stage, src_dir: Path, dst_dir: Path) -> None:
-    """Copy the files that the root layer references by relative path into ``dst_dir``."""
-    layer = stage.GetRootLayer()
-    for ref in layer.GetCompositionAssetDependencies() + _asset_attribute_paths(stage):
-        if not ref or os.path.isabs(ref) or ref.startswith(("@", "anon:")):
-            continue
-        src = (src_dir / ref).resolve()
-        if src.is_file():
-            dst = dst_dir / ref
-            dst.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(src, dst)
-
-
-def _asset_attribute_paths(stage: Usd.Stage) -> list[str]:
-    paths: list[str] = []
-    for prim in stage.Traverse(Usd.TraverseInstanceProxies(Usd.PrimAllPrimsPredicate)):
-        for attr in prim.GetAttributes():
-            if attr.GetTypeName() == Sdf.ValueTypeNames.Asset:
-                value = attr.Get()
-                if value is not None and value.path:
-                    paths.append(value.path)
-    return paths
