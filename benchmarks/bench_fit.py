@@ -23,10 +23,10 @@ Run: ``python tools/bench.py fit`` (or ``python benchmarks/bench_fit.py``).
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
+from _timing import best_with_result
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
@@ -48,15 +48,6 @@ JOINTS = np.array(
     ]
 )
 PARENTS = np.array([-1, 0, 1, 2, 0, 4, 0, 6, 1, 8, 1, 10, 11])
-
-
-def _best(fn, repeat: int = 3) -> tuple[float, object]:
-    best, out = float("inf"), None
-    for _ in range(repeat):
-        t = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t)
-    return best, out
 
 
 def _weights(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -137,7 +128,7 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
     what = f"{len(v)} vertices, {len(f)} triangles"
     rows = []
 
-    t3, loop = _best(lambda: outer_silhouette_loop(v, f))
+    t3, loop = best_with_result(lambda: outer_silhouette_loop(v, f))
     rows.append((f"3 silhouette loop ({what}; {len(loop)} on the loop)", t3, None, None, ""))
 
     def step4():
@@ -146,11 +137,11 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
         par = loop_parameters(s)
         return pos, spread(len(loop), pos, arcs, contour, spacing="length", parameters=par)
 
-    t4, (pos, targets) = _best(step4)
+    t4, (pos, targets) = best_with_result(step4)
     rows.append((f"4 anchors + 4.1 spread ({len(pos)} anchors)", t4, None, None, ""))
 
-    t5a, fit = _best(lambda: prepare_skin_fit(v, f, loop))
-    t5b, xy = _best(lambda: fit.solve(targets))
+    t5a, fit = best_with_result(lambda: prepare_skin_fit(v, f, loop))
+    t5b, xy = best_with_result(lambda: fit.solve(targets))
     areas0 = projected_signed_areas(v, f)
     areas1 = projected_signed_areas(np.c_[xy, v[:, 2]], f)
     flips = int(np.sum((areas0 > 0) & (areas1 <= 0)))
@@ -158,7 +149,9 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
                  f"{len(fit.free)} complex unknowns"))  # fmt: skip
     rows.append(("5 skin fit: solve", t5b, None, None, f"front-facing flips: {flips}"))
 
-    t6, joints_xy = _best(lambda: apply_binding(bind_joints(v, f, JOINTS, PARENTS, idx, w), f, xy))
+    t6, joints_xy = best_with_result(
+        lambda: apply_binding(bind_joints(v, f, JOINTS, PARENTS, idx, w), f, xy)
+    )
     rows.append((f"6 skeleton fit ({len(JOINTS)} joints)", t6, None, None, ""))
 
     def step7():
@@ -167,7 +160,7 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
         th = thickness_ratios(d0, d1, PARENTS, min_distance=1e-4)
         return adjust_depth(v, xy, JOINTS, joints_xy, PARENTS, idx, w, th.ratio)
 
-    t7, _ = _best(step7)
+    t7, _ = best_with_result(step7)
     rows.append(("7 thickness (D, D', R, depth)", t7, None, None, ""))
     total = t3 + t4 + t5a + t5b + t6 + t7
     rows.append(("steps 3-7 total", total, None, None, "target < 1 s"))
@@ -184,9 +177,9 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
     lo_t, hi_t = wide.min(0), wide.max(0)
     cam = PictureCamera(1024, 1024, float(np.ptp(wide[:, 1])) / 950,
                         ((lo_t[0] + hi_t[0]) / 2, (lo_t[1] + hi_t[1]) / 2))  # fmt: skip
-    t_trace, c_px = _best(lambda: contour_loop(template_mask(wide, tpl.faces, cam),
+    t_trace, c_px = best_with_result(lambda: contour_loop(template_mask(wide, tpl.faces, cam),
                                                count=4096).points, 1)  # fmt: skip
-    t_fit, _ = _best(lambda: fit_template(tpl, c_px, (1024, 1024)))
+    t_fit, _ = best_with_result(lambda: fit_template(tpl, c_px, (1024, 1024)))
     rows.append((f"fit_template, steps 1+3-7 (built-in, {tpl.n_points} vertices, 1024 px)",
                  t_fit, None, None, "target < 1 s"))  # fmt: skip
     rows.append(("  picture side: mask of the picture -> contour loop (H4)", t_trace, None, None,
@@ -196,18 +189,19 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
     m, _ = conformal_matrix(v, f)
     free = fit.free
     a_ff = (m[free][:, free] + fit.mu * sp.identity(len(free))).tocsc()
-    t_sym, _ = _best(lambda: spla.splu(a_ff, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                                       options={"SymmetricMode": True}))  # fmt: skip
-    t_def, _ = _best(lambda: spla.splu(a_ff), 1)
+    symmetric = {"permc_spec": "MMD_AT_PLUS_A", "diag_pivot_thresh": 0.0,
+                 "options": {"SymmetricMode": True}}  # fmt: skip
+    t_sym, _ = best_with_result(lambda: spla.splu(a_ff, **symmetric))
+    t_def, _ = best_with_result(lambda: spla.splu(a_ff), 1)
     rows.append(("5 factorise only, ours (symmetric mode, AMD on A+A^T)", t_sym,
                  "splu default (COLAMD+pivot)", t_def, "same complex matrix"))  # fmt: skip
     re, im = a_ff.real, a_ff.imag
     real2 = sp.bmat([[re, -im], [im, re]]).tocsc()
-    t_real, _ = _best(lambda: spla.splu(real2), 1)
+    t_real, _ = best_with_result(lambda: spla.splu(real2), 1)
     rows.append(("5 factorise only, ours", t_sym, "real 2n system, splu default", t_real,
                  f"{real2.shape[0]} real unknowns"))  # fmt: skip
-    t_vec, _ = _best(lambda: conformal_matrix(v, f))
-    t_loop, _ = _best(lambda: _python_loop_matrix(v, f), 1)
+    t_vec, _ = best_with_result(lambda: conformal_matrix(v, f))
+    t_loop, _ = best_with_result(lambda: _python_loop_matrix(v, f), 1)
     rows.append(("5 assemble only, ours (vectorised COO)", t_vec, "Python loop over triangles",
                  t_loop, ""))  # fmt: skip
 
@@ -224,9 +218,8 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
     mu = 1e-9 * np.abs(m_eq.diagonal()).mean()
     zc = targets[:, 0] + 1j * targets[:, 1]
     rhs = -(m_eq[free][:, loop] @ zc)
-    t_eq, lu = _best(lambda: spla.splu((m_eq[free][:, free] + mu * sp.identity(len(free))).tocsc(),
-                                       permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                                       options={"SymmetricMode": True}), 1)  # fmt: skip
+    a_eq = (m_eq[free][:, free] + mu * sp.identity(len(free))).tocsc()
+    t_eq, lu = best_with_result(lambda: spla.splu(a_eq, **symmetric), 1)
     out = z.copy()
     out[free] = lu.solve(rhs)
     out[loop] = zc

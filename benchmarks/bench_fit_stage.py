@@ -21,19 +21,11 @@ from __future__ import annotations
 
 import sys
 import tempfile
-import time
 from pathlib import Path
 
+from _timing import best_with_result
+
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-
-
-def _best(fn, repeat: int = 5):
-    best, out = float("inf"), None
-    for _ in range(repeat):
-        t = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t)
-    return best, out
 
 
 def run() -> list[tuple[str, float, str | None, float | None, str]]:
@@ -59,9 +51,11 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
         given = {k: tuple(v) for k, v in json.loads(files["joints"].read_text())["joints"].items()}
         what = f"{tpl.n_points} vertices, 1024 px"
 
-        t_c, loop = _best(lambda: fit_contour(mask))
-        t_f, result = _best(lambda: fit_template(tpl, loop.points, (1024, 1024), joints2d=given))
-        t_t, atlas = _best(lambda: character_texture(result, picture, mask))
+        t_c, loop = best_with_result(lambda: fit_contour(mask), 5)
+        t_f, result = best_with_result(
+            lambda: fit_template(tpl, loop.points, (1024, 1024), joints2d=given), 5
+        )
+        t_t, atlas = best_with_result(lambda: character_texture(result, picture, mask), 5)
         rows.append((f"contour loop of the mask ({len(loop)} points)", t_c, None, None,
                      "picture side"))  # fmt: skip
         rows.append((f"steps 1-7 fit_template with 14 2D joints ({what})", t_f, None, None, ""))
@@ -78,7 +72,7 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
         )  # fmt: skip
         out = Path(tmp) / "fit.usda"
         assets = {"texture": "t.png", "plate": "p.png", "mask": "m.png"}
-        t_w, _ = _best(lambda: write_fit_stage(character, out, assets=assets))
+        t_w, _ = best_with_result(lambda: write_fit_stage(character, out, assets=assets), 5)
         size = out.stat().st_size / 1e6
         rows.append((f"write the fitted stage (.usda, {size:.1f} MB)", t_w, None, None,
                      "not a fitting step"))  # fmt: skip

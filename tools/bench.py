@@ -39,13 +39,13 @@ def main(argv: list[str]) -> int:
         f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
         f"Python {platform.python_version()}"
     )
-    print(f"{'operation':58s} {'ours':>10s} {'peer':>26s} {'peer s':>10s} {'ratio':>8s}  note")
+    print(f"{'operation':58s} {'ours':>10s} {'peer':>26s} {'peer s':>10s} {'peer/ours':>9s}  note")
     for path in files:
         for op, ours, peer, peer_s, note in _load(path).run():
             ratio = f"{peer_s / ours:7.1f}x" if peer_s else ""
             peer_txt = peer or ""
             peer_time = f"{peer_s:10.4f}" if peer_s else ""
-            print(f"{op:58s} {ours:10.4f} {peer_txt:>26s} {peer_time:>10s} {ratio:>8s}  {note}")
+            print(f"{op:58s} {ours:10.4f} {peer_txt:>26s} {peer_time:>10s} {ratio:>9s}  {note}")
     return 0
 
 
