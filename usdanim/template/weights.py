@@ -158,9 +158,12 @@ def heat_weights(
     max_influences : int
         K, the most joints kept per vertex.
     heat : float
-        The constant ``c``. Baran & Popović use 1; we use 2, which on the built-in
-        body keeps the short CMU hip and lower-back bones from being washed out by
-        their long neighbours (nearest-bone agreement about 97 % instead of 94 %).
+        The constant ``c`` of ``H_jj = c / d_j²`` in this system's scaling (our
+        ``L`` is the half-cotangent stiffness and ``A`` barycentric areas; the
+        paper's ``c = 1`` in Pinocchio's own discretisation corresponds to about
+        3 here). We use 2, which on the built-in body keeps the short CMU hip and
+        lower-back bones from being washed out by their long neighbours
+        (nearest-bone agreement about 97 % instead of 94 % at 1).
 
     Returns
     -------
