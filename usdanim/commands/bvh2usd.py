@@ -117,6 +117,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="output format when -o is a folder (default usdc)",
     )
     parser.add_argument(
+        "--usdz", action="store_true", help="also package each output as a .usdz beside it"
+    )
+    parser.add_argument(
         "-j",
         "--jobs",
         type=_jobs,
@@ -124,6 +127,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="worker processes for several files (default 1)",
     )
+
+
+def _also_usdz(stages: list[Path], wanted: bool) -> list[Path]:
+    """Package each written stage as ``<stem>.usdz`` beside it (when asked and not one already)."""
+    if not wanted:
+        return []
+    from usdanim.usd.stage import package_usdz
+
+    return [package_usdz(p, p.with_suffix(".usdz")) for p in stages if p.suffix != ".usdz"]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -147,8 +159,10 @@ def run(args: argparse.Namespace) -> int:
     single = len(inputs) == 1 and not inputs[0].is_dir() and not wants_folder
     if single:
         bvh_to_usd(inputs[0], out, options)
+        written = [out] + _also_usdz([out], args.usdz)
         if not args.quiet:
-            print(f"wrote {out}")
+            for path in written:
+                print(f"wrote {path}")
         return 0
 
     if out.suffix.lower() in (".usda", ".usdc", ".usd", ".usdz") or out.is_file():
@@ -165,6 +179,7 @@ def run(args: argparse.Namespace) -> int:
                 log.debug("%s", result.detail)
         else:
             log.info("wrote %s", result.dst)
+            _also_usdz([Path(result.dst)], args.usdz)
     failures.sort(key=lambda r: order[r.src])
     for result in failures:
         print(f"usdanim {NAME}: error: {result.error}", file=sys.stderr)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+from pathlib import Path
 
 NAME = "cutout"
 HELP = "cut a character out of a picture: camera, inpainted plate and contour loops as USD"
@@ -63,6 +64,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     parser.add_argument("--mask-out", metavar="PNG", help="also write the cut-out matte here")
     parser.add_argument(
+        "--usdz", action="store_true", help="also package OUT (and its images) as OUT_STEM.usdz"
+    )
+    parser.add_argument(
         "--count", type=_count, default=None, metavar="N", help="points per loop (default 512)"
     )
     parser.add_argument(
@@ -86,6 +90,8 @@ def run(args: argparse.Namespace) -> int:
     for path in inputs:
         check_readable(path)
     check_not_input(args.output, inputs)
+    if args.usdz:
+        check_not_input(Path(args.output).with_suffix(".usdz"), inputs)
     if args.mask_out:
         check_not_input(args.mask_out, inputs)
     prepared = prepare_picture(
@@ -100,13 +106,17 @@ def run(args: argparse.Namespace) -> int:
         max_side=DEFAULT_MAX_SIDE if args.max_side is None else args.max_side,
     )
     files = write_outputs(prepared, args.output, source=args.picture, mask_out=args.mask_out)
+    if args.usdz and files["stage"].suffix.lower() != ".usdz":
+        from usdanim.usd.stage import package_usdz
+
+        files["usdz"] = package_usdz(files["stage"], files["stage"].with_suffix(".usdz"))
     cut = prepared.cutout
     if cut.guessed:
         print(f"note: the cut-out is an automatic guess; check {files['overlay']}")
     if not args.quiet:
         loops = ", ".join(f"{lp.part} ({len(lp)} points)" for lp in prepared.loops)
         print(f"wrote {files['stage']}: cut-out by {cut.method} ({cut.kind}); loops: {loops}")
-        for key in ("plate", "overlay", "mask"):
+        for key in ("plate", "overlay", "mask", "usdz"):
             if key in files:
                 print(f"wrote {files[key]}")
     return 0

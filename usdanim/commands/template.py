@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+from pathlib import Path
 
 NAME = "template"
 HELP = "write the built-in template character, or import a rigged character, as UsdSkel"
@@ -37,6 +38,9 @@ def _vertices(text: str) -> int:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
+        "--usdz", action="store_true", help="also package OUT as OUT_STEM.usdz beside it"
+    )
+    parser.add_argument(
         "source", nargs="?", metavar="SRC", help="asset to import (default: the built-in)"
     )
     parser.add_argument(
@@ -61,6 +65,8 @@ def run(args: argparse.Namespace) -> int:
     check_usd_suffix(args.output)
     inputs = [p for p in (args.source, args.skeleton, args.weights) if p]
     check_not_input(args.output, inputs)
+    if args.usdz:
+        check_not_input(Path(args.output).with_suffix(".usdz"), inputs)
     if args.source is None:
         if args.skeleton or args.weights:
             raise InputError("--skeleton/--weights need a mesh SRC to apply to")
@@ -76,12 +82,16 @@ def run(args: argparse.Namespace) -> int:
     from usdanim.usd.template_io import write_template_stage
 
     out = write_template_stage(template, args.output)
-    log.info(
-        "wrote %s: %d vertices, %d triangles, %d joints, height %.3f m",
-        out,
-        template.n_points,
-        len(template.faces),
-        template.n_joints,
-        template.height,
-    )
+    written = [out]
+    if args.usdz and out.suffix.lower() != ".usdz":
+        from usdanim.usd.stage import package_usdz
+
+        written.append(package_usdz(out, out.with_suffix(".usdz")))
+    if not args.quiet:
+        print(
+            f"wrote {out}: {template.n_points} vertices, {len(template.faces)} triangles, "
+            f"{template.n_joints} joints, height {template.height:.3f} m"
+        )
+        for extra in written[1:]:
+            print(f"wrote {extra}")
     return 0
