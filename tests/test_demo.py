@@ -81,3 +81,21 @@ def test_movies_have_every_frame(demo_dir):
     assert count == frames
     _, gif_frames = _image_spec(demo_dir / DEMO_FILES["gif"])
     assert gif_frames == frames
+
+
+def test_rendered_fitted_sample_matches_the_pictures_true_mask(demo_dir):
+    """The fitted character, drawn by the raster through the stage's picture camera,
+    covers the sample's exact mask (drawn by the sample generator) with IoU >= 0.97."""
+    import numpy as np
+
+    from usdanim.image.io import read_mask
+    from usdanim.usd.render_stage import RenderSession
+    from usdanim.usd.stage import open_stage
+
+    stage = open_stage(demo_dir / DEMO_FILES["character"])
+    session = RenderSession(stage, [0.0], plate=False, samples=1)
+    alpha = session.render(0.0)[..., 3] > 0.5
+    truth = read_mask(demo_dir / DEMO_FILES["picture_mask"], alpha.shape[::-1])
+    iou = np.logical_and(alpha, truth).sum() / np.logical_or(alpha, truth).sum()
+    print(f"\ndemo: rendered fitted character vs the sample's exact mask: IoU {iou:.4f}")
+    assert iou >= 0.97
