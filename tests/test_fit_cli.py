@@ -251,6 +251,18 @@ def test_joints_outside_the_picture(run_cli, tmp_path, picture, small_template):
     _one_error(r, str(j), "Hips", "outside the picture")
 
 
+def test_joints_file_for_another_picture_size(run_cli, tmp_path, picture, small_template):
+    """An AnimatedDrawings char_cfg.yaml declaring another picture size is refused."""
+    cfg = tmp_path / "char_cfg.yaml"
+    cfg.write_text(
+        "width: 999\nheight: 999\nskeleton:\n"
+        "- {loc: [100, 300], name: root, parent: null}\n"
+        "- {loc: [100, 100], name: torso, parent: root}\n"
+    )
+    r = _run_bad(run_cli, tmp_path, picture, small_template, "--joints", cfg)
+    _one_error(r, str(cfg), "999x999 picture")
+
+
 def test_joints_unknown(run_cli, tmp_path, picture, small_template):
     j = tmp_path / "j.json"
     j.write_text(json.dumps({"joints": {"Head": [128, 60], "Tail": [130, 200]}}))

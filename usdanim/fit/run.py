@@ -281,11 +281,16 @@ def character_texture(result: FitResult, picture: np.ndarray, mask: np.ndarray):
 
 
 def _checked_joints(
-    joints_path, template: Template, picture_name: str, scale: float, size: tuple[int, int]
+    joints_path,
+    template: Template,
+    picture_name: str,
+    scale: float,
+    size: tuple[int, int],
+    original: tuple[int, int],
 ) -> dict[str, tuple[float, float]]:
     from usdanim.fit.joints2d import joints_to_template, read_joints
 
-    kind, raw = read_joints(joints_path, picture=picture_name)
+    kind, raw = read_joints(joints_path, picture=picture_name, size=original)
     joints = joints_to_template(kind, raw, template.skeleton, path=joints_path)
     if len(joints) < 2:
         raise InputError(
@@ -351,7 +356,9 @@ def fit_picture(
     loop = fit_contour(prepared.cutout.mask)
     joints2d = None
     if joints is not None:
-        joints2d = _checked_joints(joints, tpl, Path(image).name, pic.scale, size)
+        joints2d = _checked_joints(
+            joints, tpl, Path(image).name, pic.scale, size, tuple(pic.original_size)
+        )
     given = names = None
     if correspondences is not None:
         given, names = read_correspondences(correspondences, scale=pic.scale)
