@@ -74,7 +74,7 @@ def test_six_armed_character_is_not_a_humanoid(shared_data):
 @pytest.mark.xfail(
     strict=True,
     reason="the skier's left arm crosses the body: needs per-part contour loops (paper 3), "
-    "not done yet; measured IoU 0.81, joint error 9.5 % with the joints",
+    "not done yet; measured IoU 0.81, joint error 8.7 % with the joints",
 )
 def test_coco_skier(template, shared_data):
     import cv2

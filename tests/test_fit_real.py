@@ -69,7 +69,7 @@ def test_six_armed_character_is_skipped(shared_data):
     strict=True,
     reason="the skier's left arm lies in front of the body, inside its outline: the "
     "template's arm is pulled out to the body's contour. Needs per-part contour loops "
-    "(paper section 3), and COCO gives one polygon. Measured: IoU 0.811, joint error 9.5 %",
+    "(paper section 3), and COCO gives one polygon. Measured: IoU 0.808, joint error 8.7 %",
 )
 def test_coco_skier(run_cli, tmp_path, shared_data, skeleton):
     import cv2
