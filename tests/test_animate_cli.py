@@ -280,8 +280,9 @@ def test_every_capture_animates_the_builtin_template(builtin_stage, shared_data,
     if name == "cmu_12_01_walk.bvh":  # it walks (metres along z), its feet near the ground
         hips = clip.motion.world_matrices()[:, 0, 3, :3]
         assert np.ptp(hips[:, 2]) > 1.0
-        # A constant offset keeps the capture's own floor drift (about 5 cm here).
-        assert np.median(above) < 0.03 * height
+        # Per frame on the ground (tests/test_animate_ground.py measures it against the
+        # capture's contacts); the constant mode would keep its floor drift of about 5 cm.
+        assert np.median(above) < 0.01 * height
 
 
 def test_a_motion_in_the_fitted_pose_reproduces_the_fitted_mesh(fitted_stage, tmp_path):

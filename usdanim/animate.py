@@ -11,12 +11,27 @@ for a fitted character the template's own rest kept in its fitting record,
 ``usdanim:fit:templateRestTransforms``, when its bone offsets agree with the
 fitted skeleton's). The ground is a plane ``y = ground``: given, or the lowest
 point of the mesh as bound (a template's rest pose; a fitted character's pose
-in its picture, where it stands). After retargeting, one constant vertical
-offset puts the lowest point of the feet (the vertices skinned mostly to
-the foot and toe joints, skinned with :mod:`usdanim.skinning` at every frame)
-on it, keeping their clearance in the bind pose: a standing character stands
-on the ground, a jumping one leaves it. The capture's own floor drift (a foot
-a few centimetres higher late in a take) is kept: there is no foot IK.
+in its picture, where it stands). After retargeting, the lowest point of
+the feet (the vertices skinned mostly to the foot and toe joints, skinned with
+:mod:`usdanim.skinning` at every frame) is put on it, keeping their clearance
+in the bind pose, by a vertical offset of the root:
+
+- ``ground_mode="contact"`` (the default): per frame. The frames where the
+  performer touches the floor are found on the capture's own feet (its
+  lowest foot joint near a running minimum of its height and nearly still,
+  :func:`usdanim.motion.floor.contact_frames`); the floor is a smooth curve
+  through the character's lowest foot vertex on those frames, never above it
+  (:func:`usdanim.motion.floor.floor_through`); the root moves by the ground
+  minus that floor at every frame. The capture's own floor drift (a foot a
+  few centimetres higher late in a take) goes; on contact frames the planted
+  foot is on the ground; a jump keeps its height above the floor
+  interpolated under it, so it still leaves the ground.
+- ``ground_mode="constant"``: one offset for the whole take puts its lowest
+  foot vertex on the ground; the capture's floor drift is kept.
+
+Neither is foot IK: the legs are the capture's, only the root's height moves.
+The contact floor is measured on the motion with its root travel, so
+``in_place`` finds the same contacts.
 
 Time codes are frame numbers (frame N of the BVH at time code N, so
 ``start``/``end`` keep the file's timing) at timeCodesPerSecond = the BVH's
@@ -42,11 +57,15 @@ from usdanim.skeleton import Motion, Skeleton
 from usdanim.template.model import Template
 
 __all__ = [
+    "GROUND_MODES",
     "AnimateOptions",
     "AnimatedClip",
     "AnimateResult",
     "rest_skeleton",
     "prepare_clip",
+    "foot_track",
+    "source_contact",
+    "ground_offsets",
     "ground_offset",
     "animate",
 ]
@@ -55,6 +74,8 @@ log = logging.getLogger(__name__)
 
 # Frames skinned at once when measuring the feet (bounds memory to ~100 MB).
 _CHUNK = 256
+# How the feet are put on the ground (see the module notes).
+GROUND_MODES = ("contact", "constant")
 
 
 @dataclass(frozen=True)
@@ -75,6 +96,9 @@ class AnimateOptions:
         (:data:`usdanim.motion.retarget.AXES` keys) or ``"auto"``.
     ground : float or None
         Height of the ground (metres); None: the character's lowest rest point.
+    ground_mode : str
+        ``"contact"`` (default): the floor under the feet found per frame;
+        ``"constant"``: one offset for the whole take (see the module notes).
     joint_map : mapping or None
         Target joint → source joint (or None: unmapped) over the automatic map.
     bake_points : bool
@@ -89,6 +113,7 @@ class AnimateOptions:
     up: str = "auto"
     facing: str = "auto"
     ground: float | None = None
+    ground_mode: str = "contact"
     joint_map: Mapping[str, str | None] | None = None
     bake_points: bool = False
 
@@ -101,6 +126,11 @@ class AnimateOptions:
                 raise InputError(f"{name} must be a frame number >= 0, got {value}", element=name)
         if self.start is not None and self.end is not None and self.end < self.start:
             raise InputError(f"end ({self.end}) is before start ({self.start})", element="end")
+        if self.ground_mode not in GROUND_MODES:
+            raise InputError(
+                f"ground_mode must be one of {', '.join(GROUND_MODES)}, got {self.ground_mode!r}",
+                element="ground_mode",
+            )
         RetargetOptions(up=self.up, facing=self.facing, ground=self.ground)  # validates
 
     def retarget_options(self) -> RetargetOptions:
@@ -127,9 +157,13 @@ class AnimatedClip:
     joint_map : JointMap
     retargeted : Retargeted
         How the motion was retargeted (before the ground offset below).
-    ground_offset : float
-        The vertical offset (metres) added, after retargeting's own
-        joint-based one, so that the lowest foot vertex is on the ground.
+    ground_offset : (F,) float64
+        The vertical offset (metres) added to the root at every frame, after
+        retargeting's own joint-based one, so that the feet are on the ground
+        (all equal in ``"constant"`` ground mode).
+    contact : (F,) bool
+        Frames where the feet were found on the floor (``"contact"`` mode;
+        all True in ``"constant"`` mode).
     """
 
     name: str
@@ -139,7 +173,8 @@ class AnimatedClip:
     time_codes_per_second: float
     joint_map: JointMap
     retargeted: Retargeted
-    ground_offset: float
+    ground_offset: np.ndarray
+    contact: np.ndarray
 
 
 def rest_skeleton(template: Template, template_rest: np.ndarray | None = None) -> Skeleton:
@@ -184,27 +219,17 @@ def _skin(template: Template, vertices: np.ndarray, world: np.ndarray) -> np.nda
     )
 
 
-def ground_offset(
-    template: Template,
-    motion: Motion,
-    feet: Sequence[str],
-    ground: float | None = None,
-) -> float:
-    """The vertical offset (metres) that puts the lowest foot vertex on the ground.
+def foot_track(template: Template, motion: Motion, feet: Sequence[str]) -> np.ndarray | None:
+    """(F,) height (metres) of the lowest foot vertex at every frame.
 
-    ``feet`` names the foot and toe joints. The ground is ``ground``, else the
-    lowest point of the mesh as bound (the template's rest pose, or a fitted
-    character's pose in its picture: it stands where it stood); the feet keep
-    the clearance above it they have in that pose.
+    ``feet`` names the foot and toe joints; their vertices (those skinned
+    mostly to them) are skinned at every frame, in chunks of frames. None when
+    no vertex follows the feet.
     """
     vertices = _foot_vertices(template, feet)
     if not len(vertices):
-        log.warning("no mesh vertex follows the feet; the ground offset uses the joints only")
-        return 0.0
-    base = float(template.points[:, 1].min())
-    clearance = float(template.points[vertices, 1].min()) - base
-    desired = (base if ground is None else float(ground)) + clearance
-    lowest = np.inf
+        return None
+    heights = np.empty(motion.n_frames)
     for a in range(0, motion.n_frames, _CHUNK):
         part = Motion(
             motion.skeleton,
@@ -212,9 +237,120 @@ def ground_offset(
             motion.translations[a : a + _CHUNK],
             motion.frame_time,
         )
-        pts = _skin(template, vertices, part.world_matrices())
-        lowest = min(lowest, float(pts[..., 1].min()))
-    return desired - lowest
+        heights[a : a + _CHUNK] = _skin(template, vertices, part.world_matrices())[..., 1].min(1)
+    return heights
+
+
+def source_contact(
+    source: Motion, joint_map: JointMap, retargeted: Retargeted, height: float
+) -> np.ndarray | None:
+    """(F,) bool: the frames where the capture's feet touch its floor.
+
+    ``source`` is the capture as retargeted (same frames); its foot points
+    are the joints driving the character's feet (``retargeted.feet``) and
+    their descendants (toes, end sites), turned by the capture's rotation to
+    y up and scaled by the leg ratio, so that ``height`` (the character's,
+    metres) sets the thresholds of :func:`usdanim.motion.floor.contact_frames`.
+    None when no joint of the capture drives the feet.
+    """
+    from usdanim.motion.floor import contact_frames, lowest_point
+    from usdanim.motion.quat import forward_kinematics
+
+    skel = source.skeleton
+    drives = dict(joint_map.pairs)
+    tops = {skel.index(drives[f]) for f in retargeted.feet if drives.get(f) in skel.names}
+    if not tops:
+        return None
+    points = [
+        j
+        for j in range(skel.n_joints)
+        if any(j == t or _descends(skel.parents, j, t) for t in tops)
+    ]
+    # Forward kinematics of the feet and their ancestors only (parents come first).
+    chain = set(points)
+    for j in points:
+        while skel.parents[j] >= 0:
+            j = int(skel.parents[j])
+            chain.add(j)
+    order = sorted(chain, key=lambda j: _depth(skel.parents, j))
+    where = {j: k for k, j in enumerate(order)}
+    parents = np.array([where.get(int(skel.parents[j]), -1) for j in order])
+    _, positions = forward_kinematics(
+        source.rotations[:, order], source.translations[:, order], parents
+    )
+    world = positions[:, [where[j] for j in points]]
+    scaled = retargeted.leg_ratio * (world @ retargeted.source_rotation.T)
+    heights, speeds = lowest_point(scaled, source.frame_time)
+    return contact_frames(heights, speeds, source.frame_time, height)
+
+
+def _depth(parents: np.ndarray, j: int) -> int:
+    depth = 0
+    while parents[j] >= 0:
+        j, depth = int(parents[j]), depth + 1
+    return depth
+
+
+def _descends(parents: np.ndarray, child: int, ancestor: int) -> bool:
+    j = int(parents[child])
+    while j >= 0:
+        if j == ancestor:
+            return True
+        j = int(parents[j])
+    return False
+
+
+def _desired(template: Template, feet: Sequence[str], ground: float | None) -> float:
+    """Where the lowest foot vertex goes: the ground plus the feet's clearance as bound."""
+    vertices = _foot_vertices(template, feet)
+    base = float(template.points[:, 1].min())
+    clearance = float(template.points[vertices, 1].min()) - base
+    return (base if ground is None else float(ground)) + clearance
+
+
+def ground_offsets(
+    template: Template,
+    motion: Motion,
+    feet: Sequence[str],
+    ground: float | None = None,
+    *,
+    contact: np.ndarray | None = None,
+) -> np.ndarray:
+    """(F,) vertical offsets (metres) for the root that put the feet on the ground.
+
+    ``feet`` names the foot and toe joints. The ground is ``ground``, else the
+    lowest point of the mesh as bound (the template's rest pose, or a fitted
+    character's pose in its picture: it stands where it stood); the feet keep
+    the clearance above it they have in that pose. With ``contact`` ((F,)
+    bool, :func:`source_contact`) the floor under the feet is
+    :func:`usdanim.motion.floor.floor_through` those frames (per frame);
+    without, one offset puts the take's lowest foot vertex on the ground.
+    All 0 (and a warning) when no mesh vertex follows the feet.
+    """
+    from usdanim.motion.floor import floor_through
+
+    heights = foot_track(template, motion, feet)
+    if heights is None:
+        log.warning("no mesh vertex follows the feet; the ground offset uses the joints only")
+        return np.zeros(motion.n_frames)
+    if contact is None:
+        floor = np.full(heights.shape, heights.min())
+    else:
+        floor = floor_through(heights, contact, motion.frame_time)
+    return _desired(template, feet, ground) - floor
+
+
+def ground_offset(
+    template: Template,
+    motion: Motion,
+    feet: Sequence[str],
+    ground: float | None = None,
+) -> float:
+    """The one vertical offset (metres) that puts the take's lowest foot vertex on the ground.
+
+    :func:`ground_offsets` without contact frames, as one number.
+    """
+    return float(ground_offsets(template, motion, feet, ground)[0])
 
 
 def _frames(motion: Motion, options: AnimateOptions, name: str, fps: float | None):
@@ -280,20 +416,46 @@ def prepare_clip(
         source.skeleton, rest, overrides=options.joint_map, source_label=bvh_path
     )
     rest_points = _skin(template, np.arange(len(template.points)), rest.rest_world())
+    # Retargeted with its root travel: the contacts are found on the feet as they walk.
     result = retarget(
-        cut, rest, joint_map, options.retarget_options(), rest_lowest=float(rest_points[:, 1].min())
+        cut,
+        rest,
+        joint_map,
+        replace(options.retarget_options(), in_place=False),
+        rest_lowest=float(rest_points[:, 1].min()),
     )
-    motion = result.motion
-    offset = ground_offset(template, motion, result.feet, options.ground)
+    root = 0 if rest.parents[0] < 0 else int(np.flatnonzero(rest.parents < 0)[0])
+    contact = None
+    if options.ground_mode == "contact" and result.feet:
+        size = float(np.ptp(template.points[:, 1]))
+        contact = source_contact(cut, joint_map, result, size)
+        if contact is None:
+            log.warning("%s: no joint drives the feet; one ground offset for the take", bvh_path)
+        elif not contact.any():
+            log.warning("%s: the feet never touch the floor; one ground offset", bvh_path)
+    offset = ground_offsets(template, result.motion, result.feet, options.ground, contact=contact)
+    if contact is None:
+        contact = np.ones(len(offset), dtype=bool)
+    translations = result.motion.translations.copy()
+    if options.in_place:  # as retarget(in_place=True): the root's rest x and z
+        translations[:, root, [0, 2]] = rest.rest_local[root, 3, [0, 2]]
+        result = replace(result, motion=replace(result.motion, translations=translations.copy()))
     if result.feet:
-        translations = motion.translations.copy()
-        root = 0 if rest.parents[0] < 0 else int(np.flatnonzero(rest.parents < 0)[0])
         translations[:, root, 1] += offset
-        motion = replace(motion, translations=translations)
-    motion = replace(motion, skeleton=template.skeleton)
+    motion = replace(result.motion, translations=translations, skeleton=template.skeleton)
     name = sanitize_name(Path(bvh_path).stem)
-    log.info("%s: ground offset %.4g m", bvh_path, offset)
-    return AnimatedClip(name, str(bvh_path), motion, times, tcps, joint_map, result, offset)
+    log.info(
+        "%s: ground (%s) offset %.4g to %.4g m, %d of %d frames in contact",
+        bvh_path,
+        options.ground_mode,
+        offset.min(),
+        offset.max(),
+        int(contact.sum()),
+        len(contact),
+    )
+    return AnimatedClip(
+        name, str(bvh_path), motion, times, tcps, joint_map, result, offset, contact
+    )
 
 
 @dataclass(frozen=True)

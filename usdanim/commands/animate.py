@@ -14,6 +14,7 @@ EXAMPLES = """\
   usdanim animate character.usda --bvh walk.bvh --bvh run.bvh --variants -o both.usda
   usdanim animate robot.glb.usda --bvh capture.bvh --map map.json --in-place -o out.usda
   usdanim animate character.usda --bvh walk.bvh --bake-points --usdz -o walk.usda
+  usdanim animate character.usda --bvh jump.bvh --ground-mode constant -o jump.usda
 
 The character is any rigged stage (a 'usdanim template' output, a fitted
 character, or another UsdSkel asset, re-authored in usdanim's layout). Joints
@@ -24,10 +25,13 @@ left unmapped are printed. --map takes a JSON object {"character joint":
 as JSON). Rotations are transferred relative to each skeleton's rest pose;
 bones keep the character's lengths; the root's travel is scaled by the ratio
 of leg lengths and the feet are put on the ground (y = the character's lowest
-rest point, or --ground). The capture's up axis and facing are found from
-the motion (--up/--facing to say them). Time codes are BVH frame numbers at
-the BVH's frame rate (or --fps). Several --bvh: one stage each in the -o
-folder, or with --variants one stage with a 'motion' variant set.
+rest point, or --ground): by default per frame, through the frames where a
+foot is planted (--ground-mode contact: the capture's floor drift goes, jumps
+stay), or by one offset for the whole take (--ground-mode constant). The
+capture's up axis and facing are found from the motion (--up/--facing to say
+them). Time codes are BVH frame numbers at the BVH's frame rate (or --fps).
+Several --bvh: one stage each in the -o folder, or with --variants one stage
+with a 'motion' variant set.
 --bake-points writes time-sampled points on the Body instead of skinning,
 for tools that do not read UsdSkel."""
 
@@ -115,6 +119,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="ground height in metres (default: the lowest point of the mesh as bound)",
     )
     parser.add_argument(
+        "--ground-mode",
+        choices=("contact", "constant"),
+        default="contact",
+        help="feet on the ground per frame through the foot contacts (default), "
+        "or by one constant offset for the whole take",
+    )
+    parser.add_argument(
         "--variants", action="store_true", help="several --bvh as a 'motion' variant set"
     )
     parser.add_argument(
@@ -144,6 +155,7 @@ def run(args: argparse.Namespace) -> int:
         up=args.up,
         facing=args.facing,
         ground=args.ground,
+        ground_mode=args.ground_mode,
         joint_map=overrides,
         bake_points=args.bake_points,
     )
