@@ -18,9 +18,10 @@ What is measured, and by whom:
   0.2 heights per second. Every other frame counts as airborne: excluded,
   counted and printed (run ``pytest -s`` to see the table).
 
-The requirement (issue 6): on every contact frame the character's lowest foot
-is within 1 % of its height of the ground, and on no frame is it more than
-1 % below the ground.
+The requirement (issue 6), checked for every capture in the shared folder on
+the built-in template, the MakeHuman template and a fitted character: on
+every contact frame the character's lowest foot is within 1 % of its height
+of the ground, and on no frame is it more than 1 % below the ground.
 """
 
 from __future__ import annotations
@@ -56,6 +57,40 @@ def builtin_stage(builtin_small, tmp_path_factory):
     path = tmp_path_factory.mktemp("builtin") / "template.usda"
     write_template_stage(builtin_small, path)
     return path
+
+
+@pytest.fixture(scope="module")
+def makehuman_stage(shared_data, tmp_path_factory):
+    from usdanim.cli import main
+
+    folder = shared_data / "templates" / "makehuman_hm08"
+    path = tmp_path_factory.mktemp("makehuman") / "makehuman.usdc"
+    argv = ["template", str(folder / "base.obj"), "--skeleton", str(folder / "rig.cmu_mb.json")]
+    argv += ["--weights", str(folder / "weights.cmu_mb.json"), "-o", str(path), "-q"]
+    assert main(argv) == 0
+    return path
+
+
+@pytest.fixture(scope="module")
+def fitted_stage(tmp_path_factory):
+    """The sample picture fitted by ``usdanim fit`` (the built-in template, 10k vertices)."""
+    from conftest import REPO
+
+    from usdanim.cli import COMMANDS, main
+
+    if "fit" not in COMMANDS:
+        pytest.skip("'usdanim fit' does not exist yet")
+    samples = REPO / "samples"
+    path = tmp_path_factory.mktemp("fitted") / "character.usda"
+    argv = ["fit", "--image", str(samples / "picture.png"), "--mask"]
+    argv += [str(samples / "picture_mask.png"), "--joints", str(samples / "picture_joints.json")]
+    assert main([*argv, "-o", str(path), "-q"]) == 0
+    return path
+
+
+@pytest.fixture
+def character(request):
+    return request.getfixturevalue(request.param)
 
 
 # -- OpenUSD's view of the written stages ------------------------------------------
@@ -146,16 +181,24 @@ def test_the_shared_folder_holds_exactly_these_captures(shared_data):
 
 
 @pytest.mark.parametrize("name", BVHS)
+@pytest.mark.parametrize(
+    "character",
+    ["builtin_stage", "makehuman_stage", "fitted_stage"],
+    ids=["built-in", "MakeHuman", "fitted"],
+    indirect=True,
+)
 def test_the_lowest_foot_is_on_the_ground_on_every_contact_frame(
-    builtin_stage, shared_data, tmp_path, name
+    character, shared_data, tmp_path, name
 ):
     path = shared_data / "bvh" / name
     out = tmp_path / "out.usdc"
-    animate(builtin_stage, [path], out)  # ground_mode="contact" is the default
-    above, contact, _ = measure(builtin_stage, out, path)
+    animate(character, [path], out)  # ground_mode="contact" is the default
+    above, contact, _ = measure(character, out, path)
     error = np.abs(above[contact])
+    who = character.parent.name.rstrip("0123456789")
     print(
-        f"\n{name}: {contact.sum()} contact frames, {(~contact).sum()} airborne (excluded); "
+        f"\n{name} on {who}: {contact.sum()} contact frames, "
+        f"{(~contact).sum()} airborne (excluded); "
         f"max foot error on contact frames {100 * error.max():.2f} % of height "
         f"(frame {np.flatnonzero(contact)[error.argmax()]}); lowest {100 * above.min():+.3f} %, "
         f"highest {100 * above.max():.1f} %"
@@ -336,6 +379,15 @@ def test_a_sliding_foot_touches_a_fast_low_one_does_not():
     contact = contact_frames(heights, speeds, 1 / FPS, H)
     assert contact[40:60].all() and not contact[80:90].any()
     assert contact[:40].all() and contact[60:80].all() and contact[90:].all()
+
+
+def test_short_flights_are_contact():
+    n = 120
+    heights = np.zeros(n)
+    heights[30:36] = 0.10  # 6 frames off the floor: contacts 0.117 s apart, no flight
+    heights[60:80] = 0.10  # 20 frames: a flight of 0.35 s
+    contact = contact_frames(heights, np.zeros(n), 1 / FPS, H)
+    np.testing.assert_array_equal(np.flatnonzero(~contact), np.arange(60, 80))
 
 
 def test_the_floor_is_never_above_the_feet_and_falls_back_to_constant():

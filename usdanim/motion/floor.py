@@ -44,12 +44,17 @@ Contact frames (:func:`contact_frames`):
    take-off to its landing, and its flanks, where the foot rises or falls
    fast, are held to the small tolerance of step 3 (without that, each pass
    would let the contacts climb a jump's flanks by up to 2 % H).
+5. **No short flights**: frames between two contacts at most 0.15 s apart
+   (:data:`MIN_FLIGHT_S`) are contacts too. A flight that short rises
+   ``g T² / 8`` = 2.8 cm, under the tolerance of step 3; such gaps are a
+   foot changing over or a capture's jitter (a few fast frames), and
+   bridging them keeps the feet down through them.
 
 The floor (:func:`floor_through`), from the character's lowest foot heights ``h``:
 
-5. ``g_t``: ``h`` interpolated piecewise linearly over the contact frames
+6. ``g_t``: ``h`` interpolated piecewise linearly over the contact frames
    (constant before the first and after the last).
-6. **Light smoothing**: ``f = min(T(g), h)`` with ``T`` a triangular average
+7. **Light smoothing**: ``f = min(T(g), h)`` with ``T`` a triangular average
    over ``t ± 0.1 s`` (:data:`SMOOTH_S`). It rounds the floor's corners
    where a jump starts and ends (no jolt of the root there) and keeps a
    floor drifting at a steady rate exactly; the minimum keeps every foot on
@@ -74,6 +79,7 @@ __all__ = [
     "CONTACT_SPEED",
     "SLIDE_SPEED",
     "REFINE",
+    "MIN_FLIGHT_S",
     "SMOOTH_S",
     "lowest_point",
     "contact_frames",
@@ -90,7 +96,9 @@ CONTACT_SPEED = 0.5
 SLIDE_SPEED = 1.5
 # Passes re-measuring the contacts against the floor through the last ones (step 4).
 REFINE = 2
-# Half-width (s) of the final floor's triangular average (step 6).
+# Longest time (s) between two contacts that is not a flight (step 5).
+MIN_FLIGHT_S = 0.15
+# Half-width (s) of the final floor's triangular average (step 7).
 SMOOTH_S = 0.05
 
 
@@ -147,7 +155,7 @@ def lowest_point(positions: np.ndarray, frame_time: float) -> tuple[np.ndarray, 
 def contact_frames(
     heights: np.ndarray, speeds: np.ndarray, frame_time: float, height: float
 ) -> np.ndarray:
-    """(F,) bool: the frames where the feet touch the floor (steps 1-4 of the module notes).
+    """(F,) bool: the frames where the feet touch the floor (steps 1-5 of the module notes).
 
     Parameters
     ----------
@@ -179,7 +187,19 @@ def contact_frames(
             break
         floor = np.interp(frames, frames[contact], h[contact])
         contact = (h - floor <= tolerance) & ~moving
-    return contact
+    return _fill_short_flights(contact, frame_time)
+
+
+def _fill_short_flights(contact: np.ndarray, frame_time: float) -> np.ndarray:
+    """Contact also on the frames between two contacts at most MIN_FLIGHT_S apart."""
+    out = contact.copy()
+    idx = np.flatnonzero(contact)
+    if len(idx) < 2:
+        return out
+    gaps = np.flatnonzero((np.diff(idx) > 1) & (np.diff(idx) * frame_time <= MIN_FLIGHT_S + 1e-9))
+    for g in gaps:
+        out[idx[g] + 1 : idx[g + 1]] = True
+    return out
 
 
 def _triangle_mean(values: np.ndarray, half: int) -> np.ndarray:
@@ -198,7 +218,7 @@ def _triangle_mean(values: np.ndarray, half: int) -> np.ndarray:
 
 
 def floor_through(heights: np.ndarray, contact: np.ndarray, frame_time: float) -> np.ndarray:
-    """(F,) floor heights under the feet (steps 5-6 of the module notes).
+    """(F,) floor heights under the feet (steps 6-7 of the module notes).
 
     Parameters
     ----------
