@@ -13,8 +13,8 @@ frame while a jump keeps its height above the floor interpolated under it:
   lowest foot point (its skinned foot vertices) on those frames.
 
 :func:`lowest_point` gives the per-frame height and speed of the lowest of a
-set of points. ``H`` below is the character's height (times in
-seconds; the capture is scaled to the character, so the shares apply to both).
+set of points. ``H`` below is the character's height (times in seconds; the
+capture is scaled to the character, so the shares apply to both).
 
 Contact frames (:func:`contact_frames`):
 
@@ -55,17 +55,21 @@ The floor (:func:`floor_through`), from the character's lowest foot heights ``h`
 6. ``g_t``: ``h`` interpolated piecewise linearly over the contact frames
    (constant before the first and after the last).
 7. **Light smoothing**: ``f = min(T(g), h)`` with ``T`` a triangular average
-   over ``t ± 0.1 s`` (:data:`SMOOTH_S`). It rounds the floor's corners
+   over ``t ± 0.05 s`` (:data:`SMOOTH_S`). It rounds the floor's corners
    where a jump starts and ends (no jolt of the root there) and keeps a
    floor drifting at a steady rate exactly; the minimum keeps every foot on
    or above the ground (a foot dipping below the floor interpolated under a
-   jump or a slide, or a capture's one-frame glitch, is on the floor).
+   jump or a slide, or a capture's one-frame glitch, is on the floor). Its
+   cost: a brief bump of ``h`` on contact frames (a foot changing over) is
+   shaved, leaving that foot up to a few millimetres above the ground.
 
 When no frame is in contact (a take entirely in the air) the floor is the
 take's lowest foot height: one constant offset, as ``ground_mode="constant"``.
 The floor is taken to be level up to a slow drift: stairs, ramps and
 platforms, where a planted foot stands well above the last one, are not
-modelled (their frames count as airborne).
+modelled (their frames count as airborne). Hand-written because no library we
+use estimates a capture's floor; the pieces are numpy and scipy
+(``minimum_filter1d``, ``interp``, ``convolve``).
 """
 
 from __future__ import annotations
