@@ -151,3 +151,26 @@ def test_sample_figure_loop_lies_on_its_true_outline(params):
     filled = binary_fill_holes(sample.mask)  # holes are not part of the outer outline
     edge = np.argwhere(filled ^ np.roll(filled, 1, axis=1))[::7][:, ::-1] + [0.0, 0.5]
     assert np.quantile(distance_to_loop(edge, p), 0.99) < 1.5
+
+
+@pytest.mark.parametrize("radius", [6.5, 40.3, 120.8])
+def test_soft_matte_is_outlined_on_its_half_coverage_line(radius):
+    """An antialiased disc (coverage on an 8x8 grid of sub-pixel centres) is outlined
+    along its 0.5 iso-line: far closer to the true circle than its binary mask."""
+    cx, cy, k = 150.3, 140.7, 8
+    fine = _disc(300 * k, 290 * k, cx * k, cy * k, radius * k)
+    matte = fine.reshape(290, k, 300, k).mean(axis=(1, 3)).astype(np.float32)
+    loop = contour_loop(matte, count=360)
+    err = np.abs(np.hypot(loop.points[:, 0] - cx, loop.points[:, 1] - cy) - radius)
+    binary = contour_loop(matte >= 0.5, count=360)
+    err_b = np.abs(np.hypot(binary.points[:, 0] - cx, binary.points[:, 1] - cy) - radius)
+    print(f"soft disc r={radius}: max |r - R| = {err.max():.3f} px (binary {err_b.max():.3f})")
+    assert err.max() < 0.15 and err.max() < 0.5 * err_b.max()  # measured 0.09-0.11 px
+    assert signed_area(loop.points) < 0 and len(loop) == 360
+
+
+def test_a_zero_one_float_mask_takes_the_binary_path():
+    mask = _disc(100, 100, 50.2, 49.7, 30)
+    a = contour_loop(mask, count=64).points
+    b = contour_loop(mask.astype(np.float32), count=64).points
+    np.testing.assert_array_equal(a, b)

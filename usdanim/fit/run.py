@@ -250,7 +250,8 @@ def anchor_names(result: FitResult) -> tuple[str, ...]:
 
 
 def fit_contour(mask: np.ndarray, part: str = "body") -> ContourLoop:
-    """The contour loop the fit uses: the mask's outline at about 1-pixel spacing."""
+    """The contour loop the fit uses: the outline of ``mask`` (bool, or a soft matte
+    in [0, 1]: :func:`usdanim.image.contour.contour_loop`) at about 1-pixel spacing."""
     rough = contour_loop(mask, part=part)
     count = max(64, int(round(loop_length(rough.points))))
     return contour_loop(mask, count=count, part=part)
@@ -353,7 +354,7 @@ def fit_picture(
     clock.lap("cut-out, contour and inpainting")
     pic = prepared.picture
     size = pic.size
-    loop = fit_contour(prepared.cutout.mask)
+    loop = fit_contour(prepared.cutout.outline_source)
     joints2d = None
     if joints is not None:
         joints2d = _checked_joints(

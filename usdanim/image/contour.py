@@ -22,6 +22,15 @@ How a loop is traced (:func:`contour_loop`):
    (Gaussian, sigma 0.8 px) crosses 0.5 -- a sub-pixel edge;
 4. the result is smoothed a little (circular Gaussian over the arc) and
    resampled at uniform arc length to ``count`` points.
+
+A **soft matte** (float values in [0, 1] with some strictly between, e.g. an
+antialiased PNG alpha or a coverage render) is its own sub-pixel edge: the
+region is ``matte >= 0.5``, step 3 takes the 0.5 crossing of the bilinearly
+interpolated matte itself (no blur), and step 4 does not smooth (the crossings
+are already sub-pixel; smoothing would round the crotch and fingertips
+inwards). A coverage matte's 0.5 iso-line lies on the true outline to a few
+hundredths of a pixel along straight edges. A bool (or 0/1) mask takes the
+binary path above, unchanged.
 """
 
 from __future__ import annotations
@@ -37,6 +46,7 @@ __all__ = [
     "ContourLoop",
     "DEFAULT_COUNT",
     "contour_loop",
+    "is_soft_matte",
     "outer_region",
     "resample_loop",
     "signed_area",
@@ -213,15 +223,25 @@ def _refine_to_edge(points: np.ndarray, field: np.ndarray) -> np.ndarray:
     return out
 
 
+def is_soft_matte(mask: np.ndarray) -> bool:
+    """True if ``mask`` is a float matte with values strictly between 0 and 1 (antialiased)."""
+    m = np.asarray(mask)
+    if m.dtype == bool or not np.issubdtype(m.dtype, np.floating):
+        return False
+    return bool(np.any((m > 0.0) & (m < 1.0)))
+
+
 def contour_loop(
     mask: np.ndarray, *, count: int = DEFAULT_COUNT, part: str = "body"
 ) -> ContourLoop:
-    """The outer outline of a binary mask as a :class:`ContourLoop`.
+    """The outer outline of a binary mask or a soft matte as a :class:`ContourLoop`.
 
     Parameters
     ----------
     mask
-        (H, W) bool (or 0/non-0), True = foreground, in picture pixels.
+        (H, W) bool (or 0/non-0), True = foreground, in picture pixels; or a
+        float soft matte in [0, 1] (foreground coverage), outlined along its
+        0.5 iso-line (module notes).
     count
         Number of points of the loop (uniform arc length), >= 3.
     part
@@ -236,6 +256,12 @@ def contour_loop(
 
     if count < 3:
         raise ValueError("count must be >= 3")
+    soft = is_soft_matte(mask)
+    if soft:
+        matte = np.clip(np.asarray(mask, dtype=np.float32), 0.0, 1.0)
+        if not np.all(np.isfinite(matte)):
+            raise ValueError("the matte must be finite")
+        mask = matte >= 0.5
     region = outer_region(mask, part=part)
     if region.sum() < 4:
         raise InputError("the cut-out is too small to outline (under 4 pixels)", element=part)
@@ -245,7 +271,14 @@ def contour_loop(
     x0, y0 = xs.min() - pad, ys.min() - pad
     crop = np.zeros((ys.max() - ys.min() + 1 + 2 * pad, xs.max() - xs.min() + 1 + 2 * pad), bool)
     crop[pad:-pad, pad:-pad] = region[ys.min() : ys.max() + 1, xs.min() : xs.max() + 1]
-    field = cv2.GaussianBlur(crop.astype(np.float32), (0, 0), _EDGE_SIGMA)
+    if soft:  # the matte itself, restricted to the kept region's neighbourhood
+        near = cv2.dilate(crop.astype(np.uint8), np.ones((2 * pad + 1,) * 2, np.uint8)) > 0
+        box = (slice(ys.min() - pad, ys.max() + 1 + pad), slice(x0, xs.max() + 1 + pad))
+        field = np.zeros(crop.shape, np.float32)
+        _paste(field, matte, box)
+        field[~near] = 0.0
+    else:
+        field = cv2.GaussianBlur(crop.astype(np.float32), (0, 0), _EDGE_SIGMA)
 
     chain = _boundary_chain(crop)
     if len(chain) < 3:
@@ -257,12 +290,23 @@ def contour_loop(
         dense = dense[::-1].copy()
     guide = _smooth_closed(dense, 1.5)
     refined = _refine_to_edge(guide, field)
-    smooth = _smooth_closed(resample_loop(refined, len(refined)), _SMOOTH_SIGMA)
+    smooth = _smooth_closed(resample_loop(refined, len(refined)), 0.0 if soft else _SMOOTH_SIGMA)
     pts = resample_loop(smooth, count)
     pts = pts[::-1]  # positive shoelace in y-down coordinates -> counter-clockwise on screen
     top = int(np.lexsort((pts[:, 0], pts[:, 1]))[0])
     pts = np.roll(pts, -top, axis=0) + (x0, y0)
     return ContourLoop(pts, part)
+
+
+def _paste(dst: np.ndarray, src: np.ndarray, box: tuple[slice, slice]) -> None:
+    """``dst[:] = src[box]`` where ``box`` (rows, columns) may run past ``src``'s borders
+    (the part outside reads as 0)."""
+    rows, cols = box
+    r0, c0 = max(rows.start, 0), max(cols.start, 0)
+    r1, c1 = min(rows.stop, src.shape[0]), min(cols.stop, src.shape[1])
+    if r1 > r0 and c1 > c0:
+        rr, cc = slice(r0 - rows.start, r1 - rows.start), slice(c0 - cols.start, c1 - cols.start)
+        dst[rr, cc] = src[r0:r1, c0:c1]
 
 
 def rasterize_loop(points: np.ndarray, size: tuple[int, int]) -> np.ndarray:

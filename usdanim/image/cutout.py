@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from usdanim.errors import InputError
+from usdanim.image.contour import is_soft_matte
 
 __all__ = [
     "Cutout",
@@ -63,12 +64,24 @@ _LINE_GROW = 0.008  # growth by the line's half-width, fraction of the longer si
 
 @dataclass(frozen=True)
 class Cutout:
-    """A cut-out: ``mask`` (H, W) bool, True = character, and how it was made."""
+    """A cut-out: ``mask`` (H, W) bool, True = character, and how it was made.
+
+    ``matte`` is the soft (antialiased) matte it came from, (H, W) float32 in
+    [0, 1] with ``mask == (matte >= 0.5)``, when the source had one (a mask
+    image or a picture alpha with values between 0 and 1); else None. Contour
+    loops are traced on it (sub-pixel, :func:`usdanim.image.contour.contour_loop`).
+    """
 
     mask: np.ndarray
     method: str
     kind: str
     rect: tuple[int, int, int, int] | None = None
+    matte: np.ndarray | None = None
+
+    @property
+    def outline_source(self) -> np.ndarray:
+        """What to trace the contour on: the soft matte when there is one, else the mask."""
+        return self.mask if self.matte is None else self.matte
 
     @property
     def guessed(self) -> bool:
@@ -387,9 +400,14 @@ def cut_out(
         raise InputError(f"--kind {kind!r}: use one of {', '.join(KINDS)}")
     resolved = classify_kind(rgb) if kind == "auto" else kind
     if mask is not None:
+        if is_soft_matte(mask):
+            matte = np.clip(np.asarray(mask, dtype=np.float32), 0.0, 1.0)
+            return Cutout(check_mask(matte >= 0.5), "mask", resolved, matte=matte)
         return Cutout(check_mask(mask), "mask", resolved)
     if alpha is not None and rect is None and float(alpha.min()) < 0.5 <= float(alpha.max()):
-        return Cutout(check_mask(alpha >= 0.5, "picture's alpha"), "alpha", resolved)
+        matte = np.clip(np.asarray(alpha, dtype=np.float32), 0.0, 1.0)
+        return Cutout(check_mask(alpha >= 0.5, "picture's alpha"), "alpha", resolved,
+                      matte=matte if is_soft_matte(matte) else None)  # fmt: skip
     if rect is None:
         if resolved == "drawing":
             guess = Cutout(_check_separated(drawing_mask(rgb, None, fg=fg, bg=bg), None),

@@ -279,13 +279,15 @@ def read_mask(
     *,
     original_size: tuple[int, int] | None = None,
     what: str = "mask",
+    soft: bool = False,
 ) -> np.ndarray:
     """Read a mask image as (H, W) bool, True = character.
 
     The mask is its colour channels' mean (or, when those are constant, its
     alpha) thresholded at 0.5. It must be ``size`` = (width, height) pixels, or
     ``original_size`` when the picture was resized (the mask is then resized
-    the same way).
+    the same way). With ``soft`` the value is returned unthresholded, (H, W)
+    float32 in [0, 1] (an antialiased matte keeps its sub-pixel edge).
     """
     import cv2
 
@@ -304,6 +306,8 @@ def read_mask(
                 "give a mask of the picture's size",
                 path=p,
             )
+    if soft:
+        return np.clip(np.asarray(value, dtype=np.float32), 0.0, 1.0)
     return np.asarray(value >= 0.5)
 
 

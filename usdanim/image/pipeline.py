@@ -74,6 +74,11 @@ def place_camera(
     return PictureCamera(w, h, s, (-(mid_x - w / 2) * s, (bottom - h / 2) * s))
 
 
+def _checked_soft(matte: np.ndarray, what: str) -> np.ndarray:
+    check_mask(matte >= 0.5, what)
+    return matte
+
+
 def prepare_picture(
     image: str | os.PathLike[str],
     *,
@@ -101,8 +106,8 @@ def prepare_picture(
     pic = read_picture(image, max_side=max_side)
     size, orig = pic.size, pic.original_size
 
-    def load(path, what: str) -> np.ndarray:
-        return read_mask(path, size, original_size=orig, what=what)
+    def load(path, what: str, soft: bool = False) -> np.ndarray:
+        return read_mask(path, size, original_size=orig, what=what, soft=soft)
 
     def scaled(r: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
         check_rect(r, orig)  # outside the picture file: an error in the user's own units
@@ -115,12 +120,14 @@ def prepare_picture(
     if len(set(names)) != len(names):
         raise InputError(f"--parts: part names must be unique, got {names}")
     # read every part's mask before the (slow) cut-outs, so a bad file fails fast
-    loaded = [(n, load(v, f"mask of part {n!r}") if isinstance(v, str) else scaled(v))
+    # (masks are read soft: an antialiased matte keeps its sub-pixel outline)
+    loaded = [(n, load(v, f"mask of part {n!r}", True) if isinstance(v, str) else scaled(v))
               for n, v in part_specs]  # fmt: skip
     main_rect = None if rect is None else scaled(rect)
     main_mask = None
     if mask is not None:
-        main_mask = check_mask(load(mask, "mask"), path=mask)
+        main_mask = load(mask, "mask", soft=True)
+        check_mask(main_mask >= 0.5, path=mask)
 
     cutouts: list[tuple[str, Cutout]] = []
     if main_mask is not None or main_rect is not None or not part_specs:
@@ -132,9 +139,9 @@ def prepare_picture(
             cutouts.append((name, cut_out(pic.rgb, rect=value, kind=kind)))
         else:
             cutouts.append(
-                (name, cut_out(pic.rgb, mask=check_mask(value, f"mask of part {name!r}")))
+                (name, cut_out(pic.rgb, mask=_checked_soft(value, f"mask of part {name!r}")))
             )
-    loops = tuple(contour_loop(c.mask, count=count, part=n) for n, c in cutouts)
+    loops = tuple(contour_loop(c.outline_source, count=count, part=n) for n, c in cutouts)
     region = np.logical_or.reduce([c.mask for _, c in cutouts])
     if region.all():
         raise InputError("the cut-out covers the whole picture: nothing is left as background")
