@@ -184,10 +184,13 @@ def picture_camera_for(points, width: int, height: int, fill: float = 0.86):
     return PictureCamera(width, height, s, ((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2))
 
 
-def render_truth(template, points, camera, folder: Path, joints=None, given=GIVEN) -> dict:
+def render_truth(template, points, camera, folder: Path, joints=None, given=GIVEN,
+                 matte: bool = False) -> dict:  # fmt: skip
     """Render ``points`` (with the template's topology) through ``camera`` with our raster:
     the picture (lit, 3x3 supersampled, over a background), the exact mask (pixel centres
-    covered, the raster's rule) and a joints JSON of ``given``. Returns the file paths."""
+    covered, the raster's rule) and a joints JSON of ``given``. Returns the file paths.
+    With ``matte`` the mask file is instead the soft coverage matte (the alpha of an
+    unlit 4x4-supersampled render, 8-bit); ``mask_array`` stays the exact mask."""
     import json
     from dataclasses import replace
 
@@ -212,7 +215,11 @@ def render_truth(template, points, camera, folder: Path, joints=None, given=GIVE
     linear = rgba[..., :3] + (1 - rgba[..., 3:4]) * background
     files = {"picture": folder / "truth.png", "mask": folder / "truth_mask.png", "mask_array": mask}
     write_image(files["picture"], linear_to_srgb(np.clip(linear, 0, 1)))
-    write_image(files["mask"], mask)
+    if matte:
+        cover = RenderSession(stage, [0.0], size=size, plate=False, samples=4, lit=False)
+        write_image(files["mask"], np.clip(cover.render(0.0)[..., 3], 0, 1))
+    else:
+        write_image(files["mask"], mask)
     if joints is not None:
         names = list(template.skeleton.names)
         px = camera.world_to_pixel(joints)

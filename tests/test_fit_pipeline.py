@@ -50,7 +50,9 @@ def test_fit_to_its_exact_outline_moves_nothing(template):
     camera = _camera(template.points)
     loop = outer_silhouette_loop(template.points, template.faces)
     exact = camera.world_to_pixel(template.points[loop])  # the projection's own outline
-    result = fit_template(template, exact, (W, H))
+    # measured along that same polyline (the default measures along the traced projection,
+    # which differs from the polyline under the chin and at the crotch)
+    result = fit_template(template, exact, (W, H), options=FitOptions(reference="silhouette"))
     moves = _moves_px(result, template)
     print(f"exact outline: max move {moves.max():.4f} px")
     assert moves.max() < 0.05
@@ -76,19 +78,37 @@ def test_fit_to_its_own_traced_projection(template):
         f"{joints.max() / camera.meters_per_pixel:.3f} px; front-facing flips {flipped.sum()} "
         f"({before[flipped].sum() / before[before > 0].sum():.1e} of the front area)"
     )
-    # The contour tracer's own error against the exact outline is up to ~0.65 px
-    # (crotch, fingertips: blur and smoothing round them); the silhouette goes
-    # onto the contour, so those vertices move by that much. With the exact
-    # outline (test above) the fit moves nothing. Not yet the 0.5 px asked.
+    # Through a BINARY mask the contour tracer's own error against the exact
+    # outline is up to ~0.65 px (crotch, fingertips: pixel quantisation); the
+    # silhouette goes onto the contour, so those vertices move by that much.
+    # With the exact outline (test above) the fit moves nothing; through a soft
+    # coverage matte, 0.39 px (tests/test_fit_synthetic.py).
     assert moves.max() < 0.75 and np.percentile(moves, 99) < 0.6
     assert dz.max() < 0.5
     assert joints.max() / camera.meters_per_pixel < 0.75
-    # only slivers seen edge-on flip: their flipped area is negligible
-    assert before[flipped].sum() < 1e-4 * before[before > 0].sum()
+    assert flipped.sum() == 0  # the orientation repair (usdanim.fit.skin.keep_orientation)
     # deterministic: the same inputs give the same bytes
     again = fit_template(template, contour, (W, H))
     assert again.points.tobytes() == result.points.tobytes()
     assert again.joints.tobytes() == result.joints.tobytes()
+
+
+def test_soft_coverage_beats_the_binary_mask(template):
+    """The template's own coverage matte (4x4 samples) traced on its 0.5 iso-line and fitted:
+    every vertex within 0.5 px (through the binary mask: up to ~0.65 px, test above)."""
+    from usdanim.fit.pipeline import template_coverage
+
+    camera = _camera(template.points)
+    cover, (x0, y0) = template_coverage(template.points, template.faces, camera, samples=4)
+    matte = np.zeros((H, W), np.float32)
+    matte[y0 : y0 + cover.shape[0], x0 : x0 + cover.shape[1]] = cover  # inside the picture
+    rough = contour_loop(matte).points
+    contour = contour_loop(matte, count=int(np.sum(np.linalg.norm(
+        rough - np.roll(rough, 1, axis=0), axis=1)))).points  # fmt: skip
+    result = fit_template(template, contour, (W, H))
+    moves = _moves_px(result, template)
+    print(f"soft coverage: max move {moves.max():.3f} px, p99 {np.percentile(moves, 99):.3f}")
+    assert moves.max() <= 0.5
 
 
 def _reproportioned(template, girth: float, legs: float):

@@ -8,7 +8,7 @@ from fit_shapes import capsule_union, ellipsoid, ellipsoid_outline
 
 from usdanim.fit.correspond import auto_anchors, spread
 from usdanim.fit.silhouette import outer_silhouette_loop, projected_signed_areas
-from usdanim.fit.skin import conformal_matrix, fit_skin, prepare_skin_fit
+from usdanim.fit.skin import conformal_matrix, fit_skin, keep_orientation, prepare_skin_fit
 
 
 @pytest.fixture(scope="module")
@@ -151,3 +151,69 @@ def test_bad_handles_are_refused():
     fit = prepare_skin_fit(v, f, [0, 1, 2])
     with pytest.raises(ValueError, match="shape"):
         fit.solve(np.zeros((2, 2)))
+
+
+def _area(p):
+    u, v = p[1] - p[0], p[2] - p[0]
+    return 0.5 * (u[0] * v[1] - u[1] * v[0])
+
+
+def test_keep_orientation_lifts_a_flipped_sliver_by_the_smallest_move():
+    rest = np.array([[0.0, 0.0], [10.0, 0.0], [5.0, 0.01]])  # area +0.05
+    fitted = np.array([[0.0, 0.0], [10.0, 0.0], [5.3, -0.02]])  # flipped
+    faces = np.array([[0, 1, 2]])
+    out, left = keep_orientation(fitted, rest, faces, [0, 1], min_area=0.01, max_step=1.0,
+                                 handle_step=0.1)  # fmt: skip
+    assert left == 0
+    np.testing.assert_array_equal(out[:2], fitted[:2])  # the handles stay
+    # the free vertex goes straight up (the normal of its opposite edge) to area min(0.05, 0.01)
+    np.testing.assert_allclose(out[2], [5.3, 2 * 0.01 / 10], atol=1e-12)
+    assert _area(out) == pytest.approx(0.01)
+
+
+def test_keep_orientation_moves_a_handle_only_when_it_must_and_barely():
+    rest = np.array([[0.0, 0.0], [10.0, 0.0], [4.0, 0.001]])
+    fitted = np.array([[0.0, 0.0], [10.0, 0.0], [4.0, -0.001]])  # all three on the contour
+    out, left = keep_orientation(fitted, rest, [[0, 1, 2]], [0, 1, 2], min_area=0.01,
+                                 max_step=1.0, handle_step=0.01)  # fmt: skip
+    assert left == 0 and _area(out) == pytest.approx(0.005)  # the rest area (under the margin)
+    moved = np.linalg.norm(out - fitted, axis=1)
+    assert moved[2] == pytest.approx(0.002) and moved[:2].max() == 0  # the middle one, 0.002
+    # a handle that would have to move further than handle_step stays: reported, not forced
+    out, left = keep_orientation(fitted, rest, [[0, 1, 2]], [0, 1, 2], min_area=0.01,
+                                 max_step=1.0, handle_step=0.001)  # fmt: skip
+    assert left == 1 and np.array_equal(out, fitted)
+
+
+def test_keep_orientation_repairs_a_fit_without_breaking_neighbours(meshes):
+    """The figure fitted to a hard target flips edge-on slivers (front and back); the repair
+    leaves none, moves handles by at most their step and nothing else further than its."""
+    v, f, loop, fit = meshes["figure"]
+    rng = np.random.default_rng(5)
+    targets = v[loop, :2] * [1.3, 1.0] + rng.normal(0.0, 2e-4, (len(loop), 2))
+    out = fit.solve(targets)
+    before = projected_signed_areas(v, f)
+
+    def flips(xy):
+        after = projected_signed_areas(np.c_[xy, v[:, 2]], f)
+        return int(np.sum((before > 0) & (after <= 0))), int(np.sum((before < 0) & (after >= 0)))
+
+    unit = np.sqrt(np.abs(before).mean())  # about a triangle's size
+    fixed, left = keep_orientation(out, v, f, loop, min_area=1e-4 * unit**2,
+                                   max_step=0.5 * unit, handle_step=0.2 * unit)  # fmt: skip
+    moved = np.linalg.norm(fixed - out, axis=1)
+    is_handle = np.zeros(len(v), bool)
+    is_handle[loop] = True
+    print(
+        f"flips (front, back) {flips(out)} -> {flips(fixed)}; {left} left; moved "
+        f"{np.sum(moved > 0)} vertices, handles by <= {moved[is_handle].max() / unit:.2e}"
+    )
+    assert sum(flips(out)) > 0  # the case is a real one
+    assert flips(fixed) == (0, 0)
+    assert left == 0
+    assert moved[is_handle].max() <= 0.2 * unit * 10  # at most handle_step per round
+    assert moved.max() <= 0.5 * unit * 10  # at most max_step per round
+    # tighter steps repair fewer and never make it worse
+    tight, _ = keep_orientation(out, v, f, loop, min_area=1e-4 * unit**2, max_step=0.1 * unit,
+                                handle_step=0.01 * unit)  # fmt: skip
+    assert all(a <= b for a, b in zip(flips(tight), flips(out), strict=True))

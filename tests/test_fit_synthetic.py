@@ -111,7 +111,9 @@ def test_reproportioned_reposed_character(template, run_cli, tmp_path, label, le
 
 @pytest.fixture(scope="module")
 def own(template, tmp_path_factory):
-    """The template fitted to its own picture (1024 px, no joints), twice."""
+    """The template fitted to its own picture (1024 px, no joints), twice. Its own
+    projection rendered properly: the mask is the projection's antialiased coverage matte
+    (4x4 samples per pixel, 8-bit PNG), as a picture's alpha would be."""
     from pxr import UsdGeom
 
     from usdanim.cli import main
@@ -119,7 +121,7 @@ def own(template, tmp_path_factory):
 
     tmp = tmp_path_factory.mktemp("own")
     camera = picture_camera_for(template.points, 1024, 1024)
-    files = render_truth(template, template.points, camera, tmp)
+    files = render_truth(template, template.points, camera, tmp, matte=True)
     runs = []
     for name in ("a", "b"):
         (tmp / name).mkdir()
@@ -137,8 +139,9 @@ def own(template, tmp_path_factory):
 
 
 def test_fit_to_its_own_projection(template, own):
-    """The template's own picture: little should move; no front triangle flips (bar
-    edge-on slivers); the same run twice writes the same bytes."""
+    """The template's own picture: little should move; no front-facing triangle flips
+    (issue 5's invariant; before the orientation repair 11-14 edge-on slivers did); the
+    same run twice writes the same bytes."""
     runs, px_true, px_fit = own
     moves = np.linalg.norm(px_fit - px_true, axis=1)
 
@@ -156,19 +159,16 @@ def test_fit_to_its_own_projection(template, own):
           f"{flipped.sum()} of {front.sum()} ({flip_area:.1e} of the front area; largest "
           f"flipped {before[flipped].max() if flipped.any() else 0:.2e} px^2)")  # fmt: skip
     assert moves.max() < 0.9 and np.median(moves) < 0.3
-    assert flip_area < 1e-4  # only slivers seen edge-on flip
+    assert flipped.sum() == 0, f"{flipped.sum()} front-facing triangles flip ({flip_area:.1e})"
     # deterministic: every file written twice is byte-identical
     for path in sorted(runs[0].parent.iterdir()):
         assert path.read_bytes() == (runs[1].parent / path.name).read_bytes(), path.name
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="through a binary mask the contour is off the true outline by up to ~0.65 px "
-    "(pixel quantisation; the tracer is unbiased) and the 4.1 spreading drifts along it "
-    "between anchors (targets off by up to 0.83 px): measured max move 0.84 px. On the "
-    "exact outline the fit moves nothing (< 0.05 px, tests/test_fit_pipeline.py)",
-)
 def test_fit_to_its_own_projection_within_half_a_pixel(own):
+    """Issue 5's invariant: no vertex moves more than 0.5 px (measured 0.39 px). The
+    contour is traced on the coverage matte's 0.5 iso-line and the silhouette vertices
+    are measured along the template's projection traced the same way; before both
+    (binary mask, arc lengths along the silhouette polyline) it was 0.84 px."""
     _, px_true, px_fit = own
     assert np.linalg.norm(px_fit - px_true, axis=1).max() <= 0.5

@@ -32,10 +32,18 @@ from usdanim.fit.place import similarity_from_points
 from usdanim.fit.polyline import as_loop, points_at, signed_area
 from usdanim.fit.silhouette import outer_silhouette_loop
 from usdanim.fit.skeleton_fit import JointBinding, apply_binding, bind_joints
-from usdanim.fit.skin import prepare_skin_fit
+from usdanim.fit.skin import keep_orientation, prepare_skin_fit
 from usdanim.fit.thickness import Thickness, adjust_depth, bone_distances, thickness_ratios
 
-__all__ = ["FitOptions", "FitResult", "template_mask", "weld", "fit_template"]
+__all__ = [
+    "FitOptions",
+    "FitResult",
+    "template_mask",
+    "template_coverage",
+    "traced_outline",
+    "weld",
+    "fit_template",
+]
 
 log = logging.getLogger(__name__)
 
@@ -59,16 +67,25 @@ class FitOptions:
         the figure's size a matched pair may be apart is about twice this).
     correspondence_tolerance
         How far (pixels) a given correspondence may lie from the contour.
+    reference
+        What the silhouette vertices' arc lengths are measured along (anchors
+        and ``"length"`` spacing): ``"traced"`` (default; the template's
+        projection traced like a picture's contour, :func:`traced_outline`) or
+        ``"silhouette"`` (the silhouette loop's own polyline: right when the
+        contour *is* that polyline, as in synthetic tests).
     """
 
     spacing: str = "length"
     min_depth: float = 0.04
     skip_cost: float = 0.2
     correspondence_tolerance: float = 3.0
+    reference: str = "traced"
 
     def __post_init__(self) -> None:
         if self.spacing not in ("length", "paper"):
             raise ValueError(f'spacing must be "length" or "paper", got {self.spacing!r}')
+        if self.reference not in ("traced", "silhouette"):
+            raise ValueError(f'reference must be "traced" or "silhouette", got {self.reference!r}')
 
 
 @dataclass(frozen=True, eq=False)
@@ -151,6 +168,45 @@ def template_mask(points: np.ndarray, faces: np.ndarray, camera: PictureCamera) 
     xy = camera.world_to_pixel(np.asarray(points, dtype=np.float64))
     keys = zbuffer(xy, np.zeros(len(xy)), faces, camera.width, camera.height)
     return (keys != EMPTY).reshape(camera.height, camera.width)
+
+
+def template_coverage(
+    points: np.ndarray, faces: np.ndarray, camera: PictureCamera, *, samples: int = 2
+) -> tuple[np.ndarray, tuple[int, int]]:
+    """Soft matte of the projected mesh: per-pixel coverage on a ``samples`` x ``samples``
+    grid of sub-pixel centres (box filter), over the mesh's pixel bounding box.
+
+    Returns ``(coverage (h, w) float32 in [0, 1], (x0, y0))``: pixel (i, j) of the
+    crop is picture pixel (x0 + i, y0 + j). The crop may extend past the picture.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    xy = camera.world_to_pixel(p)
+    x0, y0 = (int(v) - 2 for v in np.floor(xy.min(axis=0)))
+    x1, y1 = (int(v) + 3 for v in np.ceil(xy.max(axis=0)))
+    w, h = x1 - x0, y1 - y0
+    s = camera.meters_per_pixel
+    centre = camera.pixel_to_world(np.array([[(x0 + x1) / 2, (y0 + y1) / 2]]))[0]
+    fine = PictureCamera(w * samples, h * samples, s / samples, (centre[0], centre[1]),
+                         camera.plane_z)  # fmt: skip
+    hit = template_mask(p, faces, fine).astype(np.float32)
+    return hit.reshape(h, samples, w, samples).mean(axis=(1, 3)), (x0, y0)
+
+
+def traced_outline(
+    points: np.ndarray, faces: np.ndarray, camera: PictureCamera, count: int
+) -> np.ndarray:
+    """(count, 2) world x, y: the mesh's projected outline traced like a picture's contour.
+
+    The mesh's 2x2-supersampled coverage at the picture's resolution
+    (:func:`template_coverage`) outlined along its 0.5 iso-line by
+    :func:`usdanim.image.contour.contour_loop`; counter-clockwise in the world.
+    """
+    from usdanim.image.contour import contour_loop
+
+    cover, offset = template_coverage(points, faces, camera)
+    traced = contour_loop(cover, count=count, part="template projection").points + offset
+    out = camera.pixel_to_world(traced)
+    return np.ascontiguousarray(out[::-1]) if signed_area(out) < 0 else out
 
 
 def _camera_from_joints(template, joints2d: Mapping[str, Sequence[float]], width, height,
@@ -259,9 +315,17 @@ def fit_template(
     loop = outer_silhouette_loop(wp, wf)
     s_xy = wp[loop, :2]
 
-    # 4. correspondences and the 4.1 spreading. The silhouette loop's own
-    # polyline is the reference: its vertices lie on the projection's exact
-    # outline, so a contour that is that outline gives targets on the vertices.
+    # 4. correspondences and the 4.1 spreading. The reference the silhouette
+    # vertices are measured along is the template's projection traced like the
+    # contour (soft, sub-pixel): the silhouette polyline itself cuts across
+    # where the outline runs through other triangles (under the chin, at the
+    # crotch: up to 2 px), and arc lengths measured along it drift against the
+    # contour's between anchors. Measured on the template's own 1024-px
+    # coverage picture: max target error 0.80 px along the polyline, 0.39 px
+    # along the traced outline.
+    outline = None
+    if opts.reference == "traced":
+        outline = traced_outline(wp, wf, camera, len(c_px))
     if correspondences is not None:
         verts = []
         for k, (v, _) in enumerate(correspondences):
@@ -279,13 +343,21 @@ def fit_template(
         )  # fmt: skip
         arcs = arcs_px * camera.meters_per_pixel
     else:
-        pos, arcs = auto_anchors(s_xy, c_world, min_depth=opts.min_depth,
+        pos, arcs = auto_anchors(s_xy, c_world, outline=outline, min_depth=opts.min_depth,
                                  skip_cost=opts.skip_cost)  # fmt: skip
-    params = loop_parameters(s_xy) if opts.spacing == "length" else None
+    params = loop_parameters(s_xy, outline) if opts.spacing == "length" else None
     targets = spread(len(loop), pos, arcs, c_world, spacing=opts.spacing, parameters=params)
 
-    # 5. skin fit (x, y), z kept
+    # 5. skin fit (x, y), z kept; then no triangle may flip (edge-on slivers at
+    # the silhouette can): a margin of 0.01 px² survives float32 points
     fitted_xy = prepare_skin_fit(wp, wf, loop).solve(targets)
+    px2 = camera.meters_per_pixel**2
+    mpp = camera.meters_per_pixel
+    fitted_xy, flipped = keep_orientation(fitted_xy, wp, wf, loop, min_area=0.01 * px2,
+                                          max_step=0.25 * mpp, handle_step=0.05 * mpp)  # fmt: skip
+    if flipped:
+        log.info("fit: %d edge-on triangle(s) left under their area margin (or flipped) "
+                 "by the orientation repair", flipped)  # fmt: skip
 
     # 6. skeleton fit
     idx = np.asarray(template.joint_indices)[rep]

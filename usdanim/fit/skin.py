@@ -75,7 +75,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["conformal_matrix", "SkinFit", "prepare_skin_fit", "fit_skin", "best_similarity"]
+__all__ = [
+    "conformal_matrix",
+    "SkinFit",
+    "prepare_skin_fit",
+    "fit_skin",
+    "best_similarity",
+    "keep_orientation",
+]
 
 
 def _as_complex(points: np.ndarray) -> np.ndarray:
@@ -264,3 +271,150 @@ def fit_skin(
     out = p.copy()
     out[:, :2] = xy
     return out
+
+
+_HANDLE_COST = 10.0  # keep_orientation: a handle's move counts 10 free vertices' moves
+
+
+def _signed_areas_2d(xy: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    a, b, c = (xy[faces[:, k]] for k in range(3))
+    u, v = b - a, c - a
+    return 0.5 * (u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
+
+
+def keep_orientation(
+    points: np.ndarray,
+    rest: np.ndarray,
+    faces: np.ndarray,
+    handles: np.ndarray,
+    *,
+    min_area: float,
+    max_step: float,
+    handle_step: float,
+    rounds: int = 10,
+) -> tuple[np.ndarray, int]:
+    """Nudge vertices so every triangle keeps its rest orientation (with a margin).
+
+    Why a local repair: the solve forbids mirroring only in the least-squares
+    sense, and the triangles it flips are edge-on slivers at the silhouette
+    (~1e-2 px²), 4 of the 11 measured on the built-in template with all three
+    vertices on the silhouette loop, which no re-weighting of the free vertices
+    can fix; the signed area is linear in each vertex, so each is repaired by
+    the smallest move of one vertex.
+
+    A triangle is *low* when its area times its rest sign is under half its goal
+    ``min(|rest area|, min_area)`` (the rest shape meets every goal). For each
+    low triangle, its vertices are tried by the length of the single-vertex
+    move that would repair it (``2 deficit / |opposite edge|``; a handle's move
+    counts 10 times a free vertex's: a sliver whose free vertex sits on a
+    handle is repaired by a 1e-3 px move of the handle, not a 7 px move of the
+    free vertex); the first whose nearest position keeping *all* its triangles
+    at their goals (a 2D convex problem, :func:`_nearest_keeping`) is within
+    ``max_step`` (``handle_step`` for a handle) moves there. Up to ``rounds``
+    rounds; a triangle not repaired in two rounds is given up. Measured on the
+    built-in template fitted to its own 1024-px picture: 11 front-facing and 16
+    back-facing flips -> 0 and 3, free vertices moved <= 0.25 px, handles <= 0.05 px.
+
+    Parameters
+    ----------
+    points : (V, 2) float
+        Fitted positions (same units as ``rest``).
+    rest : (V, 2) or (V, 3) float
+        Rest positions; only x, y are used, for each triangle's rest sign.
+    faces : (F, 3) int
+        Triangles; those with zero rest area are left alone.
+    handles : (H,) int
+        Constrained vertices (the silhouette loop), moved only when a free one cannot.
+    min_area
+        Margin (area units), chosen well above the rounding of the coordinates
+        when they are written as float32.
+    max_step, handle_step
+        Longest move of a free vertex, of a handle, in one step (length units).
+
+    Returns
+    -------
+    points : (V, 2) float
+        The repaired positions (a copy).
+    remaining : int
+        Triangles still low after the last round (0 on success).
+    """
+    xy = np.array(points, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    rest_area = _signed_areas_2d(np.asarray(rest, dtype=np.float64)[:, :2], f)
+    sign = np.sign(rest_area)
+    goal = np.minimum(np.abs(rest_area), min_area)  # the rest shape meets every goal
+    is_handle = np.zeros(len(xy), dtype=bool)
+    is_handle[np.asarray(handles, dtype=np.int64)] = True
+    active = sign != 0
+    tries = np.zeros(len(f), dtype=np.int64)
+    order = np.argsort(f.ravel(), kind="stable")  # vertex -> its triangles (CSR)
+    start = np.searchsorted(f.ravel()[order], np.arange(len(xy) + 1))
+    for _ in range(rounds):
+        low = np.flatnonzero(active & (sign * _signed_areas_2d(xy, f) < 0.5 * goal))
+        if not len(low):
+            return xy, 0
+        low = low[tries[low] < 2]  # one that could not be repaired twice is given up
+        tries[low] += 1
+        before = xy.copy()
+        for t in low:  # few triangles: a plain loop, each sees the previous moves
+            tri = f[t]
+            p = xy[tri]
+            edges = p[[2, 0, 1]] - p[[1, 2, 0]]  # edge opposite vertex k: p[k+1] -> p[k+2]
+            length2 = np.sum(edges**2, axis=1)
+            if not np.any(length2 > 0):
+                continue
+            # a move of vertex k alone is 2 deficit / |e_k|; a handle's counts more.
+            # The cheapest vertex whose nearest good position is within its step moves.
+            cost = np.where(is_handle[tri], _HANDLE_COST, 1.0) / np.sqrt(length2 + 1e-300)
+            for k in np.argsort(cost, kind="stable"):
+                v = int(tri[k])
+                new = _nearest_keeping(xy, f, v, order[start[v] : start[v + 1]] // 3, sign,
+                                       goal, active)  # fmt: skip
+                limit = handle_step if is_handle[v] else max_step
+                if new is not None and np.linalg.norm(new - xy[v]) <= limit:
+                    xy[v] = new
+                    break
+        if np.array_equal(xy, before):  # a round that moved nothing: the rest cannot be
+            break
+    remaining = int(np.sum(active & (sign * _signed_areas_2d(xy, f) < 0.5 * goal)))
+    return xy, remaining
+
+
+def _nearest_keeping(xy, f, v, ring, sign, goal, active) -> np.ndarray | None:
+    """The position nearest to ``xy[v]`` at which each active triangle of ``ring`` (those
+    around ``v``) has ``sign * area >= min(goal, its current value)`` and the ones
+    below ``goal / 2`` reach ``goal``: a 2D convex problem (half-planes), solved by
+    enumerating the vertex's position, its projections on the lines and their
+    pairwise intersections (vectorised). None when no position satisfies all."""
+    x0 = xy[v]
+    ring = ring[active[ring]]
+    if not len(ring):
+        return x0.copy()
+    tri = f[ring]
+    j = np.argmax(tri == v, axis=1)
+    idx = np.arange(len(ring))
+    p, q = xy[tri[idx, (j + 1) % 3]], xy[tri[idx, (j + 2) % 3]]
+    e = q - p
+    nn = (sign[ring] * 0.5)[:, None] * np.stack([-e[:, 1], e[:, 0]], axis=1)
+    now = np.sum(nn * (x0 - p), axis=1)  # sign * area = n . (x - p)
+    g = goal[ring]
+    need = np.where(now < 0.5 * g, g, np.minimum(g, now))
+    b = need + np.sum(nn * p, axis=1)  # n . x >= b
+    tol = 1e-12 * max(float(np.abs(b).max()), 1e-300)
+    if np.all(nn @ x0 >= b - tol):
+        return x0.copy()
+    n2 = np.sum(nn**2, axis=1)
+    ok = n2 > 0
+    cands = [x0 + (np.maximum(b[ok] - nn[ok] @ x0, 0.0) / n2[ok])[:, None] * nn[ok]]
+    i, k = np.triu_indices(len(nn), 1)
+    det = nn[i, 0] * nn[k, 1] - nn[i, 1] * nn[k, 0]
+    good = np.abs(det) > 1e-12 * np.sqrt(n2[i] * n2[k])
+    i, k, det = i[good], k[good], det[good]
+    cands.append(np.stack([(b[i] * nn[k, 1] - b[k] * nn[i, 1]) / det,
+                           (nn[i, 0] * b[k] - nn[k, 0] * b[i]) / det], axis=1))  # fmt: skip
+    c = np.vstack(cands)
+    feasible = np.all(c @ nn.T >= b - tol, axis=1)
+    if not feasible.any():
+        return None
+    c = c[feasible]
+    return c[int(np.argmin(np.sum((c - x0) ** 2, axis=1)))]
