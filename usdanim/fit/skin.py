@@ -310,8 +310,12 @@ def keep_orientation(
     handle is repaired by a 1e-3 px move of the handle, not a 7 px move of the
     free vertex); the first whose nearest position keeping *all* its triangles
     at their goals (a 2D convex problem, :func:`_nearest_keeping`) is within
-    ``max_step`` (``handle_step`` for a handle) moves there. Up to ``rounds``
-    rounds; a triangle not repaired in two rounds is given up. Measured on the
+    ``max_step`` (``handle_step`` for a handle) moves there. Only triangles
+    within one ring of a handle are repaired (farther ones are folds of a hard
+    fit, not slivers; trying them cost 0.5 s at 20k vertices for nothing), a
+    vertex is skipped when the single-triangle bound already exceeds its step,
+    and a triangle is retried only when something around it moved. Up to
+    ``rounds`` rounds; a triangle not repaired in two rounds is given up. Measured on the
     built-in template fitted to its own 1024-px picture: 11 front-facing and 16
     back-facing flips -> 0 and 3, free vertices moved <= 0.25 px, handles <= 0.05 px.
 
@@ -349,11 +353,21 @@ def keep_orientation(
     tries = np.zeros(len(f), dtype=np.int64)
     order = np.argsort(f.ravel(), kind="stable")  # vertex -> its triangles (CSR)
     start = np.searchsorted(f.ravel()[order], np.arange(len(xy) + 1))
+    # The solve's flips are edge-on slivers at the silhouette; triangles one ring or more
+    # away from it that are low are folds of a hard fit, which no local move repairs.
+    near_handle = np.zeros(len(f), dtype=bool)
+    ring = np.zeros(len(xy), dtype=bool)
+    ring[f[is_handle[f].any(axis=1)]] = True
+    near_handle[ring[f].any(axis=1)] = True
+    touched = np.ones(len(xy), dtype=bool)  # vertices near a move of the last round
     for _ in range(rounds):
         low = np.flatnonzero(active & (sign * _signed_areas_2d(xy, f) < 0.5 * goal))
         if not len(low):
             return xy, 0
-        low = low[tries[low] < 2]  # one that could not be repaired twice is given up
+        # one that could not be repaired twice is given up
+        low = low[(tries[low] < 2) & near_handle[low]]
+        # A retry can only succeed if something moved around it since its last try.
+        low = low[(tries[low] == 0) | touched[f[low]].any(axis=1)]
         tries[low] += 1
         before = xy.copy()
         for t in low:  # few triangles: a plain loop, each sees the previous moves
@@ -366,7 +380,16 @@ def keep_orientation(
             # a move of vertex k alone is 2 deficit / |e_k|; a handle's counts more.
             # The cheapest vertex whose nearest good position is within its step moves.
             cost = np.where(is_handle[tri], _HANDLE_COST, 1.0) / np.sqrt(length2 + 1e-300)
+            # Moving vertex k alone by less than 2 deficit / |e_k| cannot reach the goal,
+            # so vertices whose step limit is shorter are skipped without solving.
+            u, w = p[1] - p[0], p[2] - p[0]
+            area = 0.5 * float(u[0] * w[1] - u[1] * w[0])
+            deficit = goal[t] - sign[t] * area
+            limits = np.where(is_handle[tri], handle_step, max_step)
+            reachable = 2.0 * deficit / np.sqrt(length2 + 1e-300) <= limits
             for k in np.argsort(cost, kind="stable"):
+                if not reachable[k]:
+                    continue
                 v = int(tri[k])
                 new = _nearest_keeping(xy, f, v, order[start[v] : start[v + 1]] // 3, sign,
                                        goal, active)  # fmt: skip
@@ -374,8 +397,11 @@ def keep_orientation(
                 if new is not None and np.linalg.norm(new - xy[v]) <= limit:
                     xy[v] = new
                     break
-        if np.array_equal(xy, before):  # a round that moved nothing: the rest cannot be
+        moved = np.any(xy != before, axis=1)
+        if not moved.any():  # a round that moved nothing: the rest cannot be
             break
+        touched = np.zeros(len(xy), dtype=bool)
+        touched[f[moved[f].any(axis=1)]] = True
     remaining = int(np.sum(active & (sign * _signed_areas_2d(xy, f) < 0.5 * goal)))
     return xy, remaining
 
