@@ -34,3 +34,23 @@ def test_main_leaves_the_host_programs_logging_as_it_was(tmp_path):
     before = (logger.handlers[:], logger.level, logger.propagate)
     main(["bvh2usd", str(tmp_path / "missing.bvh"), "-o", str(tmp_path / "x.usda")])
     assert (logger.handlers[:], logger.level, logger.propagate) == before
+
+
+def test_bad_option_values_are_usage_errors(capsys):
+    for argv in (
+        ["bvh2usd", "a.bvh", "-o", "a.usda", "--jobs", "0"],
+        ["bvh2usd", "a.bvh", "-o", "a.usda", "--fps", "-3"],
+        ["bvh2usd", "a.bvh", "-o", "a.usda", "--start", "x"],
+        ["template", "-o", "t.usda", "--vertices", "10"],
+        ["cutout", "p.png", "-o", "c.usda", "--max-side", "12"],
+    ):
+        assert main(argv) == 2, argv
+    err = capsys.readouterr().err
+    for text in (
+        "must be at least 1: '0'",
+        "must be a positive number: '-3'",
+        "not a frame number: 'x'",
+        "must be between 500 and 200000: '10'",
+        "must be 0 (no limit) or at least 64: '12'",
+    ):
+        assert text in err

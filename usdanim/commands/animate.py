@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import logging
 
+from usdanim.commands._types import finite_float, frame_number, positive_float
+
 NAME = "animate"
 HELP = "retarget BVH motion onto a character and bake it into a UsdSkel SkelAnimation"
 EXAMPLES = """\
@@ -35,39 +37,10 @@ with a 'motion' variant set.
 --bake-points writes time-sampled points on the Body instead of skinning,
 for tools that do not read UsdSkel."""
 
+
 log = logging.getLogger("usdanim.commands.animate")
 
 _AXES = ("auto", "+x", "-x", "+y", "-y", "+z", "-z", "x", "y", "z")
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (0 < value < float("inf")):
-        raise argparse.ArgumentTypeError(f"must be a positive number: {text!r}")
-    return value
-
-
-def _float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if value != value or value in (float("inf"), float("-inf")):
-        raise argparse.ArgumentTypeError(f"must be a finite number: {text!r}")
-    return value
-
-
-def _frame(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a frame number: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"frame numbers start at 0: {text!r}")
-    return value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -88,9 +61,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="OUT",
         help="output stage; a folder for several --bvh without --variants",
     )
-    parser.add_argument("--fps", type=_positive_float, metavar="F", help="resample to this rate")
-    parser.add_argument("--start", type=_frame, metavar="N", help="first BVH frame (0-based)")
-    parser.add_argument("--end", type=_frame, metavar="N", help="last BVH frame (inclusive)")
+    parser.add_argument("--fps", type=positive_float, metavar="F", help="resample to this rate")
+    parser.add_argument("--start", type=frame_number, metavar="N", help="first BVH frame (0-based)")
+    parser.add_argument("--end", type=frame_number, metavar="N", help="last BVH frame (inclusive)")
     parser.add_argument(
         "--in-place", action="store_true", help="no horizontal root travel (keep the height)"
     )
@@ -114,7 +87,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--ground",
-        type=_float,
+        type=finite_float,
         metavar="Y",
         help="ground height in metres (default: the lowest point of the mesh as bound)",
     )

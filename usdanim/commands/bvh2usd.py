@@ -8,6 +8,8 @@ import os
 import sys
 from pathlib import Path
 
+from usdanim.commands._types import frame_number, positive_float, whole_number
+
 NAME = "bvh2usd"
 HELP = "convert BVH motion capture to a UsdSkel Skeleton and SkelAnimation"
 EXAMPLES = """\
@@ -27,39 +29,10 @@ an adult): it logs its guess (-v shows it); pass --units or --scale when you
 know. --no-root-motion keeps the root's height and removes its horizontal
 (X/Z) travel: the figure moves in place."""
 
+
 log = logging.getLogger("usdanim.commands.bvh2usd")
 
 _UNITS = ("auto", "mm", "cm", "in", "cmu", "ft", "m")
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (value > 0 and value < float("inf")):
-        raise argparse.ArgumentTypeError(f"must be a positive number: {text!r}")
-    return value
-
-
-def _frame(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a frame number: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"frame numbers start at 0: {text!r}")
-    return value
-
-
-def _jobs(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1: {text!r}")
-    return value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -80,7 +53,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--scale",
-        type=_positive_float,
+        type=positive_float,
         metavar="F",
         help="metres per BVH unit (overrides --units)",
     )
@@ -90,11 +63,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="y",
         help="up axis of the capture (default y); z converts a Z-up capture to Y-up",
     )
-    parser.add_argument("--start", type=_frame, metavar="N", help="first frame (0-based)")
-    parser.add_argument("--end", type=_frame, metavar="N", help="last frame (inclusive)")
+    parser.add_argument("--start", type=frame_number, metavar="N", help="first frame (0-based)")
+    parser.add_argument("--end", type=frame_number, metavar="N", help="last frame (inclusive)")
     parser.add_argument(
         "--fps",
-        type=_positive_float,
+        type=positive_float,
         metavar="F",
         help="resample to this frame rate (slerp rotations, lerp translations)",
     )
@@ -122,7 +95,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "-j",
         "--jobs",
-        type=_jobs,
+        type=whole_number(1),
         default=1,
         metavar="N",
         help="worker processes for several files (default 1)",

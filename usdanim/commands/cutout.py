@@ -6,6 +6,8 @@ import argparse
 import logging
 from pathlib import Path
 
+from usdanim.commands._types import whole_number
+
 NAME = "cutout"
 HELP = "cut a character out of a picture: camera, inpainted plate and contour loops as USD"
 EXAMPLES = """\
@@ -25,26 +27,6 @@ scribble masks mark certain foreground (--fg) or background (--bg) in white.
 GrabCut; auto (default) decides from the picture."""
 
 log = logging.getLogger("usdanim.commands.cutout")
-
-
-def _count(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if not 8 <= value <= 100_000:
-        raise argparse.ArgumentTypeError(f"must be between 8 and 100000: {text!r}")
-    return value
-
-
-def _max_side(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if value != 0 and value < 64:
-        raise argparse.ArgumentTypeError(f"must be 0 (no limit) or at least 64: {text!r}")
-    return value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -67,10 +49,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--usdz", action="store_true", help="also package OUT (and its images) as OUT_STEM.usdz"
     )
     parser.add_argument(
-        "--count", type=_count, default=None, metavar="N", help="points per loop (default 512)"
+        "--count",
+        type=whole_number(8, 100_000),
+        default=None,
+        metavar="N",
+        help="points per loop (default 512)",
     )
     parser.add_argument(
-        "--max-side", type=_max_side, default=None, metavar="PX",
+        "--max-side", type=whole_number(64, zero="no limit"), default=None, metavar="PX",
         help="longest side of the working resolution (default 2048; 0 = full size)",
     )  # fmt: skip
 

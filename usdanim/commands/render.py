@@ -8,6 +8,8 @@ import math
 import re
 from pathlib import Path
 
+from usdanim.commands._types import whole_number
+
 NAME = "render"
 HELP = "render a UsdSkel stage (through OpenUSD's skinning) to PNG/EXR frames, MP4, GIF or a sheet"
 EXAMPLES = """\
@@ -65,16 +67,6 @@ def _frames(text: str) -> tuple[float, float | None, float]:
     return start, end, step
 
 
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1: {text!r}")
-    return value
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from usdanim.render.camera_views import VIEWS
 
@@ -91,13 +83,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--size", type=_size, metavar="WxH", help="image size in pixels")
     parser.add_argument("--frames", type=_frames, metavar="A:B:STEP", help="time codes")
     parser.add_argument(
-        "--contact-sheet", type=_positive, metavar="N", help="write N frames as one .png grid"
+        "--contact-sheet", type=whole_number(1), metavar="N", help="write N frames as one .png grid"
     )
     parser.add_argument("--shadow", action="store_true", help="a soft shadow on the ground")
     parser.add_argument("--no-plate", action="store_true", help="leave the picture plate out")
     parser.add_argument("--unlit", action="store_true", help="show colours without lighting")
     parser.add_argument(
-        "--samples", type=_positive, default=2, metavar="S", help="antialiasing: SxS (default 2)"
+        "--samples",
+        type=whole_number(1),
+        default=2,
+        metavar="S",
+        help="antialiasing: SxS (default 2)",
     )
     parser.add_argument(
         "--frame-format",

@@ -6,6 +6,8 @@ import argparse
 import logging
 from pathlib import Path
 
+from usdanim.commands._types import whole_number
+
 NAME = "template"
 HELP = "write the built-in template character, or import a rigged character, as UsdSkel"
 EXAMPLES = """\
@@ -26,16 +28,6 @@ Units and axes are converted to metres / Y up; safe repairs are logged (-v)."""
 log = logging.getLogger("usdanim.commands.template")
 
 
-def _vertices(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if not 500 <= value <= 200_000:
-        raise argparse.ArgumentTypeError(f"must be between 500 and 200000: {text!r}")
-    return value
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--usdz", action="store_true", help="also package OUT as OUT_STEM.usdz beside it"
@@ -48,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--vertices",
-        type=_vertices,
+        type=whole_number(500, 200_000),
         default=None,
         metavar="N",
         help="vertex count of the built-in template (default 10000)",

@@ -1,0 +1,68 @@
+"""argparse ``type=`` validators shared by the commands: one clear usage error each."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable
+
+__all__ = ["positive_float", "finite_float", "frame_number", "whole_number"]
+
+
+def _float(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+
+
+def positive_float(text: str) -> float:
+    """A finite number > 0."""
+    value = _float(text)
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"must be a positive number: {text!r}")
+    return value
+
+
+def finite_float(text: str) -> float:
+    """Any finite number."""
+    value = _float(text)
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number: {text!r}")
+    return value
+
+
+def frame_number(text: str) -> int:
+    """A 0-based frame number."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a frame number: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"frame numbers start at 0: {text!r}")
+    return value
+
+
+def whole_number(
+    low: int, high: int | None = None, *, zero: str | None = None
+) -> Callable[[str], int]:
+    """A validator of whole numbers in ``[low, high]``; ``zero`` names what 0 means, if allowed."""
+
+    def check(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+        if zero is not None and value == 0:
+            return value
+        if value < low or (high is not None and value > high):
+            if zero is not None:
+                want = f"0 ({zero}) or at least {low}"
+            elif high is None:
+                want = f"at least {low}"
+            else:
+                want = f"between {low} and {high}"
+            raise argparse.ArgumentTypeError(f"must be {want}: {text!r}")
+        return value
+
+    return check
