@@ -355,41 +355,11 @@ def ground_offset(
 
 def _frames(motion: Motion, options: AnimateOptions, name: str, fps: float | None):
     """Cut the frame range and resample: (motion, time codes, time codes per second)."""
-    from usdanim.convert import resample, snap_fps
+    from usdanim.convert import cut_frames, resample_to
 
-    n = motion.n_frames
-    if n == 0:
-        raise InputError("the motion has no frames", path=name)
-    start = 0 if options.start is None else int(options.start)
-    end = n - 1 if options.end is None else int(options.end)
-    if start > n - 1:
-        raise InputError(f"start frame {start} is past the last frame ({n - 1})", path=name)
-    if end > n - 1:
-        log.warning("%s: end frame %d is past the last frame; using %d", name, end, n - 1)
-        end = n - 1
-    cut = Motion(
-        motion.skeleton,
-        motion.rotations[start : end + 1],
-        motion.translations[start : end + 1],
-        motion.frame_time,
-    )
-    source_fps = snap_fps(1.0 / motion.frame_time)
-    frames = np.arange(start, end + 1, dtype=np.float64)
+    cut, frames = cut_frames(motion, options.start, options.end, name=name)
     wanted = options.fps if options.fps is not None else fps
-    if wanted is None or math.isclose(snap_fps(wanted), source_fps, rel_tol=1e-9):
-        return replace(cut, frame_time=1.0 / source_fps), frames, source_fps
-    tcps = snap_fps(float(wanted))
-    src_s = frames / source_fps
-    first = math.ceil(src_s[0] * tcps - 1e-6)
-    last = math.floor(src_s[-1] * tcps + 1e-6)
-    times = np.arange(first, last + 1, dtype=np.float64)
-    if times.size == 0:
-        raise InputError("the frame range is too short to resample", path=name)
-    out = replace(resample(cut, times / tcps, src_s), frame_time=1.0 / tcps)
-    log.info(
-        "%s: resampled %d frames at %.6g fps to %d at %.6g", name, n, source_fps, len(times), tcps
-    )
-    return out, times, tcps
+    return resample_to(cut, frames, wanted, name=name)
 
 
 def prepare_clip(

@@ -52,6 +52,8 @@ __all__ = [
     "guess_units",
     "snap_fps",
     "resample",
+    "cut_frames",
+    "resample_to",
     "motion_to_stage",
     "bvh_to_usd",
     "usd_to_bvh",
@@ -267,6 +269,62 @@ def resample(motion: Motion, times_s: np.ndarray, source_times_s: np.ndarray) ->
     return Motion(motion.skeleton, rot, tra, frame_time)
 
 
+def cut_frames(
+    motion: Motion, start: int | None, end: int | None, *, name: str = "motion"
+) -> tuple[Motion, np.ndarray]:
+    """Frames ``start``..``end`` (0-based, inclusive; None: the first, the last) of ``motion``.
+
+    Returns the cut motion and its frame numbers (F,) float64. InputError for
+    an empty motion or a start past the last frame; an end past it is clamped
+    with a warning.
+    """
+    n = motion.n_frames
+    if n == 0:
+        raise InputError("the motion has no frames", path=name)
+    first = 0 if start is None else int(start)
+    last = n - 1 if end is None else int(end)
+    if first > n - 1:
+        raise InputError(f"start frame {first} is past the last frame ({n - 1})", path=name)
+    if last > n - 1:
+        log.warning("%s: end frame %d is past the last frame; using %d", name, last, n - 1)
+        last = n - 1
+    cut = Motion(
+        motion.skeleton,
+        motion.rotations[first : last + 1],
+        motion.translations[first : last + 1],
+        motion.frame_time,
+    )
+    return cut, np.arange(first, last + 1, dtype=np.float64)
+
+
+def resample_to(
+    motion: Motion, frames: np.ndarray, fps: float | None, *, name: str = "motion"
+) -> tuple[Motion, np.ndarray, float]:
+    """Resample ``motion`` (whose frame numbers are ``frames``) to ``fps`` time codes a second.
+
+    Returns the motion, its time codes and timeCodesPerSecond. Without ``fps``
+    (or at the source's own, snapped, rate) the frames are the time codes;
+    otherwise the time codes are the whole ticks of ``fps`` inside the source's
+    time span (slerp rotations, lerp translations).
+    """
+    source_fps = snap_fps(1.0 / motion.frame_time)
+    if fps is None or math.isclose(snap_fps(fps), source_fps, rel_tol=1e-9):
+        return replace(motion, frame_time=1.0 / source_fps), frames, source_fps
+    tcps = snap_fps(float(fps))
+    src_s = frames / source_fps  # the snapped rate: .0333333 means 1/30
+    first = math.ceil(src_s[0] * tcps - 1e-6)
+    last = math.floor(src_s[-1] * tcps + 1e-6)
+    times = np.arange(first, last + 1, dtype=np.float64)
+    if times.size == 0:
+        raise InputError("the frame range is too short to resample", path=name)
+    out = replace(resample(motion, times / tcps, src_s), frame_time=1.0 / tcps)
+    log.info(
+        "%s: resampled %d frames at %.6g fps to %d at %.6g",
+        name, len(frames), source_fps, len(times), tcps,
+    )  # fmt: skip
+    return out, times, tcps
+
+
 def prepare_motion(
     motion: Motion, options: ConvertOptions, *, name: str = "motion"
 ) -> PreparedMotion:
@@ -275,16 +333,7 @@ def prepare_motion(
     ``motion`` is in the BVH file's units and axes; ``name`` names it in
     messages. Raises InputError when the frame range selects no frame.
     """
-    n = motion.n_frames
-    if n == 0:
-        raise InputError("the motion has no frames", path=name)
-    start = 0 if options.start is None else int(options.start)
-    end = n - 1 if options.end is None else int(options.end)
-    if start > n - 1:
-        raise InputError(f"start frame {start} is past the last frame ({n - 1})", path=name)
-    if end > n - 1:
-        log.warning("%s: end frame %d is past the last frame; using %d", name, end, n - 1)
-        end = n - 1
+    cut, frames = cut_frames(motion, options.start, options.end, name=name)
     if options.scale is not None:
         mpu = float(options.scale)
     else:
@@ -295,42 +344,12 @@ def prepare_motion(
     if options.up == "y" and _tallest_axis(motion) == 2:
         log.warning("%s: the figure is tallest along Z; if it is a Z-up capture use --up z", name)
 
-    out = Motion(
-        motion.skeleton,
-        motion.rotations[start : end + 1],
-        motion.translations[start : end + 1],
-        motion.frame_time,
-    )
-    out = _scaled(out, mpu)
+    out = _scaled(cut, mpu)
     if options.up == "z":
         out = _z_up_to_y_up(out)
     if not options.root_motion:
         out = _without_root_travel(out)
-
-    source_fps = snap_fps(1.0 / motion.frame_time)
-    frames = np.arange(start, end + 1, dtype=np.float64)
-    if options.fps is None or math.isclose(snap_fps(options.fps), source_fps, rel_tol=1e-9):
-        times, tcps = frames, source_fps
-    else:
-        tcps = snap_fps(float(options.fps))
-        src_s = frames / source_fps  # the snapped rate: .0333333 means 1/30
-        first = math.ceil(src_s[0] * tcps - 1e-6)
-        last = math.floor(src_s[-1] * tcps + 1e-6)
-        times = np.arange(first, last + 1, dtype=np.float64)
-        if times.size == 0:
-            raise InputError("the frame range is too short to resample", path=name)
-        out = resample(out, times / tcps, src_s)
-        out = replace(out, frame_time=1.0 / tcps)
-        log.info(
-            "%s: resampled %d frames at %.6g fps to %d at %.6g",
-            name,
-            n,
-            source_fps,
-            len(times),
-            tcps,
-        )
-    if out.frame_time != 1.0 / tcps:
-        out = replace(out, frame_time=1.0 / tcps)
+    out, times, tcps = resample_to(out, frames, options.fps, name=name)
     points = out.world_matrices()[..., 3, :3].reshape(-1, 3)
     extent = np.stack([points.min(axis=0), points.max(axis=0)])
     return PreparedMotion(out, times, tcps, extent, mpu)
