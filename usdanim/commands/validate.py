@@ -61,18 +61,9 @@ def _openusd_diagnostics_to_log():
                     log.info("OpenUSD: %s", line)
 
 
-def _prim_of(site: str) -> str:
-    """The prim path of a finding's site (``/`` for a layer or the stage)."""
-    from pxr import Sdf
-
-    if site.startswith("/") and Sdf.Path.IsValidPathString(site):
-        return str(Sdf.Path(site).GetPrimPath())
-    return "/"
-
-
 def run(args: argparse.Namespace) -> int:
     from usdanim.errors import InputError
-    from usdanim.usd.validate import validate_file
+    from usdanim.usd.validate import site_prim, validate_file
 
     counts = {"error": 0, "warning": 0, "info": 0}
     show = {"error", "warning"} | ({"info"} if args.verbose else set())
@@ -89,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
             counts[finding.severity] = counts.get(finding.severity, 0) + 1
             if finding.severity not in show:
                 continue
-            prim = _prim_of(finding.sites[0]) if finding.sites else "/"
+            prim = site_prim(finding.sites[0]) if finding.sites else "/"
             print(f"{path}: {finding.severity}: {prim}: {finding.message} [{finding.check}]")
     errors = counts["error"] + failed_open
     if not args.quiet:

@@ -46,6 +46,7 @@ __all__ = [
     "check_variants",
     "validate_file",
     "errors_only",
+    "site_prim",
 ]
 
 #: How far a point's joint weights may sum away from 1 (float32 storage of 4-8
@@ -433,3 +434,10 @@ def validate_file(path: str | os.PathLike[str]) -> list[Finding]:
 def errors_only(findings: list[Finding]) -> list[Finding]:
     """The findings of severity ``"error"``."""
     return [f for f in findings if f.severity == "error"]
+
+
+def site_prim(site: str) -> str:
+    """The prim path of a finding's site (``/`` for a layer or the whole stage)."""
+    if site.startswith("/") and Sdf.Path.IsValidPathString(site):
+        return str(Sdf.Path(site).GetPrimPath())
+    return "/"
