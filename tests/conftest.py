@@ -57,3 +57,65 @@ def pytest_configure(config):
     from usdanim.usd import schema
 
     schema.register()
+
+
+# -- characters the animate tests share (built once per run) --------------------------
+
+
+@pytest.fixture(scope="session")
+def builtin_stage(builtin_small, tmp_path_factory):
+    """The small built-in template written as a stage (shared by the animate tests)."""
+    from usdanim.usd.template_io import write_template_stage
+
+    path = tmp_path_factory.mktemp("builtin") / "template.usda"
+    write_template_stage(builtin_small, path)
+    return path
+
+
+@pytest.fixture(scope="session")
+def makehuman_stage(shared_data, tmp_path_factory):
+    """The MakeHuman base mesh with its artist rig and weights, imported by ``usdanim template``."""
+    from usdanim.cli import main
+
+    folder = shared_data / "templates" / "makehuman_hm08"
+    path = tmp_path_factory.mktemp("makehuman") / "makehuman.usdc"
+    code = main(
+        [
+            "template",
+            str(folder / "base.obj"),
+            "--skeleton",
+            str(folder / "rig.cmu_mb.json"),
+            "--weights",
+            str(folder / "weights.cmu_mb.json"),
+            "-o",
+            str(path),
+            "-q",
+        ]
+    )
+    assert code == 0
+    return path
+
+
+@pytest.fixture(scope="session")
+def fitted_stage(tmp_path_factory):
+    """The sample picture fitted by ``usdanim fit`` (the built-in template, 10k vertices)."""
+    from usdanim.cli import COMMANDS, main
+
+    if "fit" not in COMMANDS:
+        pytest.skip("'usdanim fit' does not exist yet")
+    samples = REPO / "samples"
+    path = tmp_path_factory.mktemp("fitted") / "character.usda"
+    argv = [
+        "fit",
+        "--image",
+        str(samples / "picture.png"),
+        "--mask",
+        str(samples / "picture_mask.png"),
+        "--joints",
+        str(samples / "picture_joints.json"),
+        "-o",
+        str(path),
+        "-q",
+    ]
+    assert main(argv) == 0
+    return path

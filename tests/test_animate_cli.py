@@ -72,63 +72,6 @@ def angles(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 # -- characters --------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def builtin_stage(builtin_small, tmp_path_factory):
-    path = tmp_path_factory.mktemp("builtin") / "template.usda"
-    write_template_stage(builtin_small, path)
-    return path
-
-
-@pytest.fixture(scope="module")
-def makehuman_stage(shared_data, tmp_path_factory):
-    from usdanim.cli import main
-
-    folder = shared_data / "templates" / "makehuman_hm08"
-    path = tmp_path_factory.mktemp("makehuman") / "makehuman.usdc"
-    code = main(
-        [
-            "template",
-            str(folder / "base.obj"),
-            "--skeleton",
-            str(folder / "rig.cmu_mb.json"),
-            "--weights",
-            str(folder / "weights.cmu_mb.json"),
-            "-o",
-            str(path),
-            "-q",
-        ]
-    )
-    assert code == 0
-    return path
-
-
-@pytest.fixture(scope="module")
-def fitted_stage(tmp_path_factory):
-    """The sample picture fitted by ``usdanim fit`` (the built-in template, 10k vertices)."""
-    from conftest import REPO
-
-    from usdanim.cli import COMMANDS, main
-
-    if "fit" not in COMMANDS:
-        pytest.skip("'usdanim fit' does not exist yet")
-    samples = REPO / "samples"
-    path = tmp_path_factory.mktemp("fitted") / "character.usda"
-    argv = [
-        "fit",
-        "--image",
-        str(samples / "picture.png"),
-        "--mask",
-        str(samples / "picture_mask.png"),
-        "--joints",
-        str(samples / "picture_joints.json"),
-        "-o",
-        str(path),
-        "-q",
-    ]
-    assert main(argv) == 0
-    return path
-
-
 def posed_template(template: Template, seed: int = 5) -> tuple[Template, Motion]:
     """The template bound in another pose (arms down, bent spine): rest != bind.
 

@@ -38,7 +38,6 @@ from usdanim.motion.floor import (
     floor_through,
     lowest_point,
 )
-from usdanim.usd.template_io import write_template_stage
 
 BVHS = (
     "cmu_12_01_walk.bvh",
@@ -50,42 +49,6 @@ BVHS = (
 # The captures' up axes, read off their hierarchies (the dab's offsets run along +z).
 UP = {"ad_fair1_dab.bvh": 2}
 TOLERANCE = 0.01  # of the character's height
-
-
-@pytest.fixture(scope="module")
-def builtin_stage(builtin_small, tmp_path_factory):
-    path = tmp_path_factory.mktemp("builtin") / "template.usda"
-    write_template_stage(builtin_small, path)
-    return path
-
-
-@pytest.fixture(scope="module")
-def makehuman_stage(shared_data, tmp_path_factory):
-    from usdanim.cli import main
-
-    folder = shared_data / "templates" / "makehuman_hm08"
-    path = tmp_path_factory.mktemp("makehuman") / "makehuman.usdc"
-    argv = ["template", str(folder / "base.obj"), "--skeleton", str(folder / "rig.cmu_mb.json")]
-    argv += ["--weights", str(folder / "weights.cmu_mb.json"), "-o", str(path), "-q"]
-    assert main(argv) == 0
-    return path
-
-
-@pytest.fixture(scope="module")
-def fitted_stage(tmp_path_factory):
-    """The sample picture fitted by ``usdanim fit`` (the built-in template, 10k vertices)."""
-    from conftest import REPO
-
-    from usdanim.cli import COMMANDS, main
-
-    if "fit" not in COMMANDS:
-        pytest.skip("'usdanim fit' does not exist yet")
-    samples = REPO / "samples"
-    path = tmp_path_factory.mktemp("fitted") / "character.usda"
-    argv = ["fit", "--image", str(samples / "picture.png"), "--mask"]
-    argv += [str(samples / "picture_mask.png"), "--joints", str(samples / "picture_joints.json")]
-    assert main([*argv, "-o", str(path), "-q"]) == 0
-    return path
 
 
 @pytest.fixture
@@ -414,3 +377,16 @@ def test_lowest_point_height_and_speed():
     assert heights.tolist() == [1.0] and speeds.tolist() == [0.0]
     with pytest.raises(ValueError):
         lowest_point(np.zeros((3, 0, 3)), 1 / FPS)
+
+
+def test_max_gap_bounds_how_far_a_planted_foot_stays_above_the_floor():
+    """A one-frame bump on contact frames is shaved by the smoothing, but never by
+    more than ``max_gap``; without a bound it is shaved by more."""
+    heights = np.zeros(60)
+    heights[30] = 0.05  # a foot changing over lifts the lowest point for one frame
+    contact = np.ones(60, dtype=bool)
+    free = floor_through(heights, contact, 1 / FPS)
+    bounded = floor_through(heights, contact, 1 / FPS, max_gap=0.01)
+    assert heights[30] - free[30] > 0.01  # the smoothing alone leaves the foot higher up
+    assert np.all(heights - bounded <= 0.01 + 1e-12)
+    assert np.all(bounded <= heights)

@@ -327,7 +327,7 @@ def ground_offsets(
     without, one offset puts the take's lowest foot vertex on the ground.
     All 0 (and a warning) when no mesh vertex follows the feet.
     """
-    from usdanim.motion.floor import floor_through
+    from usdanim.motion.floor import CONTACT_GAP, floor_through
 
     heights = foot_track(template, motion, feet)
     if heights is None:
@@ -336,7 +336,9 @@ def ground_offsets(
     if contact is None:
         floor = np.full(heights.shape, heights.min())
     else:
-        floor = floor_through(heights, contact, motion.frame_time)
+        floor = floor_through(
+            heights, contact, motion.frame_time, max_gap=CONTACT_GAP * template.height
+        )
     return _desired(template, feet, ground) - floor
 
 

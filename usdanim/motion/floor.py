@@ -62,6 +62,11 @@ The floor (:func:`floor_through`), from the character's lowest foot heights ``h`
    jump or a slide, or a capture's one-frame glitch, is on the floor). Its
    cost: a brief bump of ``h`` on contact frames (a foot changing over) is
    shaved, leaving that foot up to a few millimetres above the ground.
+8. **Bound on contact frames** (``max_gap``, given by the caller: ``usdanim
+   animate`` passes :data:`CONTACT_GAP` of the character's height): where the
+   smoothing shaved more than that off a contact frame, the floor is raised
+   to ``h - max_gap``, so a planted foot is never further above the ground;
+   only bumps larger than the bound reach the root as a one-frame step.
 
 When no frame is in contact (a take entirely in the air) the floor is the
 take's lowest foot height: one constant offset, as ``ground_mode="constant"``.
@@ -85,6 +90,7 @@ __all__ = [
     "REFINE",
     "MIN_FLIGHT_S",
     "SMOOTH_S",
+    "CONTACT_GAP",
     "lowest_point",
     "contact_frames",
     "floor_through",
@@ -104,6 +110,9 @@ REFINE = 2
 MIN_FLIGHT_S = 0.15
 # Half-width (s) of the final floor's triangular average (step 7).
 SMOOTH_S = 0.05
+#: Largest height (fraction of the character's height) a planted foot may keep
+#: above the ground after the smoothing (step 8).
+CONTACT_GAP = 0.004
 
 
 def _frames(seconds: float, frame_time: float) -> int:
@@ -221,7 +230,13 @@ def _triangle_mean(values: np.ndarray, half: int) -> np.ndarray:
     return np.convolve(padded, weights, mode="valid")
 
 
-def floor_through(heights: np.ndarray, contact: np.ndarray, frame_time: float) -> np.ndarray:
+def floor_through(
+    heights: np.ndarray,
+    contact: np.ndarray,
+    frame_time: float,
+    *,
+    max_gap: float | None = None,
+) -> np.ndarray:
     """(F,) floor heights under the feet (steps 6-7 of the module notes).
 
     Parameters
@@ -232,12 +247,15 @@ def floor_through(heights: np.ndarray, contact: np.ndarray, frame_time: float) -
         Contact frames (:func:`contact_frames`); none: the lowest of ``heights``.
     frame_time : float
         Seconds per frame.
+    max_gap : float, optional
+        On contact frames the floor stays within this distance below the foot
+        (step 8 of the module notes); None: no bound.
 
     Returns
     -------
     (F,) float64
         Never above ``heights``; equal to them on contact frames up to the
-        smoothing.
+        smoothing (and within ``max_gap``).
     """
     h = _heights(heights)
     c = np.asarray(contact, dtype=bool)
@@ -248,4 +266,7 @@ def floor_through(heights: np.ndarray, contact: np.ndarray, frame_time: float) -
         return np.full(h.shape, h.min())
     frames = np.arange(len(h), dtype=np.float64)
     through = np.interp(frames, frames[c], h[c])
-    return np.minimum(_triangle_mean(through, _frames(SMOOTH_S, frame_time)), h)
+    floor = np.minimum(_triangle_mean(through, _frames(SMOOTH_S, frame_time)), h)
+    if max_gap is not None:
+        floor[c] = np.maximum(floor[c], h[c] - max_gap)
+    return floor
