@@ -41,7 +41,6 @@ frame rate, or ``fps`` (resampled: slerp, lerp) counting from frame 0.
 from __future__ import annotations
 
 import logging
-import math
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
@@ -118,14 +117,9 @@ class AnimateOptions:
     bake_points: bool = False
 
     def __post_init__(self) -> None:
-        if self.fps is not None and not (math.isfinite(self.fps) and 0 < self.fps <= 10000):
-            raise InputError(f"fps must be in (0, 10000], got {self.fps}", element="fps")
-        for name in ("start", "end"):
-            value = getattr(self, name)
-            if value is not None and (int(value) != value or value < 0):
-                raise InputError(f"{name} must be a frame number >= 0, got {value}", element=name)
-        if self.start is not None and self.end is not None and self.end < self.start:
-            raise InputError(f"end ({self.end}) is before start ({self.start})", element="end")
+        from usdanim.convert import check_frame_options
+
+        check_frame_options(self.fps, self.start, self.end)
         if self.ground_mode not in GROUND_MODES:
             raise InputError(
                 f"ground_mode must be one of {', '.join(GROUND_MODES)}, got {self.ground_mode!r}",

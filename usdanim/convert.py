@@ -53,6 +53,7 @@ __all__ = [
     "snap_fps",
     "resample",
     "cut_frames",
+    "check_frame_options",
     "resample_to",
     "motion_to_stage",
     "bvh_to_usd",
@@ -81,6 +82,17 @@ _TYPICAL_SIZE_M = 1.5
 _NTSC = (24000 / 1001, 30000 / 1001, 60000 / 1001)
 # Z-up → Y-up as a column-vector rotation: -90° about X, (x, y, z) → (x, z, -y).
 _Z_TO_Y = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+
+
+def check_frame_options(fps: float | None, start: int | None, end: int | None) -> None:
+    """InputError unless ``fps`` is in (0, 10000] and ``start <= end`` are frame numbers >= 0."""
+    for name, value in (("start", start), ("end", end)):
+        if value is not None and (int(value) != value or value < 0):
+            raise InputError(f"{name} must be a frame number >= 0, got {value}", element=name)
+    if start is not None and end is not None and end < start:
+        raise InputError(f"end ({end}) is before start ({start})", element="end")
+    if fps is not None and not (math.isfinite(fps) and 0 < fps <= 10000):
+        raise InputError(f"fps must be in (0, 10000], got {fps}", element="fps")
 
 
 @dataclass(frozen=True)
@@ -126,14 +138,7 @@ class ConvertOptions:
             raise InputError(f"scale must be a positive number, got {self.scale}", element="scale")
         if self.up not in ("y", "z"):
             raise InputError(f"up axis must be y or z, got {self.up!r}", element="up")
-        for name in ("start", "end"):
-            value = getattr(self, name)
-            if value is not None and (int(value) != value or value < 0):
-                raise InputError(f"{name} must be a frame number >= 0, got {value}", element=name)
-        if self.start is not None and self.end is not None and self.end < self.start:
-            raise InputError(f"end ({self.end}) is before start ({self.start})", element="end")
-        if self.fps is not None and not (math.isfinite(self.fps) and 0 < self.fps <= 10000):
-            raise InputError(f"fps must be in (0, 10000], got {self.fps}", element="fps")
+        check_frame_options(self.fps, self.start, self.end)
 
 
 @dataclass(frozen=True)
