@@ -52,7 +52,7 @@ from usdanim.errors import InputError
 from usdanim.motion.joint_map import JointMap
 from usdanim.motion.retarget import Retargeted, RetargetOptions
 from usdanim.names import sanitize_name
-from usdanim.skeleton import Motion, Skeleton
+from usdanim.skeleton import Motion, Skeleton, descends
 from usdanim.template.model import Template
 
 __all__ = [
@@ -256,9 +256,7 @@ def source_contact(
     if not tops:
         return None
     points = [
-        j
-        for j in range(skel.n_joints)
-        if any(j == t or _descends(skel.parents, j, t) for t in tops)
+        j for j in range(skel.n_joints) if any(j == t or descends(skel.parents, j, t) for t in tops)
     ]
     # Forward kinematics of the feet and their ancestors only (parents come first).
     chain = set(points)
@@ -283,15 +281,6 @@ def _depth(parents: np.ndarray, j: int) -> int:
     while parents[j] >= 0:
         j, depth = int(parents[j]), depth + 1
     return depth
-
-
-def _descends(parents: np.ndarray, child: int, ancestor: int) -> bool:
-    j = int(parents[child])
-    while j >= 0:
-        if j == ancestor:
-            return True
-        j = int(parents[j])
-    return False
 
 
 def _desired(template: Template, feet: Sequence[str], ground: float | None) -> float:

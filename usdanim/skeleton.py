@@ -24,6 +24,7 @@ __all__ = [
     "local_to_world",
     "quat_to_matrix",
     "joint_paths",
+    "descends",
 ]
 
 
@@ -206,3 +207,13 @@ def joint_paths(skeleton: Skeleton) -> list[str]:
     for j, p in enumerate(skeleton.parents):
         tokens[j] = leaf[j] if p < 0 else f"{tokens[p]}/{leaf[j]}"
     return tokens
+
+
+def descends(parents: np.ndarray, child: int, ancestor: int) -> bool:
+    """True when joint ``ancestor`` is a strict ancestor of joint ``child``."""
+    j = int(parents[child])
+    while j >= 0:
+        if j == ancestor:
+            return True
+        j = int(parents[j])
+    return False

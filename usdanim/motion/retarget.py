@@ -69,7 +69,7 @@ from usdanim.motion.quat import (
     rest_rotations,
 )
 from usdanim.motion.quat import unit as _unit
-from usdanim.skeleton import Motion, Skeleton
+from usdanim.skeleton import Motion, Skeleton, descends
 
 __all__ = [
     "AXES",
@@ -186,15 +186,6 @@ class Retargeted:
 # -- retargeting ----------------------------------------------------------------
 
 
-def _descends(parents: np.ndarray, child: int, ancestor: int) -> bool:
-    j = int(parents[child])
-    while j >= 0:
-        if j == ancestor:
-            return True
-        j = int(parents[j])
-    return False
-
-
 def _bones(target: Skeleton, source: Skeleton, drive: np.ndarray, t_rest: np.ndarray):
     """Per target joint: its bone's end joint (see the module notes), or -1.
 
@@ -217,7 +208,7 @@ def _bones(target: Skeleton, source: Skeleton, drive: np.ndarray, t_rest: np.nda
         while stack:
             c = stack.pop()
             sc = int(drive[c])
-            if sc >= 0 and _descends(source.parents, sc, s):
+            if sc >= 0 and descends(source.parents, sc, s):
                 long_enough = (
                     np.linalg.norm(t_rest[c] - t_rest[j]) > _EPS
                     and np.linalg.norm(s_rest[sc] - s_rest[s]) > _EPS
@@ -225,7 +216,7 @@ def _bones(target: Skeleton, source: Skeleton, drive: np.ndarray, t_rest: np.nda
                 if long_enough:
                     candidates.append(c)
                     continue
-            if sc < 0 or _descends(source.parents, sc, s):
+            if sc < 0 or descends(source.parents, sc, s):
                 stack.extend(children[c])
         p = int(target.parents[j])
         ref = t_rest[j] - t_rest[p] if p >= 0 else np.zeros(3)
@@ -272,7 +263,7 @@ def _feet(t_role, target: Skeleton, t_rest: np.ndarray) -> list[int]:
     feet: set[int] = set()
     for top in tops:
         feet.add(top)
-        feet.update(j for j in range(target.n_joints) if _descends(target.parents, j, top))
+        feet.update(j for j in range(target.n_joints) if descends(target.parents, j, top))
     if feet:
         return sorted(feet)
     low = t_rest[:, 1].min()
@@ -498,7 +489,7 @@ def retarget(
     if pelvis[1] in swings and all(k in t_role and k in s_role for k in legs):
         sl, sr = s_role[legs[0]], s_role[legs[1]]
         parents = source.skeleton.parents
-        if _descends(parents, sl, pelvis[1]) and _descends(parents, sr, pelvis[1]):
+        if descends(parents, sl, pelvis[1]) and descends(parents, sr, pelvis[1]):
             j, end, direction, _ = swings[pelvis[1]]
             left = X0[t_role[legs[0]]] - X0[t_role[legs[1]]]
             swings[pelvis[1]] = (j, end, direction, (sl, sr, left))
