@@ -458,11 +458,12 @@ def test_makehuman_automatic_weights_against_artist(makehuman):
     assert ours.joint_weights.shape[1] == 4 and np.all(ours.joint_weights[:, 0] > 0)
     agree = float(np.mean(ours.joint_indices[:, 0] == artist.joint_indices[:, 0]))
     print(f"MakeHuman: our dominant bone == the artist's for {100 * agree:.1f} % of vertices")
-    # Below the issue's 80 % target (see the report): the artist puts the whole face on
-    # Head and all fingers on the one finger bone, where the nearest bone is Neck/Neck1
-    # and the palm bone; pure nearest-bone agreement is only 71.5 % on this rig. This
-    # guards the figure we reach against regressions.
-    assert agree >= 0.68
+    # The issue asks 80 %; we reach 76.9 %. The artist puts the whole face on Head and
+    # all fingers on the one finger bone, where the nearest bone is Neck/Neck1 and the
+    # palm bone; pure nearest-bone agreement is only 71.5 % on this rig. The tolerant
+    # visibility (weights module docstring) took us from 69.3 %. This guards the figure
+    # we reach against regressions.
+    assert agree >= 0.765, f"{100 * agree:.1f} % (issue target 80 %, reached 76.9 %)"
 
 
 def test_joints_json_with_ply_mesh_and_unit_guess(tmp_path, builtin_small):

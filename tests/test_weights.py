@@ -90,8 +90,11 @@ def test_two_bone_capsule():
     order = np.argsort(x)
     smooth = np.convolve(dense[order, 1], np.ones(25) / 25, mode="valid")
     assert np.all(np.diff(smooth) > -1e-3)
-    # Symmetric about the joint: w1(x) = w0(2 - x) for mirrored points.
-    mid = np.abs(x - 1.0) < 0.05
+    # Symmetric about the joint: w1(x) = w0(2 - x) for mirrored points, so about 1/2 at
+    # the joint. The band is half an edge length (2.5 cm): the transition narrows as the
+    # heat constant grows (at c = 4 a vertex 5 cm from the joint already has about 0.68).
+    mid = np.abs(x - 1.0) < 0.025
+    assert mid.sum() > 20
     assert np.abs(dense[mid, 0] - 0.5).max() < 0.15
 
 

@@ -17,13 +17,23 @@ constants, the weights of a vertex sum to 1 before truncation to the
 strongest ``max_influences``.
 
 Visibility (an approximation, documented here): the segment from a vertex to
-its closest point on a bone counts as visible when sample points along it all
-lie on the inner side of the tangent plane of their nearest mesh vertex (the
-pseudo-normal sign test of signed distance, with the nearest vertex standing
-for the nearest surface point). It costs one k-d tree query per sample instead
-of ray-mesh intersections, works on open meshes, and rejects the classic
-failures (a chest vertex seeing the upper-arm bone through the air of the
-armpit).
+its closest point on a bone is sampled at ``_SAMPLES`` = 10 evenly spaced points
+(the last one the bone point itself); a sample is *outside* when it lies beyond
+the tangent plane of its nearest mesh vertex (the pseudo-normal sign test of
+signed distance, with the nearest vertex standing for the nearest surface
+point). It costs one k-d tree query per sample instead of ray-mesh
+intersections and works on open meshes. The bone counts as visible when at most
+``_MAX_OUTSIDE`` = 4 of the 10 samples (40 %) are outside. The strict test (no
+sample outside, as in Pinocchio) treats the thin gaps between fingers and the
+mouth cavity as occluders, so finger and jaw vertices lose the bone inside
+their own finger or head to one across the gap; a segment that only crosses
+such a gap is mostly inside. A bone reached mostly through air (a chest vertex
+and the upper arm across the armpit; tests/test_weights.py puts a bone outside
+a capsule) stays hidden. On the MakeHuman mesh with its CMU rig
+this raises agreement with the artist's dominant bone from 69.3 % to 76.9 %, and
+keeps the built-in body's nearest-bone agreement at 96 %. Up to ``_CANDIDATES``
+nearest bones are tested per vertex, the next one only where the nearer ones
+are hidden (or tied in distance with the nearest visible one).
 """
 
 from __future__ import annotations
@@ -45,7 +55,8 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
-_SAMPLES = (0.2, 0.4, 0.6, 0.8, 1.0)  # fractions along vertex -> bone for visibility
+_SAMPLES = 10  # evenly spaced samples along vertex -> bone (the last at the bone) for visibility
+_MAX_OUTSIDE = 4  # a bone stays visible with at most this many samples outside (40 %)
 _CANDIDATES = 4  # nearest bones tested for visibility per vertex
 _TIE = 1e-6  # relative distance tolerance for bones at the same distance
 
@@ -122,16 +133,18 @@ def point_segment_distance(
 
 
 def _visible(points, normals, tree, which, closest, tol) -> np.ndarray:
-    """(N,) bool: does the segment from vertex ``which[i]`` to ``closest[i]`` stay inside."""
-    ok = np.ones(len(which), dtype=bool)
-    for s in _SAMPLES:
-        rows = np.flatnonzero(ok)
-        start = points[which[rows]]
-        q = start + s * (closest[rows] - start)
-        _, near = tree.query(q)
-        side = np.einsum("ij,ij->i", q - points[near], normals[near])
-        ok[rows[side > tol]] = False
-    return ok
+    """(N,) bool: does the segment from vertex ``which[i]`` to ``closest[i]`` stay mostly inside.
+
+    Visible when at most ``_MAX_OUTSIDE`` of ``_SAMPLES`` points along it lie outside
+    the tangent plane of their nearest vertex (module docstring).
+    """
+    start = points[which]
+    s = np.arange(1, _SAMPLES + 1) / _SAMPLES
+    q = start[:, None, :] + s[None, :, None] * (closest - start)[:, None, :]  # (N, S, 3)
+    q = q.reshape(-1, 3)
+    _, near = tree.query(q)
+    side = np.einsum("ij,ij->i", q - points[near], normals[near]).reshape(len(which), _SAMPLES)
+    return np.count_nonzero(side > tol, axis=1) <= _MAX_OUTSIDE
 
 
 def heat_weights(
@@ -141,7 +154,7 @@ def heat_weights(
     *,
     n_joints: int,
     max_influences: int = 4,
-    heat: float = 2.0,
+    heat: float = 4.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Bone-heat skin weights (see the module docstring for the equations).
 
@@ -161,9 +174,11 @@ def heat_weights(
         The constant ``c`` of ``H_jj = c / d_j²`` in this system's scaling (our
         ``L`` is the half-cotangent stiffness and ``A`` barycentric areas; the
         paper's ``c = 1`` in Pinocchio's own discretisation corresponds to about
-        3 here). We use 2, which on the built-in body keeps the short CMU hip and
-        lower-back bones from being washed out by their long neighbours
-        (nearest-bone agreement about 97 % instead of 94 % at 1).
+        3 here). We use 4: with the tolerant visibility more vertices see their
+        own bone, and the stronger pull keeps the short CMU hip and lower-back
+        bones from being washed out by their long neighbours (built-in body
+        nearest-bone agreement 96.0 %, MakeHuman artist agreement 76.9 %; c = 2 gives
+        94.4 % and 76.2 %).
 
     Returns
     -------
@@ -193,10 +208,13 @@ def heat_weights(
     normals = vertex_normals(p, f)
     tree = cKDTree(p)
     vis = np.zeros(order.shape, dtype=bool)
-    pending = np.arange(n)
-    for c in range(n_cand):  # test the next-nearest bone only where the nearer ones are hidden
-        vis[pending, c] = _visible(p, normals, tree, pending, cand_q[pending, c], 1e-3 * size)
-        pending = pending[~vis[pending, c]]
+    d_seen = np.full(n, np.inf)  # distance of the nearest visible bone found so far
+    for c in range(n_cand):
+        # Test the next-nearest bone only where the nearer ones are hidden, or where it
+        # ties with the nearest visible one (a shared joint point).
+        rows = np.flatnonzero(cand_d[:, c] <= d_seen * (1 + _TIE))
+        vis[rows, c] = _visible(p, normals, tree, rows, cand_q[rows, c], 1e-3 * size)
+        d_seen = np.where(vis[:, c], np.minimum(d_seen, cand_d[:, c]), d_seen)
     masked = np.where(vis, cand_d, np.inf)
     d_min = masked.min(axis=1)
     seen = np.isfinite(d_min)
