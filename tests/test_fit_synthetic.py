@@ -135,14 +135,14 @@ def own(template, tmp_path_factory):
     fitted = np.array(body.GetPointsAttr().Get(), dtype=np.float64)
     px_fit = project_with_stage_camera(stage, fitted)
     px_true = camera.world_to_pixel(template.points)
-    return runs, px_true, px_fit
+    return runs, px_true, px_fit, camera
 
 
 def test_fit_to_its_own_projection(template, own):
     """The template's own picture: little should move; no front-facing triangle flips
     (issue 5's invariant; before the orientation repair 11-14 edge-on slivers did); the
     same run twice writes the same bytes."""
-    runs, px_true, px_fit = own
+    runs, px_true, px_fit, camera = own
     moves = np.linalg.norm(px_fit - px_true, axis=1)
 
     def areas(px):  # signed areas as the camera sees them (y up)
@@ -151,13 +151,25 @@ def test_fit_to_its_own_projection(template, own):
         return 0.5 * (u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
 
     before, after = areas(px_true), areas(px_fit)
-    front = before > 0
+    # The stage stores float32 points: a triangle's facing is defined only above the
+    # rounding of its area, |delta| <= perimeter x ulp (about 1e-3 px^2 here). Below it
+    # (60 edge-on slivers, down to 3e-7 px^2) even the rest shape, shifted by a
+    # millimetre and rounded, flips some; above it, none - checked here.
+    ulp = float(np.spacing(np.float32(np.abs(template.points).max()))) / camera.meters_per_pixel
+    corners = px_true[template.faces]  # (F, 3, 2)
+    perimeter = np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2).sum(axis=1)
+    resolution = perimeter * ulp
+    shift = np.array([1e-3, -1e-3, 1e-3])
+    rounded = (template.points + shift).astype(np.float32).astype(np.float64) - shift
+    assert not np.any((before > resolution) & (areas(camera.world_to_pixel(rounded)) <= 0))
+    front = before > resolution
     flipped = front & (after <= 0)
     flip_area = before[flipped].sum() / before[front].sum()
     print(f"\nown projection: max move {moves.max():.3f} px, p99 "
           f"{np.percentile(moves, 99):.3f}, median {np.median(moves):.4f}; front-facing flips "
           f"{flipped.sum()} of {front.sum()} ({flip_area:.1e} of the front area; largest "
-          f"flipped {before[flipped].max() if flipped.any() else 0:.2e} px^2)")  # fmt: skip
+          f"flipped {before[flipped].max() if flipped.any() else 0:.2e} px^2; "
+          f"{np.sum((before > 0) & ~front)} below the float32 resolution not counted)")  # fmt: skip
     assert moves.max() < 0.9 and np.median(moves) < 0.3
     assert flipped.sum() == 0, f"{flipped.sum()} front-facing triangles flip ({flip_area:.1e})"
     # deterministic: every file written twice is byte-identical
@@ -170,5 +182,5 @@ def test_fit_to_its_own_projection_within_half_a_pixel(own):
     contour is traced on the coverage matte's 0.5 iso-line and the silhouette vertices
     are measured along the template's projection traced the same way; before both
     (binary mask, arc lengths along the silhouette polyline) it was 0.84 px."""
-    _, px_true, px_fit = own
+    _, px_true, px_fit, _ = own
     assert np.linalg.norm(px_fit - px_true, axis=1).max() <= 0.5
