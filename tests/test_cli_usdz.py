@@ -47,3 +47,21 @@ def test_usdz_never_overwrites_an_input(tmp_path, run_cli, cmd):
     r = run_cli(cmd, src, "-o", tmp_path / "t.usda", "--usdz")
     assert r.code == 1 and "overwrite an input" in r.err
     assert src.read_bytes() == before
+
+
+def test_render_reads_textures_inside_a_usdz(tmp_path, run_cli, fitted_stage):
+    """A fitted character packaged as .usdz renders exactly like its .usda: the texture
+    and the plate are read from inside the package (through Ar), not reported missing."""
+    import numpy as np
+
+    from usdanim.image.io import read_picture
+    from usdanim.usd.stage import package_usdz
+
+    package = package_usdz(fitted_stage, tmp_path / "character.usdz")
+    images = []
+    for src, name in ((fitted_stage, "a.png"), (package, "b.png")):
+        r = run_cli("render", src, "-o", tmp_path / name, "--size", "96x144")
+        assert r.code == 0 and "not found" not in r.err, r.err
+        images.append(np.asarray(read_picture(tmp_path / name).rgb))
+    assert images[0].std() > 0.05  # textured, not one flat colour
+    assert np.array_equal(images[0], images[1])

@@ -38,6 +38,7 @@ Textures are decoded to linear light here (sRGB unless the shader says
 from __future__ import annotations
 
 import logging
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -439,7 +440,7 @@ class StageScene:
         texture, tex_path = None, None
         file = info.get("file")
         if file is not None and has_uv:
-            if not file or not Path(file).is_file():
+            if not file or not (Path(file).is_file() or _in_package(file)):
                 log.warning(
                     "%s: texture %s not found; using the surface colour",
                     prim.GetPath(),
@@ -456,7 +457,8 @@ class StageScene:
 
         key = f"{file}|{info.get('colorspace')}|{info.get('scale')}|{info.get('bias')}"
         if key not in self._textures:
-            pic = read_picture(file, max_side=4096, what="texture")
+            with _local_file(file) as local:
+                pic = read_picture(local, max_side=4096, what="texture")
             integer = "lin" not in pic.colorspace.lower()  # 8/16-bit files read as sRGB
             if info.get("colorspace") == "raw" and integer:
                 rgb = np.asarray(pic.rgb, dtype=np.float32)
@@ -603,6 +605,36 @@ def _shader_input(shader: UsdShade.Shader, name: str, default) -> dict:
         if source.GetIdAttr().Get() == "UsdUVTexture":
             info.update(_uv_texture(source))
     return info
+
+
+def _in_package(resolved: str) -> bool:
+    """Is ``resolved`` a file inside a package (``/path/a.usdz[0/tex.png]``) that exists."""
+    from pxr import Ar
+
+    return (
+        resolved.endswith("]")
+        and "[" in resolved
+        and bool(Ar.GetResolver().OpenAsset(Ar.ResolvedPath(resolved)))
+    )
+
+
+@contextmanager
+def _local_file(resolved: str):
+    """A path OpenImageIO can open for a resolved asset path: the file itself, or a
+    member of a .usdz package (read through Ar) copied to a temporary file."""
+    if not _in_package(resolved):
+        yield resolved
+        return
+    import tempfile
+
+    from pxr import Ar
+
+    data = Ar.GetResolver().OpenAsset(Ar.ResolvedPath(resolved)).GetBuffer()
+    suffix = Path(resolved[resolved.rindex("[") + 1 : -1]).suffix
+    with tempfile.TemporaryDirectory(prefix="usdanim-") as folder:
+        local = Path(folder) / f"texture{suffix}"
+        local.write_bytes(data)
+        yield str(local)
 
 
 def _uv_texture(tex: UsdShade.Shader) -> dict:
