@@ -89,6 +89,8 @@ def test_mp4_has_every_frame(stage_file, tmp_path, run_cli):
     assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 5
     assert (cap.get(cv2.CAP_PROP_FRAME_WIDTH), cap.get(cv2.CAP_PROP_FRAME_HEIGHT)) == (64, 48)
     assert cap.get(cv2.CAP_PROP_FPS) == pytest.approx(96.0)  # 24 tcps / step 0.25
+    fourcc = int(cap.get(cv2.CAP_PROP_FOURCC)).to_bytes(4, "little").decode().lower()
+    assert fourcc in ("avc1", "h264"), fourcc  # H.264, what every player reads
     frames = []
     while True:
         ok, frame = cap.read()

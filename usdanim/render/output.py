@@ -5,9 +5,10 @@ Frames arrive as the raster's linear, premultiplied RGBA float32 (H, W, 4).
 - **PNG**: 8-bit sRGB with straight alpha (RGBA when the frame has any
   transparency, else RGB), through OpenImageIO.
 - **EXR**: half-float linear RGBA, premultiplied (the EXR convention).
-- **MP4**: ``cv2.VideoWriter`` with the ``mp4v`` (MPEG-4 Part 2) codec, the
-  one this OpenCV build encodes without extra libraries (its H.264 encoders
-  need hardware or libraries it does not have); 8-bit sRGB, any transparency
+- **MP4**: H.264 (libx264, yuv420p, CRF 18, ``+faststart``, bit-exact flags so
+  the same frames give the same bytes) through the ffmpeg that the
+  ``imageio-ffmpeg`` wheel ships (OpenCV's wheels encode only MPEG-4 Part 2,
+  which browsers and QuickTime do not play); 8-bit sRGB, any transparency
   flattened over the ``matte`` colour.
 - **GIF**: OpenImageIO's GIF writer (one subimage per frame, looping, its own
   palette per frame), frames as for MP4.
@@ -147,24 +148,48 @@ class MovieWriter:
         elif self._size != (w, h):
             raise ValueError("every frame of a movie must have the same size")
         if self.suffix == ".mp4":
-            self._writer.write(np.ascontiguousarray(pixels[..., ::-1]))  # OpenCV wants BGR
+            self._writer.send(np.ascontiguousarray(pixels).tobytes())  # rgb24 rows
         else:
             self._write_gif_frame(pixels)
         self.count += 1
 
     def _open(self, w: int, h: int) -> None:
         if self.suffix == ".mp4":
-            import cv2
+            import imageio_ffmpeg
 
             if w % 2 or h % 2:
                 raise InputError(
                     f"MP4 frames need an even width and height, got {w}x{h}; change --size",
                     path=self.path,
                 )
-            fourcc = cv2.VideoWriter_fourcc(*"mp4v")
-            self._writer = cv2.VideoWriter(str(self._tmp), fourcc, self.fps, (w, h))
-            if not self._writer.isOpened():
-                raise ProcessingError(f"OpenCV cannot open an mp4v video writer for {self.path}")
+            self._writer = imageio_ffmpeg.write_frames(
+                str(self._tmp),
+                (w, h),
+                fps=self.fps,
+                codec="libx264",
+                pix_fmt_out="yuv420p",
+                quality=None,
+                macro_block_size=1,  # sizes are checked even above; never rescale
+                output_params=[
+                    "-crf",
+                    "18",
+                    "-preset",
+                    "medium",
+                    "-movflags",
+                    "+faststart",
+                    "-fflags",
+                    "+bitexact",
+                    "-flags:v",
+                    "+bitexact",
+                    "-map_metadata",
+                    "-1",
+                ],  # fmt: skip
+                ffmpeg_log_level="error",
+            )
+            try:
+                self._writer.send(None)  # starts ffmpeg
+            except (OSError, RuntimeError) as e:
+                raise ProcessingError(f"ffmpeg cannot write {self.path}: {e}") from e
         else:
             import OpenImageIO as oiio  # noqa: N813 (the conventional name)
 
@@ -192,7 +217,7 @@ class MovieWriter:
         try:
             if self._writer is not None:
                 if self.suffix == ".mp4":
-                    self._writer.release()
+                    self._writer.close()  # waits for ffmpeg to finish the file
                 else:
                     self._writer.close()
             if exc_type is None and self.count == 0:
