@@ -51,6 +51,13 @@ def _round_trip(src, tmp_path, options, mpu, z_up, *, suffix=".usdc"):
     ours = world_positions(after)[:, _by_name(after, names)] * 0.01
     _assert_close(ours, want)
 
+    # each joint's Euler order comes back as the source had it (recorded by bvh2usd)
+    def rotations(bvh):
+        return {j.name: "".join(c[0] for c in j.channels if c.endswith("rotation"))
+                for j in bvh.joints if j.channels}  # fmt: skip
+
+    assert rotations(after) == rotations(before)
+
 
 @pytest.mark.parametrize(("name", "options", "mpu", "z_up"), SHARED, ids=[s[0] for s in SHARED])
 def test_round_trip_shared(shared_data, tmp_path, name, options, mpu, z_up):

@@ -406,7 +406,22 @@ def bvh_to_usd(
     motion = bvh.to_motion(end_sites=options.end_sites)
     comment = f"converted by usdanim bvh2usd from {Path(src).name}"
     stage = motion_to_stage(motion, options, name=str(src), comment=comment)
+    _record_rotation_orders(stage, bvh.rotation_orders())
     return save_stage(stage, dst)
+
+
+def _record_rotation_orders(stage, orders: dict[str, str]) -> None:
+    """Keep each joint's source Euler order on the Skeleton (ATTR_BVH_ROTATION_ORDERS)."""
+    from pxr import Sdf, Vt
+
+    from usdanim.names import ATTR_BVH_ROTATION_ORDERS, ATTR_ORIGINAL_JOINT_NAMES
+    from usdanim.usd.motion_stage import SKELETON_PATH
+
+    prim = stage.GetPrimAtPath(SKELETON_PATH)
+    names = prim.GetAttribute(ATTR_ORIGINAL_JOINT_NAMES).Get()
+    attr = prim.CreateAttribute(ATTR_BVH_ROTATION_ORDERS, Sdf.ValueTypeNames.StringArray,
+                                custom=True)  # fmt: skip
+    attr.Set(Vt.StringArray([orders.get(str(n), "") for n in names]))
 
 
 def _bvh_names(names: tuple[str, ...]) -> tuple[str, ...]:
@@ -442,7 +457,9 @@ def usd_to_bvh(
     units
         Length unit of the BVH file (key of :data:`UNITS`), default centimetres.
     rotation_order
-        Euler order of every joint's channels (e.g. ``"ZXY"``, the default).
+        Euler order of every joint's channels (e.g. ``"ZXY"``). None: each joint's
+        order in the BVH file the stage was converted from, when bvh2usd recorded
+        it (``usdanim:bvh:rotationOrders`` on the Skeleton), else ``"ZXY"``.
 
     The motion is exported in world space, Y up (see
     :func:`usdanim.usd.anim.read_skel_animation_source`).
@@ -467,6 +484,9 @@ def usd_to_bvh(
         source = read_skel_animation_source(stage, skeleton=skeleton)
     except InputError as exc:
         raise InputError(exc.message, path=src, element=exc.element) from None
+    orders: str | dict[str, str] = order
+    if rotation_order is None:
+        orders = _recorded_rotation_orders(stage, source, default=order)
     motion = _scaled(source.motion, 1.0 / UNITS[units])
     skel = motion.skeleton
     motion = replace(
@@ -476,8 +496,24 @@ def usd_to_bvh(
     # noise of the USD file) count as not moving: no position channels for them.
     first = motion.world_matrices()[0, :, 3, :3]
     size = float(np.max(first.max(axis=0) - first.min(axis=0), initial=0.0))
-    bvh = BvhFile.from_motion(motion, rotation_order=order, tolerance=max(1e-6 * size, 1e-9))
+    if isinstance(orders, dict):  # keyed by the names the BVH file gets
+        orders = dict(zip(motion.skeleton.names, orders.values(), strict=True))
+    bvh = BvhFile.from_motion(motion, rotation_order=orders, tolerance=max(1e-6 * size, 1e-9))
     return write_bvh(bvh, dst)
+
+
+def _recorded_rotation_orders(stage, source, *, default: str) -> str | dict[str, str]:
+    """Per-joint orders bvh2usd kept on the Skeleton, in ``source``'s joint order, with
+    ``default`` for joints it had none for; ``default`` alone when none were kept."""
+    from usdanim.names import ATTR_BVH_ROTATION_ORDERS
+
+    attr = stage.GetPrimAtPath(source.skeleton_path).GetAttribute(ATTR_BVH_ROTATION_ORDERS)
+    kept = list(attr.Get() or []) if attr and attr.HasAuthoredValue() else []
+    names = source.motion.skeleton.names
+    if len(kept) != len(names):
+        return default
+    ok = [str(o).upper() if sorted(str(o).upper()) == ["X", "Y", "Z"] else default for o in kept]
+    return dict(zip(names, ok, strict=True))
 
 
 # -- batch ---------------------------------------------------------------------

@@ -84,6 +84,9 @@ FIT_PATH = "/Fit"
 
 # Custom attributes outside the applied schema.
 ATTR_ORIGINAL_JOINT_NAMES = "usdanim:originalJointNames"
+#: On a Skeleton made by bvh2usd: each joint's Euler channel order in the source BVH
+#: ("ZXY"; "" for a joint without rotation channels), so usd2bvh writes it back alike.
+ATTR_BVH_ROTATION_ORDERS = "usdanim:bvh:rotationOrders"
 
 # The applied API schemas (schemas/schema.usda) and their properties.
 PICTURE_API = "UsdanimPictureAPI"

@@ -36,9 +36,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--order",
-        default="ZXY",
+        default=None,
         metavar="XYZ",
-        help="Euler rotation order of the channels (default ZXY)",
+        help="Euler rotation order of every joint's channels (default: each joint's order "
+        "in the BVH the stage came from, when bvh2usd recorded it, else ZXY)",
     )
 
 
