@@ -216,3 +216,21 @@ def test_loop_parameters_on_an_outline_are_foot_point_arcs():
     par, period = loop_parameters(s, RECT)
     assert period == pytest.approx(12.0)
     np.testing.assert_allclose(par, [0.5, 5.0, 8.0, 10.5])
+
+
+def test_a_far_notch_is_left_unmatched_when_notches_are_cheaper_to_skip():
+    # two tips in place, one notch 0.3 (of the scale) from its counterpart:
+    # matching it costs 0.3; leaving both notches unmatched costs 2 x notch skip
+    a_xy = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
+    b_xy = np.array([[0.0, 0.0], [1.0, 0.3], [2.0, 0.0]])
+    kinds = np.array([TIP, NOTCH, TIP])
+    plain = match_landmarks(a_xy, kinds, b_xy, kinds, scale=1.0, skip_cost=0.2)
+    assert plain.tolist() == [[0, 0], [1, 1], [2, 2]]  # 0.3 < 0.4
+    cheap = match_landmarks(a_xy, kinds, b_xy, kinds, scale=1.0, skip_cost=0.2,
+                            notch_skip_cost=0.1)  # fmt: skip
+    assert cheap.tolist() == [[0, 0], [2, 2]]  # 0.2 < 0.3: the notch has no counterpart
+    # a tip that far is still matched: its skip cost is unchanged
+    b_tip = np.array([[0.0, 0.3], [1.0, 0.0], [2.0, 0.0]])
+    tips = match_landmarks(a_xy, kinds, b_tip, kinds, scale=1.0, skip_cost=0.2,
+                           notch_skip_cost=0.1)  # fmt: skip
+    assert tips.tolist() == [[0, 0], [1, 1], [2, 2]]

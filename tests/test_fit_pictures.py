@@ -71,11 +71,6 @@ def test_six_armed_character_is_not_a_humanoid(shared_data):
     pytest.skip(f"ad_char5 is a six-armed bug (28 joints); {len(roles)} roles map to a humanoid")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the skier's left arm crosses the body: needs per-part contour loops (paper 3), "
-    "not done yet; measured IoU 0.81, joint error 8.7 % with the joints",
-)
 def test_coco_skier(template, shared_data):
     import cv2
 
@@ -94,4 +89,5 @@ def test_coco_skier(template, shared_data):
     result = fit_template(template, _contour(mask), (w, h), joints2d=joints)
     iou, err = _score(template, mask, joints, result)
     print(f"coco 785: IoU {iou:.4f}, mean joint error {err:.2%} of the height")
-    assert iou >= 0.93 and err <= 0.05
+    assert iou >= 0.93
+    assert err <= 0.05

@@ -65,12 +65,6 @@ def test_six_armed_character_is_skipped(shared_data):
     )
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the skier's left arm lies in front of the body, inside its outline: the "
-    "template's arm is pulled out to the body's contour. Needs per-part contour loops "
-    "(paper section 3), and COCO gives one polygon. Measured: IoU 0.808, joint error 8.7 %",
-)
 def test_coco_skier(run_cli, tmp_path, shared_data, skeleton):
     import cv2
 
@@ -91,4 +85,5 @@ def test_coco_skier(run_cli, tmp_path, shared_data, skeleton):
                                 (w, h), picture_name="000000000785.jpg")  # fmt: skip
     print(f"\ncoco 785: IoU {score:.4f} through the stage's camera, mean joint error "
           f"{err:.2%} of the height")  # fmt: skip
-    assert score >= 0.93 and err <= 0.05
+    assert score >= 0.93
+    assert err <= 0.05

@@ -169,12 +169,14 @@ def match_landmarks(
     *,
     scale: float,
     skip_cost: float = 0.2,
+    notch_skip_cost: float | None = None,
 ) -> np.ndarray:
     """Cyclic-order-preserving matching of two landmark sequences.
 
     Minimises ``Σ |a - b| / scale`` over matched pairs (same kind only) plus
-    ``skip_cost`` per unmatched landmark, over every monotone matching of the
-    two cycles (each rotation of ``b`` aligned by dynamic programming).
+    ``skip_cost`` per unmatched tip and ``notch_skip_cost`` (default: the
+    same) per unmatched notch, over every monotone matching of the two
+    cycles (each rotation of ``b`` aligned by dynamic programming).
 
     Returns
     -------
@@ -186,21 +188,25 @@ def match_landmarks(
         return np.zeros((0, 2), dtype=np.int64)
     cost = np.linalg.norm(a_xy[:, None, :] - b_xy[None, :, :], axis=2) / scale
     cost[a_kind[:, None] != b_kind[None, :]] = np.inf
+    ns = skip_cost if notch_skip_cost is None else notch_skip_cost
+    skip_a = np.where(np.asarray(a_kind) == NOTCH, ns, skip_cost)
+    skip_b_all = np.where(np.asarray(b_kind) == NOTCH, ns, skip_cost)
     best_total, best_pairs = np.inf, []
     for r in range(nb):
         order = (r + np.arange(nb)) % nb
         c = cost[:, order]
+        skip_b = skip_b_all[order]
         dp = np.zeros((na + 1, nb + 1))
-        dp[:, 0] = np.arange(na + 1) * skip_cost
-        dp[0, :] = np.arange(nb + 1) * skip_cost
+        dp[1:, 0] = np.cumsum(skip_a)
+        dp[0, 1:] = np.cumsum(skip_b)
         move = np.zeros((na + 1, nb + 1), dtype=np.int8)
         move[1:, 0], move[0, 1:] = 1, 2
         for i in range(1, na + 1):
             for j in range(1, nb + 1):
                 options = (
                     dp[i - 1, j - 1] + c[i - 1, j - 1],
-                    dp[i - 1, j] + skip_cost,
-                    dp[i, j - 1] + skip_cost,
+                    dp[i - 1, j] + skip_a[i - 1],
+                    dp[i, j - 1] + skip_b[j - 1],
                 )
                 m = int(np.argmin(options))
                 dp[i, j], move[i, j] = options[m], m
@@ -426,6 +432,7 @@ def auto_anchors(
     outline: np.ndarray | None = None,
     min_depth: float = 0.04,
     skip_cost: float = 0.2,
+    notch_skip_cost: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Automatic anchors between a projected silhouette loop and a contour loop.
 
@@ -461,7 +468,8 @@ def auto_anchors(
     ri, rk, ra = find_landmarks(ref, min_depth=min_depth)
     ci, ck, ca = find_landmarks(c, min_depth=min_depth)
     scale = float(np.max(np.ptp(c, axis=0)))
-    pairs = match_landmarks(ref[ri], rk, c[ci], ck, scale=scale, skip_cost=skip_cost)
+    pairs = match_landmarks(ref[ri], rk, c[ci], ck, scale=scale, skip_cost=skip_cost,
+                            notch_skip_cost=notch_skip_cost)  # fmt: skip
     if len(pairs) == 0:
         lm_ref = np.array([r_cum[int(np.argmax(ref[:, 1]))]])
         lm_c = np.array([cum[int(np.argmax(c[:, 1]))]])

@@ -7,6 +7,14 @@ skin (5, 4.2), the skeleton (6, 4.3) and the thickness (7, 4.4). Step 8
 (texture) is not here. With 2D joints the placement is least squares on
 them instead of the bounds.
 
+Between 2 and 3, when the posed template is clearly thinner or fatter than
+the picture (per bone and side, measured in picture pixels across each bone:
+:mod:`usdanim.fit.girth`), steps 3-4 (loop, landmarks, arc lengths) work on
+a copy whose in-plane offsets from the bones are scaled to the picture's
+half-widths (world x, y; z untouched), so an arm lying over a bulky body
+has no armpit notch the contour lacks. Steps 5-7 start from the posed
+template itself. Without a clear difference nothing changes, bit for bit.
+
 Frames: the template keeps its metric size and stays where it is in the
 world; the :class:`~usdanim.camera.PictureCamera` absorbs the picture's scale
 (DESIGN.md). Contour and correspondence positions are picture pixels (x
@@ -28,6 +36,7 @@ import numpy as np
 from usdanim.camera import PictureCamera
 from usdanim.errors import InputError
 from usdanim.fit.correspond import auto_anchors, loop_parameters, spread, user_anchors
+from usdanim.fit.girth import girth_ratios, scale_girth
 from usdanim.fit.place import similarity_from_points
 from usdanim.fit.polyline import as_loop, points_at, signed_area
 from usdanim.fit.silhouette import outer_silhouette_loop
@@ -65,6 +74,19 @@ class FitOptions:
     skip_cost
         Landmark matching: cost of leaving a landmark unmatched (fraction of
         the figure's size a matched pair may be apart is about twice this).
+    notch_skip_cost
+        The same for a notch (neck, armpit, crotch). Lower than for a tip: a
+        notch is a sharply placed point while tips move with limb lengths, and
+        a template notch far from every contour notch has no counterpart (an
+        arm lying over the body leaves no armpit in the outline); measured on
+        the COCO skier, pairing one anyway folds the arm. At 0.1 a notch pair
+        more than 0.2 of the figure's size apart is left unmatched (measured:
+        the skier's false armpit-waist pair is 0.229 apart after the girth
+        step, ad_char1's farthest true notch pair 0.203: a narrow margin).
+    girth
+        Whether steps 3-4 may use the template shaped like the picture
+        (:mod:`usdanim.fit.girth`; it acts only when the template is clearly
+        thinner or fatter than the picture).
     correspondence_tolerance
         How far (pixels) a given correspondence may lie from the contour.
     reference
@@ -78,8 +100,10 @@ class FitOptions:
     spacing: str = "length"
     min_depth: float = 0.04
     skip_cost: float = 0.2
+    notch_skip_cost: float = 0.1
     correspondence_tolerance: float = 3.0
     reference: str = "traced"
+    girth: bool = True
 
     def __post_init__(self) -> None:
         if self.spacing not in ("length", "paper"):
@@ -227,6 +251,17 @@ def _camera_from_joints(template, joints2d: Mapping[str, Sequence[float]], width
     return PictureCamera(width, height, s, ((width / 2 - tx) * s, -(ty + height / 2) * s), plane_z)
 
 
+def _girth(points, faces, joints, parents, camera: PictureCamera, contour_px: np.ndarray):
+    """Girth ratios of the contour's filled polygon over the mesh's projection."""
+    import cv2
+
+    pic = np.zeros((camera.height, camera.width), np.uint8)
+    # fillPoly puts integer coordinates on pixel centres: ours are at +0.5
+    cv2.fillPoly(pic, [np.round((contour_px - 0.5) * 16).astype(np.int32)], 1, shift=4)
+    tpl = template_mask(points, faces, camera)
+    return girth_ratios(pic > 0, tpl, camera.world_to_pixel(joints), parents)
+
+
 def fit_template(
     template,
     contour: np.ndarray,
@@ -309,11 +344,23 @@ def fit_template(
         camera = PictureCamera.fit_to_pixels(width, height, c_px, pts[:, :2], plane_z=plane_z)
     c_world = camera.pixel_to_world(c_px)
 
-    # 3. silhouette loop on the welded mesh
+    # 3. silhouette loop on the welded mesh. Traced on the template shaped like
+    # the picture (girth adapted: usdanim.fit.girth) when it is clearly thinner
+    # or fatter, so its notches are where the picture's are; steps 3-4 use that
+    # shape, the skin fit (5) starts from the posed template itself
     rep, inverse, wf = weld(pts, template.faces)
     wp = pts[rep]
-    loop = outer_silhouette_loop(wp, wf)
-    s_xy = wp[loop, :2]
+    idx = np.asarray(template.joint_indices)[rep]
+    wts = np.asarray(template.joint_weights)[rep]
+    shaped = wp
+    if opts.girth:
+        girth = _girth(wp, wf, joints, parents, camera, c_px)
+        if girth.active:
+            shaped = scale_girth(wp, joints, parents, idx, wts, girth.ratio)
+            log.info("fit: girth adapted for the correspondences (ratios %.2f..%.2f)",
+                     girth.ratio.min(), girth.ratio.max())  # fmt: skip
+    loop = outer_silhouette_loop(shaped, wf)
+    s_xy = shaped[loop, :2]
 
     # 4. correspondences and the 4.1 spreading. The reference the silhouette
     # vertices are measured along is the template's projection traced like the
@@ -325,7 +372,7 @@ def fit_template(
     # along the traced outline.
     outline = None
     if opts.reference == "traced":
-        outline = traced_outline(wp, wf, camera, len(c_px))
+        outline = traced_outline(shaped, wf, camera, len(c_px))
     if correspondences is not None:
         verts = []
         for k, (v, _) in enumerate(correspondences):
@@ -344,7 +391,8 @@ def fit_template(
         arcs = arcs_px * camera.meters_per_pixel
     else:
         pos, arcs = auto_anchors(s_xy, c_world, outline=outline, min_depth=opts.min_depth,
-                                 skip_cost=opts.skip_cost)  # fmt: skip
+                                 skip_cost=opts.skip_cost,
+                                 notch_skip_cost=opts.notch_skip_cost)  # fmt: skip
     params = loop_parameters(s_xy, outline) if opts.spacing == "length" else None
     targets = spread(len(loop), pos, arcs, c_world, spacing=opts.spacing, parameters=params)
 
@@ -360,13 +408,11 @@ def fit_template(
                  "by the orientation repair", flipped)  # fmt: skip
 
     # 6. skeleton fit
-    idx = np.asarray(template.joint_indices)[rep]
-    wts = np.asarray(template.joint_weights)[rep]
     binding = bind_joints(wp, wf, joints, parents, idx, wts)
     joints_xy = apply_binding(binding, wf, fitted_xy)
 
     # 7. thickness
-    d0 = bone_distances(s_xy, loop, joints, parents, idx, wts)
+    d0 = bone_distances(wp[loop, :2], loop, joints, parents, idx, wts)
     d1 = bone_distances(fitted_xy[loop], loop, joints_xy, parents, idx, wts)
     th = thickness_ratios(d0, d1, parents, min_distance=1e-3 * template.height)
     new_wp, new_joints = adjust_depth(wp, fitted_xy, joints, joints_xy, parents, idx, wts,
