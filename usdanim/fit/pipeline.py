@@ -79,10 +79,15 @@ class FitOptions:
         notch is a sharply placed point while tips move with limb lengths, and
         a template notch far from every contour notch has no counterpart (an
         arm lying over the body leaves no armpit in the outline); measured on
-        the COCO skier, pairing one anyway folds the arm. At 0.1 a notch pair
-        more than 0.2 of the figure's size apart is left unmatched (measured:
-        the skier's false armpit-waist pair is 0.229 apart after the girth
-        step, ad_char1's farthest true notch pair 0.203: a narrow margin).
+        the COCO skier, pairing one anyway folds the arm. At 0.08 a notch pair
+        more than 0.16 of the figure's size apart is left unmatched. Measured
+        after the girth step on the real pictures: the template's armpit
+        paired with the contour's waist (no armpit there) is 0.229 apart on
+        the skier and 0.203 on ad_char1; the farthest true notch pair is
+        0.117 (ad_char1's other armpit). Results are the same at 0.08 and
+        0.1; at 0.05 that true pair is left out too (ad_char1's joints 5.1 %),
+        at 0.12 the skier's false pair is matched again (IoU 0.93, joints
+        5.6 %).
     girth
         Whether steps 3-4 may use the template shaped like the picture
         (:mod:`usdanim.fit.girth`; it acts only when the template is clearly
@@ -100,7 +105,7 @@ class FitOptions:
     spacing: str = "length"
     min_depth: float = 0.04
     skip_cost: float = 0.2
-    notch_skip_cost: float = 0.1
+    notch_skip_cost: float = 0.08
     correspondence_tolerance: float = 3.0
     reference: str = "traced"
     girth: bool = True
