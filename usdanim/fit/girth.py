@@ -6,13 +6,13 @@ much thinner than the character (a skier's bulky jacket), its arm hangs
 *beside* its torso with an armpit notch where the picture's arm lies over the
 body and the contour has none; the matching then pairs that armpit with some
 other notch far lower (the waist) and the skin fit folds the arm. Measured on
-the COCO skier (``tests/test_fit_real.py``): IoU 0.81 and a mean joint error
-of 8.7 % of the height. So the silhouette loop, its landmarks and its arc
+the COCO skier (``tests/test_fit_real.py``): IoU 0.85 and a mean joint error
+of 8.2 % of the height. So the silhouette loop, its landmarks and its arc
 lengths (steps 3-4) are taken on the template *shaped like the picture*; the
 skin fit (5) then starts from the posed template itself, whose triangles this
 rough shaping does not have to keep (it folds a few hundred of them at
-crotch, feet and hands on the skier; as the rest shape of the fit it made the
-IoU worse, 0.66).
+crotch, feet and hands on the skier; used as the rest shape of the fit, an
+earlier form of this measure brought the skier's IoU down to 0.66).
 
 Measure, in picture pixels. The picture's mask is the contour polygon filled;
 the template's is its projection. For each bone (the segments from its joint
@@ -47,9 +47,22 @@ ratio beyond ``threshold`` (1.5) or its inverse and its half-widths at least
 unchanged, bit for bit (a template fitted to its own projection, or the
 synthetic copies 20 % wider, are not touched).
 
-Measured (``tests/test_fit_real.py``, the built-in template): COCO skier IoU
-0.81 -> 0.96, joint error 8.7 % -> 4.6 % of the height; ad_char1 and ad_char2
-no worse (their jackets and dress are fatter than the template too).
+Measured (``fit_template`` as in ``tests/test_fit_pictures.py``, built-in
+template; IoU / mean joint error over the height), without -> with this step,
+at the notch skip cost 0.2 and at the default 0.08
+(:class:`usdanim.fit.pipeline.FitOptions`):
+
+=========  =====================================  =====================================
+picture    notch skip 0.2                          notch skip 0.08 (default)
+=========  =====================================  =====================================
+COCO 785   0.851 / 8.2 %  ->  0.930 / 5.6 %        0.906 / 7.4 %  ->  0.962 / 4.6 %
+ad_char1   0.995 / 4.5 %  ->  0.994 / 3.6 %        0.994 / 4.8 %  ->  0.994 / 3.9 %
+ad_char2   0.937 / 2.6 %  ->  0.950 / 2.2 %        0.937 / 2.6 %  ->  0.950 / 2.2 %
+=========  =====================================  =====================================
+
+The skier needs both: shaped, the template's armpit still pairs with the
+contour's waist at 0.2 (its forearm and hand hang out further than the
+picture's, so the shaped outline keeps a smaller armpit pocket).
 """
 
 from __future__ import annotations
