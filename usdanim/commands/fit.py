@@ -1,9 +1,19 @@
-"""``usdanim fit``: fit a rigged template to the character in a picture (paper 4.1-4.5)."""
+"""``usdanim fit``: fit a rigged template to the character in a picture (paper 4.1-4.5).
+
+With ``--image DIR`` it fits every character in a folder (one level deep,
+sorted by name) into ``-o OUTDIR/``: AnimatedDrawings subfolders
+(``texture.png``, ``mask.png``, ``char_cfg.yaml``) and loose pictures with
+optional ``<stem>_mask.png`` and ``<stem>_joints.json|yaml`` sidecars; see
+:mod:`usdanim.fit.batch`.
+"""
 
 from __future__ import annotations
 
 import argparse
 import logging
+import sys
+
+from usdanim.commands._types import whole_number
 
 NAME = "fit"
 HELP = "fit a rigged template to the character in a picture: a textured UsdSkel character"
@@ -14,6 +24,7 @@ EXAMPLES = """\
   usdanim fit --image photo.jpg --mask m.png --joints coco.json -o c.usda --usdz
   usdanim fit --image pic.png -o c.usda --correspondences c.json
   usdanim fit --from character.usda -o refit.usda               # after editing the record
+  usdanim fit --image pictures/ -o characters/ --template tpl.usda --jobs 2
 
 Writes OUT (the character under /Character, the picture camera and plate under
 /Picture, the fitting record under /Fit) and beside it OUT_STEM_texture.png,
@@ -26,21 +37,43 @@ char_cfg.yaml or a COCO keypoints file; it poses the template to the picture.
 "point": [x, y]}, ...]} (silhouette vertices and where they go on the outline).
 --from re-runs the fit from a stage written by usdanim fit, reusing its contour,
 camera and correspondences (usdanim:fit:anchors:points, which you may edit).
-Pixel coordinates are the picture's, x right, y down, from its top-left corner."""
+Pixel coordinates are the picture's, x right, y down, from its top-left corner.
+
+Folder mode (--image DIR, -o OUTDIR/, created if missing): every character in
+DIR, one level deep, sorted by name - a subfolder holding texture.png, mask.png
+and char_cfg.yaml (the AnimatedDrawings layout; named after the subfolder;
+other subfolders are skipped), and each picture (.png .jpg .jpeg .tif .tiff
+.exr, not named *_mask.*) with optional sidecars <stem>_mask.png (else the
+automatic cut-out) and <stem>_joints.json or <stem>_joints.yaml (named after
+its stem). Each is written as OUTDIR/<name>.<format> (--format, default usda)
+with its side files, as one `usdanim fit --image ... -o OUTDIR/<name>.usda`
+would. A character that fails is reported (one line) and writes nothing; the
+others are still written; the exit code is then 1. --jobs N fits in N worker
+processes (the same files whatever N)."""
 
 log = logging.getLogger("usdanim.commands.fit")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     start = parser.add_mutually_exclusive_group(required=True)
-    start.add_argument("--image", metavar="PICTURE", help="PNG, JPEG, TIFF, EXR ... picture")
+    start.add_argument(
+        "--image",
+        metavar="PICTURE",
+        help="PNG, JPEG, TIFF, EXR ... picture, or a folder of characters",
+    )
     start.add_argument(
         "--from",
         dest="from_stage",
         metavar="STAGE",
         help="re-run from a stage written by usdanim fit",
     )
-    parser.add_argument("-o", "--output", required=True, metavar="OUT", help=".usda/.usdc/.usdz")
+    parser.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="OUT",
+        help=".usda/.usdc/.usdz, or a folder with --image DIR",
+    )
     parser.add_argument(
         "--template",
         metavar="FILE",
@@ -61,6 +94,69 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="silhouette vertices and their places on the outline",
     )
     parser.add_argument("--usdz", action="store_true", help="also write OUT_STEM.usdz")
+    parser.add_argument(
+        "--format",
+        choices=("usda", "usdc", "usdz"),
+        help="stage format in folder mode (default usda)",
+    )
+    parser.add_argument(
+        "-j",
+        "--jobs",
+        type=whole_number(1),
+        default=1,
+        metavar="N",
+        help="worker processes in folder mode (default 1)",
+    )
+
+
+#: Options that describe one picture: refused in folder mode, with the sidecar to use.
+_PER_PICTURE = (
+    ("mask", "--mask", "<stem>_mask.png (mask.png in an AnimatedDrawings folder)"),
+    ("rect", "--rect", None),
+    ("joints", "--joints", "<stem>_joints.json or <stem>_joints.yaml (char_cfg.yaml)"),
+    ("correspondences", "--correspondences", None),
+)
+
+
+def _run_folder(args: argparse.Namespace) -> int:
+    """``--image DIR -o OUTDIR/``: every character of the folder (usdanim.fit.batch)."""
+    from pathlib import Path
+
+    from usdanim.errors import InputError
+    from usdanim.fileio import check_readable
+    from usdanim.fit.batch import fit_many, plan_fit_batch
+    from usdanim.progress import progress
+
+    given = [(flag, sidecar) for attr, flag, sidecar in _PER_PICTURE if getattr(args, attr)]
+    if given:
+        flags = ", ".join(flag for flag, _ in given)
+        sidecars = "; ".join(f"{flag}: {s}" for flag, s in given if s)
+        raise InputError(
+            f"{flags} describe one picture and cannot be used with a folder of pictures; "
+            "put a sidecar beside each picture instead"
+            + (f" ({sidecars})" if sidecars else "")
+            + ", or fit the pictures one by one"
+        )
+    if args.template is not None:
+        check_readable(args.template, "template")
+    out = Path(args.output)
+    plan = plan_fit_batch(args.image, out, "." + (args.format or "usda"))
+    pending = fit_many(plan, args.template, kind=args.kind, usdz=args.usdz, jobs=args.jobs)
+    out.mkdir(parents=True, exist_ok=True)  # only once the plan and template are good
+    results = []
+    for result in progress(pending, total=len(plan), desc=NAME):
+        results.append(result)
+        if result.error is None:
+            log.info("wrote %s: %s", result.output, result.summary)
+        elif result.detail:
+            log.debug("%s", result.detail)
+    results.sort(key=lambda r: r.index)
+    failures = [r for r in results if r.error is not None]
+    for result in failures:
+        print(f"usdanim {NAME}: error: {result.error}", file=sys.stderr)
+    if not args.quiet:
+        print(f"fitted {len(plan) - len(failures)} of {len(plan)} characters -> {out}")
+    return 1 if failures else 0
 
 
 def run(args: argparse.Namespace) -> int:
@@ -72,6 +168,19 @@ def run(args: argparse.Namespace) -> int:
     from usdanim.image.cutout import parse_rect
     from usdanim.usd.stage import check_usd_suffix
 
+    if args.image is not None and Path(args.image).is_dir():
+        return _run_folder(args)
+    if args.from_stage is not None and Path(args.from_stage).is_dir():
+        raise InputError(
+            "--from re-runs one stage written by usdanim fit, not a folder; "
+            "to fit a folder of pictures use --image DIR -o OUTDIR/",
+            path=args.from_stage,
+        )
+    if args.format is not None:
+        raise InputError(
+            "--format is for a folder of pictures (--image DIR); with one picture "
+            "the suffix of -o chooses the format"
+        )
     check_usd_suffix(args.output)
     folder = Path(args.output).parent
     if not folder.is_dir():  # before the fit, not after it

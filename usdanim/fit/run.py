@@ -324,6 +324,7 @@ def fit_picture(
     correspondences: str | os.PathLike[str] | None = None,
     options: FitOptions | None = None,
     texture: bool = True,
+    template_source: str | os.PathLike[str] | None = None,
 ) -> FittedCharacter:
     """Fit a template to the character in ``image`` (the whole ``usdanim fit``, no writing).
 
@@ -341,12 +342,16 @@ def fit_picture(
         Optional correspondences JSON (module notes) replacing the automatic ones.
     texture
         Build the texture (step 8); without it the character keeps its colour.
+    template_source
+        The file a :class:`Template` given as ``template`` was loaded from (the
+        stage records it, as for a ``template`` file); ignored otherwise.
     """
     from usdanim.image.pipeline import prepare_picture
 
     clock = _Clock()
     if isinstance(template, Template):
-        tpl, tpl_source = template, None
+        tpl = template
+        tpl_source = None if template_source is None else str(Path(template_source).resolve())
     else:
         tpl, tpl_source = load_fit_template(template)
         clock.lap("template")
