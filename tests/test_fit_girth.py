@@ -39,6 +39,21 @@ def test_half_widths_on_each_side():
     assert girth_ratios(pic, tpl, JOINTS, PARENTS, clamp=2.0).ratio[0, LEFT] == 2.0
 
 
+def test_joints_left_out_keep_ratio_one():
+    # three joints in a line: the middle one measured, or left out (as the fit
+    # leaves out the clavicles) - then neither it nor its child gets a ratio
+    joints = np.array([[100.25, 50.0], [100.25, 150.0], [100.25, 250.0]])
+    parents = np.array([-1, 0, 1])
+    tpl, pic = _bar(90, 110), _bar(80, 130)
+    every = girth_ratios(pic, tpl, joints, parents, clamp=4.0)
+    assert every.measured[:2].all() and every.ratio[1, LEFT] == pytest.approx(3.0, abs=0.1)
+    some = girth_ratios(pic, tpl, joints, parents, clamp=4.0, measure=np.array([True, False, True]))
+    assert some.measured[0].all() and not some.measured[1].any()
+    assert some.ratio[1].tolist() == [1.0, 1.0] and some.active  # the root still acts
+    none = girth_ratios(pic, tpl, joints, parents, measure=np.array([False, False, False]))
+    assert not none.active and np.all(none.ratio == 1.0)
+
+
 def test_a_shifted_limb_is_not_a_change_of_girth():
     # same 20-px width, 5 px to the right: one side grows as the other shrinks
     g = girth_ratios(_bar(95, 115), _bar(90, 110), JOINTS, PARENTS)

@@ -32,7 +32,10 @@ picture over template half-width (samples with no picture under them, or a
 template half-width under ``min_width`` pixels or 1 % of the figure's height,
 are dropped: a finger measures pixels), clamped to ``[1 / clamp, clamp]``. A
 bone side with fewer than ``min_samples`` samples inherits its parent's mean
-ratio (joints without children and roots: 1).
+ratio (joints without children and roots: 1). Joints left out by ``measure``
+keep 1: the fit leaves out the clavicles (across a clavicle lie the top of the
+shoulder and the chest, not a limb's width; measured, the torso grew over the
+top of the arm and the demo's character walked with puffed-up shoulders).
 
 Shape, in the world frame. Each vertex's in-plane (x, y) offset from its
 nearest point on its bones is scaled: ``x' = f + r (x - f)`` with
@@ -55,9 +58,9 @@ at the notch skip cost 0.2 and at the default 0.08
 =========  =====================================  =====================================
 picture    notch skip 0.2                          notch skip 0.08 (default)
 =========  =====================================  =====================================
-COCO 785   0.851 / 8.2 %  ->  0.930 / 5.6 %        0.906 / 7.4 %  ->  0.962 / 4.6 %
-ad_char1   0.995 / 4.5 %  ->  0.994 / 3.6 %        0.994 / 4.8 %  ->  0.994 / 3.9 %
-ad_char2   0.937 / 2.6 %  ->  0.950 / 2.2 %        0.937 / 2.6 %  ->  0.950 / 2.2 %
+COCO 785   0.851 / 8.2 %  ->  0.933 / 5.7 %        0.906 / 7.4 %  ->  0.965 / 4.8 %
+ad_char1   0.995 / 4.5 %  ->  0.994 / 4.0 %        0.994 / 4.8 %  ->  0.994 / 4.2 %
+ad_char2   0.937 / 2.6 %  ->  0.948 / 2.6 %        0.937 / 2.6 %  ->  0.948 / 2.6 %
 =========  =====================================  =====================================
 
 The skier needs both: shaped, the template's armpit still pairs with the
@@ -135,6 +138,7 @@ def girth_ratios(
     clamp: float = 2.0,
     threshold: float = 1.5,
     min_change: float = 3.0,
+    measure: np.ndarray | None = None,
 ) -> Girth:
     """Per-bone, per-side girth ratios of a picture's mask over the template's projection.
 
@@ -158,6 +162,9 @@ def girth_ratios(
         or below its inverse *and* its half-widths differ by at least
         ``min_change`` pixels (median): a pixel of rasterisation on a finger
         two pixels wide is not a thinner template.
+    measure : (J,) bool, optional
+        The joints whose bones are measured (default all). The others keep
+        ratio 1 and pass nothing on to their children.
     """
     jp = np.asarray(joints_px, dtype=np.float64)
     par = np.asarray(parents, dtype=np.int64)
@@ -173,7 +180,10 @@ def girth_ratios(
     measured = np.zeros((n, 2), dtype=bool)
     changed = np.zeros((n, 2), dtype=bool)
     u = np.linspace(0.25, 0.75, samples)
+    use = np.ones(n, dtype=bool) if measure is None else np.asarray(measure, dtype=bool)
     for j in range(n):
+        if not use[j]:
+            continue
         segs = [c for c in kids[j] if np.linalg.norm(jp[c] - jp[j]) > 1.0]
         if not segs:
             continue
@@ -208,7 +218,7 @@ def girth_ratios(
                 changed[j, side] = abs(float(np.median(a[ok] - b[ok]))) >= min_change
     for j in range(n):  # parents first (topological order): inherit
         for side in range(2):
-            if not measured[j, side] and par[j] >= 0 and len(kids[j]):
+            if not measured[j, side] and use[j] and par[j] >= 0 and len(kids[j]):
                 ratio[j, side] = ratio[par[j]].mean()
     beyond = (ratio > threshold) | (ratio < 1.0 / threshold)
     active = bool(np.any(measured & changed & beyond))

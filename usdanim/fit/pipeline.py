@@ -82,12 +82,12 @@ class FitOptions:
         the COCO skier, pairing one anyway folds the arm. At 0.08 a notch pair
         more than 0.16 of the figure's size apart is left unmatched. Measured
         after the girth step on the real pictures: the template's armpit
-        paired with the contour's waist (no armpit there) is 0.229 apart on
-        the skier and 0.203 on ad_char1; the farthest true notch pair is
-        0.117 (ad_char1's other armpit). Results are the same at 0.08 and
-        0.1; at 0.05 that true pair is left out too (ad_char1's joints 5.1 %),
+        paired with the contour's waist (no armpit there) is 0.230 apart on
+        the skier and 0.208 on ad_char1; the farthest true notch pair is
+        0.129 (ad_char1's other armpit), so skip costs from 0.065 to 0.10 give the same
+        pairs. At 0.05 true pairs are left out too (ad_char1's joints 5.1 %),
         at 0.12 the skier's false pair is matched again (IoU 0.93, joints
-        5.6 %).
+        5.7 %).
     girth
         Whether steps 3-4 may use the template shaped like the picture
         (:mod:`usdanim.fit.girth`; it acts only when the template is clearly
@@ -256,7 +256,21 @@ def _camera_from_joints(template, joints2d: Mapping[str, Sequence[float]], width
     return PictureCamera(width, height, s, ((width / 2 - tx) * s, -(ty + height / 2) * s), plane_z)
 
 
-def _girth(points, faces, joints, parents, camera: PictureCamera, contour_px: np.ndarray):
+def _girth_joints(skeleton) -> np.ndarray:
+    """(J,) bool: the joints whose girth is measured - all but the clavicles (by role,
+    :func:`usdanim.motion.joint_map.joint_roles`). A clavicle lies along the shoulder
+    line: across it are the top of the shoulder (a shirt's, a coat's) and the chest,
+    not a limb's width. Shaped by that, the torso grows over the top of the arm, its
+    vertices take the shoulder's outline and stay put when the arm moves (the demo's
+    sample walked with puffed-up shoulders and a shirt-striped neck)."""
+    from usdanim.motion.joint_map import joint_roles
+
+    roles = joint_roles(skeleton)
+    return np.array([not roles.get(n, "").startswith("clavicle.") for n in skeleton.names])
+
+
+def _girth(points, faces, joints, parents, camera: PictureCamera, contour_px: np.ndarray,
+           measure=None):  # fmt: skip
     """Girth ratios of the contour's filled polygon over the mesh's projection."""
     import cv2
 
@@ -264,7 +278,7 @@ def _girth(points, faces, joints, parents, camera: PictureCamera, contour_px: np
     # fillPoly puts integer coordinates on pixel centres: ours are at +0.5
     cv2.fillPoly(pic, [np.round((contour_px - 0.5) * 16).astype(np.int32)], 1, shift=4)
     tpl = template_mask(points, faces, camera)
-    return girth_ratios(pic > 0, tpl, camera.world_to_pixel(joints), parents)
+    return girth_ratios(pic > 0, tpl, camera.world_to_pixel(joints), parents, measure=measure)
 
 
 def fit_template(
@@ -359,7 +373,7 @@ def fit_template(
     wts = np.asarray(template.joint_weights)[rep]
     shaped = wp
     if opts.girth:
-        girth = _girth(wp, wf, joints, parents, camera, c_px)
+        girth = _girth(wp, wf, joints, parents, camera, c_px, _girth_joints(template.skeleton))
         if girth.active:
             shaped = scale_girth(wp, joints, parents, idx, wts, girth.ratio)
             log.info("fit: girth adapted for the correspondences (ratios %.2f..%.2f)",
