@@ -249,8 +249,6 @@ def fit_one(
     character is fitted to (loaded once), ``template_source`` its file
     (None: the built-in one). Returns the files written, or the error.
     """
-    from usdanim.fileio import check_not_input, check_readable
-    from usdanim.fit.run import fit_picture, write_fitted
 
     def failed(message: str, detail: str | None = None) -> FitBatchResult:
         return FitBatchResult(
@@ -259,6 +257,36 @@ def fit_one(
 
     if item.problem is not None:
         return failed(item.problem)
+    # the fit's own warnings (e.g. a clamped thickness ratio) name the character
+    tag = _NameTag(item.name)
+    for handler in logging.getLogger("usdanim").handlers:
+        handler.addFilter(tag)
+    try:
+        return _fit_one(item, template, template_source, kind=kind, usdz=usdz, failed=failed)
+    finally:
+        for handler in logging.getLogger("usdanim").handlers:
+            handler.removeFilter(tag)
+
+
+class _NameTag(logging.Filter):
+    """Prefixes usdanim's log records with the character being fitted."""
+
+    def __init__(self, name: str) -> None:
+        super().__init__()
+        self.tag = name
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.name.startswith("usdanim") and not getattr(record, "_tagged", False):
+            record.msg = f"{self.tag}: {record.getMessage()}"
+            record.args = ()
+            record._tagged = True
+        return True
+
+
+def _fit_one(item, template, template_source, *, kind, usdz, failed) -> FitBatchResult:
+    from usdanim.fileio import check_not_input, check_readable
+    from usdanim.fit.run import fit_picture, write_fitted
+
     inputs = [*item.inputs]
     if template_source is not None:
         inputs.append(Path(template_source))
