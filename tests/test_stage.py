@@ -64,6 +64,20 @@ def test_unknown_suffix_and_unreadable_file(tmp_path):
     assert list(tmp_path.iterdir()) == [bad]
 
 
+def test_a_broken_layer_is_reported_by_its_cause_not_by_openusds_internals(tmp_path):
+    bad = tmp_path / "bad.usda"
+    bad.write_text('#usda 1.0\ndef Xform "A" {\n  float x = \n}\n')
+    with pytest.raises(InputError) as info:
+        open_stage(bad)
+    text = str(info.value)
+    assert f"{bad}:3:3: Expected }}" in text  # the parser's file:line:column
+    assert "pxrInternal" not in text and "\n" not in text and "\t" not in text
+    crate = tmp_path / "bad.usdc"
+    crate.write_bytes(b"PXR-USDC" + bytes(range(8)))  # a truncated crate file
+    with pytest.raises(InputError, match="bad.usdc: cannot open as USD: File too small"):
+        open_stage(crate)
+
+
 def test_usdz_with_a_missing_asset_names_it_and_writes_nothing(tmp_path):
     stage = _stage_with_assets((("missing", "nope.png"),))
     with pytest.raises(InputError, match="referenced files not found: nope.png"):

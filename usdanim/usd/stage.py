@@ -93,11 +93,32 @@ def open_stage(path: str | os.PathLike[str]) -> Usd.Stage:
     try:
         stage = Usd.Stage.Open(str(p))
     except Exception as exc:  # pxr raises Tf.ErrorException with a multi-line text
-        first = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
-        raise InputError(f"cannot open as USD: {first}", path=p) from None
+        raise InputError(
+            f"cannot open as USD: {usd_error_cause(exc)}; is it a complete .usda, .usdc or "
+            ".usdz file?",
+            path=p,
+        ) from None
     if stage is None:
         raise InputError("cannot open as USD", path=p)
     return stage
+
+
+_TF_ERROR = re.compile(
+    r"Error in '[^']*' at line \d+ in file [^\n]*? : '(.*?)'\s*(?=\n\s*Error in |\Z)", re.S
+)
+
+
+def usd_error_cause(exc: BaseException) -> str:
+    """The first (causing) message of an OpenUSD error, without its C++ location.
+
+    ``Tf.ErrorException`` texts list every error as ``Error in 'function' at line N
+    in file F : 'message'``, the cause first (a parser's ``file:line:column: ...``).
+    """
+    text = str(exc)
+    m = _TF_ERROR.search(text)
+    if m:
+        return " ".join(m.group(1).split())
+    return text.strip().splitlines()[-1].strip() if text.strip() else type(exc).__name__
 
 
 def save_stage(stage: Usd.Stage, path: str | os.PathLike[str]) -> Path:
