@@ -18,6 +18,7 @@ from fit_cases import (
     GIRTH,
     LENGTHS,
     TEMPLATE,
+    TURNS,
     iou,
     joint_error,
     picture_camera_for,
@@ -107,6 +108,47 @@ def test_reproportioned_reposed_character(template, run_cli, tmp_path, label, le
     assert score >= 0.97
     assert err <= 0.02
     assert side_fit > side_flat and depth_fit < depth_flat  # step 7 moves depth the right way
+
+
+def test_fitted_character_moves_like_the_truth(template, run_cli, tmp_path):
+    """The fitted character, re-posed by OpenUSD (UsdSkel.BakeSkinning of the written
+    stage with a new SkelAnimation), against the true character re-posed the same way:
+    both arms turned a further 45 degrees down about the view axis, which brings the
+    shoulders and armpits into play (front silhouettes through the picture camera, IoU;
+    measured 0.972, and 0.950 with the left elbow bent 60 degrees more as well)."""
+    from pxr import UsdSkel
+    from template_helpers import author_pose, baked_points, flattened
+
+    from usdanim.fit.pipeline import template_mask
+    from usdanim.render.raster import EMPTY, zbuffer
+
+    truth, joints = truth_character(template)
+    camera = picture_camera_for(truth, W, H)
+    out = _fit(run_cli, tmp_path, render_truth(template, truth, camera, tmp_path, joints=joints))
+    extra = {"LeftArm": -45.0, "RightArm": 45.0}
+    turns = {k: TURNS.get(k, 0.0) + extra.get(k, 0.0) for k in {*TURNS, *extra}}
+    moved, _ = truth_character(template, turns=turns)
+    want = template_mask(moved, template.faces, camera)
+
+    stage = flattened(out)
+    skel = UsdSkel.Skeleton(next(p for p in stage.Traverse() if p.IsA(UsdSkel.Skeleton)))
+    local = np.array(skel.GetRestTransformsAttr().Get(), dtype=np.float64)
+    names = [str(j).rsplit("/", 1)[-1] for j in skel.GetJointsAttr().Get()]
+    for name, deg in extra.items():  # a turn about z before the joint's own rotation
+        c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+        turn = np.array([[c, s, 0, 0], [-s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
+        j = names.index(name)
+        rotation = local[j].copy()
+        rotation[3, :3] = 0
+        local[j, :3, :3] = (turn @ rotation)[:3, :3]
+    author_pose(stage, local, 1.0)
+    px = project_with_stage_camera(stage, baked_points(stage, 1.0))
+    got = (zbuffer(px, np.zeros(len(px)), template.faces, W, H) != EMPTY).reshape(H, W)
+    score = iou(got, want)
+    still = iou(want, template_mask(truth, template.faces, camera))  # how much it moved
+    print(f"\nre-posed (arms down 45 deg): IoU {score:.4f} against the truth "
+          f"re-posed (the truth against itself in the picture pose: {still:.3f})")  # fmt: skip
+    assert score >= 0.95
 
 
 @pytest.fixture(scope="module")
