@@ -31,6 +31,10 @@ from fit_cases import (
 W, H = 800, 800
 THIN = {k: 2.0 - v for k, v in GIRTH.items()}  # the opposite girths (torso -30 %, arms +30 %)
 SHORT = {k: 2.0 - v for k, v in LENGTHS.items()}  # arms -20 %, legs +15 %
+#: Far wider than the template everywhere (bulky clothes): the fit's girth step acts.
+BULKY = dict.fromkeys(["Hips", "LowerBack", "Spine", "Spine1", "LeftArm", "LeftForeArm",
+                       "RightArm", "RightForeArm", "LeftUpLeg", "RightUpLeg", "LeftLeg",
+                       "RightLeg"], 1.9)  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -110,24 +114,32 @@ def test_reproportioned_reposed_character(template, run_cli, tmp_path, label, le
     assert side_fit > side_flat and depth_fit < depth_flat  # step 7 moves depth the right way
 
 
-def test_fitted_character_moves_like_the_truth(template, run_cli, tmp_path):
+@pytest.mark.parametrize("label, girth", [("girth +-30 %", GIRTH), ("bulky x1.9", BULKY)])
+def test_fitted_character_moves_like_the_truth(template, run_cli, tmp_path, label, girth):
     """The fitted character, re-posed by OpenUSD (UsdSkel.BakeSkinning of the written
     stage with a new SkelAnimation), against the true character re-posed the same way:
     both arms turned a further 45 degrees down about the view axis, which brings the
     shoulders and armpits into play (front silhouettes through the picture camera, IoU;
-    measured 0.972, and 0.950 with the left elbow bent 60 degrees more as well)."""
+    measured 0.972 and 0.975, and 0.950 for the first with the left elbow bent 60
+    degrees more as well). The bulky truth is far wider than the template, so the
+    fit's girth step (usdanim.fit.girth) must act: checked in its log."""
     from pxr import UsdSkel
     from template_helpers import author_pose, baked_points, flattened
 
     from usdanim.fit.pipeline import template_mask
     from usdanim.render.raster import EMPTY, zbuffer
 
-    truth, joints = truth_character(template)
+    truth, joints = truth_character(template, girth=girth)
     camera = picture_camera_for(truth, W, H)
-    out = _fit(run_cli, tmp_path, render_truth(template, truth, camera, tmp_path, joints=joints))
+    files = render_truth(template, truth, camera, tmp_path, joints=joints)
+    out = tmp_path / "fit.usda"
+    r = run_cli("fit", "--image", files["picture"], "--mask", files["mask"], "--joints",
+                files["joints"], "--template", TEMPLATE, "-o", out, "-v")  # fmt: skip
+    assert r.code == 0, r.err
+    assert girth is not BULKY or "girth adapted" in r.err
     extra = {"LeftArm": -45.0, "RightArm": 45.0}
     turns = {k: TURNS.get(k, 0.0) + extra.get(k, 0.0) for k in {*TURNS, *extra}}
-    moved, _ = truth_character(template, turns=turns)
+    moved, _ = truth_character(template, girth=girth, turns=turns)
     want = template_mask(moved, template.faces, camera)
 
     stage = flattened(out)
@@ -146,7 +158,7 @@ def test_fitted_character_moves_like_the_truth(template, run_cli, tmp_path):
     got = (zbuffer(px, np.zeros(len(px)), template.faces, W, H) != EMPTY).reshape(H, W)
     score = iou(got, want)
     still = iou(want, template_mask(truth, template.faces, camera))  # how much it moved
-    print(f"\nre-posed (arms down 45 deg): IoU {score:.4f} against the truth "
+    print(f"\n{label}, re-posed (arms down 45 deg): IoU {score:.4f} against the truth "
           f"re-posed (the truth against itself in the picture pose: {still:.3f})")  # fmt: skip
     assert score >= 0.95
 
