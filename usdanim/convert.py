@@ -590,15 +590,6 @@ def _convert_one(src: Path, dst: Path, options: ConvertOptions) -> BatchResult:
     return BatchResult(str(src), str(dst))
 
 
-def _init_worker(level: int) -> None:
-    handler = logging.StreamHandler()
-    handler.setFormatter(logging.Formatter("usdanim: %(levelname)s: %(message)s"))
-    root = logging.getLogger("usdanim")
-    root.handlers[:] = [handler]
-    root.setLevel(level)
-    root.propagate = False
-
-
 def convert_many(
     pairs: list[tuple[Path, Path]], options: ConvertOptions, *, jobs: int = 1
 ) -> Iterator[BatchResult]:
@@ -614,22 +605,6 @@ def convert_many(
         for src, dst in pairs:
             yield _convert_one(src, dst, options)
         return
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from usdanim.workers import run_in_workers
 
-    context = multiprocessing.get_context("spawn")
-    level = logging.getLogger("usdanim").getEffectiveLevel()
-    with ProcessPoolExecutor(
-        max_workers=min(jobs, len(pairs)),
-        mp_context=context,
-        initializer=_init_worker,
-        initargs=(level,),
-    ) as pool:
-        futures = [pool.submit(_convert_one, src, dst, options) for src, dst in pairs]
-        try:
-            for future in as_completed(futures):
-                yield future.result()
-        except BaseException:
-            for future in futures:
-                future.cancel()
-            raise
+    yield from run_in_workers(_convert_one, [(src, dst, options) for src, dst in pairs], jobs)

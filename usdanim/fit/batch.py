@@ -330,17 +330,11 @@ def _fit_one(item, template, template_source, *, kind, usdz, failed) -> FitBatch
 _worker_template: tuple[Template, str | None] | str | None = None
 
 
-def _init_worker(level: int, template: str | None) -> None:
-    """Worker set-up: usdanim's log to stderr at ``level``; load the template once."""
+def _init_worker(template: str | None) -> None:
+    """Worker set-up (after :func:`usdanim.workers.log_to_stderr`): load the template once."""
     from usdanim.fit.run import load_fit_template
 
     global _worker_template
-    handler = logging.StreamHandler()  # as the CLI's: a worker logs to the same stderr
-    handler.setFormatter(logging.Formatter("usdanim: %(levelname)s: %(message)s"))
-    root = logging.getLogger("usdanim")
-    root.handlers[:] = [handler]
-    root.setLevel(level)
-    root.propagate = False
     try:
         _worker_template = load_fit_template(template)
     except UsdanimError as exc:  # checked by the caller first; kept, not raised, to be safe
@@ -392,22 +386,8 @@ def fit_many(
 def _fit_in_pool(
     plan: list[PlannedCharacter], template: str | None, kind: str, usdz: bool, jobs: int
 ) -> Iterator[FitBatchResult]:
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from usdanim.workers import run_in_workers
 
-    context = multiprocessing.get_context("spawn")
-    level = logging.getLogger("usdanim").getEffectiveLevel()
-    with ProcessPoolExecutor(
-        max_workers=min(jobs, len(plan)),
-        mp_context=context,
-        initializer=_init_worker,
-        initargs=(level, template),
-    ) as pool:
-        futures = [pool.submit(_fit_in_worker, item, kind, usdz) for item in plan]
-        try:
-            for future in as_completed(futures):
-                yield future.result()
-        except BaseException:
-            for future in futures:
-                future.cancel()
-            raise
+    calls = [(item, kind, usdz) for item in plan]
+    yield from run_in_workers(_fit_in_worker, calls, jobs, setup=_init_worker,
+                              setup_args=(template,))  # fmt: skip

@@ -1,0 +1,63 @@
+"""Worker processes for the batch commands (``bvh2usd`` and ``fit`` on folders).
+
+Workers are *spawned* (not forked), so no USD or OpenCV thread state is
+copied into them, and log usdanim's records to stderr at the parent's level
+with the CLI's format. Results come back as tasks finish; each carries its own
+place in the plan, so callers report in plan order.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
+
+__all__ = ["log_to_stderr", "run_in_workers"]
+
+
+def log_to_stderr(level: int) -> None:
+    """usdanim's log to stderr at ``level``, formatted like the CLI's (in a worker)."""
+    handler = logging.StreamHandler()
+    handler.setFormatter(logging.Formatter("usdanim: %(levelname)s: %(message)s"))
+    root = logging.getLogger("usdanim")
+    root.handlers[:] = [handler]
+    root.setLevel(level)
+    root.propagate = False
+
+
+def _start_worker(level: int, setup: Callable[..., None] | None, args: tuple) -> None:
+    log_to_stderr(level)
+    if setup is not None:
+        setup(*args)
+
+
+def run_in_workers(
+    task: Callable[..., Any],
+    calls: Sequence[tuple],
+    jobs: int,
+    *,
+    setup: Callable[..., None] | None = None,
+    setup_args: tuple = (),
+) -> Iterator[Any]:
+    """``task(*args)`` for every ``args`` in ``calls`` in ``jobs`` spawned processes,
+    yielded as they finish. ``setup(*setup_args)`` runs once in each worker first.
+    ``task`` and ``setup`` must be module-level functions (they are pickled)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    context = multiprocessing.get_context("spawn")
+    level = logging.getLogger("usdanim").getEffectiveLevel()
+    with ProcessPoolExecutor(
+        max_workers=max(1, min(jobs, len(calls))),
+        mp_context=context,
+        initializer=_start_worker,
+        initargs=(level, setup, setup_args),
+    ) as pool:
+        futures = [pool.submit(task, *args) for args in calls]
+        try:
+            for future in as_completed(futures):
+                yield future.result()
+        except BaseException:
+            for future in futures:
+                future.cancel()
+            raise
