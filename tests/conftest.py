@@ -29,6 +29,18 @@ class CliResult:
     err: str
 
 
+def one_error(result, command: str, *fragments: str) -> str:
+    """Assert a CLI run failed with exit 1 and exactly one stderr line
+    ``usdanim COMMAND: error: ...`` holding every fragment; return that line."""
+    assert result.code == 1, (result.out, result.err)
+    lines = result.err.strip().splitlines()
+    assert len(lines) == 1, result.err
+    assert lines[0].startswith(f"usdanim {command}: error: "), lines[0]
+    for text in fragments:
+        assert text in lines[0], lines[0]
+    return lines[0]
+
+
 @pytest.fixture
 def run_cli(capsys):
     """Run ``usdanim`` in-process: ``run_cli("bvh2usd", "a.bvh", "-o", "a.usda")``."""

@@ -15,6 +15,7 @@ import shutil
 from pathlib import Path
 
 import pytest
+from conftest import one_error
 
 from usdanim.fit.batch import find_characters, plan_fit_batch
 from usdanim.usd.validate import errors_only, validate_file
@@ -31,15 +32,6 @@ def _files(folder: Path) -> list[str]:
 
 def _expected(names, suffix=".usda", side=SIDE):
     return sorted([n + suffix for n in names] + [n + s for n in names for s in side])
-
-
-def _one_error(r, *fragments):
-    assert r.code == 1, (r.out, r.err)
-    lines = r.err.strip().splitlines()
-    assert len(lines) == 1, r.err
-    assert lines[0].startswith("usdanim fit: error: "), lines[0]
-    for text in fragments:
-        assert text in lines[0], lines[0]
 
 
 @pytest.fixture(scope="module")
@@ -235,7 +227,7 @@ def test_per_picture_options_are_refused_with_a_folder(run_cli, pictures, tmp_pa
                                                        fragments):  # fmt: skip
     out = tmp_path / "out"
     r = run_cli("fit", "--image", pictures, "-o", out, *extra)
-    _one_error(r, *fragments)
+    one_error(r, "fit", *fragments)
     assert not out.exists()
 
 
@@ -258,6 +250,6 @@ def test_bad_folder_mode_outputs_are_refused(run_cli, pictures, tmp_path):
     cases.append((["--image", empty, "-o", tmp_path / "o"], ("folder holds no character",)))
     for argv, fragments in cases:
         r = run_cli("fit", *argv)
-        _one_error(r, *fragments)
+        one_error(r, "fit", *fragments)
     assert _files(tmp_path) == ["empty", "file.usda"]
     assert existing.read_text() == "#usda 1.0\n"

@@ -12,6 +12,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import one_error
 from fit_cases import iou, seen_through_camera, write_sample
 from pxr import Sdf, Vt
 
@@ -46,16 +47,6 @@ def fitted(picture, small_template, tmp_path_factory):
 
 def _files(folder):
     return sorted(p.name for p in folder.iterdir())
-
-
-def _one_error(r, *fragments):
-    assert r.code == 1, (r.out, r.err)
-    lines = r.err.strip().splitlines()
-    assert len(lines) == 1, r.err
-    assert lines[0].startswith("usdanim fit: error: "), lines[0]
-    for text in fragments:
-        assert text in lines[0], lines[0]
-    return lines[0]
 
 
 def test_fit_writes_the_stage_and_its_files(run_cli, picture, small_template, tmp_path):
@@ -190,7 +181,7 @@ def test_from_a_correspondence_moved_off_the_contour_is_refused(run_cli, fitted,
     out = tmp_path / "out"
     out.mkdir()
     r = run_cli("fit", "--from", source, "-o", out / "refit.usda")
-    _one_error(r, "from the contour", "usdanim:fit:anchors entry 0", str(source))
+    one_error(r, "fit", "from the contour", "usdanim:fit:anchors entry 0", str(source))
     assert _files(out) == []
 
 
@@ -219,7 +210,7 @@ def test_correspondence_off_the_loop(run_cli, tmp_path, picture, small_template,
     off = int(np.setdiff1d(np.arange(len(stored.fitted_points)), stored.silhouette)[0])
     c = _correspondences(tmp_path, [{"name": "headTop", "vertex": off, "point": [128, 40]}])
     r = _run_bad(run_cli, tmp_path, picture, small_template, "--correspondences", c)
-    _one_error(r, str(c), "headTop", "not on the silhouette loop")
+    one_error(r, "fit", str(c), "headTop", "not on the silhouette loop")
 
 
 def test_correspondences_out_of_order(run_cli, tmp_path, picture, small_template, fitted):
@@ -234,21 +225,21 @@ def test_correspondences_out_of_order(run_cli, tmp_path, picture, small_template
     c = _correspondences(tmp_path, items)
     r = _run_bad(run_cli, tmp_path, picture, small_template, "--correspondences", c,
                  "--joints", picture["joints"])  # fmt: skip
-    _one_error(r, str(c), "out of cyclic order")
+    one_error(r, "fit", str(c), "out of cyclic order")
 
 
 def test_correspondences_not_json(run_cli, tmp_path, picture, small_template):
     c = tmp_path / "c.json"
     c.write_text('{"correspondences": [\n  {"vertex": 1, "point": [1, 2]},\n  oops\n]}')
     r = _run_bad(run_cli, tmp_path, picture, small_template, "--correspondences", c)
-    _one_error(r, f"{c}:3", "not valid JSON")
+    one_error(r, "fit", f"{c}:3", "not valid JSON")
 
 
 def test_joints_outside_the_picture(run_cli, tmp_path, picture, small_template):
     j = tmp_path / "j.json"
     j.write_text(json.dumps({"joints": {"Head": [128, 60], "Hips": [130, 500]}}))
     r = _run_bad(run_cli, tmp_path, picture, small_template, "--joints", j)
-    _one_error(r, str(j), "Hips", "outside the picture")
+    one_error(r, "fit", str(j), "Hips", "outside the picture")
 
 
 def test_joints_file_for_another_picture_size(run_cli, tmp_path, picture, small_template):
@@ -260,14 +251,14 @@ def test_joints_file_for_another_picture_size(run_cli, tmp_path, picture, small_
         "- {loc: [100, 100], name: torso, parent: root}\n"
     )
     r = _run_bad(run_cli, tmp_path, picture, small_template, "--joints", cfg)
-    _one_error(r, str(cfg), "999x999 picture")
+    one_error(r, "fit", str(cfg), "999x999 picture")
 
 
 def test_joints_unknown(run_cli, tmp_path, picture, small_template):
     j = tmp_path / "j.json"
     j.write_text(json.dumps({"joints": {"Head": [128, 60], "Tail": [130, 200]}}))
     r = _run_bad(run_cli, tmp_path, picture, small_template, "--joints", j)
-    _one_error(r, str(j), "'Tail' is not in the template")
+    one_error(r, "fit", str(j), "'Tail' is not in the template")
 
 
 def test_template_with_no_front_facing_silhouette(run_cli, tmp_path, picture, small_template):
@@ -296,7 +287,7 @@ def test_template_with_no_front_facing_silhouette(run_cli, tmp_path, picture, sm
     path = tmp_path / "away.usda"
     write_template_stage(tpl, path)
     r = _run_bad(run_cli, tmp_path, picture, small_template, template=path)
-    _one_error(r, "no front-facing triangle")
+    one_error(r, "fit", "no front-facing triangle")
 
 
 def test_contour_too_small_to_fit(run_cli, tmp_path, picture, small_template):
@@ -309,7 +300,7 @@ def test_contour_too_small_to_fit(run_cli, tmp_path, picture, small_template):
     out.mkdir()
     r = run_cli("fit", "--image", picture["picture"], "--mask", tmp_path / "tiny.png",
                 "--template", small_template, "-o", out / "c.usda")  # fmt: skip
-    _one_error(r, "too small")
+    one_error(r, "fit", "too small")
     assert _files(out) == []
 
 
@@ -322,9 +313,9 @@ def test_from_needs_a_fitted_stage_and_no_picture_options(run_cli, tmp_path, pic
     out = tmp_path / "out"
     out.mkdir()
     r = run_cli("fit", "--from", cut, "-o", out / "c.usda")
-    _one_error(r, str(cut), "UsdanimFitAPI")
+    one_error(r, "fit", str(cut), "UsdanimFitAPI")
     r = run_cli("fit", "--from", fitted, "--mask", picture["mask"], "-o", out / "c.usda")
-    _one_error(r, "--mask cannot be used with --from")
+    one_error(r, "fit", "--mask cannot be used with --from")
     r = run_cli("fit", "--from", fitted, "-o", fitted)
     assert r.code == 1
     assert _files(out) == []
@@ -332,5 +323,5 @@ def test_from_needs_a_fitted_stage_and_no_picture_options(run_cli, tmp_path, pic
 
 def test_missing_output_folder_is_refused_before_fitting(run_cli, tmp_path, picture):
     r = run_cli("fit", "--image", picture["picture"], "-o", tmp_path / "nope" / "c.usda")
-    _one_error(r, "output folder does not exist")
+    one_error(r, "fit", "output folder does not exist")
     assert _files(tmp_path) == []

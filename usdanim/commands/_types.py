@@ -6,7 +6,7 @@ import argparse
 import math
 from collections.abc import Callable
 
-__all__ = ["positive_float", "finite_float", "frame_number", "whole_number"]
+__all__ = ["positive_float", "finite_float", "frame_number", "whole_number", "add_jobs"]
 
 
 def _float(text: str) -> float:
@@ -66,3 +66,8 @@ def whole_number(
         return value
 
     return check
+
+
+def add_jobs(parser, help: str) -> None:
+    """The batch commands' ``-j/--jobs N`` option (worker processes, default 1)."""
+    parser.add_argument("-j", "--jobs", type=whole_number(1), default=1, metavar="N", help=help)

@@ -8,7 +8,7 @@ import os
 import sys
 from pathlib import Path
 
-from usdanim.commands._types import frame_number, positive_float, whole_number
+from usdanim.commands._types import add_jobs, frame_number, positive_float
 
 NAME = "bvh2usd"
 HELP = "convert BVH motion capture to a UsdSkel Skeleton and SkelAnimation"
@@ -92,14 +92,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--usdz", action="store_true", help="also package each output as a .usdz beside it"
     )
-    parser.add_argument(
-        "-j",
-        "--jobs",
-        type=whole_number(1),
-        default=1,
-        metavar="N",
-        help="worker processes for several files (default 1)",
-    )
+    add_jobs(parser, "worker processes for several files (default 1)")
 
 
 def _also_usdz(stages: list[Path], wanted: bool) -> list[Path]:

@@ -13,7 +13,7 @@ import argparse
 import logging
 import sys
 
-from usdanim.commands._types import whole_number
+from usdanim.commands._types import add_jobs
 
 NAME = "fit"
 HELP = "fit a rigged template to the character in a picture: a textured UsdSkel character"
@@ -99,14 +99,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         choices=("usda", "usdc", "usdz"),
         help="stage format in folder mode (default usda)",
     )
-    parser.add_argument(
-        "-j",
-        "--jobs",
-        type=whole_number(1),
-        default=1,
-        metavar="N",
-        help="worker processes in folder mode (default 1)",
-    )
+    add_jobs(parser, "worker processes in folder mode (default 1)")
 
 
 #: Options that describe one picture: refused in folder mode, with the sidecar to use.
