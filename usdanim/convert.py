@@ -484,9 +484,7 @@ def usd_to_bvh(
         source = read_skel_animation_source(stage, skeleton=skeleton)
     except InputError as exc:
         raise InputError(exc.message, path=src, element=exc.element) from None
-    orders: str | dict[str, str] = order
-    if rotation_order is None:
-        orders = _recorded_rotation_orders(stage, source, default=order)
+    kept = None if rotation_order is not None else _recorded_rotation_orders(stage, source, order)
     motion = _scaled(source.motion, 1.0 / UNITS[units])
     skel = motion.skeleton
     motion = replace(
@@ -496,24 +494,21 @@ def usd_to_bvh(
     # noise of the USD file) count as not moving: no position channels for them.
     first = motion.world_matrices()[0, :, 3, :3]
     size = float(np.max(first.max(axis=0) - first.min(axis=0), initial=0.0))
-    if isinstance(orders, dict):  # keyed by the names the BVH file gets
-        orders = dict(zip(motion.skeleton.names, orders.values(), strict=True))
+    orders = order if kept is None else dict(zip(motion.skeleton.names, kept, strict=True))
     bvh = BvhFile.from_motion(motion, rotation_order=orders, tolerance=max(1e-6 * size, 1e-9))
     return write_bvh(bvh, dst)
 
 
-def _recorded_rotation_orders(stage, source, *, default: str) -> str | dict[str, str]:
+def _recorded_rotation_orders(stage, source, default: str) -> list[str] | None:
     """Per-joint orders bvh2usd kept on the Skeleton, in ``source``'s joint order, with
-    ``default`` for joints it had none for; ``default`` alone when none were kept."""
+    ``default`` for joints it had none for; None when none (or not one per joint) were kept."""
     from usdanim.names import ATTR_BVH_ROTATION_ORDERS
 
     attr = stage.GetPrimAtPath(source.skeleton_path).GetAttribute(ATTR_BVH_ROTATION_ORDERS)
-    kept = list(attr.Get() or []) if attr and attr.HasAuthoredValue() else []
-    names = source.motion.skeleton.names
-    if len(kept) != len(names):
-        return default
-    ok = [str(o).upper() if sorted(str(o).upper()) == ["X", "Y", "Z"] else default for o in kept]
-    return dict(zip(names, ok, strict=True))
+    kept = [str(o).upper() for o in attr.Get() or []] if attr and attr.HasAuthoredValue() else []
+    if len(kept) != source.motion.skeleton.n_joints:
+        return None
+    return [o if sorted(o) == ["X", "Y", "Z"] else default for o in kept]
 
 
 # -- batch ---------------------------------------------------------------------

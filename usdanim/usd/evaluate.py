@@ -607,22 +607,23 @@ def _shader_input(shader: UsdShade.Shader, name: str, default) -> dict:
     return info
 
 
+def _package_member(resolved: str) -> bool:
+    """Does ``resolved`` name a file inside a package (``/path/a.usdz[0/tex.png]``)."""
+    return resolved.endswith("]") and "[" in resolved
+
+
 def _in_package(resolved: str) -> bool:
-    """Is ``resolved`` a file inside a package (``/path/a.usdz[0/tex.png]``) that exists."""
+    """Is ``resolved`` a package member that exists."""
     from pxr import Ar
 
-    return (
-        resolved.endswith("]")
-        and "[" in resolved
-        and bool(Ar.GetResolver().OpenAsset(Ar.ResolvedPath(resolved)))
-    )
+    return _package_member(resolved) and bool(Ar.GetResolver().OpenAsset(Ar.ResolvedPath(resolved)))
 
 
 @contextmanager
 def _local_file(resolved: str):
     """A path OpenImageIO can open for a resolved asset path: the file itself, or a
     member of a .usdz package (read through Ar) copied to a temporary file."""
-    if not _in_package(resolved):
+    if not _package_member(resolved):
         yield resolved
         return
     import tempfile
