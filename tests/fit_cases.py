@@ -228,3 +228,22 @@ def render_truth(template, points, camera, folder: Path, joints=None, given=GIVE
         files["joints"] = folder / "truth_joints.json"
         files["joints"].write_text(json.dumps(data, indent=1))
     return files
+
+
+def coco_skier(shared_data: Path) -> tuple[Path, int, int, np.ndarray]:
+    """The COCO skier (image 785): its folder, picture width and height, and its
+    person's polygon segmentation rasterised as an (H, W) bool mask."""
+    import json
+
+    import cv2
+
+    folder = shared_data / "pictures" / "coco_000000000785"
+    data = json.loads((folder / "test_coco.json").read_text())
+    image = next(im for im in data["images"] if im["file_name"] == "000000000785.jpg")
+    w, h = image["width"], image["height"]
+    person = next(a for a in data["annotations"] if a["image_id"] == image["id"])
+    mask = np.zeros((h, w), np.uint8)
+    for poly in person["segmentation"]:
+        pts = np.round(np.asarray(poly).reshape(-1, 2) * 16).astype(np.int32)
+        cv2.fillPoly(mask, [pts], 1, shift=4)
+    return folder, w, h, mask > 0

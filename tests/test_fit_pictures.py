@@ -9,11 +9,10 @@ to the annotated ones, as a fraction of the figure's height in the mask.
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 from conftest import REPO
+from fit_cases import coco_skier
 
 from usdanim.fit.joints2d import joints_to_template, read_joints
 from usdanim.fit.pipeline import fit_template, template_mask
@@ -72,18 +71,7 @@ def test_six_armed_character_is_not_a_humanoid(shared_data):
 
 
 def test_coco_skier(template, shared_data):
-    import cv2
-
-    folder = shared_data / "pictures" / "coco_000000000785"
-    data = json.loads((folder / "test_coco.json").read_text())
-    image = next(im for im in data["images"] if im["file_name"] == "000000000785.jpg")
-    w, h = image["width"], image["height"]
-    person = next(a for a in data["annotations"] if a["image_id"] == image["id"])
-    mask = np.zeros((h, w), np.uint8)
-    for poly in person["segmentation"]:
-        pts = np.round(np.asarray(poly).reshape(-1, 2) * 16).astype(np.int32)
-        cv2.fillPoly(mask, [pts], 1, shift=4)
-    mask = mask > 0
+    folder, w, h, mask = coco_skier(shared_data)
     kind, roles = read_joints(folder / "test_coco.json", picture="000000000785.jpg")
     joints = joints_to_template(kind, roles, template.skeleton)
     result = fit_template(template, _contour(mask), (w, h), joints2d=joints)

@@ -9,11 +9,8 @@ annotated joints (mean distance over the mask's height).
 
 from __future__ import annotations
 
-import json
-
-import numpy as np
 import pytest
-from fit_cases import TEMPLATE, iou, joint_error, seen_through_camera
+from fit_cases import TEMPLATE, coco_skier, iou, joint_error, seen_through_camera
 
 from usdanim.fit.joints2d import joints_to_template, read_joints
 
@@ -66,20 +63,10 @@ def test_six_armed_character_is_skipped(shared_data):
 
 
 def test_coco_skier(run_cli, tmp_path, shared_data, skeleton):
-    import cv2
-
     from usdanim.image.io import write_image
 
-    folder = shared_data / "pictures" / "coco_000000000785"
-    data = json.loads((folder / "test_coco.json").read_text())
-    image = next(im for im in data["images"] if im["file_name"] == "000000000785.jpg")
-    w, h = image["width"], image["height"]
-    person = next(a for a in data["annotations"] if a["image_id"] == image["id"])
-    mask = np.zeros((h, w), np.uint8)
-    for poly in person["segmentation"]:  # the polygon segmentation, rasterised
-        pts = np.round(np.asarray(poly).reshape(-1, 2) * 16).astype(np.int32)
-        cv2.fillPoly(mask, [pts], 1, shift=4)
-    write_image(tmp_path / "mask.png", mask > 0)
+    folder, w, h, mask = coco_skier(shared_data)
+    write_image(tmp_path / "mask.png", mask)
     score, err = _fit_and_score(run_cli, tmp_path, folder / "000000000785.jpg",
                                 tmp_path / "mask.png", folder / "test_coco.json", skeleton,
                                 (w, h), picture_name="000000000785.jpg")  # fmt: skip
