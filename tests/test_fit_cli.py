@@ -20,12 +20,9 @@ from usdanim import names
 
 
 @pytest.fixture(scope="module")
-def small_template(builtin_small, tmp_path_factory):
-    from usdanim.usd.template_io import write_template_stage
-
-    path = tmp_path_factory.mktemp("tpl") / "small.usda"
-    write_template_stage(builtin_small, path)
-    return path
+def small_template(builtin_stage):
+    """The small built-in template's stage (conftest, written once per run)."""
+    return builtin_stage
 
 
 @pytest.fixture(scope="module")
