@@ -9,6 +9,14 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
+#: The motion captures in ../shared/data/bvh (SOURCES.md), for the tests that run every one.
+SHARED_BVHS = (
+    "cmu_12_01_walk.bvh",
+    "ad_fair1_dab.bvh",
+    "ad_rokoko_jesse_dance.bvh",
+    "bvhpython_test_mocapbank.bvh",
+    "bandai1_bow_masculinity_001.bvh",
+)
 # ../shared/data beside the checkout (CI lays a copy of shared/ there too);
 # USDANIM_SHARED_DATA overrides it.
 SHARED_DATA = Path(os.environ.get("USDANIM_SHARED_DATA", REPO.parent / "shared" / "data"))

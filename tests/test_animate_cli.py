@@ -13,6 +13,7 @@ import json
 import numpy as np
 import pytest
 from bvh_reference import parse, world_positions
+from conftest import SHARED_BVHS
 from pxr import Gf, Usd, UsdGeom, UsdSkel
 from scipy.spatial.transform import Rotation
 
@@ -27,13 +28,7 @@ from usdanim.usd.validate import errors_only, validate_file
 
 schema.register()
 
-BVHS = (
-    "cmu_12_01_walk.bvh",
-    "ad_fair1_dab.bvh",
-    "ad_rokoko_jesse_dance.bvh",
-    "bvhpython_test_mocapbank.bvh",
-    "bandai1_bow_masculinity_001.bvh",
-)
+BVHS = SHARED_BVHS
 LIMB_NEXT = {"upper_arm": "forearm", "forearm": "hand", "thigh": "shin", "shin": "foot"}
 
 

@@ -29,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from bvh_reference import parse, world_positions
+from conftest import SHARED_BVHS
 from numpy.lib.stride_tricks import sliding_window_view
 from pxr import Gf, Usd, UsdGeom, UsdSkel
 
@@ -39,13 +40,7 @@ from usdanim.motion.floor import (
     lowest_point,
 )
 
-BVHS = (
-    "cmu_12_01_walk.bvh",
-    "ad_fair1_dab.bvh",
-    "ad_rokoko_jesse_dance.bvh",
-    "bvhpython_test_mocapbank.bvh",
-    "bandai1_bow_masculinity_001.bvh",
-)
+BVHS = SHARED_BVHS
 # The captures' up axes, read off their hierarchies (the dab's offsets run along +z).
 UP = {"ad_fair1_dab.bvh": 2}
 TOLERANCE = 0.01  # of the character's height
