@@ -27,6 +27,7 @@ from usdanim import names
 from usdanim.camera import PictureCamera
 from usdanim.errors import InputError
 from usdanim.image.contour import ContourLoop
+from usdanim.usd.template_io import define_uv_texture
 
 __all__ = [
     "PictureRecord",
@@ -161,19 +162,8 @@ def define_plate(
     material = UsdShade.Material.Define(stage, Sdf.Path(f"{looks}/PlateMaterial"))
     surface = UsdShade.Shader.Define(stage, material.GetPath().AppendChild("Surface"))
     surface.CreateIdAttr("UsdPreviewSurface")
-    reader = UsdShade.Shader.Define(stage, material.GetPath().AppendChild("StReader"))
-    reader.CreateIdAttr("UsdPrimvarReader_float2")
-    reader.CreateInput("varname", Sdf.ValueTypeNames.String).Set("st")
-    texture = UsdShade.Shader.Define(stage, material.GetPath().AppendChild("PlateTexture"))
-    texture.CreateIdAttr("UsdUVTexture")
-    texture.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(Sdf.AssetPath(plate_asset))
-    texture.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(
-        reader.ConnectableAPI(), "result"
-    )
-    texture.CreateInput("wrapS", Sdf.ValueTypeNames.Token).Set("clamp")
-    texture.CreateInput("wrapT", Sdf.ValueTypeNames.Token).Set("clamp")
-    texture.CreateInput("sourceColorSpace", Sdf.ValueTypeNames.Token).Set("sRGB")
-    rgb = texture.CreateOutput("rgb", Sdf.ValueTypeNames.Float3)
+    rgb = define_uv_texture(stage, material.GetPath(), plate_asset, reader_name="StReader",
+                            texture_name="PlateTexture", wrap="clamp")  # fmt: skip
     surface.CreateInput("emissiveColor", Sdf.ValueTypeNames.Color3f).ConnectToSource(rgb)
     surface.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(0, 0, 0))
     surface.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(1.0)

@@ -42,6 +42,7 @@ __all__ = [
     "ATTR_SOURCE",
     "define_character_mesh",
     "define_material",
+    "define_uv_texture",
     "author_template",
     "write_template_stage",
     "read_template",
@@ -156,20 +157,37 @@ def define_material(
     if texture_asset is None:
         diffuse.Set(Gf.Vec3f(*material.diffuse_color))
         return mat
-    reader = UsdShade.Shader.Define(stage, mat.GetPath().AppendChild("PrimvarReader"))
+    diffuse.ConnectToSource(define_uv_texture(stage, mat.GetPath(), texture_asset))
+    return mat
+
+
+def define_uv_texture(
+    stage: Usd.Stage,
+    material_path: Sdf.Path,
+    asset: str,
+    *,
+    reader_name: str = "PrimvarReader",
+    texture_name: str = "DiffuseTexture",
+    wrap: str | None = None,
+) -> UsdShade.Output:
+    """An sRGB UsdUVTexture of ``asset`` read through ``primvars:st`` (a
+    UsdPrimvarReader_float2), both under ``material_path``; ``wrap`` sets wrapS and
+    wrapT. Returns its ``rgb`` output, to connect to a surface input."""
+    reader = UsdShade.Shader.Define(stage, material_path.AppendChild(reader_name))
     reader.CreateIdAttr("UsdPrimvarReader_float2")
     reader.CreateInput("varname", Sdf.ValueTypeNames.String).Set("st")
     reader.CreateOutput("result", Sdf.ValueTypeNames.Float2)
-    tex = UsdShade.Shader.Define(stage, mat.GetPath().AppendChild("DiffuseTexture"))
+    tex = UsdShade.Shader.Define(stage, material_path.AppendChild(texture_name))
     tex.CreateIdAttr("UsdUVTexture")
-    tex.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(Sdf.AssetPath(texture_asset))
+    tex.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(Sdf.AssetPath(asset))
     tex.CreateInput("sourceColorSpace", Sdf.ValueTypeNames.Token).Set("sRGB")
     tex.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(
         reader.ConnectableAPI(), "result"
     )
-    tex.CreateOutput("rgb", Sdf.ValueTypeNames.Float3)
-    diffuse.ConnectToSource(tex.ConnectableAPI(), "rgb")
-    return mat
+    if wrap is not None:
+        tex.CreateInput("wrapS", Sdf.ValueTypeNames.Token).Set(wrap)
+        tex.CreateInput("wrapT", Sdf.ValueTypeNames.Token).Set(wrap)
+    return tex.CreateOutput("rgb", Sdf.ValueTypeNames.Float3)
 
 
 def author_template(
