@@ -1,0 +1,179 @@
+"""Whole commands as a user runs them: each one a fresh ``usdanim ...`` process.
+
+Every command is timed three ways in the same run:
+
+- **subprocess**: wall time of the whole ``usdanim ...`` process (the venv's
+  console script), interpreter start-up, imports and every first-time cost
+  included - what a user waits for;
+- **in-process**: the same argument list through ``usdanim.cli.main`` inside
+  this (already warmed-up) process: the command's own work, leaving out the
+  interpreter start-up, the imports and anything cached per process (the
+  built-in template when it is built in memory);
+- **unit**: the reference workload of issue 15, ``bvhio.readAsBvh`` of the
+  10,000-frame, 31-joint walk (the file of ``bench_bvh.py``), timed just before
+  and just after each command; the row's unit is the mean of those two, so a
+  load change on this shared machine moves both alike. The note gives the
+  subprocess time in units and the issue's target.
+
+The ``--help`` rows are timed against the bare interpreter (``python -c pass``)
+and their target is absolute (well under 0.5 s).
+
+Inputs, made in a temporary folder (nothing downloaded):
+
+- ``bvh2usd``: the procedural walk, 10,000 frames, 31 joints, 6 decimals, to ``.usdc``;
+- ``fit``: the sample drawing (:mod:`usdanim.image.sample`) at 816x1224 (1.0 MP)
+  with its 2D joints (``--joints``), built-in template; once with its exact
+  ``--mask`` (leaves the cut-out out), once with ``--rect`` (GrabCut cut-out);
+- ``demo``: ``usdanim demo -q`` into a fresh folder;
+- ``render``: 100 frames (``--frames 0:99``) of the demo's ``walk.usda`` at
+  512x768 through the picture camera, over the plate, to MP4.
+
+Run: ``python tools/bench.py commands`` (slow: a few minutes under load).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+N_FRAMES = 10_000
+FIT_SIZE = (816, 1224)  # 0.999 MP
+
+Row = tuple[str, float, str | None, float | None, str]
+
+
+def _usdanim() -> list[str]:
+    """The venv's console script; ``python -m usdanim`` when PYTHONPATH points elsewhere."""
+    script = Path(sys.executable).with_name("usdanim")
+    if script.exists() and not os.environ.get("PYTHONPATH"):
+        return [str(script)]
+    return [sys.executable, "-m", "usdanim"]
+
+
+def _wall(argv: list[str], repeat: int = 1) -> float:
+    """Best wall time of ``repeat`` runs of the process ``argv`` (must exit 0)."""
+    fastest = float("inf")
+    for _ in range(repeat):
+        t = time.perf_counter()
+        done = subprocess.run(argv, capture_output=True, text=True)
+        seconds = time.perf_counter() - t
+        if done.returncode != 0:
+            raise RuntimeError(f"{' '.join(argv)} exited {done.returncode}: {done.stderr[-2000:]}")
+        fastest = min(fastest, seconds)
+    return fastest
+
+
+def _in_process(args: list[str]) -> float:
+    from usdanim.cli import main
+
+    t = time.perf_counter()
+    code = main(args)
+    seconds = time.perf_counter() - t
+    if code != 0:
+        raise RuntimeError(f"usdanim {' '.join(args)} exited {code} in process")
+    return seconds
+
+
+def run() -> list[Row]:
+    import bvhio
+
+    from usdanim.bvh import BvhFile, write_bvh
+    from usdanim.image.sample import SampleParams, render_sample
+    from usdanim.motion import walk
+
+    exe = _usdanim()
+    rows: list[Row] = []
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
+        bvh_path = tmp / "walk10k.bvh"
+        write_bvh(BvhFile.from_motion(walk(cycles=N_FRAMES // 40, frames_per_cycle=40)), bvh_path)
+
+        def unit() -> float:
+            t = time.perf_counter()
+            bvhio.readAsBvh(str(bvh_path))
+            return time.perf_counter() - t
+
+        unit()  # warm the file cache and bvhio's imports
+        units = [unit()]
+
+        def command(label: str, args: list[str], target: float, repeat: int = 1) -> None:
+            """One subprocess row and one in-process row, in units of the bracketing unit."""
+            sub = _wall(exe + args, repeat)
+            units.append(unit())
+            u = (units[-2] + units[-1]) / 2
+            rows.append(
+                (
+                    f"{label} (subprocess)",
+                    sub,
+                    "bvhio.readAsBvh = 1 unit",
+                    u,
+                    f"{sub / u:.2f} units, target <= {target:g}",
+                )
+            )
+            inproc = _in_process(args)
+            rows.append(
+                (f"{label} (in process, warm)", inproc, None, None, f"{inproc / u:.2f} units")
+            )
+
+        # start-up: absolute targets, against the bare interpreter
+        bare = _wall([sys.executable, "-c", "pass"], 5)
+        for args in (["--help"], ["bvh2usd", "--help"]):
+            seconds = _wall(exe + args, 5)
+            rows.append(
+                (
+                    f"usdanim {' '.join(args)} (subprocess)",
+                    seconds,
+                    "python -c pass",
+                    bare,
+                    "target well under 0.5 s",
+                )
+            )
+
+        command(
+            "usdanim bvh2usd 10k frames -> .usdc",
+            ["bvh2usd", str(bvh_path), "-o", str(tmp / "walk10k.usdc"), "--units", "cm", "-q"],
+            0.5,
+            repeat=2,
+        )
+
+        width, height = FIT_SIZE
+        sample = render_sample(SampleParams(width=width, height=height))
+        pic, mask, joints = tmp / "pic.png", tmp / "pic_mask.png", tmp / "pic_joints.json"
+        sample.save(pic, mask, joints)
+        (tmp / "fit_mask").mkdir()
+        (tmp / "fit_rect").mkdir()
+        mp = width * height / 1e6
+        command(
+            f"usdanim fit {width}x{height} ({mp:.1f} MP) --mask --joints",
+            ["fit", "--image", str(pic), "--mask", str(mask), "--joints", str(joints)]
+            + ["-o", str(tmp / "fit_mask" / "c.usda"), "-q"],
+            4.0,
+        )
+        from usdanim.demo import _sample_rect
+
+        x, y, w, h = _sample_rect(sample.mask)
+        command(
+            f"usdanim fit {width}x{height} ({mp:.1f} MP) --rect --joints (GrabCut)",
+            ["fit", "--image", str(pic), "--rect", f"{x},{y},{w},{h}", "--joints", str(joints)]
+            + ["-o", str(tmp / "fit_rect" / "c.usda"), "-q"],
+            4.0,
+        )
+
+        command("usdanim demo", ["demo", "-o", str(tmp / "demo"), "-q"], 15.0)
+        walk_usda = tmp / "demo" / "walk.usda"
+        command(
+            "usdanim render 100 frames 512x768 over the plate -> .mp4",
+            ["render", str(walk_usda), "-o", str(tmp / "walk100.mp4"), "--frames", "0:99", "-q"],
+            5.0,
+        )
+    return rows
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, os.path.dirname(__file__))
+    for row in run():
+        print(row)
