@@ -116,3 +116,41 @@ def test_too_few_vertices_rejected():
 def test_cmu_names_are_valid_identifiers(template):
     assert all(re.fullmatch(r"[A-Za-z][A-Za-z0-9]*", n) for n in template.skeleton.names)
     assert template.n_joints == 31
+
+
+# -- the shipped package data (usdanim.template.shipped) ---------------------------------
+
+
+def test_shipped_data_is_a_fresh_build(template, tmp_path):
+    """The committed builtin_10000.npz holds exactly what the builder makes now, and the
+    tool's writer reproduces its bytes (else: python tools/make_sample_template.py)."""
+    from usdanim.template import shipped
+
+    assert shipped.DATA_FILE.is_file()
+    loaded = shipped._load(shipped.DATA_FILE)
+    assert loaded is not None, "stale fingerprint: run python tools/make_sample_template.py"
+    for name in ("points", "faces", "joint_indices", "joint_weights", "bind_world", "bone_tails"):
+        a, b = getattr(loaded, name), getattr(template, name)
+        assert a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True), name
+    assert loaded.skeleton.names == template.skeleton.names
+    assert np.array_equal(loaded.skeleton.parents, template.skeleton.parents)
+    assert loaded.materials == template.materials and loaded.source == template.source
+    again = shipped.write_data(template, tmp_path / "again.npz")
+    assert again.read_bytes() == shipped.DATA_FILE.read_bytes()
+
+
+def test_shipped_data_from_another_builder_is_not_used(tmp_path, caplog):
+    """A fingerprint that is not the builder's source makes the loader refuse the file
+    (the caller then builds); a missing file likewise."""
+    from usdanim.template import shipped
+
+    with np.load(shipped.DATA_FILE) as data:
+        arrays = {k: data[k] for k in data.files}
+    arrays["fingerprint"] = np.array("0" * 64)
+    stale = tmp_path / "stale.npz"
+    np.savez_compressed(stale, **arrays)
+    with caplog.at_level("WARNING", logger="usdanim.template.shipped"):
+        assert shipped._load(stale) is None
+        assert shipped._load(tmp_path / "missing.npz") is None
+    assert "another version of the builder" in caplog.text and "missing" in caplog.text
+    assert shipped.fingerprint() != "0" * 64

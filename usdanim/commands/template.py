@@ -62,7 +62,8 @@ def run(args: argparse.Namespace) -> int:
     if args.source is None:
         if args.skeleton or args.weights:
             raise InputError("--skeleton/--weights need a mesh SRC to apply to")
-        from usdanim.template.builtin import DEFAULT_VERTICES, builtin_template
+        from usdanim.template.builtin import DEFAULT_VERTICES
+        from usdanim.template.shipped import builtin_template
 
         template = builtin_template(args.vertices or DEFAULT_VERTICES)
     else:

@@ -176,8 +176,9 @@ def fitted_rest_transforms(
 
 @functools.lru_cache(maxsize=2)
 def builtin(vertices: int = BUILTIN_VERTICES) -> Template:
-    """The built-in template (built once per process: it takes a few seconds)."""
-    from usdanim.template.builtin import builtin_template
+    """The built-in template (the shipped data at 10k vertices; other counts are built
+    once per process, which takes 10-50 s)."""
+    from usdanim.template.shipped import builtin_template
 
     return builtin_template(vertices)
 

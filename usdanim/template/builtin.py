@@ -38,6 +38,7 @@ __all__ = [
     "builtin_skeleton",
     "builtin_mesh",
     "builtin_template",
+    "assemble_builtin",
 ]
 
 logger = logging.getLogger(__name__)
@@ -273,29 +274,40 @@ def builtin_mesh(vertices: int = DEFAULT_VERTICES) -> tuple[np.ndarray, np.ndarr
 
 
 def builtin_template(vertices: int = DEFAULT_VERTICES) -> Template:
-    """The built-in humanoid, skinned with bone-heat weights (see the module docstring)."""
+    """The built-in humanoid, skinned with bone-heat weights (see the module docstring).
+
+    This builds it (10-50 s); :func:`usdanim.template.shipped.builtin_template`
+    returns the same arrays from the shipped data at the default vertex count.
+    """
     from usdanim.template.weights import heat_weights
 
     skeleton, tips = builtin_skeleton()
     points, faces = builtin_mesh(vertices)
-    bind = skeleton.rest_world()
     bare = Template(
         points=points,
         faces=faces,
         skeleton=skeleton,
-        bind_world=bind,
+        bind_world=skeleton.rest_world(),
         joint_indices=np.zeros((len(points), 1), dtype=np.int64),
         joint_weights=np.ones((len(points), 1)),
         bone_tails=tips,
     )
     idx, wts = heat_weights(points, faces, bones(bare), n_joints=skeleton.n_joints)
+    return assemble_builtin(points, faces, idx, wts)
+
+
+def assemble_builtin(
+    points: np.ndarray, faces: np.ndarray, joint_indices: np.ndarray, joint_weights: np.ndarray
+) -> Template:
+    """The built-in Template around its mesh (V, 3) / (F, 3) and weights (V, K) / (V, K)."""
+    skeleton, tips = builtin_skeleton()
     return Template(
         points=points,
         faces=faces,
         skeleton=skeleton,
-        bind_world=bind,
-        joint_indices=idx,
-        joint_weights=wts,
+        bind_world=skeleton.rest_world(),
+        joint_indices=joint_indices,
+        joint_weights=joint_weights,
         materials=(Material(name="Skin", diffuse_color=(0.8, 0.62, 0.5)),),
         bone_tails=tips,
         source="builtin",
