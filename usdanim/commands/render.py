@@ -68,7 +68,7 @@ def _frames(text: str) -> tuple[float, float | None, float]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from usdanim.render.camera_views import VIEWS
+    from usdanim.render.views import VIEWS
 
     parser.add_argument("stage", metavar="STAGE", help="USD stage (.usda/.usdc/.usdz)")
     parser.add_argument(

@@ -8,15 +8,23 @@ Everything here is numpy (and OpenCV/OpenImageIO); reading a stage is
 :mod:`usdanim.usd.evaluate`.
 """
 
-from usdanim.render.raster import Fragments, project, rasterize, vertex_normals, zbuffer
-from usdanim.render.shade import (
-    DEFAULT_LIGHT,
-    GroundShadow,
-    Light,
-    RasterMesh,
-    RenderResult,
-    render,
-)
+import importlib
+
+# What each name is imported from, on first use (PEP 562): ``usdanim.render.views``
+# and the command-line help must not pay for numpy, OpenCV and the raster.
+_LAZY = {
+    "Fragments": "raster",
+    "project": "raster",
+    "rasterize": "raster",
+    "vertex_normals": "raster",
+    "zbuffer": "raster",
+    "DEFAULT_LIGHT": "shade",
+    "GroundShadow": "shade",
+    "Light": "shade",
+    "RasterMesh": "shade",
+    "RenderResult": "shade",
+    "render": "shade",
+}
 
 __all__ = [
     "DEFAULT_LIGHT",
@@ -31,3 +39,15 @@ __all__ = [
     "vertex_normals",
     "zbuffer",
 ]
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        value = getattr(importlib.import_module(f"usdanim.render.{_LAZY[name]}"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'usdanim.render' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

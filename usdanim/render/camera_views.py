@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from usdanim.render.views import VIEWS
+
 __all__ = [
     "VIEWS",
     "look_at",
@@ -25,7 +27,6 @@ __all__ = [
     "camera_relative_light",
 ]
 
-VIEWS = ("front", "side", "back", "three-quarter", "orbit")
 _ELEVATION = 12.0  # degrees above the horizon for the perspective views
 _FOV_Y = 30.0  # vertical field of view of the perspective views, degrees
 

@@ -26,7 +26,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
-from scipy.spatial.transform import Rotation
 
 from usdanim.errors import InputError
 from usdanim.names import ATTR_ORIGINAL_JOINT_NAMES
@@ -339,6 +338,8 @@ def _sample_components(query, anim_query, rest_local, times, where):
 
 def _decompose(matrices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(J, 4, 4) row-vector matrices → (J, 4) rotations (x, y, z, w), (J, 3) translations."""
+    from scipy.spatial.transform import Rotation  # here: bvh2usd must not import scipy
+
     linear = matrices[:, :3, :3]
     # Row-vector 3×3 is the transpose of the column-vector rotation; scipy makes it orthonormal.
     rot = Rotation.from_matrix(np.transpose(linear, (0, 2, 1))).as_quat()
@@ -347,6 +348,8 @@ def _decompose(matrices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _to_world_metres(stage, skel_prim, times, parents, rotations, translations, rest_local):
     """Bake the skeleton's world transform, metersPerUnit and up axis into the roots."""
+    from scipy.spatial.transform import Rotation
+
     mpu = float(UsdGeom.GetStageMetersPerUnit(stage)) or 0.01
     up = np.eye(4)
     if UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z:
