@@ -32,6 +32,7 @@ __all__ = [
     "RasterMesh",
     "RenderResult",
     "render",
+    "StaticLayer",
     "shadow_mask",
     "sample_texture",
     "MAX_SAMPLES",
@@ -354,6 +355,7 @@ def render(
     samples: int = 2,
     background: np.ndarray | None = None,
     shadow: GroundShadow | None = None,
+    static: StaticLayer | None = None,
 ) -> RenderResult:
     """Render meshes through a camera into linear, premultiplied RGBA.
 
@@ -376,6 +378,10 @@ def render(
     shadow
         Ground shadow (needs a light): darkens an opaque background, or is
         black and partly transparent over a transparent one.
+    static
+        The meshes that do not move (by position in ``meshes``) and their cache:
+        drawn once per camera, size and light, then only the others are drawn and
+        the pixels they touch recomputed - the same pixels as without it.
     """
     if width < 1 or height < 1:
         raise ValueError("image size must be at least 1x1")
@@ -397,8 +403,13 @@ def render(
         points, faces = np.zeros((0, 3)), np.zeros((0, 3), np.int64)
     xy, z, w = project(points, m, sw, sh)
     cull = np.repeat([not x.double_sided for x in meshes], np.diff(offsets)).astype(bool)
-    keys = zbuffer(xy, z, faces, sw, sh, w=w, cull_back=cull)
-    fg = _shade(keys, sw, samples, meshes, offsets, xy, w, faces, light)
+    perspective = not np.allclose(w, 1.0)
+    args = (sw, samples, meshes, offsets, xy, w, faces, light, perspective)
+    if static is not None and static.indices:
+        keys, fg = static.frame(m, z, cull, sh, args)
+    else:
+        keys = zbuffer(xy, z, faces, sw, sh, w=w, cull_back=cull)
+        fg = _shade(keys, *args)
     fg = fg.reshape(height, width, 4)
     alpha = fg[..., 3].copy()
 
@@ -423,6 +434,80 @@ def render(
     return RenderResult(rgba, alpha, samples, keys, tri_mesh)
 
 
+class StaticLayer:
+    """The part of a frame made by meshes that do not move, computed once (a cache).
+
+    ``indices`` are the static meshes' positions in the ``meshes`` given to
+    :func:`render`; the caller promises their points stay the same. The layer
+    keeps their z-buffer keys and shaded samples for one camera matrix, size,
+    sample count and light (recomputed when any of these or the mesh sizes
+    change). A frame then z-buffers only the other meshes, takes the nearer key
+    per sample, and recomputes just the pixels those meshes cover; every other
+    pixel is the static frame's. Each sample's colour depends only on its own
+    triangle and the z-buffer is a per-sample minimum, and a pixel sums its
+    samples in the same order, so the frame equals a full render bit for bit.
+    """
+
+    def __init__(self, indices: Sequence[int]) -> None:
+        self.indices = tuple(sorted(set(int(i) for i in indices)))
+        self._state: tuple | None = None
+        self.builds = 0  # how often the static part was drawn (for tests and benchmarks)
+
+    def frame(self, m, z, cull, sh, args) -> tuple[np.ndarray, np.ndarray]:
+        """(keys, (H·W, 4) fg) of the whole frame, as zbuffer + :func:`_shade` would give."""
+        sw, samples, meshes, offsets, xy, w, faces, light, perspective = args
+        counts = np.diff(offsets)
+        is_static = np.zeros(len(meshes), bool)
+        is_static[[i for i in self.indices if i < len(meshes)]] = True
+        tri_static = np.repeat(is_static, counts)
+        lamp = None if light is None else (light.direction.tobytes(), light.ambient, light.diffuse)
+        state = (m.tobytes(), sw, sh, lamp, tuple(counts), tuple(is_static), perspective)
+        if state != self._state:
+            self._build(m, z, cull, args, tri_static, sh)
+            self._state = state
+        dyn = np.flatnonzero(~tri_static)
+        dkeys = zbuffer(xy, z, faces[dyn], sw, sh, w=w, cull_back=cull[dyn])
+        covered = np.flatnonzero(dkeys != EMPTY)
+        keys = self._keys.copy()
+        if not len(covered):
+            return keys, self._fg.copy()
+        dk = dkeys[covered]
+        dk = (dk & ~np.int64(0xFFFFFF)) | dyn[dk & 0xFFFFFF]  # back to the triangle's index
+        keys[covered] = np.minimum(dk, keys[covered])
+        # Every sample of every pixel a moving triangle covers, in ascending order.
+        width = sw // samples
+        ys, xs = np.divmod(covered, sw)
+        touched = np.unique((ys // samples) * width + xs // samples)
+        py, px = np.divmod(touched, width)
+        sub = np.arange(samples)
+        rows = (py[:, None] * samples + sub[None, :]) * sw  # (P, s) sample rows
+        cols = px[:, None] * samples + sub[None, :]  # (P, s) sample columns
+        near = (rows[:, :, None] + cols[:, None, :]).reshape(-1)
+        near.sort()
+        idx = near[keys[near] != EMPTY]
+        moving = ~tri_static[keys[idx] & 0xFFFFFF]
+        rgb = self._rgb[:, idx]
+        if moving.any():
+            rgb[:, moving] = _sample_colors(keys, idx[moving], *args)
+        fg = self._fg.copy()
+        fg[touched] = _box(idx, rgb, sw, samples, sh)[touched]
+        return keys, fg
+
+    def _build(self, m, z, cull, args, tri_static, sh) -> None:
+        sw, samples, meshes, offsets, xy, w, faces, light, perspective = args
+        still = np.flatnonzero(tri_static)
+        keys = zbuffer(xy, z, faces[still], sw, sh, w=w, cull_back=cull[still])
+        hit = keys != EMPTY
+        keys[hit] = (keys[hit] & ~np.int64(0xFFFFFF)) | still[keys[hit] & 0xFFFFFF]
+        idx = np.flatnonzero(hit)
+        rgb = _sample_colors(keys, idx, *args)
+        self._rgb = np.zeros((3, len(keys)), np.float32)
+        self._rgb[:, idx] = rgb
+        self._keys = keys
+        self._fg = _box(idx, rgb, sw, samples, sh)
+        self.builds += 1
+
+
 def _corner_intensity(mesh: RasterMesh, light: Light | None, front: np.ndarray) -> np.ndarray:
     """(F, 3) float32 Lambert + ambient light at each face corner (Gouraud)."""
     if light is None or not mesh.lit:
@@ -439,14 +524,35 @@ def _corner_intensity(mesh: RasterMesh, light: Light | None, front: np.ndarray) 
 _X0, _Y0, _M, _IW, _ST, _LIGHT, _RGB = 0, 1, 2, 6, 9, 15, 18
 
 
-def _shade(keys, sw, samples, meshes, offsets, xy, w, faces, light) -> np.ndarray:
+def _shade(keys, sw, samples, meshes, offsets, xy, w, faces, light, perspective) -> np.ndarray:
     """(H·W, 4) premultiplied linear RGBA: visible samples shaded and box-filtered."""
-    sh = len(keys) // sw
+    idx = np.flatnonzero(keys != EMPTY)
+    rgb = _sample_colors(keys, idx, sw, samples, meshes, offsets, xy, w, faces, light, perspective)
+    return _box(idx, rgb, sw, samples, len(keys) // sw)
+
+
+def _box(idx, rgb, sw, samples, sh) -> np.ndarray:
+    """(H·W, 4): every sample ``idx`` (ascending) adds 1/s² of its colour to its pixel."""
     width, height = sw // samples, sh // samples
     out = np.zeros((height * width, 4), np.float32)
-    idx = np.flatnonzero(keys != EMPTY)
     if not len(idx):
         return out
+    ys, xs = np.divmod(idx, sw)
+    pixel = (ys // samples) * width + xs // samples
+    scale = 1.0 / (samples * samples)
+    for c in range(3):
+        out[:, c] = np.bincount(pixel, weights=rgb[c], minlength=height * width) * scale
+    out[:, 3] = np.bincount(pixel, minlength=height * width) * scale
+    return out
+
+
+def _sample_colors(keys, idx, sw, samples, meshes, offsets, xy, w, faces, light,
+                   perspective) -> np.ndarray:  # fmt: skip
+    """(3, len(idx)) float32 lit linear colour of the visible samples ``idx``; each sample's
+    value depends only on its own triangle and position (the static cache relies on it)."""
+    rgb = np.empty((3, len(idx)), np.float32)
+    if not len(idx):
+        return rgb
     t = (keys[idx] & 0xFFFFFF).astype(np.intp)
     # One column per triangle (rows: x0, y0, 4 inverse-edge coefficients, 1/w per corner,
     # st per corner, light per corner, colour per corner); np.take per row is the fast gather.
@@ -476,7 +582,7 @@ def _shade(keys, sw, samples, meshes, offsets, xy, w, faces, light) -> np.ndarra
     b1 = g(_M) * px + g(_M + 1) * py
     b2 = g(_M + 2) * px + g(_M + 3) * py
     b0 = np.float32(1.0) - b1 - b2
-    if not np.allclose(w, 1.0):  # perspective: attributes are affine in 3D, weight by 1/w
+    if perspective:  # attributes are affine in 3D, weight by 1/w
         b0, b1, b2 = b0 * g(_IW), b1 * g(_IW + 1), b2 * g(_IW + 2)
         norm = np.float32(1.0) / (b0 + b1 + b2)
         b0, b1, b2 = b0 * norm, b1 * norm, b2 * norm
@@ -484,7 +590,6 @@ def _shade(keys, sw, samples, meshes, offsets, xy, w, faces, light) -> np.ndarra
     def interp(row: int, stride: int) -> np.ndarray:
         return b0 * g(row) + b1 * g(row + stride) + b2 * g(row + 2 * stride)
 
-    rgb = np.empty((3, len(idx)), np.float32)
     sample_mesh = np.searchsorted(offsets, t, side="right") - 1 if len(meshes) > 1 else None
     for i, mesh in enumerate(meshes):
         sel = slice(None) if sample_mesh is None else np.flatnonzero(sample_mesh == i)
@@ -497,10 +602,4 @@ def _shade(keys, sw, samples, meshes, offsets, xy, w, faces, light) -> np.ndarra
             for c in range(3):
                 rgb[c, sel] = interp(_RGB + c, 3)[sel]
     rgb *= interp(_LIGHT, 1)
-    # Box filter: every sample adds 1/s² of its colour to its pixel.
-    pixel = (ys // samples) * width + xs // samples
-    scale = 1.0 / (samples * samples)
-    for c in range(3):
-        out[:, c] = np.bincount(pixel, weights=rgb[c], minlength=height * width) * scale
-    out[:, 3] = np.bincount(pixel, minlength=height * width) * scale
-    return out
+    return rgb

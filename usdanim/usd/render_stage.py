@@ -21,7 +21,10 @@ Choices (documented in ``usdanim render --help``):
   at the bottom-left to (1, 1) at the top-right) the card is left out and its
   texture is resized to the image and composited directly behind everything,
   pixel for pixel; otherwise the card is drawn as an unlit mesh. ``plate=False``
-  leaves it out.
+  leaves it out. Under a camera that does not move, the meshes under
+  ``/Picture`` whose points and transforms are not animated are drawn once
+  (:class:`~usdanim.render.shade.StaticLayer`) and only the character is drawn
+  per frame: the same pixels as drawing everything every frame.
 - **Up axis**: a Z-up stage is turned to y up (``(x, y, z) → (x, z, -y)``)
   for the free views, the light and the shadow; stage cameras see it as authored.
 - **Light**: from the upper front-left of the first frame's camera, fixed in
@@ -37,12 +40,12 @@ import logging
 from collections.abc import Sequence
 
 import numpy as np
-from pxr import Usd
+from pxr import Usd, UsdGeom
 
 from usdanim.errors import InputError
 from usdanim.names import PICTURE_PATH
 from usdanim.render.camera_views import camera_relative_light, view_camera
-from usdanim.render.shade import GroundShadow, Light, render
+from usdanim.render.shade import GroundShadow, Light, StaticLayer, render
 from usdanim.usd.evaluate import StageScene, list_cameras, read_camera, time_range, y_up_matrix
 
 __all__ = ["RenderSession", "DEFAULT_LONG_SIDE", "PICTURE_CAMERA"]
@@ -52,6 +55,13 @@ log = logging.getLogger(__name__)
 DEFAULT_LONG_SIDE = 512
 PICTURE_CAMERA = PICTURE_PATH + "/Camera"
 _BOUNDS_FRAMES = 60  # frames sampled for the bounds of free views and the ground
+
+
+def _ancestors(prim: Usd.Prim):
+    parent = prim.GetParent()
+    while parent and not parent.IsPseudoRoot():
+        yield parent
+        parent = parent.GetParent()
 
 
 class RenderSession:
@@ -149,6 +159,9 @@ class RenderSession:
         self.shadow = (
             GroundShadow(ground=self.ground) if shadow and self.ground is not None else None
         )
+        #: Names (RasterMesh.name) of the still meshes drawn once, when the camera is still too.
+        self.still = self._still_meshes(picture)
+        self._static_layers: dict[tuple[int, ...], StaticLayer] = {}
 
     # -- set-up -----------------------------------------------------------------
     def _fills_view(self, plate_mesh) -> bool:
@@ -204,6 +217,32 @@ class RenderSession:
         self.bbox = (lo, hi)
         self.ground = float(lo[1])
 
+    def _still_meshes(self, picture) -> frozenset[str]:
+        """The drawn picture meshes that cannot move, if the camera cannot either."""
+        drawn = [m for m in picture if m.path not in self.skip]
+        if not drawn or self.view is not None:
+            return frozenset()
+        first = self.matrix(0)
+        if any(not np.array_equal(self.matrix(i), first) for i in range(1, len(self.times))):
+            return frozenset()
+        still = set()
+        for source in drawn:
+            prim = self.stage.GetPrimAtPath(source.path)
+            attr = UsdGeom.PointBased(prim).GetPointsAttr() if prim else None
+            chain = [prim, *_ancestors(prim)] if prim else []
+            if (
+                attr is None
+                or attr.ValueMightBeTimeVarying()
+                or any(
+                    UsdGeom.Xformable(p).TransformMightBeTimeVarying()
+                    for p in chain
+                    if p.IsA(UsdGeom.Xformable)
+                )
+            ):
+                continue
+            still.add(source.subset or source.path)
+        return frozenset(still)
+
     # -- per frame ------------------------------------------------------------------
     @property
     def camera_label(self) -> str:
@@ -227,6 +266,8 @@ class RenderSession:
         index = self.times.index(time) if time in self.times else 0
         meshes = self.scene.raster_meshes(time, skip=self.skip)
         width, height = self.size
+        still = tuple(i for i, m in enumerate(meshes) if m.name in self.still)
+        layer = self._static_layers.setdefault(still, StaticLayer(still)) if still else None
         result = render(
             meshes,
             self.matrix(index),
@@ -236,5 +277,6 @@ class RenderSession:
             samples=self.samples,
             background=self.background,
             shadow=self.shadow,
+            static=layer,
         )
         return result.rgba
