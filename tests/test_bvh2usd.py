@@ -157,7 +157,10 @@ def test_stage_layout_metadata_and_binding(shared_data, tmp_path):
         list(a.GetTimeSamples())
         for a in (anim.GetTranslationsAttr(), anim.GetRotationsAttr(), anim.GetScalesAttr())
     ]
-    assert samples[0] == samples[1] == samples[2] == list(range(524))
+    assert samples[0] == samples[1] == list(range(524))
+    # unit scales once, as the default value (no per-frame samples)
+    assert samples[2] == [] and np.all(np.array(anim.GetScalesAttr().Get()) == 1)
+    assert len(anim.GetScalesAttr().Get()) == len(anim.GetJointsAttr().Get())
     assert anim.GetRotationsAttr().GetTypeName() == Sdf.ValueTypeNames.QuatfArray
 
     # bindTransforms are the rest pose in world space, as OpenUSD composes restTransforms.
@@ -297,3 +300,40 @@ def test_same_input_gives_same_bytes(tmp_path):
         first = out.read_bytes()
         bvh_to_usd(src, out)
         assert out.read_bytes() == first, suffix
+
+
+def test_constant_scales_read_as_per_frame_samples_do(tmp_path):
+    """Scales authored once (default value) give OpenUSD the same joint transforms, skinning
+    and usd2bvh output as the same unit scales sampled at every frame (the old layout)."""
+    from usdanim.convert import usd_to_bvh
+
+    src = tmp_path / "a.bvh"
+    src.write_text(synthetic_bvh(frames=30, roots=1, seed=4))
+    once = tmp_path / "once.usda"
+    bvh_to_usd(src, once)
+    stage = Usd.Stage.Open(str(once))
+    anim_prim = next(p for p in stage.Traverse() if p.IsA(UsdSkel.Animation))
+    times = UsdSkel.Animation(anim_prim).GetTranslationsAttr().GetTimeSamples()
+    assert len(times) == 30
+    per_frame = tmp_path / "per_frame.usda"
+    stage.GetRootLayer().Export(str(per_frame))
+    other = Usd.Stage.Open(str(per_frame))
+    scales = UsdSkel.Animation(other.GetPrimAtPath(anim_prim.GetPath())).GetScalesAttr()
+    value = scales.Get()
+    for t in times:
+        scales.Set(value, t)
+    other.Save()
+    assert len(scales.GetTimeSamples()) == 30
+
+    a, b = skeleton_query(Usd.Stage.Open(str(once))), skeleton_query(Usd.Stage.Open(str(per_frame)))
+    for t in times:
+        code = Usd.TimeCode(t)
+        la = np.array(a.GetAnimQuery().ComputeJointLocalTransforms(code))
+        lb = np.array(b.GetAnimQuery().ComputeJointLocalTransforms(code))
+        assert la.shape == lb.shape and np.array_equal(la, lb), t
+        wa = np.array(a.ComputeJointWorldTransforms(UsdGeom.XformCache(code)))
+        wb = np.array(b.ComputeJointWorldTransforms(UsdGeom.XformCache(code)))
+        assert np.array_equal(wa, wb), t
+    usd_to_bvh(once, tmp_path / "once.bvh")
+    usd_to_bvh(per_frame, tmp_path / "per_frame.bvh")
+    assert (tmp_path / "once.bvh").read_bytes() == (tmp_path / "per_frame.bvh").read_bytes()

@@ -1,11 +1,13 @@
 """Authoring and reading UsdSkel SkelAnimations.
 
 Writing: :func:`define_skel_animation` authors ``joints``, ``translations``
-(float3[]), ``rotations`` (quatf[]) and ``scales`` (half3[]) with time samples
-on the same time codes (OpenUSD yields no joint transforms at all for an
-animation without ``scales``), and :func:`bind_skel_animation` binds it to a
-Skeleton through ``SkelBindingAPI`` (the API schema applied, then
-``skel:animationSource``), as OpenUSD ≥ 23.08 requires.
+(float3[]) and ``rotations`` (quatf[]) with time samples on the same time
+codes, and ``scales`` (half3[], all 1) once, as a default value: OpenUSD
+yields no joint transforms at all for an animation without ``scales``, and a
+constant needs no samples (UsdSkel reads the default at every time), and
+:func:`bind_skel_animation` binds it to a Skeleton through ``SkelBindingAPI``
+(the API schema applied, then ``skel:animationSource``), as OpenUSD ≥ 23.08
+requires.
 
 Reading: :func:`read_skel_animation` reads any SkelAnimation bound to a
 Skeleton, ours or anyone's, through ``UsdSkel.SkeletonQuery`` /
@@ -98,14 +100,13 @@ def define_skel_animation(
     anim.CreateJointsAttr(Vt.TokenArray(tokens))
     rot_attr = anim.CreateRotationsAttr()
     tra_attr = anim.CreateTranslationsAttr()
-    sca_attr = anim.CreateScalesAttr()
-    scales = Vt.Vec3hArray.FromNumpy(np.ones((n_joints, 3), dtype=np.float16))
+    # Unit scales at every time: one default value, not a sample per frame.
+    anim.CreateScalesAttr(Vt.Vec3hArray.FromNumpy(np.ones((n_joints, 3), dtype=np.float16)))
     with Sdf.ChangeBlock():
         for f in range(n_frames):
             code = Usd.TimeCode(float(t[f]))
             rot_attr.Set(Vt.QuatfArray.FromNumpy(rotations[f]), code)
             tra_attr.Set(Vt.Vec3fArray.FromNumpy(translations[f]), code)
-            sca_attr.Set(scales, code)
     if skeleton is not None:
         bind_skel_animation(skeleton, anim)
     return anim

@@ -210,7 +210,8 @@ def _check_animation(anim: UsdSkel.Animation) -> list[Finding]:
             )
         )
     samples = {k: tuple(a.GetTimeSamples()) for k, a in authored.items()}
-    if len(set(samples.values())) > 1:
+    # A component with a default value and no samples is constant: nothing to line up.
+    if len({v for v in samples.values() if v}) > 1:
         counts = ", ".join(f"{k} {len(v)}" for k, v in samples.items())
         out.append(
             Finding(
