@@ -174,3 +174,56 @@ def test_a_zero_one_float_mask_takes_the_binary_path():
     a = contour_loop(mask, count=64).points
     b = contour_loop(mask.astype(np.float32), count=64).points
     np.testing.assert_array_equal(a, b)
+
+
+def _refine_to_edge_loop(points, field):
+    """The edge search written as a plain loop over the points (the vectorised one's
+    reference: it must give the same positions bit for bit)."""
+    from scipy.ndimage import map_coordinates
+
+    from usdanim.image import contour
+
+    tangent = np.roll(points, -1, axis=0) - np.roll(points, 1, axis=0)
+    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
+    normal = np.stack([tangent[:, 1], -tangent[:, 0]], axis=1)
+    steps = np.linspace(-contour._SEARCH, contour._SEARCH, int(contour._SEARCH * 20) * 2 + 1)
+    samples = points[:, None, :] + steps[None, :, None] * normal[:, None, :]
+    coords = [samples[..., 1].ravel() - 0.5, samples[..., 0].ravel() - 0.5]
+    values = map_coordinates(field, coords, order=1, mode="nearest").reshape(samples.shape[:2])
+    above = values >= 0.5
+    crossing = above[:, :-1] & ~above[:, 1:]
+    centre = len(steps) // 2
+    out = points.copy()
+    idx = np.arange(len(steps) - 1)
+    for i in np.nonzero(crossing.any(axis=1))[0]:
+        ks = idx[crossing[i]]
+        k = ks[np.argmin(np.abs(ks + 0.5 - centre))]
+        v0, v1 = values[i, k], values[i, k + 1]
+        frac = (v0 - 0.5) / (v0 - v1) if v0 != v1 else 0.5
+        out[i] = points[i] + (steps[k] + frac * (steps[k + 1] - steps[k])) * normal[i]
+    return out
+
+
+def test_vectorised_edge_search_equals_the_loop():
+    """30 random blob fields (some quantised, so samples tie and crossings repeat) and
+    noisy guide loops: the same refined points as the loop, exactly."""
+    import cv2
+
+    from usdanim.image.contour import _refine_to_edge
+
+    rng = np.random.default_rng(0)
+    moved = 0
+    for trial in range(30):
+        m = np.zeros((120, 140), np.float32)
+        for _ in range(5):
+            centre = (int(rng.integers(30, 110)), int(rng.integers(30, 90)))
+            cv2.circle(m, centre, int(rng.integers(5, 30)), 1, -1)
+        field = cv2.GaussianBlur(m, (0, 0), float(rng.uniform(0.5, 2.0)))
+        if trial % 3 == 0:
+            field = np.round(field * 4) / 4
+        th = np.linspace(0, 2 * np.pi, 300, endpoint=False)
+        pts = np.stack([70 + 40 * np.cos(th), 60 + 35 * np.sin(th)], 1) + rng.normal(0, 3, (300, 2))
+        ref = _refine_to_edge_loop(pts, field)
+        assert np.array_equal(_refine_to_edge(pts, field), ref), trial
+        moved += int(np.any(ref != pts, axis=1).sum())
+    assert moved > 200  # the search did move points (not a vacuous comparison)

@@ -213,13 +213,16 @@ def _refine_to_edge(points: np.ndarray, field: np.ndarray) -> np.ndarray:
     crossing = above[:, :-1] & ~above[:, 1:]  # inside -> outside going outward
     centre = len(steps) // 2
     out = points.copy()
-    idx = np.arange(len(steps) - 1)
-    for i in np.nonzero(crossing.any(axis=1))[0]:
-        ks = idx[crossing[i]]
-        k = ks[np.argmin(np.abs(ks + 0.5 - centre))]
-        v0, v1 = values[i, k], values[i, k + 1]
-        frac = (v0 - 0.5) / (v0 - v1) if v0 != v1 else 0.5
-        out[i] = points[i] + (steps[k] + frac * (steps[k + 1] - steps[k])) * normal[i]
+    # Per point with a crossing: the one nearest the start (the first on a tie), then the
+    # linear 0.5 crossing between its two samples (all points at once).
+    rows = np.flatnonzero(crossing.any(axis=1))
+    gap = np.abs(np.arange(len(steps) - 1) + 0.5 - centre)
+    k = np.argmin(np.where(crossing[rows], gap, np.inf), axis=1)
+    v0, v1 = values[rows, k], values[rows, k + 1]
+    same = v0 == v1
+    frac = np.where(same, 0.5, (v0 - 0.5) / np.where(same, 1, v0 - v1))
+    shift = steps[k] + frac * (steps[k + 1] - steps[k])
+    out[rows] = points[rows] + shift[:, None] * normal[rows]
     return out
 
 
