@@ -8,6 +8,8 @@ from pxr import Usd, UsdSkel
 from usdanim.demo import DEMO_FILES
 from usdanim.usd.validate import errors_only, validate_file
 
+pytestmark = pytest.mark.slow  # whole commands end to end (pyproject markers)
+
 
 @pytest.fixture(scope="module")
 def demo_dir(tmp_path_factory):

@@ -20,6 +20,8 @@ from conftest import one_error
 from usdanim.fit.batch import find_characters, plan_fit_batch
 from usdanim.usd.validate import errors_only, validate_file
 
+pytestmark = pytest.mark.slow  # whole commands end to end (pyproject markers)
+
 REPO = Path(__file__).resolve().parent.parent
 SAMPLES = REPO / "samples"
 SIDE = ("_fit.png", "_mask.png", "_plate.png", "_skeleton.png", "_texture.png")

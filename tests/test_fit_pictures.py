@@ -18,6 +18,8 @@ from usdanim.fit.joints2d import joints_to_template, read_joints
 from usdanim.fit.pipeline import fit_template, template_mask
 from usdanim.image.contour import contour_loop
 
+pytestmark = pytest.mark.slow  # whole commands end to end (pyproject markers)
+
 
 @pytest.fixture(scope="module")
 def template():

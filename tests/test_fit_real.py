@@ -14,6 +14,8 @@ from fit_cases import TEMPLATE, coco_skier, iou, joint_error, seen_through_camer
 
 from usdanim.fit.joints2d import joints_to_template, read_joints
 
+pytestmark = pytest.mark.slow  # whole commands end to end (pyproject markers)
+
 
 @pytest.fixture(scope="module")
 def skeleton():

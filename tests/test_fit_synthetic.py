@@ -28,6 +28,8 @@ from fit_cases import (
     truth_character,
 )
 
+pytestmark = pytest.mark.slow  # whole commands end to end (pyproject markers)
+
 W, H = 800, 800
 THIN = {k: 2.0 - v for k, v in GIRTH.items()}  # the opposite girths (torso -30 %, arms +30 %)
 SHORT = {k: 2.0 - v for k, v in LENGTHS.items()}  # arms -20 %, legs +15 %
