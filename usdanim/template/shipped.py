@@ -18,6 +18,7 @@ file can slow a run down but never change its result; regenerate it with the too
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import logging
 from pathlib import Path
@@ -75,12 +76,18 @@ def builtin_template(vertices: int = SHIPPED_VERTICES) -> Template:
     """The built-in template: the shipped data at 10,000 vertices, else a build.
 
     Equal, array for array, to :func:`usdanim.template.builtin.builtin_template`
-    of the same ``vertices``.
+    of the same ``vertices``; other counts are built once per process.
     """
     if vertices == SHIPPED_VERTICES:
         shipped = _load(DATA_FILE)
         if shipped is not None:
             return shipped
+    return _built(vertices)
+
+
+@functools.lru_cache(maxsize=4)
+def _built(vertices: int) -> Template:
+    """A build at another vertex count, kept for the process (Templates are immutable)."""
     from usdanim.template import builtin
 
     return builtin.builtin_template(vertices)
