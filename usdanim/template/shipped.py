@@ -32,13 +32,13 @@ __all__ = ["BUILDER_MODULES", "DATA_FILE", "builtin_template", "fingerprint", "w
 log = logging.getLogger(__name__)
 
 _PACKAGE = Path(__file__).resolve().parent.parent
-#: The modules whose code decides the built-in template's arrays (paths under ``usdanim/``).
+#: The modules whose code decides the built-in template's arrays (paths under ``usdanim/``);
+#: the Template and Skeleton classes are left out (edits there rarely change the arrays, and
+#: the test that compares the data with a fresh build catches any that does).
 BUILDER_MODULES = (
     "template/builtin.py",
     "template/isosurface.py",
     "template/weights.py",
-    "template/model.py",
-    "skeleton.py",
 )
 SHIPPED_VERTICES = 10_000
 DATA_FILE = Path(__file__).resolve().parent / f"builtin_{SHIPPED_VERTICES}.npz"
