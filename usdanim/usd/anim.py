@@ -1,11 +1,13 @@
 """Authoring and reading UsdSkel SkelAnimations.
 
 Writing: :func:`define_skel_animation` authors ``joints``, ``translations``
-(float3[]), ``rotations`` (quatf[]) and ``scales`` (half3[]) with time samples
-on the same time codes (OpenUSD yields no joint transforms at all for an
-animation without ``scales``), and :func:`bind_skel_animation` binds it to a
-Skeleton through ``SkelBindingAPI`` (the API schema applied, then
-``skel:animationSource``), as OpenUSD ≥ 23.08 requires.
+(float3[]) and ``rotations`` (quatf[]) with time samples on the same time
+codes, and ``scales`` (half3[], all 1) once, as a default value: OpenUSD
+yields no joint transforms at all for an animation without ``scales``, and a
+constant needs no samples (UsdSkel reads the default at every time), and
+:func:`bind_skel_animation` binds it to a Skeleton through ``SkelBindingAPI``
+(the API schema applied, then ``skel:animationSource``), as OpenUSD ≥ 23.08
+requires.
 
 Reading: :func:`read_skel_animation` reads any SkelAnimation bound to a
 Skeleton, ours or anyone's, through ``UsdSkel.SkeletonQuery`` /
@@ -26,7 +28,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
-from scipy.spatial.transform import Rotation
 
 from usdanim.errors import InputError
 from usdanim.names import ATTR_ORIGINAL_JOINT_NAMES
@@ -99,14 +100,13 @@ def define_skel_animation(
     anim.CreateJointsAttr(Vt.TokenArray(tokens))
     rot_attr = anim.CreateRotationsAttr()
     tra_attr = anim.CreateTranslationsAttr()
-    sca_attr = anim.CreateScalesAttr()
-    scales = Vt.Vec3hArray.FromNumpy(np.ones((n_joints, 3), dtype=np.float16))
+    # Unit scales at every time: one default value, not a sample per frame.
+    anim.CreateScalesAttr(Vt.Vec3hArray.FromNumpy(np.ones((n_joints, 3), dtype=np.float16)))
     with Sdf.ChangeBlock():
         for f in range(n_frames):
             code = Usd.TimeCode(float(t[f]))
             rot_attr.Set(Vt.QuatfArray.FromNumpy(rotations[f]), code)
             tra_attr.Set(Vt.Vec3fArray.FromNumpy(translations[f]), code)
-            sca_attr.Set(scales, code)
     if skeleton is not None:
         bind_skel_animation(skeleton, anim)
     return anim
@@ -339,6 +339,8 @@ def _sample_components(query, anim_query, rest_local, times, where):
 
 def _decompose(matrices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(J, 4, 4) row-vector matrices → (J, 4) rotations (x, y, z, w), (J, 3) translations."""
+    from scipy.spatial.transform import Rotation  # here: bvh2usd must not import scipy
+
     linear = matrices[:, :3, :3]
     # Row-vector 3×3 is the transpose of the column-vector rotation; scipy makes it orthonormal.
     rot = Rotation.from_matrix(np.transpose(linear, (0, 2, 1))).as_quat()
@@ -347,6 +349,8 @@ def _decompose(matrices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _to_world_metres(stage, skel_prim, times, parents, rotations, translations, rest_local):
     """Bake the skeleton's world transform, metersPerUnit and up axis into the roots."""
+    from scipy.spatial.transform import Rotation
+
     mpu = float(UsdGeom.GetStageMetersPerUnit(stage)) or 0.01
     up = np.eye(4)
     if UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z:
