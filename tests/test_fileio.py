@@ -11,7 +11,7 @@ from usdanim.fileio import atomic_output, check_not_input, check_readable
 def test_success_renames_with_umask_permissions(tmp_path):
     target = tmp_path / "out.txt"
     with atomic_output(target) as tmp:
-        assert tmp.parent == tmp_path and tmp.suffix == ".txt"
+        assert tmp.parent.parent == tmp_path and tmp.name == "out.txt"
         tmp.write_text("hello")
     assert target.read_text() == "hello"
     umask = os.umask(0)

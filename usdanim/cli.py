@@ -1,19 +1,24 @@
 """The ``usdanim`` command line: thin subcommands over the Python API.
 
-Exit codes: 0 success, 1 input or processing error (one line on stderr, no
-traceback), 2 usage error (argparse), 130 interrupted.
+Exit codes: 0 success, 1 input, output or processing error (one line on
+stderr, no traceback), 2 usage error (argparse), 130 interrupted (SIGINT),
+143 terminated (SIGTERM), 129 hung up (SIGHUP). Every file a run writes goes
+into place together at its end, or none does (:mod:`usdanim.fileio`).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import contextlib
 import logging
+import signal
 import sys
-from collections.abc import Sequence
+import threading
+from collections.abc import Iterator, Sequence
 
 from usdanim import __version__
-from usdanim.errors import UsdanimError
+from usdanim.errors import Interrupted, OutputError, UsdanimError, os_reason
 
 __all__ = ["main", "build_parser", "COMMANDS"]
 
@@ -67,6 +72,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _os_error_line(exc: OSError, where: str) -> str:
+    import errno
+
+    reason = os_reason(exc)
+    if exc.errno in (errno.ENOENT, errno.EACCES, errno.EISDIR, errno.ENOTDIR):
+        return f"{where}: {reason}"
+    return str(OutputError(where, reason or str(exc)))
+
+
 def _configure_logging(quiet: bool, verbose: int) -> tuple[list, int, bool]:
     """Send usdanim's log to stderr at the chosen level; return the state to restore."""
     levels = (logging.WARNING, logging.INFO, logging.DEBUG)
@@ -79,6 +93,49 @@ def _configure_logging(quiet: bool, verbose: int) -> tuple[list, int, bool]:
     root.setLevel(level)
     root.propagate = False
     return saved
+
+
+_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
+
+
+@contextlib.contextmanager
+def signals_interrupt() -> Iterator[None]:
+    """SIGINT, SIGTERM and SIGHUP raise :class:`Interrupted` (once) in the main thread.
+
+    The exception unwinds the run, so its output transaction removes every
+    staged file. Later signals are ignored while that cleanup runs. Outside
+    the main thread (a host program's worker) nothing is installed.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    fired: list[int] = []
+
+    def handler(signum, frame):
+        if fired:
+            return  # already unwinding: let the cleanup finish
+        fired.append(signum)
+        raise Interrupted(signum)
+
+    saved = {}
+    for name in _SIGNALS:
+        num = getattr(signal, name, None)
+        if num is not None:
+            saved[num] = signal.signal(num, handler)
+    try:
+        yield
+    finally:
+        for num, old in saved.items():
+            signal.signal(num, old)
+
+
+def interrupted_exit(exc: KeyboardInterrupt) -> tuple[str, int]:
+    """The message and exit status for a signal: 128 + its number (130 for Ctrl-C)."""
+    signum = getattr(exc, "signum", signal.SIGINT)
+    words = {signal.SIGINT: "interrupted", signal.SIGTERM: "terminated"}
+    if hasattr(signal, "SIGHUP"):
+        words[signal.SIGHUP] = "hung up"
+    return words.get(signum, "interrupted"), 128 + int(signum)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -94,15 +151,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     saved = _configure_logging(args.quiet, args.verbose)
     from usdanim import progress
 
+    from usdanim.fileio import transaction
+
     progress.set_enabled(not args.quiet)
     try:
-        return int(args._run(args) or 0)
+        with signals_interrupt(), transaction():
+            return int(args._run(args) or 0)
     except UsdanimError as exc:
         print(f"usdanim {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_ERROR
-    except KeyboardInterrupt:
-        print(f"usdanim {args.command}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except OSError as exc:  # a write (or read) the commands did not name: name the file
+        where = exc.filename or "(unknown file)"
+        print(f"usdanim {args.command}: error: {_os_error_line(exc, where)}", file=sys.stderr)
+        return EXIT_ERROR
+    except KeyboardInterrupt as exc:
+        words, status = interrupted_exit(exc)
+        print(f"usdanim {args.command}: {words}", file=sys.stderr)
+        return status
     finally:
         # main() may run inside a host program (or a test): leave its logging as it was.
         logger = logging.getLogger("usdanim")

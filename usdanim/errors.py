@@ -7,9 +7,18 @@ its traceback.
 
 from __future__ import annotations
 
+import errno
+import re
 from os import PathLike
 
-__all__ = ["UsdanimError", "InputError", "ProcessingError"]
+__all__ = [
+    "UsdanimError",
+    "InputError",
+    "OutputError",
+    "ProcessingError",
+    "Interrupted",
+    "os_reason",
+]
 
 
 class UsdanimError(Exception):
@@ -60,3 +69,71 @@ class InputError(UsdanimError, ValueError):
 
 class ProcessingError(UsdanimError):
     """A valid input that a stage could not process (e.g. a fit that cannot converge)."""
+
+
+# What a write error means to the person who ran the command (errno -> words).
+_REASONS = {
+    errno.ENOSPC: "no space left on the device",
+    errno.EDQUOT: "disk quota exceeded",
+    errno.EROFS: "read-only file system",
+    errno.EACCES: "permission denied (check the folder's permissions)",
+    errno.EPERM: "operation not permitted (check the folder's permissions)",
+    errno.ENOTDIR: "a part of the path is a file, not a folder",
+    errno.EISDIR: "a folder of that name is in the way",
+    errno.ENAMETOOLONG: "file name too long",
+    errno.ENOENT: "its folder does not exist",
+    errno.EFBIG: "file too large for the file system",
+    errno.EIO: "input/output error on the device",
+    errno.EMFILE: "too many open files",
+    errno.EXDEV: "the staging folder is on another device",
+}
+# The C library's texts of those errors, as OpenUSD and OpenImageIO quote them.
+_STRERRORS = {
+    __import__("os").strerror(code).lower(): reason for code, reason in _REASONS.items()
+}
+_STRERROR_RE = re.compile("|".join(re.escape(s) for s in _STRERRORS), re.I)
+
+
+def os_reason(exc: BaseException | int | str) -> str | None:
+    """Plain words for a write failure: an OSError, an errno, or a message quoting one.
+
+    Returns None for a message that names no known OS error.
+    """
+    if isinstance(exc, int):
+        return _REASONS.get(exc)
+    if isinstance(exc, OSError) and exc.errno in _REASONS:
+        return _REASONS[exc.errno]
+    text = exc if isinstance(exc, str) else str(exc)
+    m = _STRERROR_RE.search(text)
+    if m:
+        return _STRERRORS[m.group(0).lower()]
+    if isinstance(exc, OSError):
+        return (exc.strerror or type(exc).__name__).lower()
+    return None
+
+
+class OutputError(UsdanimError):
+    """An output could not be written: ``PATH: cannot write: REASON``."""
+
+    def __init__(self, path: str | PathLike[str], reason: str) -> None:
+        self.path = str(path)
+        self.reason = reason
+        super().__init__(f"{self.path}: cannot write: {reason}")
+
+    def __str__(self) -> str:
+        return f"{self.path}: cannot write: {self.reason}"
+
+    @classmethod
+    def from_os(cls, path: str | PathLike[str], exc: BaseException) -> OutputError:
+        """The OutputError of ``exc`` (an OSError or an error quoting one) about ``path``."""
+        if isinstance(exc, OutputError):
+            return exc
+        return cls(path, os_reason(exc) or str(exc).strip().splitlines()[0])
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT, SIGTERM or SIGHUP arrived: unwind (removing staged outputs) and exit."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum

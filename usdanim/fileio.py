@@ -1,19 +1,47 @@
-"""Safe output files: write to a temporary file beside the target, then rename.
+"""Safe outputs: one transaction for every file a run writes.
 
-A failed write leaves nothing behind, and an input is never overwritten.
+Every output of a run (stage, textures, plate, overlays, media, frame folders,
+usdz staging) is written under its own name into a hidden staging folder
+(``.usdanim.XXXX/``) inside the target's folder, so files that refer to each
+other by relative path (a stage and its textures) still find each other, and
+writers that choose a format by suffix still do. Only when every writer has
+finished and closed without error are the files renamed into place (one
+``os.replace`` each, on the same file system); on any error or signal the
+staging folders are removed and no existing file is touched. An input is
+never overwritten (:func:`check_not_input`).
+
+Use :func:`transaction` around a run (the CLI does), :func:`atomic_output` for
+each file, :func:`staged_folder` for a folder of files, :func:`resolve` to
+read an output written earlier in the same run. Outside a transaction,
+:func:`atomic_output` is a transaction of its own file.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
-from usdanim.errors import InputError
+from usdanim.errors import InputError, OutputError
 
-__all__ = ["atomic_output", "check_not_input", "check_readable"]
+__all__ = [
+    "atomic_output",
+    "check_not_input",
+    "check_readable",
+    "current",
+    "discard",
+    "resolve",
+    "scratch_folder",
+    "staged_folder",
+    "transaction",
+    "Transaction",
+    "STAGING_PREFIX",
+]
+
+STAGING_PREFIX = ".usdanim."
 
 
 def check_readable(path: str | os.PathLike[str], what: str = "file") -> Path:
@@ -40,29 +68,221 @@ def check_not_input(
             )
 
 
+def _folder_of(target: Path) -> Path:
+    return target.parent if str(target.parent) else Path(".")
+
+
+class Transaction:
+    """The files of one run: staged in hidden folders, renamed into place by :meth:`commit`."""
+
+    def __init__(self) -> None:
+        self._staging: dict[Path, Path] = {}  # real folder (resolved) -> its staging folder
+        self._files: dict[Path, tuple[Path, Path]] = {}  # resolved target -> (staged, target)
+        self._folders: dict[Path, tuple[Path, Path]] = {}  # same, for folders of files
+
+    def _staging_for(self, folder: Path, target: Path) -> Path:
+        key = folder.resolve()
+        if key in self._staging:
+            return self._staging[key]
+        if not folder.exists():
+            raise InputError("output folder does not exist; create it first", path=folder)
+        if not folder.is_dir():
+            raise OutputError(target, "the folder it goes in is a file, not a folder")
+        try:
+            staging = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=folder))
+        except OSError as exc:
+            raise OutputError.from_os(target, exc) from None
+        self._staging[key] = staging
+        return staging
+
+    @staticmethod
+    def _check_name(target: Path, folder: Path) -> None:
+        try:
+            limit = os.pathconf(folder, "PC_NAME_MAX")
+        except (OSError, ValueError):
+            limit = 255
+        if len(os.fsencode(target.name)) > limit:
+            raise OutputError(target, f"file name too long (more than {limit} bytes)")
+
+    def stage(self, path: str | os.PathLike[str]) -> Path:
+        """The staged path of the file ``path`` (created by the caller's writer)."""
+        target = Path(path)
+        folder = _folder_of(target)
+        self._check_name(target, folder)
+        staging = self._staging_for(folder, target)
+        staged = staging / target.name
+        self._files[target.resolve()] = (staged, target)
+        return staged
+
+    def stage_folder(self, path: str | os.PathLike[str]) -> Path:
+        """A staged, empty folder whose files are moved into the folder ``path`` at commit."""
+        target = Path(path)
+        if target.exists() and not target.is_dir():
+            raise InputError("the output exists and is not a folder", path=target)
+        parent = target.resolve().parent
+        self._check_name(target.resolve(), parent)
+        staged = self._staging_for(parent, target) / target.resolve().name
+        staged.mkdir(exist_ok=True)
+        self._folders[target.resolve()] = (staged, target)
+        return staged
+
+    def scratch(self, folder: str | os.PathLike[str], target: str | os.PathLike[str]) -> Path:
+        """A fresh working folder inside ``folder``'s staging folder (never put into place)."""
+        staging = self._staging_for(Path(folder), Path(target))
+        try:
+            return Path(tempfile.mkdtemp(prefix="scratch.", dir=staging))
+        except OSError as exc:
+            raise OutputError.from_os(target, exc) from None
+
+    def resolve(self, path: str | os.PathLike[str]) -> Path:
+        """Where the output ``path`` is while staged (``path`` itself if it is not)."""
+        p = Path(path)
+        key = p.resolve()
+        if key in self._files:
+            return self._files[key][0]
+        for folder, (staged, _) in self._folders.items():
+            if key.parent == folder:
+                return staged / key.name
+        return p
+
+    def discard(self, path: str | os.PathLike[str]) -> None:
+        """Drop the staged output ``path`` (it will not be written)."""
+        entry = self._files.pop(Path(path).resolve(), None)
+        if entry is not None:
+            entry[0].unlink(missing_ok=True)
+
+    def staged(self) -> list[Path]:
+        """The targets staged so far, in order."""
+        return [target for _, target in self._files.values()]
+
+    def commit(self) -> None:
+        """Rename every staged file into place; remove the staging folders."""
+        try:
+            for staged, target in self._files.values():
+                if not staged.is_file():
+                    raise OutputError(target, "the writer produced no file")
+                if target.is_dir():
+                    raise OutputError(target, "a folder of that name is in the way")
+            for staged, target in self._folders.values():
+                if target.exists() and not target.is_dir():
+                    raise OutputError(target, "a file of that name is in the way")
+            for staged, target in self._files.values():
+                try:
+                    os.replace(staged, target)
+                except OSError as exc:
+                    raise OutputError.from_os(target, exc) from None
+            for staged, target in self._folders.values():
+                try:
+                    target.mkdir(exist_ok=True)
+                    for f in sorted(staged.iterdir()):
+                        os.replace(f, target / f.name)
+                except OSError as exc:
+                    raise OutputError.from_os(target, exc) from None
+        finally:
+            self.rollback()
+
+    def rollback(self) -> None:
+        """Remove every staging folder (and so every file not yet renamed into place)."""
+        for staging in self._staging.values():
+            shutil.rmtree(staging, ignore_errors=True)
+        self._staging.clear()
+        self._files.clear()
+        self._folders.clear()
+
+
+_STACK: list[Transaction] = []
+
+
+def current() -> Transaction | None:
+    """The innermost open transaction, if any."""
+    return _STACK[-1] if _STACK else None
+
+
+@contextlib.contextmanager
+def transaction() -> Iterator[Transaction]:
+    """All outputs written inside go into place together at the end, or none do.
+
+    Transactions nest: an inner one commits on its own (a batch item).
+    """
+    t = Transaction()
+    _STACK.append(t)
+    try:
+        yield t
+    except BaseException:
+        _STACK.remove(t)
+        t.rollback()
+        raise
+    _STACK.remove(t)
+    t.commit()
+
+
 @contextlib.contextmanager
 def atomic_output(path: str | os.PathLike[str]) -> Iterator[Path]:
-    """Yield a temporary path in ``path``'s folder; rename it to ``path`` on success.
+    """Yield the staged path to write ``path`` to; it goes into place with the transaction.
 
-    The temporary name keeps the target's suffix so that writers that choose
-    a format by extension (USD, OpenImageIO) still do. On any exception the
-    temporary file is removed and the exception propagates.
+    The staged file keeps ``path``'s name (so writers that choose a format by
+    suffix still do). An OSError inside becomes an :class:`OutputError`
+    naming ``path``; on any exception the staged file is dropped.
     """
-    target = Path(path)
-    folder = target.parent if str(target.parent) else Path(".")
-    if not folder.exists():
-        raise InputError("output folder does not exist; create it first", path=folder)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=target.suffix, dir=folder)
-    os.close(fd)
-    tmp_path = Path(tmp)
+    t = current()
+    if t is None:
+        with transaction(), atomic_output(path) as staged:
+            yield staged
+        return
+    staged = t.stage(path)
     try:
-        yield tmp_path
-        # mkstemp creates 0600; give the output the permissions a plain open() would.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp_path, 0o666 & ~umask)
-        os.replace(tmp_path, target)
+        yield staged
+    except OSError as exc:
+        t.discard(path)
+        raise OutputError.from_os(Path(path), exc) from None
     except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            tmp_path.unlink()
+        t.discard(path)
         raise
+
+
+@contextlib.contextmanager
+def staged_folder(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """Yield a staged folder; its files go into the folder ``path`` with the transaction."""
+    t = current()
+    if t is None:
+        with transaction(), staged_folder(path) as staged:
+            yield staged
+        return
+    staged = t.stage_folder(path)
+    try:
+        yield staged
+    except OSError as exc:
+        raise OutputError.from_os(Path(path), exc) from None
+
+
+@contextlib.contextmanager
+def scratch_folder(target: str | os.PathLike[str]) -> Iterator[Path]:
+    """A working folder beside ``target`` for building it (e.g. usdz staging), removed
+    with the transaction's staging folder."""
+    t = current()
+    if t is None:
+        with transaction(), scratch_folder(target) as folder:
+            yield folder
+        return
+    target = Path(target)
+    folder = t.scratch(_folder_of(target), target)
+    try:
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def resolve(path: str | os.PathLike[str]) -> Path:
+    """Where an output of the current run is while staged (else ``path``)."""
+    for t in reversed(_STACK):
+        p = t.resolve(path)
+        if p != Path(path):
+            return p
+    return Path(path)
+
+
+def discard(path: str | os.PathLike[str]) -> None:
+    """Drop a staged output of the current run (it will not be written)."""
+    t = current()
+    if t is not None:
+        t.discard(path)

@@ -11,13 +11,13 @@ from __future__ import annotations
 import logging
 import os
 import re
-import tempfile
 from pathlib import Path
 
-from pxr import Sdf, Usd, UsdGeom, UsdUtils
+from pxr import Sdf, Tf, Usd, UsdGeom, UsdUtils
 
-from usdanim.errors import InputError
-from usdanim.fileio import atomic_output, check_readable
+from usdanim import fileio
+from usdanim.errors import InputError, OutputError, os_reason
+from usdanim.fileio import atomic_output, check_readable, scratch_folder
 from usdanim.usd import schema
 
 __all__ = [
@@ -126,51 +126,107 @@ def save_stage(stage: Usd.Stage, path: str | os.PathLike[str]) -> Path:
 
     For ``.usdz`` the root layer is exported as ``<stem>.usdc`` in a temporary
     folder, its relative asset paths are anchored (made absolute) at the
-    output's folder, where the caller wrote the assets, and
+    output's folder, where the caller wrote the assets (or, while they are
+    staged by this run's output transaction, at their staged copies), and
     ``UsdUtils.CreateNewUsdzPackage`` collects every one of them into the
     package. Relative paths that reach outside the folder (``../``) work too.
+    A failed write (a full disk, a read-only folder ...) is an OutputError
+    naming ``path``.
     """
     target = Path(path)
     suffix = check_usd_suffix(target)
     if suffix != ".usdz":
         with atomic_output(target) as tmp:
-            stage.GetRootLayer().Export(str(tmp))
+            export_layer(stage.GetRootLayer(), tmp, target)
         return target
     folder = target.parent if str(target.parent) else Path(".")
-    with tempfile.TemporaryDirectory(dir=folder, prefix=".usdz.") as tmpdir:
+    with scratch_folder(target) as tmpdir:
         root = Path(tmpdir) / (target.stem + ".usdc")
-        stage.GetRootLayer().Export(str(root))
-        layer = Sdf.Layer.FindOrOpen(str(root))
-        UsdUtils.ModifyAssetPaths(layer, lambda asset: _anchored(asset, folder))
-        layer.Save()
-        package_usdz(root, target)
+        _export_anchored(stage.GetRootLayer(), root, folder, target)
+        _package(root, target)
     return target
+
+
+def _export_anchored(layer: Sdf.Layer, path: Path, folder: Path, target: Path) -> None:
+    """Export ``layer`` to ``path`` with its relative asset paths anchored at ``folder``."""
+    export_layer(layer, path, target)
+    copy = Sdf.Layer.FindOrOpen(str(path))
+    UsdUtils.ModifyAssetPaths(copy, lambda asset: _anchored(asset, folder))
+    _checked(copy.Save, target)
+
+
+def export_layer(layer: Sdf.Layer, path: Path, target: Path) -> None:
+    """``layer.Export(path)``; OutputError naming ``target`` if OpenUSD fails or refuses."""
+    _checked(lambda: layer.Export(str(path)), target)
+
+
+def _checked(call, target: Path) -> None:
+    """Run an OpenUSD write; its Tf errors and a False result become one OutputError."""
+    diagnostics = UsdUtils.CoalescingDiagnosticDelegate()  # keeps Tf's text off stderr
+    try:
+        ok = call()
+    except Tf.ErrorException as exc:
+        raise OutputError(target, _write_reason(str(exc))) from None
+    finally:
+        texts = [d.commentary for d in diagnostics.TakeUncoalescedDiagnostics()]
+        del diagnostics
+    for text in texts:
+        log.debug("OpenUSD: %s", text)
+    if not ok:
+        raise OutputError(target, _write_reason(" ".join(texts)) or "OpenUSD could not save it")
+
+
+def _write_reason(text: str) -> str:
+    return os_reason(text) or (usd_error_cause(Exception(text)) if text.strip() else "")
 
 
 def _anchored(asset: str, folder: Path) -> str:
     """``asset`` made absolute at ``folder`` if it is a relative path to an existing file."""
     if not asset or os.path.isabs(asset) or ":" in asset or "[" in asset:
         return asset  # absolute, anonymous, a URI or a path inside a package: leave it
-    candidate = (folder / asset).resolve()
+    candidate = fileio.resolve((folder / asset).resolve())
     return str(candidate) if candidate.is_file() else asset
 
 
 def package_usdz(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> Path:
     """Package the USD file ``src`` and every asset it references as ``dst`` (.usdz), atomically.
 
-    The packager's warnings about the paths it remaps itself are logged at
-    debug level; any other diagnostic is logged as a warning.
+    ``src`` may be an output of this run still staged by the output
+    transaction: it is packaged from there, its relative assets anchored at
+    the folder it is going to (at their staged copies when those are staged
+    too). The packager's warnings about the paths it remaps itself are logged
+    at debug level; any other diagnostic is logged as a warning.
     """
     target = Path(dst)
+    staged = fileio.resolve(src)
+    if staged == Path(src):
+        return _package(Path(src), target)
+    with scratch_folder(target) as tmpdir:
+        root = Path(tmpdir) / Path(src).name
+        folder = Path(src).parent if str(Path(src).parent) else Path(".")
+        layer = Sdf.Layer.FindOrOpen(str(staged))
+        _export_anchored(layer, root, folder, target)
+        return _package(root, target)
+
+
+def _package(src: Path, target: Path) -> Path:
     with atomic_output(target) as tmp:
         diagnostics = UsdUtils.CoalescingDiagnosticDelegate()  # holds them off stderr
-        ok = UsdUtils.CreateNewUsdzPackage(Sdf.AssetPath(str(src)), str(tmp))
-        missing = []
+        try:
+            ok = UsdUtils.CreateNewUsdzPackage(Sdf.AssetPath(str(src)), str(tmp))
+        except Tf.ErrorException as exc:
+            del diagnostics
+            raise OutputError(target, _write_reason(str(exc))) from None
+        missing, texts = [], []
         for d in diagnostics.TakeUncoalescedDiagnostics():
             spurious = _REMAPPED.match(d.commentary)
             (log.debug if spurious else log.warning)("usdz packaging: %s", d.commentary)
             missing += _NOT_ADDED.findall(d.commentary)
+            texts.append(d.commentary)
         del diagnostics
+        reason = os_reason(" ".join(texts))
+        if not ok and reason:
+            raise OutputError(target, reason)
         if not ok:
             why = f": referenced files not found: {', '.join(missing)}" if missing else ""
             raise InputError(f"could not package usdz{why}", path=target)
