@@ -154,7 +154,6 @@ def test_free_views_frame_the_character(stage_file, tmp_path, run_cli, view):
         (["-o", "{tmp}/x.avi"], "unknown output type '.avi'"),
         (["-o", "{tmp}/x.png", "--frames", "0:1"], "holds one"),
         (["-o", "{tmp}/x.png", "--camera", "/Nope"], "no camera at /Nope"),
-        (["-o", "{tmp}/x.mp4", "--size", "63x48"], "even width and height"),
         (["-o", "{tmp}/x.gif", "--contact-sheet", "3"], "--contact-sheet writes one .png"),
         (["-o", "{tmp}/x.png", "--camera", "/Picture/Camera", "--view", "side"], "not both"),
     ],

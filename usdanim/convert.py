@@ -569,11 +569,16 @@ def plan_batch(
 
 
 def _convert_one(src: Path, dst: Path, options: ConvertOptions) -> BatchResult:
-    from usdanim.errors import UsdanimError
+    from usdanim.errors import OutputError, UsdanimError
+    from usdanim.fileio import transaction
 
     try:
-        dst.parent.mkdir(parents=True, exist_ok=True)
-        bvh_to_usd(src, dst, options)
+        try:
+            dst.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OutputError.from_os(dst, exc) from None
+        with transaction():  # this file goes into place now, whatever the others do
+            bvh_to_usd(src, dst, options)
     except UsdanimError as exc:
         return BatchResult(str(src), str(dst), str(exc))
     except Exception as exc:  # a bug: report it with the file, keep the traceback

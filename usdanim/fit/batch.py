@@ -35,7 +35,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from usdanim.errors import InputError, UsdanimError
+from usdanim.errors import InputError, OutputError, UsdanimError
 
 if TYPE_CHECKING:
     from usdanim.template.model import Template
@@ -230,8 +230,8 @@ def plan_fit_batch(
 
 def _error_line(exc: Exception, image: Path) -> str:
     """One line naming a file: the error's own, else the character's picture."""
-    if isinstance(exc, InputError) and exc.path is not None:
-        return str(exc)
+    if isinstance(exc, (InputError, OutputError)) and exc.path is not None:
+        return str(exc)  # names its own file (an output, for a write error)
     return f"{image}: {exc}"
 
 

@@ -520,10 +520,10 @@ def write_fitted(
     ``<stem>_fit.png`` (paper Figure 2) and ``<stem>_skeleton.png`` (Figure 4),
     and with ``usdz`` a packaged ``<stem>.usdz`` too. For a ``.usdz`` output
     the assets are only inside the package. ``inputs`` are never overwritten.
-    Everything is computed before the first file is written; if writing
-    fails, the files written so far are removed.
+    Everything is computed before the first file is written; the files go
+    into place together, or (if any fails) none does (:mod:`usdanim.fileio`).
     """
-    from usdanim.fileio import check_not_input
+    from usdanim.fileio import check_not_input, discard, transaction
     from usdanim.fit.overlay import fit_overlay, skeleton_overlay
     from usdanim.image.io import write_image
     from usdanim.usd.fit_stage import write_fit_stage
@@ -554,21 +554,13 @@ def write_fitted(
     images["overlay"] = fit_overlay(character)
     images["skeleton"] = skeleton_overlay(character)
     assets = {k: files[k].name for k in ("texture", "plate", "mask") if k in files}
-    written: list[Path] = []
-    try:
+    with transaction():  # all the files, or (on any error) none of them
         for key, image in images.items():
             write_image(files[key], image)
-            written.append(files[key])
         write_fit_stage(character, out, assets=assets)
-        written.append(out)
         if "usdz" in files:
             write_fit_stage(character, files["usdz"], assets=assets)
-            written.append(files["usdz"])
-    except BaseException:
-        for path in written:
-            path.unlink(missing_ok=True)
-        raise
-    if suffix == ".usdz":  # packaged: the loose assets are not needed beside it
-        for key in assets:
-            files.pop(key).unlink(missing_ok=True)
+        if suffix == ".usdz":  # packaged: the loose assets are not needed beside it
+            for key in assets:
+                discard(files.pop(key))
     return files

@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from usdanim.color import linear_to_srgb, srgb_to_linear
-from usdanim.errors import InputError
+from usdanim.errors import InputError, OutputError, os_reason
 from usdanim.fileio import atomic_output, check_readable
 
 __all__ = [
@@ -350,11 +350,12 @@ def write_image(path: str | os.PathLike[str], image: np.ndarray) -> Path:
         spec.attribute("compression", "zip")
     with atomic_output(target) as tmp:
         out = oiio.ImageOutput.create(str(tmp))
-        if out is None or not out.open(str(tmp), spec):
+        if out is None:
             raise InputError(f"cannot write image: {_first_line(oiio.geterror())}", path=target)
-        ok = out.write_image(data)
+        ok = out.open(str(tmp), spec) and out.write_image(data)
         err = out.geterror() if not ok else ""
-        out.close()
+        if not out.close() and ok:  # the last bytes go out at close: a full disk shows here
+            ok, err = False, out.geterror()
         if not ok:
-            raise InputError(f"cannot write image: {_first_line(err)}", path=target)
+            raise OutputError(target, os_reason(err) or _first_line(err) or "OpenImageIO failed")
     return target

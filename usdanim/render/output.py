@@ -9,7 +9,9 @@ Frames arrive as the raster's linear, premultiplied RGBA float32 (H, W, 4).
   the same frames give the same bytes) through the ffmpeg that the
   ``imageio-ffmpeg`` wheel ships (OpenCV's wheels encode only MPEG-4 Part 2,
   which browsers and QuickTime do not play); 8-bit sRGB, any transparency
-  flattened over the ``matte`` colour.
+  flattened over the ``matte`` colour. 4:2:0 needs an even width and height:
+  an odd-sized frame is padded by one column / row repeating its last one
+  (:func:`pad_even`). ffmpeg's exit status and error output are checked.
 - **GIF**: OpenImageIO's GIF writer (one subimage per frame, looping, its own
   palette per frame), frames as for MP4.
 - **Contact sheet**: a grid of frames on dark grey, each labelled with its
@@ -23,9 +25,9 @@ is written into a temporary folder whose files are moved in at the end.
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import os
-import shutil
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -33,8 +35,10 @@ from pathlib import Path
 import numpy as np
 
 from usdanim.errors import InputError, ProcessingError
-from usdanim.fileio import atomic_output
+from usdanim.fileio import atomic_output, staged_folder
 from usdanim.render.color import linear_to_srgb8, unpremultiply
+
+log = logging.getLogger(__name__)
 
 __all__ = [
     "IMAGE_SUFFIXES",
@@ -44,6 +48,7 @@ __all__ = [
     "MovieWriter",
     "FrameFolderWriter",
     "contact_sheet",
+    "pad_even",
 ]
 
 IMAGE_SUFFIXES = (".png", ".exr")
@@ -69,7 +74,8 @@ def to_srgb8(rgba: np.ndarray, *, matte: Sequence[float] | None = DEFAULT_MATTE)
     return out
 
 
-def _write_oiio(path: Path, pixels: np.ndarray, fmt) -> None:
+def _write_oiio(path: Path, pixels: np.ndarray, fmt, target: Path | None = None) -> None:
+    """Write ``pixels`` to ``path``; an OutputError naming ``target`` (else ``path``) on failure."""
     import OpenImageIO as oiio  # noqa: N813 (the conventional name)
 
     h, w, c = pixels.shape
@@ -81,29 +87,37 @@ def _write_oiio(path: Path, pixels: np.ndarray, fmt) -> None:
     out = oiio.ImageOutput.create(str(path))
     if out is None:
         raise ProcessingError(f"OpenImageIO cannot write {path.suffix} files: {oiio.geterror()}")
-    try:
-        if not out.open(str(path), spec) or not out.write_image(pixels):
-            raise ProcessingError(f"cannot write {path}: {out.geterror()}")
-    finally:
-        out.close()
+    ok = out.open(str(path), spec) and out.write_image(pixels)
+    error = "" if ok else out.geterror()
+    if not out.close() and ok:  # the last bytes are written at close (a full disk shows here)
+        ok, error = False, out.geterror()
+    if not ok:
+        raise _oiio_error(target or path, error)
 
 
-def write_frame(path: str | os.PathLike[str], rgba: np.ndarray) -> Path:
-    """Write one frame as PNG (8-bit sRGB) or EXR (half, linear, premultiplied)."""
+def write_frame(
+    path: str | os.PathLike[str], rgba: np.ndarray, *, target: Path | None = None
+) -> Path:
+    """Write one frame as PNG (8-bit sRGB) or EXR (half, linear, premultiplied).
+
+    ``target`` is the file's final name, when ``path`` is a staged folder's file
+    (errors name it); without it the frame goes through :func:`atomic_output`.
+    """
     import OpenImageIO as oiio  # noqa: N813 (the conventional name)
 
-    target = Path(path)
-    suffix = target.suffix.lower()
+    suffix = Path(path).suffix.lower()
     if suffix not in IMAGE_SUFFIXES:
-        raise InputError(f"frames are written as {' or '.join(IMAGE_SUFFIXES)}", path=target)
+        raise InputError(f"frames are written as {' or '.join(IMAGE_SUFFIXES)}", path=path)
     rgba = np.asarray(rgba, dtype=np.float32)
-    with atomic_output(target) as tmp:
+    staged = contextlib.nullcontext(Path(path)) if target is not None else atomic_output(path)
+    target = target or Path(path)
+    with staged as tmp:
         if suffix == ".exr":
-            _write_oiio(tmp, np.ascontiguousarray(rgba), oiio.HALF)
+            _write_oiio(tmp, np.ascontiguousarray(rgba), oiio.HALF, target)
         else:
             opaque = bool((rgba[..., 3] >= 1.0).all())
             pixels = to_srgb8(rgba, matte=(0, 0, 0)) if opaque else to_srgb8(rgba, matte=None)
-            _write_oiio(tmp, np.ascontiguousarray(pixels), oiio.UINT8)
+            _write_oiio(tmp, np.ascontiguousarray(pixels), oiio.UINT8, target)
     return target
 
 
@@ -148,48 +162,14 @@ class MovieWriter:
         elif self._size != (w, h):
             raise ValueError("every frame of a movie must have the same size")
         if self.suffix == ".mp4":
-            self._writer.send(np.ascontiguousarray(pixels).tobytes())  # rgb24 rows
+            self._writer.write(pad_even(pixels))
         else:
             self._write_gif_frame(pixels)
         self.count += 1
 
     def _open(self, w: int, h: int) -> None:
         if self.suffix == ".mp4":
-            import imageio_ffmpeg
-
-            if w % 2 or h % 2:
-                raise InputError(
-                    f"MP4 frames need an even width and height, got {w}x{h}; change --size",
-                    path=self.path,
-                )
-            self._writer = imageio_ffmpeg.write_frames(
-                str(self._tmp),
-                (w, h),
-                fps=self.fps,
-                codec="libx264",
-                pix_fmt_out="yuv420p",
-                quality=None,
-                macro_block_size=1,  # sizes are checked even above; never rescale
-                output_params=[
-                    "-crf",
-                    "18",
-                    "-preset",
-                    "medium",
-                    "-movflags",
-                    "+faststart",
-                    "-fflags",
-                    "+bitexact",
-                    "-flags:v",
-                    "+bitexact",
-                    "-map_metadata",
-                    "-1",
-                ],  # fmt: skip
-                ffmpeg_log_level="error",
-            )
-            try:
-                self._writer.send(None)  # starts ffmpeg
-            except (OSError, RuntimeError) as e:
-                raise ProcessingError(f"ffmpeg cannot write {self.path}: {e}") from e
+            self._writer = _Ffmpeg(self._tmp, self.path, w + w % 2, h + h % 2, self.fps)
         else:
             import OpenImageIO as oiio  # noqa: N813 (the conventional name)
 
@@ -210,24 +190,114 @@ class MovieWriter:
         if not self._writer.open(str(self._tmp), spec, mode) or not self._writer.write_image(
             np.ascontiguousarray(pixels)
         ):
-            raise ProcessingError(f"cannot write {self.path}: {self._writer.geterror()}")
+            raise _oiio_error(self.path, self._writer.geterror())
 
     def __exit__(self, exc_type, exc, tb) -> None:
         error: BaseException | None = None
         try:
             if self._writer is not None:
                 if self.suffix == ".mp4":
-                    self._writer.close()  # waits for ffmpeg to finish the file
-                else:
-                    self._writer.close()
+                    self._writer.close(abort=exc_type is not None)  # checks ffmpeg's status
+                elif not self._writer.close() and exc_type is None:
+                    raise _oiio_error(self.path, self._writer.geterror())
             if exc_type is None and self.count == 0:
                 raise ValueError("no frames were written")
         except BaseException as e:  # closing failed: remove the temporary file, then raise
             error = e
-        if error is not None:
+        if error is not None and exc_type is None:
             self._stack.__exit__(type(error), error, error.__traceback__)
             raise error
-        self._stack.__exit__(exc_type, exc, tb)  # rename on success, remove on error
+        self._stack.__exit__(exc_type, exc, tb)  # keep on success, drop on error
+
+
+def pad_even(pixels: np.ndarray) -> np.ndarray:
+    """(H, W, C) grown to even H and W by repeating the last row / column (H.264's 4:2:0
+    needs even sizes); even sizes come back unchanged."""
+    h, w = pixels.shape[:2]
+    if h % 2 == 0 and w % 2 == 0:
+        return np.ascontiguousarray(pixels)
+    return np.pad(pixels, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
+
+
+class _Ffmpeg:
+    """The ``imageio-ffmpeg`` wheel's ffmpeg encoding rgb24 frames from a pipe to H.264.
+
+    Its stderr goes to a file that is read at close: a non-zero exit status or
+    an error text (a full disk: "Error writing trailer") is an OutputError.
+    """
+
+    def __init__(self, tmp: Path, target: Path, w: int, h: int, fps: float) -> None:
+        import subprocess
+        from fractions import Fraction
+
+        import imageio_ffmpeg
+
+        self.target = target
+        rate = str(Fraction(fps).limit_denominator())
+        cmd = [
+            imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-f", "rawvideo", "-vcodec", "rawvideo",
+            "-s", f"{w}x{h}", "-pix_fmt", "rgb24", "-r", rate, "-i", "-",
+            "-vcodec", "libx264", "-pix_fmt", "yuv420p", "-v", "error",
+            "-crf", "18", "-preset", "medium", "-movflags", "+faststart",
+            "-fflags", "+bitexact", "-flags:v", "+bitexact", "-map_metadata", "-1",
+            str(tmp),
+        ]  # fmt: skip
+        self._log = tempfile.TemporaryFile()
+        try:
+            self._proc = subprocess.Popen(
+                cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self._log
+            )
+        except OSError as exc:
+            self._log.close()
+            raise ProcessingError(f"cannot start ffmpeg to write {target}: {exc}") from None
+
+    def write(self, pixels: np.ndarray) -> None:
+        try:
+            self._proc.stdin.write(pixels.tobytes())
+        except (BrokenPipeError, OSError):
+            self.close()  # ffmpeg stopped: its status and stderr say why
+            raise ProcessingError(f"ffmpeg stopped while writing {self.target}") from None
+
+    def close(self, abort: bool = False) -> None:
+        if self._proc is None:
+            return
+        proc, self._proc = self._proc, None
+        try:
+            if abort:
+                proc.kill()
+            else:
+                try:
+                    proc.stdin.close()
+                except OSError:
+                    pass
+            status = proc.wait()
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+            self._log.seek(0)
+            text = self._log.read().decode("utf-8", "replace")
+            self._log.close()
+        if abort:
+            return
+        lines = [line.strip() for line in text.splitlines() if line.strip()]
+        for line in lines:
+            log.debug("ffmpeg: %s", line)
+        if status != 0 or lines:
+            from usdanim.errors import OutputError, os_reason
+
+            reason = os_reason(text) or (
+                f"ffmpeg failed (exit status {status}): {lines[-1] if lines else 'no message'}"
+            )
+            raise OutputError(self.target, reason)
+
+
+def _oiio_error(path: Path, text: str):
+    """An OpenImageIO write failure as an OutputError naming ``path``."""
+    from usdanim.errors import OutputError, os_reason
+
+    first = text.strip().splitlines()[0] if text.strip() else "OpenImageIO could not write it"
+    return OutputError(path, os_reason(text) or first)
 
 
 def _rational(fps: float) -> tuple[int, int]:
@@ -260,7 +330,8 @@ class FrameFolderWriter:
         self.written: list[Path] = []
 
     def __enter__(self) -> FrameFolderWriter:
-        self._tmp = Path(tempfile.mkdtemp(prefix=".frames.", dir=self.folder.resolve().parent))
+        self._stack = contextlib.ExitStack()
+        self._tmp = self._stack.enter_context(staged_folder(self.folder))
         return self
 
     def name(self, frame: float) -> str:
@@ -269,18 +340,12 @@ class FrameFolderWriter:
 
     def write(self, frame: float, rgba: np.ndarray) -> Path:
         path = self._tmp / self.name(frame)
-        write_frame(path, rgba)
+        write_frame(path, rgba, target=self.folder / path.name)
         self.written.append(self.folder / path.name)
         return path
 
     def __exit__(self, exc_type, exc, tb) -> None:
-        try:
-            if exc_type is None:
-                self.folder.mkdir(exist_ok=True)
-                for f in sorted(self._tmp.iterdir()):
-                    os.replace(f, self.folder / f.name)
-        finally:
-            shutil.rmtree(self._tmp, ignore_errors=True)
+        self._stack.__exit__(exc_type, exc, tb)  # the files go in with the transaction
 
 
 def contact_sheet(
@@ -324,5 +389,5 @@ def contact_sheet(
     if target.suffix.lower() != ".png":
         raise InputError("a contact sheet is written as .png", path=target)
     with atomic_output(target) as tmp:
-        _write_oiio(tmp, sheet, oiio.UINT8)
+        _write_oiio(tmp, sheet, oiio.UINT8, target)
     return sheet.shape[1], sheet.shape[0]
