@@ -173,7 +173,9 @@ class Transaction:
                     raise OutputError.from_os(target, exc) from None
             for staged, target in self._folders.values():
                 try:
-                    target.mkdir(exist_ok=True)
+                    if not target.exists():  # a new folder goes in whole, in one rename
+                        os.replace(staged, target)
+                        continue
                     for f in sorted(staged.iterdir()):
                         os.replace(f, target / f.name)
                 except OSError as exc:

@@ -357,5 +357,10 @@ def write_image(path: str | os.PathLike[str], image: np.ndarray) -> Path:
         if not out.close() and ok:  # the last bytes go out at close: a full disk shows here
             ok, err = False, out.geterror()
         if not ok:
-            raise OutputError(target, os_reason(err) or _first_line(err) or "OpenImageIO failed")
+            from usdanim.render.output import write_failure_reason
+
+            raise OutputError(target, os_reason(err) or write_failure_reason(tmp, err))
+        from usdanim.render.output import verify_image
+
+        verify_image(tmp, target)  # a full disk can pass unnoticed by the writer
     return target

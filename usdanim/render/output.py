@@ -92,7 +92,8 @@ def _write_oiio(path: Path, pixels: np.ndarray, fmt, target: Path | None = None)
     if not out.close() and ok:  # the last bytes are written at close (a full disk shows here)
         ok, error = False, out.geterror()
     if not ok:
-        raise _oiio_error(target or path, error)
+        raise _oiio_error(target or path, error, path)
+    verify_image(path, target or path)
 
 
 def write_frame(
@@ -190,7 +191,7 @@ class MovieWriter:
         if not self._writer.open(str(self._tmp), spec, mode) or not self._writer.write_image(
             np.ascontiguousarray(pixels)
         ):
-            raise _oiio_error(self.path, self._writer.geterror())
+            raise _oiio_error(self.path, self._writer.geterror(), self._tmp)
 
     def __exit__(self, exc_type, exc, tb) -> None:
         error: BaseException | None = None
@@ -199,7 +200,9 @@ class MovieWriter:
                 if self.suffix == ".mp4":
                     self._writer.close(abort=exc_type is not None)  # checks ffmpeg's status
                 elif not self._writer.close() and exc_type is None:
-                    raise _oiio_error(self.path, self._writer.geterror())
+                    raise _oiio_error(self.path, self._writer.geterror(), self._tmp)
+                elif exc_type is None:
+                    verify_image(self._tmp, self.path, self.count)
             if exc_type is None and self.count == 0:
                 raise ValueError("no frames were written")
         except BaseException as e:  # closing failed: remove the temporary file, then raise
@@ -292,12 +295,58 @@ class _Ffmpeg:
             raise OutputError(self.target, reason)
 
 
-def _oiio_error(path: Path, text: str):
-    """An OpenImageIO write failure as an OutputError naming ``path``."""
+def verify_image(path: Path, target: Path, subimages: int = 1) -> None:
+    """Read a just-written image back; OutputError naming ``target`` if it is incomplete.
+
+    Some of OpenImageIO's writers (PNG, GIF) report success when the disk
+    filled up under them (their buffered writes' errors are lost at close),
+    so the file itself is checked: every subimage must decode.
+    """
+    import OpenImageIO as oiio  # noqa: N813 (the conventional name)
+
+    from usdanim.errors import OutputError
+
+    inp = oiio.ImageInput.open(str(path))
+    ok = inp is not None
+    if ok:
+        for i in range(subimages):
+            if not inp.seek_subimage(i, 0) or inp.read_image() is None:
+                ok = False
+                break
+        error = inp.geterror()
+        inp.close()
+    else:
+        error = oiio.geterror()
+    if not ok:
+        raise OutputError(target, _incomplete_reason(path, error))
+
+
+def _incomplete_reason(path: Path, error: str) -> str:
+    first = error.strip().splitlines()[0] if error.strip() else "unreadable"
+    return write_failure_reason(path, f"the written file is incomplete ({first})")
+
+
+def write_failure_reason(path: Path, text: str) -> str:
+    """Why a writer that does not say so failed: a full disk if ``path``'s file system has
+    (almost) no room left, else the writer's first line of ``text``."""
+    from usdanim.errors import os_reason
+
+    try:
+        st = os.statvfs(Path(path).parent)
+        if st.f_bavail * st.f_frsize < 65536:
+            return os_reason(28) or "no space left on the device"
+    except OSError:
+        pass
+    first = text.strip().splitlines()[0] if text.strip() else "the writer failed"
+    return first
+
+
+def _oiio_error(path: Path, text: str, written: Path | None = None):
+    """An OpenImageIO write failure as an OutputError naming ``path`` (``written``: where
+    the file was being written, whose file system is checked for room)."""
     from usdanim.errors import OutputError, os_reason
 
-    first = text.strip().splitlines()[0] if text.strip() else "OpenImageIO could not write it"
-    return OutputError(path, os_reason(text) or first)
+    return OutputError(path, os_reason(text) or write_failure_reason(written or path, text))
 
 
 def _rational(fps: float) -> tuple[int, int]:
