@@ -110,10 +110,24 @@ def _commands(stage, pic, tpl):
         ("bvh2usd", ["bvh2usd", walk, "-o", "{out}/w.usdz"]),
         ("usd2bvh", ["usd2bvh", stage, "-o", "{out}/w.bvh"]),
         ("template", ["template", "-o", "{out}/t.usdc", "--vertices", "600", "--usdz"]),
-        ("cutout", ["cutout", pic["picture"], "--mask", pic["mask"], "-o", "{out}/keep.usda",
-                    "--mask-out", "{out}/m.png", "--usdz"]),  # fmt: skip
-        ("animate", ["animate", tpl, "--bvh", walk, "--end", "4", "-o", "{out}/keep.usda",
-                     "--usdz"]),  # fmt: skip
+        (
+            "cutout",
+            [
+                "cutout",
+                pic["picture"],
+                "--mask",
+                pic["mask"],
+                "-o",
+                "{out}/keep.usda",
+                "--mask-out",
+                "{out}/m.png",
+                "--usdz",
+            ],
+        ),  # fmt: skip
+        (
+            "animate",
+            ["animate", tpl, "--bvh", walk, "--end", "4", "-o", "{out}/keep.usda", "--usdz"],
+        ),  # fmt: skip
         ("render", ["render", stage, "-o", "{out}/x.mp4", "--frames", "0:1:0.25"]),
         ("render", ["render", stage, "-o", "{out}/x.gif", "--frames", "0:1:0.25"]),
         ("render", ["render", stage, "-o", "{out}/frames/", "--frames", "0:1:0.5"]),
@@ -379,7 +393,8 @@ def test_sigterm_mid_write_of_several_files(tmp_path, anim_stage, picture, built
     out.mkdir()
     (out / "c_plate.png").write_bytes(b"an older plate")
     values = {"{stage}": anim_stage, "{out}": out, "{pic}": picture["picture"],
-              "{mask}": picture["mask"], "{tpl}": builtin_stage, "{walk}": SAMPLES / "walk.bvh"}  # fmt: skip
+              "{mask}": picture["mask"], "{tpl}": builtin_stage,
+              "{walk}": SAMPLES / "walk.bvh"}  # fmt: skip
     for key, value in values.items():
         argv = [a.replace(key, str(value)) for a in argv]
     before = snapshot(out)

@@ -9,8 +9,8 @@ into place together at its end, or none does (:mod:`usdanim.fileio`).
 from __future__ import annotations
 
 import argparse
-import importlib
 import contextlib
+import importlib
 import logging
 import signal
 import sys
@@ -150,7 +150,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_USAGE
     saved = _configure_logging(args.quiet, args.verbose)
     from usdanim import progress
-
     from usdanim.fileio import transaction
 
     progress.set_enabled(not args.quiet)

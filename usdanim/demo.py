@@ -101,6 +101,7 @@ def run_demo(
     """
     from usdanim.animate import AnimateOptions, animate
     from usdanim.bvh import motion_to_bvh, write_bvh
+    from usdanim.fileio import transaction
     from usdanim.fit.run import builtin, fit_picture, write_fitted
     from usdanim.image.sample import render_sample
     from usdanim.motion.walk import walk
@@ -126,13 +127,15 @@ def run_demo(
 
     t0 = time.perf_counter()
     template = builtin()
-    write_template_stage(template, path["template"])
+    with transaction():  # each stage's files go into place before the next reads them
+        write_template_stage(template, path["template"])
     files["template"] = path["template"]
     done("template (built-in, bone heat)", t0, path["template"])
 
     t0 = time.perf_counter()
     sample = render_sample()
-    sample.save(path["picture"], path["picture_mask"], path["picture_joints"])
+    with transaction():
+        sample.save(path["picture"], path["picture_mask"], path["picture_joints"])
     for role in ("picture", "picture_mask", "picture_joints"):
         files[role] = path[role]
     done("sample picture", t0, path["picture"], path["picture_mask"], path["picture_joints"])
@@ -152,14 +155,16 @@ def run_demo(
 
     t0 = time.perf_counter()
     motion = walk(units="cm")
-    write_bvh(motion_to_bvh(motion), path["motion"], precision=4)
+    with transaction():
+        write_bvh(motion_to_bvh(motion), path["motion"], precision=4)
     files["motion"] = path["motion"]
     done("walk motion (procedural BVH)", t0, path["motion"])
 
     t0 = time.perf_counter()
-    result = animate(
-        path["character"], [path["motion"]], path["animated"], AnimateOptions(), usdz=True
-    )
+    with transaction():
+        result = animate(
+            path["character"], [path["motion"]], path["animated"], AnimateOptions(), usdz=True
+        )
     files["animated"], files["usdz"] = result.outputs[0], result.outputs[1]
     done("retarget and bake (SkelAnimation)", t0, *result.outputs)
 

@@ -88,9 +88,7 @@ _REASONS = {
     errno.EXDEV: "the staging folder is on another device",
 }
 # The C library's texts of those errors, as OpenUSD and OpenImageIO quote them.
-_STRERRORS = {
-    __import__("os").strerror(code).lower(): reason for code, reason in _REASONS.items()
-}
+_STRERRORS = {__import__("os").strerror(code).lower(): reason for code, reason in _REASONS.items()}
 _STRERROR_RE = re.compile("|".join(re.escape(s) for s in _STRERRORS), re.I)
 
 

@@ -163,7 +163,7 @@ class Transaction:
                     raise OutputError(target, "the writer produced no file")
                 if target.is_dir():
                     raise OutputError(target, "a folder of that name is in the way")
-            for staged, target in self._folders.values():
+            for _, target in self._folders.values():
                 if target.exists() and not target.is_dir():
                     raise OutputError(target, "a file of that name is in the way")
             for staged, target in self._files.values():

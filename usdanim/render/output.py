@@ -245,7 +245,7 @@ class _Ffmpeg:
             "-fflags", "+bitexact", "-flags:v", "+bitexact", "-map_metadata", "-1",
             str(tmp),
         ]  # fmt: skip
-        self._log = tempfile.TemporaryFile()
+        self._log = tempfile.TemporaryFile()  # noqa: SIM115 (closed in close())
         try:
             self._proc = subprocess.Popen(
                 cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self._log
@@ -268,11 +268,8 @@ class _Ffmpeg:
         try:
             if abort:
                 proc.kill()
-            else:
-                try:
-                    proc.stdin.close()
-                except OSError:
-                    pass
+            with contextlib.suppress(OSError):
+                proc.stdin.close()
             status = proc.wait()
         finally:
             if proc.poll() is None:
