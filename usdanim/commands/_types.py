@@ -6,7 +6,14 @@ import argparse
 import math
 from collections.abc import Callable
 
-__all__ = ["positive_float", "finite_float", "frame_number", "whole_number", "add_jobs"]
+__all__ = [
+    "positive_float",
+    "finite_float",
+    "bounded_float",
+    "frame_number",
+    "whole_number",
+    "add_jobs",
+]
 
 
 def _float(text: str) -> float:
@@ -32,12 +39,29 @@ def finite_float(text: str) -> float:
     return value
 
 
+def bounded_float(low: float, high: float, what: str) -> Callable[[str], float]:
+    """A validator of finite numbers in ``[low, high]`` (absurd values such as 1e300 refused:
+    they overflow to inf in the stage); ``what`` names the quantity for the message."""
+
+    def check(text: str) -> float:
+        value = _float(text)
+        if not (math.isfinite(value) and low <= value <= high):
+            raise argparse.ArgumentTypeError(
+                f"{what} must be between {low:g} and {high:g}: {text!r}"
+            )
+        return value
+
+    return check
+
+
 def frame_number(text: str) -> int:
     """A 0-based frame number."""
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a frame number: {text!r}") from None
+    if value > 10**9:
+        raise argparse.ArgumentTypeError(f"frame number too large: {text!r}")
     if value < 0:
         raise argparse.ArgumentTypeError(f"frame numbers start at 0: {text!r}")
     return value

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import logging
 
-from usdanim.commands._types import finite_float, frame_number, positive_float
+from usdanim.commands._types import bounded_float, frame_number, positive_float
 
 NAME = "animate"
 HELP = "retarget BVH motion onto a character and bake it into a UsdSkel SkelAnimation"
@@ -87,7 +87,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--ground",
-        type=finite_float,
+        type=bounded_float(-1e4, 1e4, "the ground height (metres)"),
         metavar="Y",
         help="ground height in metres (default: the lowest point of the mesh as bound)",
     )

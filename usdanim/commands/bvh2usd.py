@@ -8,7 +8,7 @@ import os
 import sys
 from pathlib import Path
 
-from usdanim.commands._types import add_jobs, frame_number, positive_float
+from usdanim.commands._types import add_jobs, bounded_float, frame_number, positive_float
 
 NAME = "bvh2usd"
 HELP = "convert BVH motion capture to a UsdSkel Skeleton and SkelAnimation"
@@ -53,7 +53,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--scale",
-        type=positive_float,
+        type=bounded_float(1e-9, 1e3, "metres per BVH unit"),
         metavar="F",
         help="metres per BVH unit (overrides --units)",
     )

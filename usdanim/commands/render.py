@@ -33,6 +33,9 @@ log = logging.getLogger("usdanim.commands.render")
 
 _SIZE = re.compile(r"^\s*(\d+)\s*[xX]\s*(\d+)\s*$")
 _MAX_SIDE = 4096
+#: More frames than this is refused with a hint: 10,000 frames of the raster take about
+#: 30 min at 0.2 s each on a two-core machine.
+_MAX_FRAMES = 10_000
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -136,8 +139,20 @@ def _times(args, stage) -> list[float]:
     count = int(math.floor((end - start) / step + 1e-9)) + 1
     if count < 1:
         raise InputError(f"no frames between {start:g} and {end:g}", path=args.stage)
-    if count > 100_000:
-        raise InputError(f"{count} frames is too many; give --frames", path=args.stage)
+    if count > _MAX_FRAMES and args.frames is None:
+        raise InputError(
+            f"the stage's time codes {start:g} to {end:g} make {count} frames, which would take "
+            f"hours to render; choose them with --frames a:b[:step] (up to {_MAX_FRAMES})",
+            path=args.stage,
+        )
+    if count > _MAX_FRAMES:
+        raise InputError(
+            f"--frames selects {count} frames, which would take hours; at most {_MAX_FRAMES} "
+            "(use a larger step)",
+            path=args.stage,
+        )
+    if count > 1000:
+        log.info("rendering %d frames", count)
     return [start + i * step for i in range(count)]
 
 

@@ -92,11 +92,16 @@ def parse_rect(text: str) -> tuple[int, int, int, int]:
     """``"x,y,w,h"`` -> ints; InputError naming the fix otherwise."""
     parts = re.split(r"[,\s]+", text.strip())
     try:
-        x, y, w, h = (int(round(float(v))) for v in parts)
+        values = [float(v) for v in parts]
     except ValueError:
+        values = []
+    if len(values) != 4:
         raise InputError(
             f"--rect {text!r}: expected four numbers x,y,w,h (pixels, top-left corner)"
-        ) from None
+        )
+    if not all(abs(v) < 1e7 for v in values):  # inf, nan, 1e300
+        raise InputError(f"--rect {text!r}: x,y,w,h must be finite pixel numbers")
+    x, y, w, h = (int(round(v)) for v in values)
     return x, y, w, h
 
 

@@ -148,6 +148,7 @@ def _read_buf(path: Path, what: str):
     """Read a whole file into an ImageBuf (float), oriented; InputError on any failure."""
     import OpenImageIO as oiio  # noqa: N813 (the conventional name)
 
+    _check_header(path, what)
     # Keep the file's own (unassociated) colour values under a partial alpha.
     config = oiio.ImageSpec()
     config.attribute("oiio:UnassociatedAlpha", 1)
@@ -172,6 +173,46 @@ def _read_buf(path: Path, what: str):
         if buf.has_error:
             raise InputError(f"cannot apply the {what}'s orientation", path=path)
     return buf, colorspace
+
+
+#: The most pixel memory a picture may need as float32 (bytes): 30000 x 30000 RGB would
+#: need 10 GiB; 1 GiB is about 89 megapixels RGB.
+MAX_PICTURE_BYTES = 1 << 30
+
+
+def _check_header(path: Path, what: str) -> None:
+    """From the header, before decoding: InputError if the picture would need more than
+    :data:`MAX_PICTURE_BYTES` of memory; and a JPEG whose data ends early (libjpeg only
+    warns and fills the rest with grey) is refused as truncated."""
+    import OpenImageIO as oiio  # noqa: N813 (the conventional name)
+
+    with _native_stderr_silenced():
+        inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        return  # the full read reports why
+    try:
+        spec = inp.spec()
+        need = int(spec.width) * int(spec.height) * max(1, int(spec.nchannels)) * 4
+        if need > MAX_PICTURE_BYTES:
+            raise InputError(
+                f"the {what} is {spec.width}x{spec.height} pixels, which would need "
+                f"{need / (1 << 30):.1f} GiB to decode (the limit is "
+                f"{MAX_PICTURE_BYTES / (1 << 30):.0f} GiB); scale it down first, e.g. "
+                f"oiiotool {path.name} --resize 25% -o smaller.png",
+                path=path,
+            )
+        if inp.format_name() == "jpeg":
+            with _native_stderr_silenced():
+                pixels = inp.read_image(oiio.UINT8)
+            err = inp.geterror()
+            if pixels is None or "premature end" in err.lower() or "corrupt" in err.lower():
+                raise InputError(
+                    f"the {what} is truncated or corrupt ({_first_line(err)}); "
+                    "give the complete JPEG file",
+                    path=path,
+                )
+    finally:
+        inp.close()
 
 
 def _source_colorspace(nativespec, file_format: str) -> str:

@@ -64,16 +64,41 @@ def _load(path: Path):
 
 
 def read_accessor(gltf, index: int, blob: bytes) -> np.ndarray:
-    """An accessor's elements as an (count, width) array (normalised ints -> floats)."""
+    """An accessor's elements as an (count, width) array (normalised ints -> floats).
+
+    InputError (naming the accessor) if an index or a byte range points outside
+    the file's arrays or its binary buffer (a truncated or inconsistent file).
+    """
+    where = f"accessor {index}"
+    if not (isinstance(index, int) and 0 <= index < len(gltf.accessors)):
+        raise InputError("no such accessor (a truncated or inconsistent glTF file)", element=where)
     acc = gltf.accessors[index]
+    if acc.type not in _WIDTH or acc.componentType not in _COMPONENT or not acc.count >= 1:
+        raise InputError("unknown element type or no elements", element=where)
     width = _WIDTH[acc.type]
     dtype = np.dtype(_COMPONENT[acc.componentType])
     out = np.zeros((acc.count, width), dtype=dtype)
+
+    def view_at(i, offset, nbytes, stride=None):
+        if not (isinstance(i, int) and 0 <= i < len(gltf.bufferViews)):
+            raise InputError(f"bufferView {i} does not exist", element=where)
+        v = gltf.bufferViews[i]
+        start = (v.byteOffset or 0) + (offset or 0)
+        end = start + nbytes
+        if start < 0 or end > len(blob) or (offset or 0) + nbytes > (v.byteLength or 0):
+            raise InputError(
+                f"bytes {start}..{end} lie outside the buffer ({len(blob)} bytes): the file "
+                "is truncated or its bufferView is wrong",
+                element=where,
+            )
+        return v, start
+
     if acc.bufferView is not None:
-        view = gltf.bufferViews[acc.bufferView]
-        start = (view.byteOffset or 0) + (acc.byteOffset or 0)
         elem = dtype.itemsize * width
-        stride = view.byteStride or elem
+        if not (isinstance(acc.bufferView, int) and 0 <= acc.bufferView < len(gltf.bufferViews)):
+            raise InputError(f"bufferView {acc.bufferView} does not exist", element=where)
+        stride = gltf.bufferViews[acc.bufferView].byteStride or elem
+        _, start = view_at(acc.bufferView, acc.byteOffset, stride * (acc.count - 1) + elem)
         raw = np.frombuffer(
             blob, dtype=np.uint8, count=stride * (acc.count - 1) + elem, offset=start
         )
@@ -81,16 +106,15 @@ def read_accessor(gltf, index: int, blob: bytes) -> np.ndarray:
         out = np.ascontiguousarray(rows).view(dtype).reshape(acc.count, width).copy()
     if acc.sparse is not None and acc.sparse.count:
         sp = acc.sparse
-        iview = gltf.bufferViews[sp.indices.bufferView]
-        idt = np.dtype(_COMPONENT[sp.indices.componentType])
-        idx = np.frombuffer(
-            blob, idt, sp.count, (iview.byteOffset or 0) + (sp.indices.byteOffset or 0)
-        )
-        vview = gltf.bufferViews[sp.values.bufferView]
-        vals = np.frombuffer(
-            blob, dtype, sp.count * width, (vview.byteOffset or 0) + (sp.values.byteOffset or 0)
-        ).reshape(sp.count, width)
-        out[idx.astype(np.int64)] = vals
+        idt = np.dtype(_COMPONENT.get(sp.indices.componentType, np.uint32))
+        _, istart = view_at(sp.indices.bufferView, sp.indices.byteOffset, sp.count * idt.itemsize)
+        idx = np.frombuffer(blob, idt, sp.count, istart).astype(np.int64)
+        _, vstart = view_at(sp.values.bufferView, sp.values.byteOffset,
+                            sp.count * width * dtype.itemsize)  # fmt: skip
+        vals = np.frombuffer(blob, dtype, sp.count * width, vstart).reshape(sp.count, width)
+        if idx.size and (idx.min() < 0 or idx.max() >= acc.count):
+            raise InputError("sparse indices out of range", element=where)
+        out[idx] = vals
     if acc.normalized and dtype.kind in "iu":
         scale = float(np.iinfo(dtype).max)
         return np.maximum(out.astype(np.float64) / scale, -1.0)
@@ -266,9 +290,19 @@ def _material(gltf, index, path: Path, cache: dict) -> tuple[int, Material]:
 
 def read_gltf_template(path: str | os.PathLike[str]) -> Template:
     """Read a rigged glTF 2.0 file as a Template (see the module docstring)."""
-    from usdanim.template.repair import RawTemplate, finish
 
     p = Path(path)
+    try:
+        return _read_gltf_template(p)
+    except InputError as exc:
+        if exc.path is not None:
+            raise
+        raise InputError(exc.message, path=p, element=exc.element) from None
+
+
+def _read_gltf_template(p: Path) -> Template:
+    from usdanim.template.repair import RawTemplate, finish
+
     gltf = _load(p)
     if not gltf.skins:
         raise InputError("no skin: the glTF file is not rigged", path=p)

@@ -79,6 +79,20 @@ def read_obj(path: Path) -> dict:
                 ti = [int(c[1]) if len(c) > 1 and c[1] else 0 for c in corners]
                 vi = [v - 1 if v > 0 else len(points) + v for v in vi]
                 ti = [t - 1 if t > 0 else (len(uvs) + t if t < 0 else -1) for t in ti]
+                if not all(0 <= v < len(points) for v in vi):
+                    bad = next(v for v in vi if not 0 <= v < len(points))
+                    raise InputError(
+                        f"face refers to vertex {bad + 1}, but only {len(points)} vertices "
+                        "come before it",
+                        path=path,
+                        line=number,
+                    )
+                if len(vi) < 3 or not all(-1 <= t < len(uvs) for t in ti):
+                    raise InputError(
+                        "a face needs 3 or more corners whose texture indices exist",
+                        path=path,
+                        line=number,
+                    )
                 faces.append(vi)
                 face_uv.append(ti)
                 groups.append(group)
@@ -86,6 +100,8 @@ def read_obj(path: Path) -> dict:
                 group = " ".join(words[1:]) or "default"
             elif key.startswith("#"):
                 header.append(line)
+        except InputError:
+            raise
         except (ValueError, IndexError):
             raise InputError(f"cannot parse {key!r} line", path=path, line=number) from None
     if not points or not faces:
