@@ -528,7 +528,7 @@ def read_joints(
         raise InputError(f"cannot read the joints file ({exc.strerror})", path=p) from None
     suffix = p.suffix.lower()
     if suffix in (".yaml", ".yml"):
-        return "roles", _read_ad(p, text, size)
+        return "roles", _spread(p, _read_ad(p, text, size))
     if suffix != ".json":
         raise InputError(
             f"unknown joints file type {suffix or '(none)'!r}: use .json (our format or COCO "
@@ -537,12 +537,25 @@ def read_joints(
         )
     data = _load_json(p, text)
     if isinstance(data, dict) and "joints" in data:
-        return "names", _read_ours(p, text, data, size)
+        return "names", _spread(p, _read_ours(p, text, data, size))
     if isinstance(data, dict) and "annotations" in data:
-        return "roles", _read_coco(p, data, size=size, picture=picture, image_id=image_id)
+        coco = _read_coco(p, data, size=size, picture=picture, image_id=image_id)
+        return "roles", _spread(p, coco)
     raise InputError(
         f"not a joints file: {_OURS}, or a COCO keypoints file (images, annotations)", path=p
     )
+
+
+def _spread(path: Path, joints):
+    """``joints`` unless they all sit within 2 pixels of one point (no pose to fit)."""
+    xy = np.array([tuple(v)[:2] for v in joints.values()], dtype=np.float64).reshape(-1, 2)
+    if len(xy) >= 2 and float(np.ptp(xy, axis=0).max()) < 2.0:
+        raise InputError(
+            f"all {len(xy)} joints lie within 2 pixels of ({xy[0, 0]:g}, {xy[0, 1]:g}); "
+            "give each joint where it is in the picture",
+            path=path,
+        )
+    return joints
 
 
 def joints_to_template(

@@ -476,6 +476,14 @@ def read_fit_record(path: str | os.PathLike[str]) -> StoredFit:
         if value is None:
             return None
         out = np.asarray(value, dtype=dtype)
+        if out.dtype.kind == "f" and not np.all(np.isfinite(out)):
+            bad = int(out.size - np.count_nonzero(np.isfinite(out)))
+            raise InputError(
+                f"{bad} NaN or infinite value(s) in the fitting record; give finite numbers "
+                "(usdanim validate lists them)",
+                path=where,
+                element=name,
+            )
         return out.reshape(shape) if shape is not None else out
 
     def resolved(attr_prim: Usd.Prim, name: str) -> str | None:

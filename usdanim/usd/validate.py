@@ -44,6 +44,7 @@ __all__ = [
     "check_skeletons",
     "check_skinning",
     "check_variants",
+    "check_finite",
     "validate_file",
     "errors_only",
     "site_prim",
@@ -388,10 +389,52 @@ def validate(stage: Usd.Stage) -> list[Finding]:
         validate_stage(stage)
         + check_skeletons(stage)
         + check_skinning(stage)
+        + check_finite(stage)
         + check_assets(stage)
         + check_fit_records(stage)
         + check_variants(stage)
     )
+
+
+_REAL = ("float", "double", "half")
+
+
+def _is_real(type_name) -> bool:
+    """Floating-point attribute types: scalars, vectors, matrices, quaternions, arrays."""
+    cpp = str(type_name.scalarType.type.typeName).lower()
+    return any(word in cpp for word in _REAL) or cpp.startswith("gf")
+
+
+def check_finite(stage: Usd.Stage) -> list[Finding]:
+    """``usdanim:finiteValues``: every floating-point attribute (points, transforms,
+    animation channels, our record ...) at its default and every time sample holds
+    only finite numbers; NaN or inf is an error naming the attribute and the time."""
+    findings: list[Finding] = []
+    predicate = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
+    for prim in stage.Traverse(predicate):
+        for attr in prim.GetAttributes():
+            if not attr.HasAuthoredValue() or not _is_real(attr.GetTypeName()):
+                continue
+            times = [Usd.TimeCode.Default()] + [Usd.TimeCode(t) for t in attr.GetTimeSamples()]
+            for time in times:
+                value = attr.Get(time)
+                if value is None:
+                    continue
+                try:
+                    values = np.asarray(value, dtype=np.float64)
+                except (TypeError, ValueError):
+                    continue
+                bad = int(np.size(values) - np.count_nonzero(np.isfinite(values)))
+                if bad:
+                    when = "default" if time.IsDefault() else f"time {time.GetValue():g}"
+                    findings.append(Finding(
+                        "error", "usdanim:finiteValues",
+                        f"{attr.GetName()}: {bad} NaN or infinite number(s) at {when}; "
+                        "the file is damaged "
+                        "(re-export it)", (str(attr.GetPath()),),
+                    ))  # fmt: skip
+                    break
+    return _sort(findings)
 
 
 def check_variants(stage: Usd.Stage) -> list[Finding]:

@@ -87,6 +87,10 @@ RECORD_RULES: tuple[Rule, ...] = (
     Rule("vertex_index", (n.ATTR_ANCHOR_VERTICES,)),
     Rule("subset", (n.ATTR_ANCHOR_VERTICES, n.ATTR_SILHOUETTE_INDICES), "warning"),
     Rule("pixels", (n.ATTR_ANCHOR_POINTS,), "warning"),
+    Rule("finite", (n.ATTR_ANCHOR_POINTS,)),  # NaN passes the pixel test; fit --from needs these
+    Rule("finite", (n.ATTR_CONTOUR_POINTS,)),
+    Rule("finite", (n.ATTR_SILHOUETTE_TARGETS,)),
+    Rule("finite", (n.ATTR_JOINT_BARYCENTRICS,)),
     Rule("parallel", (n.ATTR_JOINT_TRIANGLES, n.ATTR_JOINT_BARYCENTRICS)),
     Rule("per_joint", (n.ATTR_JOINT_TRIANGLES,)),
     Rule("vertex_index", (n.ATTR_JOINT_TRIANGLES,)),
@@ -410,7 +414,10 @@ def _positive(record: _Record, rule: Rule) -> str | None:
 
 def _finite(record: _Record, rule: Rule) -> str | None:
     values = record.array(rule.attrs[0]).astype(np.float64)
-    return None if np.all(np.isfinite(values)) else "must be finite"
+    if np.all(np.isfinite(values)):
+        return None
+    bad = int(values.size - np.count_nonzero(np.isfinite(values)))
+    return f"{rule.attrs[0]}: {bad} NaN or infinite value(s); must be finite"
 
 
 def _barycentric(record: _Record, rule: Rule) -> str | None:
