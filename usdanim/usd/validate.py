@@ -397,6 +397,8 @@ def validate(stage: Usd.Stage) -> list[Finding]:
 
 
 _REAL = ("float", "double", "half")
+# Attributes whose NaN rows are a documented "none" (a joint without a bone tail).
+_NAN_MEANS_NONE = ("usdanim:boneTails",)
 
 
 def _is_real(type_name) -> bool:
@@ -413,6 +415,8 @@ def check_finite(stage: Usd.Stage) -> list[Finding]:
     predicate = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
     for prim in stage.Traverse(predicate):
         for attr in prim.GetAttributes():
+            if attr.GetName() in _NAN_MEANS_NONE:
+                continue
             if not attr.HasAuthoredValue() or not _is_real(attr.GetTypeName()):
                 continue
             times = [Usd.TimeCode.Default()] + [Usd.TimeCode(t) for t in attr.GetTimeSamples()]
