@@ -402,3 +402,48 @@ def test_sigterm_mid_write_of_several_files(tmp_path, anim_stage, picture, built
     assert r.returncode == 143, r.stderr
     assert r.stderr.strip().splitlines() == [f"usdanim {argv[0]}: terminated"], r.stderr
     assert snapshot(out) == before
+
+
+# -- diagnostics -----------------------------------------------------------------------
+
+_MISSING_REFERENCE = """#usda 1.0
+(
+    defaultPrim = "A"
+)
+def Xform "A" (
+    references = @./missing_layer.usda@
+)
+{
+}
+"""
+
+
+def test_openusd_warnings_go_to_the_log_not_stderr(tmp_path):
+    """OpenUSD's C++ 'Warning: in _ReportErrors ...' is not printed before our line; -v shows it."""
+    stage = tmp_path / "ref.usda"
+    stage.write_text(_MISSING_REFERENCE)
+    argv = [sys.executable, "-m", "usdanim", "render", str(stage), "-o", str(tmp_path / "x.png")]
+    r = subprocess.run(argv, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 1
+    assert r.stderr.strip().splitlines() == [
+        f"usdanim render: error: {stage}: nothing to frame: the stage has no visible mesh"
+    ], r.stderr
+    r = subprocess.run([*argv, "-v"], capture_output=True, text=True, timeout=300)
+    assert "usdanim: INFO: OpenUSD: " in r.stderr and "missing_layer.usda" in r.stderr, r.stderr
+    assert "Warning: in _ReportErrors" not in r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ref.usda"]
+
+
+def test_python_warnings_and_other_loggers_are_logged(caplog):
+    import logging
+    import warnings
+
+    from usdanim.cli import diagnostics_to_log
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        with caplog.at_level(logging.INFO, logger="usdanim"), diagnostics_to_log():
+            warnings.warn("a library's warning", UserWarning, stacklevel=1)
+            logging.getLogger("pygltflib").warning("a library's log record")
+    texts = [r.getMessage() for r in caplog.records if r.name == "usdanim.diagnostics"]
+    assert texts == ["UserWarning: a library's warning", "pygltflib: a library's log record"]

@@ -129,6 +129,50 @@ def signals_interrupt() -> Iterator[None]:
             signal.signal(num, old)
 
 
+@contextlib.contextmanager
+def diagnostics_to_log() -> Iterator[None]:
+    """OpenUSD's diagnostics (TF_WARN, TF_STATUS), Python warnings and third-party
+    loggers' records go to usdanim's log at INFO (shown with ``-v``), so that at the
+    default verbosity stderr holds only usdanim's own lines."""
+    import warnings
+
+    log = logging.getLogger("usdanim.diagnostics")
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        log.info("%s: %s", category.__name__, message)
+
+    class Forward(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            if not record.name.startswith("usdanim"):
+                log.info("%s: %s", record.name, record.getMessage())
+
+    root = logging.getLogger()
+    forward = Forward()
+    saved_show = warnings.showwarning
+    warnings.showwarning = show
+    root.addHandler(forward)
+    delegate = None
+    try:
+        from pxr import UsdUtils
+
+        delegate = UsdUtils.CoalescingDiagnosticDelegate()
+    except ImportError:  # pragma: no cover (usd-core is a dependency)
+        pass
+    try:
+        yield
+    finally:
+        warnings.showwarning = saved_show
+        root.removeHandler(forward)
+        if delegate is not None:
+            seen = set()
+            for d in delegate.TakeUncoalescedDiagnostics():
+                text = " ".join(d.commentary.split())
+                if text not in seen:
+                    seen.add(text)
+                    log.info("OpenUSD: %s", text)
+            del delegate
+
+
 def interrupted_exit(exc: KeyboardInterrupt) -> tuple[str, int]:
     """The message and exit status for a signal: 128 + its number (130 for Ctrl-C)."""
     signum = getattr(exc, "signum", signal.SIGINT)
@@ -154,7 +198,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     progress.set_enabled(not args.quiet)
     try:
-        with signals_interrupt(), transaction():
+        with signals_interrupt(), diagnostics_to_log(), transaction():
             return int(args._run(args) or 0)
     except UsdanimError as exc:
         print(f"usdanim {args.command}: error: {exc}", file=sys.stderr)
