@@ -447,3 +447,33 @@ def test_python_warnings_and_other_loggers_are_logged(caplog):
             logging.getLogger("pygltflib").warning("a library's log record")
     texts = [r.getMessage() for r in caplog.records if r.name == "usdanim.diagnostics"]
     assert texts == ["UserWarning: a library's warning", "pygltflib: a library's log record"]
+
+
+def test_sigterm_stops_a_batch_and_its_workers(tmp_path):
+    """bvh2usd DIR -j 2 terminated while both workers are mid-write: exit 143, one line,
+    the output folder empty (the items queued behind them are not started either)."""
+    hook = tmp_path / "hook"
+    hook.mkdir()
+    (hook / "sitecustomize.py").write_text(_SLOW_WRITE.split("from usdanim.cli")[0])
+    src, out = tmp_path / "in", tmp_path / "out"
+    src.mkdir()
+    out.mkdir()
+    for name in "abcd":
+        shutil.copy(SAMPLES / "walk.bvh", src / f"{name}.bvh")
+    env = {**os.environ, "PYTHONPATH": str(hook)}
+    argv = [sys.executable, "-m", "usdanim", "bvh2usd", str(src), "-o", f"{out}/", "-j", "2"]
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env)  # fmt: skip
+    staged = 0
+    deadline = time.monotonic() + 240
+    while staged < 2 and time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        staged += line.startswith("STAGED")
+    assert staged == 2, proc.communicate()
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    assert err.strip().splitlines() == ["usdanim bvh2usd: terminated"], err
+    assert snapshot(out) == {}

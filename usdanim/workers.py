@@ -8,7 +8,9 @@ place in the plan, so callers report in plan order.
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
@@ -25,7 +27,44 @@ def log_to_stderr(level: int) -> None:
     root.propagate = False
 
 
+def _interrupt_on_signals() -> None:
+    """SIGTERM / SIGHUP in a worker raise Interrupted (once), so its item's output
+    transaction removes what it staged (the parent terminates workers when it stops)."""
+    import signal
+
+    from usdanim.errors import Interrupted
+
+    def handler(signum, frame):
+        if _FIRED:
+            return
+        _FIRED.append(signum)
+        if not _BUSY:  # idle between items: nothing staged, leave without a traceback
+            os._exit(128 + signum)
+        raise Interrupted(signum)
+
+    for name in ("SIGTERM", "SIGHUP"):
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), handler)
+
+
+_BUSY: list[bool] = []  # non-empty while a worker runs an item
+_FIRED: list[int] = []  # the signal that stops this worker, once it came
+
+
+def _run_task(task: Callable[..., Any], *args: Any) -> Any:
+    if _FIRED:  # stopping: items queued before the stop are not started
+        from usdanim.errors import Interrupted
+
+        raise Interrupted(_FIRED[0])
+    _BUSY.append(True)
+    try:
+        return task(*args)
+    finally:
+        _BUSY.clear()
+
+
 def _start_worker(level: int, setup: Callable[..., None] | None, args: tuple) -> None:
+    _interrupt_on_signals()
     log_to_stderr(level)
     if setup is not None:
         setup(*args)
@@ -53,11 +92,15 @@ def run_in_workers(
         initializer=_start_worker,
         initargs=(level, setup, setup_args),
     ) as pool:
-        futures = [pool.submit(task, *args) for args in calls]
+        futures = [pool.submit(_run_task, task, *args) for args in calls]
         try:
             for future in as_completed(futures):
                 yield future.result()
         except BaseException:
             for future in futures:
                 future.cancel()
+            # stop the items in progress too: each removes its staged files (see above)
+            for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                with contextlib.suppress(Exception):  # already gone
+                    proc.terminate()
             raise
