@@ -106,12 +106,13 @@ def os_reason(exc: BaseException | int | str) -> str | None:
     if m:
         return _STRERRORS[m.group(0).lower()]
     if isinstance(exc, OSError):
-        return (exc.strerror or type(exc).__name__).lower()
+        return (exc.strerror or str(exc) or type(exc).__name__).lower()
     return None
 
 
-class OutputError(UsdanimError):
-    """An output could not be written: ``PATH: cannot write: REASON``."""
+class OutputError(UsdanimError, OSError):
+    """An output could not be written: ``PATH: cannot write: REASON`` (also an OSError,
+    for callers that catch those)."""
 
     def __init__(self, path: str | PathLike[str], reason: str) -> None:
         self.path = str(path)
