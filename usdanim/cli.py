@@ -1,19 +1,24 @@
 """The ``usdanim`` command line: thin subcommands over the Python API.
 
-Exit codes: 0 success, 1 input or processing error (one line on stderr, no
-traceback), 2 usage error (argparse), 130 interrupted.
+Exit codes: 0 success, 1 input, output or processing error (one line on
+stderr, no traceback), 2 usage error (argparse), 130 interrupted (SIGINT),
+143 terminated (SIGTERM), 129 hung up (SIGHUP). Every file a run writes goes
+into place together at its end, or none does (:mod:`usdanim.fileio`).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import logging
+import signal
 import sys
-from collections.abc import Sequence
+import threading
+from collections.abc import Iterator, Sequence
 
 from usdanim import __version__
-from usdanim.errors import UsdanimError
+from usdanim.errors import Interrupted, OutputError, UsdanimError, os_reason
 
 __all__ = ["main", "build_parser", "COMMANDS"]
 
@@ -67,6 +72,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _os_error_line(exc: OSError, where: str) -> str:
+    import errno
+
+    reason = os_reason(exc)
+    if exc.errno in (errno.ENOENT, errno.EACCES, errno.EISDIR, errno.ENOTDIR):
+        return f"{where}: {reason}"
+    return str(OutputError(where, reason or str(exc)))
+
+
 def _configure_logging(quiet: bool, verbose: int) -> tuple[list, int, bool]:
     """Send usdanim's log to stderr at the chosen level; return the state to restore."""
     levels = (logging.WARNING, logging.INFO, logging.DEBUG)
@@ -81,6 +95,93 @@ def _configure_logging(quiet: bool, verbose: int) -> tuple[list, int, bool]:
     return saved
 
 
+_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
+
+
+@contextlib.contextmanager
+def signals_interrupt() -> Iterator[None]:
+    """SIGINT, SIGTERM and SIGHUP raise :class:`Interrupted` (once) in the main thread.
+
+    The exception unwinds the run, so its output transaction removes every
+    staged file. Later signals are ignored while that cleanup runs. Outside
+    the main thread (a host program's worker) nothing is installed.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    fired: list[int] = []
+
+    def handler(signum, frame):
+        if fired:
+            return  # already unwinding: let the cleanup finish
+        fired.append(signum)
+        raise Interrupted(signum)
+
+    saved = {}
+    for name in _SIGNALS:
+        num = getattr(signal, name, None)
+        if num is not None:
+            saved[num] = signal.signal(num, handler)
+    try:
+        yield
+    finally:
+        for num, old in saved.items():
+            signal.signal(num, old)
+
+
+@contextlib.contextmanager
+def diagnostics_to_log() -> Iterator[None]:
+    """OpenUSD's diagnostics (TF_WARN, TF_STATUS), Python warnings and third-party
+    loggers' records go to usdanim's log at INFO (shown with ``-v``), so that at the
+    default verbosity stderr holds only usdanim's own lines."""
+    import warnings
+
+    log = logging.getLogger("usdanim.diagnostics")
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        log.info("%s: %s", category.__name__, message)
+
+    class Forward(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            if not record.name.startswith("usdanim"):
+                log.info("%s: %s", record.name, record.getMessage())
+
+    root = logging.getLogger()
+    forward = Forward()
+    saved_show = warnings.showwarning
+    warnings.showwarning = show
+    root.addHandler(forward)
+    delegate = None
+    try:
+        from pxr import UsdUtils
+
+        delegate = UsdUtils.CoalescingDiagnosticDelegate()
+    except ImportError:  # pragma: no cover (usd-core is a dependency)
+        pass
+    try:
+        yield
+    finally:
+        warnings.showwarning = saved_show
+        root.removeHandler(forward)
+        if delegate is not None:
+            seen = set()
+            for d in delegate.TakeUncoalescedDiagnostics():
+                text = " ".join(d.commentary.split())
+                if text not in seen:
+                    seen.add(text)
+                    log.info("OpenUSD: %s", text)
+            del delegate
+
+
+def interrupted_exit(exc: KeyboardInterrupt) -> tuple[str, int]:
+    """The message and exit status for a signal: 128 + its number (130 for Ctrl-C)."""
+    signum = getattr(exc, "signum", signal.SIGINT)
+    words = {signal.SIGINT: "interrupted", signal.SIGTERM: "terminated"}
+    if hasattr(signal, "SIGHUP"):
+        words[signal.SIGHUP] = "hung up"
+    return words.get(signum, "interrupted"), 128 + int(signum)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI with ``argv`` (default: ``sys.argv[1:]``) and return the exit code."""
     parser = build_parser()
@@ -93,16 +194,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_USAGE
     saved = _configure_logging(args.quiet, args.verbose)
     from usdanim import progress
+    from usdanim.fileio import transaction
 
     progress.set_enabled(not args.quiet)
     try:
-        return int(args._run(args) or 0)
+        with signals_interrupt(), diagnostics_to_log(), transaction():
+            return int(args._run(args) or 0)
     except UsdanimError as exc:
         print(f"usdanim {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_ERROR
-    except KeyboardInterrupt:
-        print(f"usdanim {args.command}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except OSError as exc:  # a write (or read) the commands did not name: name the file
+        where = exc.filename or "(unknown file)"
+        print(f"usdanim {args.command}: error: {_os_error_line(exc, where)}", file=sys.stderr)
+        return EXIT_ERROR
+    except KeyboardInterrupt as exc:
+        words, status = interrupted_exit(exc)
+        print(f"usdanim {args.command}: {words}", file=sys.stderr)
+        return status
     finally:
         # main() may run inside a host program (or a test): leave its logging as it was.
         logger = logging.getLogger("usdanim")

@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from usdanim.color import linear_to_srgb, srgb_to_linear
-from usdanim.errors import InputError
+from usdanim.errors import InputError, OutputError, os_reason
 from usdanim.fileio import atomic_output, check_readable
 
 __all__ = [
@@ -148,6 +148,7 @@ def _read_buf(path: Path, what: str):
     """Read a whole file into an ImageBuf (float), oriented; InputError on any failure."""
     import OpenImageIO as oiio  # noqa: N813 (the conventional name)
 
+    _check_header(path, what)
     # Keep the file's own (unassociated) colour values under a partial alpha.
     config = oiio.ImageSpec()
     config.attribute("oiio:UnassociatedAlpha", 1)
@@ -172,6 +173,46 @@ def _read_buf(path: Path, what: str):
         if buf.has_error:
             raise InputError(f"cannot apply the {what}'s orientation", path=path)
     return buf, colorspace
+
+
+#: The most pixel memory a picture may need as float32 (bytes): 30000 x 30000 RGB would
+#: need 10 GiB; 1 GiB is about 89 megapixels RGB.
+MAX_PICTURE_BYTES = 1 << 30
+
+
+def _check_header(path: Path, what: str) -> None:
+    """From the header, before decoding: InputError if the picture would need more than
+    :data:`MAX_PICTURE_BYTES` of memory; and a JPEG whose data ends early (libjpeg only
+    warns and fills the rest with grey) is refused as truncated."""
+    import OpenImageIO as oiio  # noqa: N813 (the conventional name)
+
+    with _native_stderr_silenced():
+        inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        return  # the full read reports why
+    try:
+        spec = inp.spec()
+        need = int(spec.width) * int(spec.height) * max(1, int(spec.nchannels)) * 4
+        if need > MAX_PICTURE_BYTES:
+            raise InputError(
+                f"the {what} is {spec.width}x{spec.height} pixels, which would need "
+                f"{need / (1 << 30):.1f} GiB to decode (the limit is "
+                f"{MAX_PICTURE_BYTES / (1 << 30):.0f} GiB); scale it down first, e.g. "
+                f"oiiotool {path.name} --resize 25% -o smaller.png",
+                path=path,
+            )
+        if inp.format_name() == "jpeg":
+            with _native_stderr_silenced():
+                pixels = inp.read_image(oiio.UINT8)
+            err = inp.geterror()
+            if pixels is None or "premature end" in err.lower() or "corrupt" in err.lower():
+                raise InputError(
+                    f"the {what} is truncated or corrupt ({_first_line(err)}); "
+                    "give the complete JPEG file",
+                    path=path,
+                )
+    finally:
+        inp.close()
 
 
 def _source_colorspace(nativespec, file_format: str) -> str:
@@ -350,11 +391,17 @@ def write_image(path: str | os.PathLike[str], image: np.ndarray) -> Path:
         spec.attribute("compression", "zip")
     with atomic_output(target) as tmp:
         out = oiio.ImageOutput.create(str(tmp))
-        if out is None or not out.open(str(tmp), spec):
+        if out is None:
             raise InputError(f"cannot write image: {_first_line(oiio.geterror())}", path=target)
-        ok = out.write_image(data)
+        ok = out.open(str(tmp), spec) and out.write_image(data)
         err = out.geterror() if not ok else ""
-        out.close()
+        if not out.close() and ok:  # the last bytes go out at close: a full disk shows here
+            ok, err = False, out.geterror()
         if not ok:
-            raise InputError(f"cannot write image: {_first_line(err)}", path=target)
+            from usdanim.render.output import write_failure_reason
+
+            raise OutputError(target, os_reason(err) or write_failure_reason(tmp, err))
+        from usdanim.render.output import verify_image
+
+        verify_image(tmp, target)  # a full disk can pass unnoticed by the writer
     return target
