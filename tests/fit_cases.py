@@ -15,6 +15,8 @@ from conftest import REPO
 from pxr import Usd, UsdGeom
 from usdskel_eval import skeleton_query, world_positions
 
+from usdanim import names
+
 TEMPLATE = REPO / "samples" / "template.usda"  # the built-in template at 10k vertices
 
 
@@ -39,7 +41,7 @@ def seen_through_camera(stage_path) -> np.ndarray:
     from usdanim.usd.stage import open_stage
 
     stage = open_stage(stage_path)
-    size = stage.GetPrimAtPath("/Fit").GetAttribute("usdanim:picture:workingSize").Get()
+    size = stage.GetPrimAtPath(names.FIT_PATH).GetAttribute("usdanim:picture:workingSize").Get()
     session = RenderSession(stage, [0.0], size=(int(size[0]), int(size[1])), plate=False,
                             samples=1, lit=False)  # fmt: skip
     return session.render(0.0)[..., 3] > 0.5
@@ -47,8 +49,10 @@ def seen_through_camera(stage_path) -> np.ndarray:
 
 def project_with_stage_camera(stage: Usd.Stage, world: np.ndarray) -> np.ndarray:
     """(N, 2) picture pixels of world points through /Picture/Camera (GfCamera frustum)."""
-    size = stage.GetPrimAtPath("/Fit").GetAttribute("usdanim:picture:workingSize").Get()
-    cam = UsdGeom.Camera(stage.GetPrimAtPath("/Picture/Camera")).GetCamera(Usd.TimeCode.Default())
+    size = stage.GetPrimAtPath(names.FIT_PATH).GetAttribute("usdanim:picture:workingSize").Get()
+    cam = UsdGeom.Camera(stage.GetPrimAtPath(f"{names.PICTURE_PATH}/Camera")).GetCamera(
+        Usd.TimeCode.Default()
+    )
     frustum = cam.frustum
     m = np.array(frustum.ComputeViewMatrix()) @ np.array(frustum.ComputeProjectionMatrix())
     p = np.c_[np.asarray(world, dtype=np.float64), np.ones(len(world))] @ m

@@ -5,7 +5,7 @@ bone), a SkelAnimation that bends the upper joint by 70 degrees about z at
 time code 1 (straight at 0), and a skinned box column 0.4 m wide and 2 m tall.
 The Skeleton, the SkelRoot and the mesh all carry transforms (the mesh's own
 is ignored by UsdSkel). Optionally a picture set-up like the fitted stages:
-``/Picture/Camera`` (orthographic, looking down -z) and ``/Picture/Plate``, a
+``<PICTURE_PATH>/Camera`` (orthographic, looking down -z) and ``<PICTURE_PATH>/Plate``, a
 card exactly filling that view with a UsdPreviewSurface + UsdUVTexture.
 """
 
@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
+
+from usdanim import names
 
 # The picture camera: 3 m x 2.25 m view centred at (0, 1.1), 64 x 48 pixels.
 VIEW_W, VIEW_H, VIEW_CX, VIEW_CY, CAM_Z = 3.0, 2.25, 0.0, 1.1, 10.0
@@ -143,8 +145,8 @@ def two_bone_stage(*, picture: bool = True, plate_texture: str = "plate.png") ->
 
 
 def add_picture(stage: Usd.Stage, plate_texture: str | None) -> None:
-    UsdGeom.Xform.Define(stage, "/Picture")
-    cam = UsdGeom.Camera.Define(stage, "/Picture/Camera")
+    UsdGeom.Xform.Define(stage, names.PICTURE_PATH)
+    cam = UsdGeom.Camera.Define(stage, f"{names.PICTURE_PATH}/Camera")
     cam.GetProjectionAttr().Set(UsdGeom.Tokens.orthographic)
     cam.GetHorizontalApertureAttr().Set(VIEW_W * 10)  # tenths of a scene unit
     cam.GetVerticalApertureAttr().Set(VIEW_H * 10)
@@ -154,7 +156,7 @@ def add_picture(stage: Usd.Stage, plate_texture: str | None) -> None:
         return
     x0, x1 = VIEW_CX - VIEW_W / 2, VIEW_CX + VIEW_W / 2
     y0, y1 = VIEW_CY - VIEW_H / 2, VIEW_CY + VIEW_H / 2
-    card = UsdGeom.Mesh.Define(stage, "/Picture/Plate")
+    card = UsdGeom.Mesh.Define(stage, f"{names.PICTURE_PATH}/Plate")
     card.GetPointsAttr().Set(
         Vt.Vec3fArray([(x0, y0, -1), (x1, y0, -1), (x1, y1, -1), (x0, y1, -1)])
     )
@@ -164,7 +166,7 @@ def add_picture(stage: Usd.Stage, plate_texture: str | None) -> None:
         "st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex
     )
     st.Set(Vt.Vec2fArray([(0, 0), (1, 0), (1, 1), (0, 1)]))
-    mat = textured_material(stage, "/Picture/Looks/Plate", plate_texture)
+    mat = textured_material(stage, f"{names.PICTURE_PATH}/Looks/Plate", plate_texture)
     UsdShade.MaterialBindingAPI.Apply(card.GetPrim()).Bind(mat)
 
 

@@ -17,6 +17,7 @@ from conftest import SHARED_BVHS
 from pxr import Gf, Usd, UsdGeom, UsdSkel
 from scipy.spatial.transform import Rotation
 
+from usdanim import names
 from usdanim.animate import AnimateOptions, animate
 from usdanim.bvh import BvhFile, write_bvh
 from usdanim.skeleton import Motion
@@ -444,7 +445,7 @@ def test_the_picture_is_kept_and_walking_behind_the_plate_warns(
     """A character stage with a /Picture plate (as a fitted one has) keeps it."""
     stage = Usd.Stage.Open(str(builtin_stage))
     flat = Usd.Stage.Open(stage.Flatten())
-    plate = UsdGeom.Mesh.Define(flat, "/Picture/Plate")
+    plate = UsdGeom.Mesh.Define(flat, f"{names.PICTURE_PATH}/Plate")
     plate.CreatePointsAttr([(-2, 0, -0.5), (2, 0, -0.5), (2, 3, -0.5), (-2, 3, -0.5)])
     plate.CreateFaceVertexCountsAttr([4])
     plate.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
@@ -455,7 +456,7 @@ def test_the_picture_is_kept_and_walking_behind_the_plate_warns(
     out = tmp_path / "towards.usda"
     r = run_cli("animate", character, "--bvh", bvh, "-o", out, "-q")
     assert r.code == 0 and "plate" not in r.err
-    assert Usd.Stage.Open(str(out)).GetPrimAtPath("/Picture/Plate").IsA(UsdGeom.Mesh)
+    assert Usd.Stage.Open(str(out)).GetPrimAtPath(f"{names.PICTURE_PATH}/Plate").IsA(UsdGeom.Mesh)
     away = tmp_path / "away.usda"
     r = run_cli("animate", character, "--bvh", bvh, "-o", away, "--facing=-z")
     assert r.code == 0 and "behind the picture's plate" in r.err

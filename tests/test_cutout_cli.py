@@ -6,6 +6,7 @@ import sys
 import numpy as np
 import pytest
 
+from usdanim import names
 from usdanim.image.contour import rasterize_loop
 from usdanim.image.io import read_mask, read_picture, write_image
 from usdanim.image.sample import SampleParams, render_sample
@@ -86,7 +87,7 @@ def test_cutout_from_a_mask_with_parts(run_cli, sample, tmp_path):
     assert [len(lp) for lp in record.loops] == [100, 100]
     assert record.method == "mask"
     stage = open_stage(out)
-    assert stage.GetPrimAtPath("/Fit/Contours/leftArm")
+    assert stage.GetPrimAtPath(f"{names.FIT_PATH}/Contours/leftArm")
 
 
 def test_cutout_of_a_real_drawing_by_the_drawing_path(run_cli, shared_data, tmp_path):

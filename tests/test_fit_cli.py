@@ -125,7 +125,7 @@ def _edited(stage_path, folder, edit):
     for f in stage_path.parent.iterdir():
         shutil.copy(f, folder / f.name)
     layer = Sdf.Layer.FindOrOpen(str(folder / stage_path.name))
-    edit(layer.GetAttributeAtPath(f"/Fit.{names.ATTR_ANCHOR_POINTS}"))
+    edit(layer.GetAttributeAtPath(f"{names.FIT_PATH}.{names.ATTR_ANCHOR_POINTS}"))
     layer.Save()
     return folder / stage_path.name
 

@@ -58,7 +58,7 @@ def test_layout_metadata_and_files(case, stage):
     assert UsdGeom.GetStageMetersPerUnit(stage) == 1.0
     root = stage.GetPrimAtPath("/Character")
     assert root.IsA(UsdSkel.Root) and Usd.ModelAPI(root).GetKind() == "component"
-    fit = stage.GetPrimAtPath("/Fit")
+    fit = stage.GetPrimAtPath(names.FIT_PATH)
     assert {names.PICTURE_API, names.FIT_API} <= set(fit.GetAppliedSchemas())
     for child in ("Contours/body", "Silhouettes/body"):
         curves = UsdGeom.BasisCurves(fit.GetChild(child.split("/")[0]).GetChild("body"))
@@ -107,7 +107,7 @@ def test_the_camera_sees_the_character_on_its_picture_pixel_for_pixel(case, stag
 
     character = case[0]
     cam = character.result.camera
-    usd_cam = UsdGeom.Camera(stage.GetPrimAtPath("/Picture/Camera"))
+    usd_cam = UsdGeom.Camera(stage.GetPrimAtPath(f"{names.PICTURE_PATH}/Camera"))
     assert usd_cam.GetProjectionAttr().Get() == UsdGeom.Tokens.orthographic
     assert usd_cam.GetHorizontalApertureAttr().Get() == pytest.approx(
         10 * cam.width * cam.meters_per_pixel
@@ -205,7 +205,7 @@ def test_template_rest_transforms_are_the_template_pose_with_fitted_bones(case, 
 
     tpl = load_template(TEMPLATE)
     rest = vt_to_matrices(
-        stage.GetPrimAtPath("/Fit").GetAttribute(names.ATTR_FIT_TEMPLATE_REST).Get()
+        stage.GetPrimAtPath(names.FIT_PATH).GetAttribute(names.ATTR_FIT_TEMPLATE_REST).Get()
     )
     np.testing.assert_allclose(rest[:, :3, :3], tpl.skeleton.rest_local[:, :3, :3], atol=1e-12)
     skel = UsdSkel.Skeleton(stage.GetPrimAtPath("/Character/Skeleton"))

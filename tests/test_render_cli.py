@@ -19,6 +19,8 @@ from render_stages import (
 )
 from test_render_usd import baked_world_points
 
+from usdanim import names
+
 
 def read_oiio(path, subimage=0):
     import OpenImageIO as oiio  # noqa: N813
@@ -130,7 +132,7 @@ def test_single_frame_and_default_camera(stage_file, tmp_path, run_cli):
     out = tmp_path / "still.png"
     r = run_cli("render", stage_file, "-o", out)
     assert r.code == 0, r.err
-    assert "/Picture/Camera" in r.out
+    assert f"{names.PICTURE_PATH}/Camera" in r.out
     pixels, spec = read_oiio(out)
     assert (spec.width, spec.height, spec.nchannels) == (*PICTURE_SIZE, 3)  # opaque plate
 
@@ -156,7 +158,10 @@ def test_free_views_frame_the_character(stage_file, tmp_path, run_cli, view):
         (["-o", "{tmp}/x.png", "--camera", "/Nope"], "no camera at /Nope"),
         (["-o", "{tmp}/x.mp4", "--size", "63x48"], "even width and height"),
         (["-o", "{tmp}/x.gif", "--contact-sheet", "3"], "--contact-sheet writes one .png"),
-        (["-o", "{tmp}/x.png", "--camera", "/Picture/Camera", "--view", "side"], "not both"),
+        (
+            ["-o", "{tmp}/x.png", "--camera", f"{names.PICTURE_PATH}/Camera", "--view", "side"],
+            "not both",
+        ),
     ],
 )
 def test_bad_input_is_one_clear_error(stage_file, tmp_path, run_cli, argv, message):

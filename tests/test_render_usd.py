@@ -25,6 +25,7 @@ from render_stages import (
     write_texture,
 )
 
+from usdanim import names
 from usdanim.render import render
 from usdanim.render.color import srgb8_to_linear
 from usdanim.usd.evaluate import StageScene, read_camera, time_range, triangulate
@@ -53,7 +54,7 @@ def test_skinned_points_are_openusds(time):
 def test_skinned_silhouette_matches_baked_skinning():
     w, h = PICTURE_SIZE
     stage = two_bone_stage(picture=True, plate_texture=None)
-    cam = read_camera(stage, "/Picture/Camera", 1.0, w / h)
+    cam = read_camera(stage, f"{names.PICTURE_PATH}/Camera", 1.0, w / h)
     np.testing.assert_allclose(cam.world_to_clip, picture_matrix(), atol=1e-9)
     scene = StageScene(stage)
     silhouettes = {}
@@ -192,8 +193,8 @@ def test_plate_is_composited_pixel_for_pixel(tmp_path):
     path = save_with_plate(tmp_path)
     stage = open_stage(path)
     session = RenderSession(stage, [0.0, 1.0], transparent=False)
-    assert session.size == PICTURE_SIZE and session.camera_path == "/Picture/Camera"
-    assert "/Picture/Plate" in session.skip and session.background is not None
+    assert session.size == PICTURE_SIZE and session.camera_path == f"{names.PICTURE_PATH}/Camera"
+    assert f"{names.PICTURE_PATH}/Plate" in session.skip and session.background is not None
     rgba = session.render(1.0)
     plate = srgb8_to_linear(plate_pixels())
     # Where the character is not (by the baked-skinning reference), the plate shows exactly.
@@ -218,7 +219,7 @@ def test_plate_is_composited_pixel_for_pixel(tmp_path):
 def test_plate_card_is_drawn_when_it_does_not_fill_the_view(tmp_path):
     path = save_with_plate(tmp_path)
     session = RenderSession(open_stage(path), [0.0], size=(96, 48), samples=1)
-    assert session.background is None and "/Picture/Plate" not in session.skip
+    assert session.background is None and f"{names.PICTURE_PATH}/Plate" not in session.skip
     rgba = session.render(0.0)
     # The card covers the middle 64 columns (the aperture), unlit: texel (i, j) at pixel
     # (16 + i, j), sampled at its centre.
@@ -231,11 +232,11 @@ def test_no_plate_and_free_view_leave_the_picture_out(tmp_path):
     path = save_with_plate(tmp_path)
     stage = open_stage(path)
     bare = RenderSession(stage, [0.0], plate=False)
-    assert bare.skip == {"/Picture/Plate"} and bare.background is None
+    assert bare.skip == {f"{names.PICTURE_PATH}/Plate"} and bare.background is None
     rgba = bare.render(0.0)
     assert 0 < (rgba[..., 3] > 0).mean() < 0.5
     free = RenderSession(stage, [0.0, 1.0], view="side")
-    assert free.skip == {"/Picture/Plate"} and free.size == (512, 512)
+    assert free.skip == {f"{names.PICTURE_PATH}/Plate"} and free.size == (512, 512)
     lo, hi = free.bbox
     assert lo[1] == pytest.approx(0.05, abs=1e-5) and free.ground == pytest.approx(lo[1])
 

@@ -136,7 +136,7 @@ def test_stage_with_the_schema_opens_with_its_values_without_the_plugin(tmp_path
         f"""
         from pxr import Usd
         stage = Usd.Stage.Open({str(path)!r})
-        fit = stage.GetPrimAtPath("/Fit")
+        fit = stage.GetPrimAtPath({names.FIT_PATH!r})
         assert not Usd.SchemaRegistry().FindAppliedAPIPrimDefinition("UsdanimPictureAPI")
         print(list(fit.GetPrimTypeInfo().GetAppliedAPISchemas()))
         print(list(fit.GetAttribute("usdanim:contour:points").Get()))

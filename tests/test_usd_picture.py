@@ -34,7 +34,7 @@ def _record() -> PictureRecord:
 
 def _ndc_to_pixel(stage, world, cam):
     frustum = (
-        UsdGeom.Camera(stage.GetPrimAtPath("/Picture/Camera"))
+        UsdGeom.Camera(stage.GetPrimAtPath(f"{names.PICTURE_PATH}/Camera"))
         .GetCamera(Usd.TimeCode.Default())
         .frustum
     )
@@ -65,14 +65,14 @@ def test_contour_curves_and_plate_project_through_the_usd_camera(tmp_path):
     write_picture_stage(record, tmp_path / "cut.usda")
     stage = open_stage(tmp_path / "cut.usda")
     cam = record.camera
-    curves = UsdGeom.BasisCurves(stage.GetPrimAtPath("/Fit/Contours/body"))
+    curves = UsdGeom.BasisCurves(stage.GetPrimAtPath(f"{names.FIT_PATH}/Contours/body"))
     assert UsdGeom.Imageable(curves).ComputePurpose() == UsdGeom.Tokens.guide
     assert curves.GetWrapAttr().Get() == UsdGeom.Tokens.periodic
     world = np.array(curves.GetPointsAttr().Get())
     np.testing.assert_allclose(_ndc_to_pixel(stage, world, cam), record.loops[0].points, atol=2e-3)
-    assert stage.GetPrimAtPath(f"/Fit/Contours/{names.sanitize_name('left Arm')}")
+    assert stage.GetPrimAtPath(f"{names.FIT_PATH}/Contours/{names.sanitize_name('left Arm')}")
     # the plate card fills the view exactly, behind the picture plane
-    plate = UsdGeom.Mesh(stage.GetPrimAtPath("/Picture/Plate"))
+    plate = UsdGeom.Mesh(stage.GetPrimAtPath(f"{names.PICTURE_PATH}/Plate"))
     corners = np.array(plate.GetPointsAttr().Get())
     np.testing.assert_allclose(
         _ndc_to_pixel(stage, corners, cam), [[0, 150], [200, 150], [200, 0], [0, 0]], atol=2e-3
@@ -97,8 +97,8 @@ def test_fit_prim_has_the_applied_schema(tmp_path):
         assert attr_def, attr.GetName()
         assert attr.GetTypeName() == attr_def.GetTypeName(), attr.GetName()
     rel = fit.GetRelationship(names.REL_CAMERA)
-    assert [str(t) for t in rel.GetTargets()] == ["/Picture/Camera"]
-    assert stage.GetDefaultPrim().GetPath() == "/Picture"
+    assert [str(t) for t in rel.GetTargets()] == [f"{names.PICTURE_PATH}/Camera"]
+    assert stage.GetDefaultPrim().GetPath() == names.CHARACTER_PATH
 
 
 def test_stage_passes_usd_validation(tmp_path):
@@ -115,7 +115,7 @@ def test_stage_passes_usd_validation(tmp_path):
 def test_broken_records_are_input_errors(tmp_path):
     write_picture_stage(_record(), tmp_path / "cut.usda")
     stage = open_stage(tmp_path / "cut.usda")
-    stage.GetPrimAtPath("/Fit").GetAttribute(names.ATTR_CONTOUR_COUNTS).Set([40, 3])
+    stage.GetPrimAtPath(names.FIT_PATH).GetAttribute(names.ATTR_CONTOUR_COUNTS).Set([40, 3])
     with pytest.raises(InputError, match="inconsistent"):
         read_picture_record(stage)
     with pytest.raises(InputError, match="no /Nope prim"):

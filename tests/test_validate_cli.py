@@ -222,7 +222,7 @@ def _record_stage(tmp_path, **breaks):
     path = _clean_stage(tmp_path, "fit.usda")
     _png(tmp_path / "pic.png")
     stage = Usd.Stage.Open(str(path))
-    cam = UsdGeom.Camera.Define(stage, "/Picture/Camera")
+    cam = UsdGeom.Camera.Define(stage, f"{names.PICTURE_PATH}/Camera")
     cam.CreateProjectionAttr(UsdGeom.Tokens.orthographic)
     fit = stage.DefinePrim(names.FIT_PATH, "Scope")
     fit.AddAppliedSchema(names.PICTURE_API)

@@ -21,6 +21,8 @@ __all__ = [
     "LOOKS_NAME",
     "PICTURE_PATH",
     "FIT_PATH",
+    "LEGACY_PICTURE_PATH",
+    "LEGACY_FIT_PATH",
     "ATTR_ORIGINAL_JOINT_NAMES",
     "PICTURE_API",
     "FIT_API",
@@ -73,14 +75,18 @@ __all__ = [
     "sanitize_names",
 ]
 
-# Prim layout (see DESIGN.md, "USD output").
+# Prim layout (see DESIGN.md, "USD output"): one root, the default prim, so a shot that
+# references the file gets the character with its picture camera, plate and fit record.
 CHARACTER_PATH = "/Character"
 SKELETON_NAME = "Skeleton"
 ANIMATION_NAME = "Motion"
 BODY_NAME = "Body"
 LOOKS_NAME = "Looks"
-PICTURE_PATH = "/Picture"
-FIT_PATH = "/Fit"
+PICTURE_PATH = CHARACTER_PATH + "/Picture"
+FIT_PATH = CHARACTER_PATH + "/Fit"
+#: Where stages written before the one-root layout keep them (read, never written).
+LEGACY_PICTURE_PATH = "/Picture"
+LEGACY_FIT_PATH = "/Fit"
 
 # Custom attributes outside the applied schema.
 ATTR_ORIGINAL_JOINT_NAMES = "usdanim:originalJointNames"
@@ -91,9 +97,9 @@ ATTR_BVH_ROTATION_ORDERS = "usdanim:bvh:rotationOrders"
 # The applied API schemas (schemas/schema.usda) and their properties.
 PICTURE_API = "UsdanimPictureAPI"
 FIT_API = "UsdanimFitAPI"
-PICTURE_CAMERA_NAME = "Camera"  # /Picture/Camera
-PLATE_NAME = "Plate"  # /Picture/Plate, the card showing the inpainted background
-CONTOURS_NAME = "Contours"  # /Fit/Contours/<part>: BasisCurves drawing the contour loops
+PICTURE_CAMERA_NAME = "Camera"  # <PICTURE_PATH>/Camera
+PLATE_NAME = "Plate"  # <PICTURE_PATH>/Plate, the card showing the inpainted background
+CONTOURS_NAME = "Contours"  # <FIT_PATH>/Contours/<part>: BasisCurves drawing the contour loops
 ATTR_PICTURE_SOURCE = "usdanim:picture:source"
 ATTR_PICTURE_MASK = "usdanim:picture:mask"
 ATTR_PICTURE_PLATE = "usdanim:picture:plate"
@@ -118,8 +124,8 @@ ATTR_FIT_PLACEMENT = "usdanim:fit:placement"
 ATTR_FIT_TEMPLATE_REST = "usdanim:fit:templateRestTransforms"
 ATTR_FIT_TEMPLATE_POINTS = "usdanim:fit:templatePoints"
 ATTR_FIT_TEMPLATE_BIND = "usdanim:fit:templateBindTransforms"
-SILHOUETTES_NAME = "Silhouettes"  # /Fit/Silhouettes/<part>: guide curves of the silhouette loops
-ANCHORS_NAME = "Anchors"  # /Fit/Anchors: guide points at the correspondences on the contour
+SILHOUETTES_NAME = "Silhouettes"  # <FIT_PATH>/Silhouettes/<part>: silhouette guide curves
+ANCHORS_NAME = "Anchors"  # <FIT_PATH>/Anchors: guide points at the correspondences on the contour
 ATTR_SILHOUETTE_INDICES = "usdanim:fit:silhouette:indices"
 ATTR_SILHOUETTE_COUNTS = "usdanim:fit:silhouette:counts"
 ATTR_SILHOUETTE_PARTS = "usdanim:fit:silhouette:parts"

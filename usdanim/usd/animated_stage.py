@@ -13,8 +13,9 @@ Writing (:func:`write_animated_stage`): each motion becomes a SkelAnimation at
 ``<Skeleton>/Motion`` bound through ``skel:animationSource``
 (:mod:`usdanim.usd.anim`), or, with ``variants``, one per variant of a
 ``motion`` variant set on the SkelRoot (USD allows one animationSource per
-skeleton; the first motion is selected). The SkelRoot's extent covers every
-motion (joint bounds padded by the mesh's reach from its joints). Stage
+skeleton; the first motion is selected). The SkelRoot's extent is authored at
+every frame as UsdSkel computes it (:func:`usdanim.usd.geometry.author_skel_root_extent`;
+inside each variant). Stage
 metadata gets timeCodesPerSecond = framesPerSecond and the start/end time
 codes.
 
@@ -45,6 +46,7 @@ from usdanim.errors import InputError
 from usdanim.skeleton import Motion
 from usdanim.template.model import Template
 from usdanim.usd.anim import define_skel_animation
+from usdanim.usd.geometry import author_skel_root_extent, vertex_normals
 from usdanim.usd.skel import vt_to_matrices
 from usdanim.usd.stage import check_usd_suffix, new_stage, open_stage, package_usdz, save_stage
 
@@ -281,6 +283,13 @@ def _write_point_cache(stage, body, template: Template, clip: Clip) -> None:
 
     mesh = UsdGeom.Mesh(body)
     points, extent = mesh.GetPointsAttr(), mesh.GetExtentAttr()
+    normals = mesh.CreateNormalsAttr()
+    mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+    counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get(), dtype=np.int64)
+    indices = np.asarray(mesh.GetFaceVertexIndicesAttr().Get(), dtype=np.int64)
+    if np.any(counts != 3):
+        raise ValueError("a point cache needs a triangle Body")
+    faces = indices.reshape(-1, 3)
     world = clip.motion.world_matrices()
     with Sdf.ChangeBlock():
         for a in range(0, len(world), _BAKE_CHUNK):
@@ -290,9 +299,12 @@ def _write_point_cache(stage, body, template: Template, clip: Clip) -> None:
             )
             for f, p in enumerate(frames):
                 code = Usd.TimeCode(float(clip.times[a + f]))
-                points.Set(Vt.Vec3fArray.FromNumpy(p.astype(np.float32)), code)
-                box = np.stack([p.min(axis=0), p.max(axis=0)]).astype(np.float32)
-                extent.Set(Vt.Vec3fArray.FromNumpy(box), code)
+                p32 = p.astype(np.float32)
+                points.Set(Vt.Vec3fArray.FromNumpy(p32), code)
+                normals.Set(
+                    Vt.Vec3fArray.FromNumpy(vertex_normals(p32, faces).astype(np.float32)), code
+                )
+                extent.Set(UsdGeom.PointBased.ComputeExtent(points.Get(code)), code)
 
 
 def _warn_behind_plate(stage: Usd.Stage, box: np.ndarray) -> None:
@@ -318,7 +330,7 @@ def _unskin(body: Usd.Prim) -> None:
             body.RemoveProperty(name)
     if body.HasAPI(UsdSkel.BindingAPI):
         body.RemoveAPI(UsdSkel.BindingAPI)
-    if body.HasAttribute("normals"):  # bind-pose normals would be wrong on moved points
+    if body.HasAttribute("normals"):  # bind-pose normals: the point cache samples its own
         body.RemoveProperty("normals")
 
 
@@ -405,9 +417,10 @@ def write_animated_stage(
     stage.SetFramesPerSecond(float(time_codes_per_second))
     stage.SetStartTimeCode(first)
     stage.SetEndTimeCode(last)
-    box = _extent(template, clips)
-    _warn_behind_plate(stage, box)
-    UsdGeom.Boundable(root).CreateExtentAttr().Set(Vt.Vec3fArray.FromNumpy(box.astype(np.float32)))
+    _warn_behind_plate(stage, _extent(template, clips))
+    # UsdSkel bounds the SkelRoot per time: its extent is authored at every frame of the
+    # motion (inside each variant), never once for the whole take
+    root.GetAttribute(UsdGeom.Tokens.extent).Clear()
     if stage.GetPrimAtPath(anim_path):
         stage.RemovePrim(anim_path)
     binding = UsdSkel.BindingAPI.Apply(skel_prim)
@@ -421,6 +434,7 @@ def write_animated_stage(
         binding.CreateAnimationSourceRel().SetTargets([anim.GetPath()])
         if bake_points:
             _write_point_cache(stage, body, template, clip)
+        author_skel_root_extent(UsdSkel.Root(root), clip.times)
 
     if variants:
         vset = root.GetVariantSets().AddVariantSet(VARIANT_SET)

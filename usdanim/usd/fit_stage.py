@@ -2,7 +2,7 @@
 
 Layout (DESIGN.md, "USD output")::
 
-    /Character              SkelRoot (kind component), the default prim
+    /Character              SkelRoot (kind component), the default prim; everything below
       Skeleton              joints in the template's order and names;
                             bindTransforms = the fitted picture pose (world),
                             restTransforms = the same pose (local)
@@ -10,15 +10,19 @@ Layout (DESIGN.md, "USD output")::
                             jointIndices/jointWeights, geomBindTransform identity,
                             primvars:st (face-varying, step 8) when textured
       Looks/<material>      UsdPreviewSurface (+ UsdUVTexture of the texture file)
-    /Picture                Xform
-      Camera                the picture camera (orthographic, aperture = the picture)
-      Plate, Looks          the inpainted plate on a card filling the view
-    /Fit                    Scope with UsdanimPictureAPI and UsdanimFitAPI
-      Contours/<part>       guide BasisCurves: the contour loops (yellow)
-      Silhouettes/<part>    guide BasisCurves: the silhouette loop before the fit (blue)
-      Anchors               guide Points: the correspondences on the contour (red)
+      Picture               Xform (names.PICTURE_PATH)
+        Camera              the picture camera (orthographic, aperture = the picture)
+        Plate, Looks        the inpainted plate on a card filling the view
+      Fit                   Scope with UsdanimPictureAPI and UsdanimFitAPI (names.FIT_PATH)
+        Contours/<part>     guide BasisCurves: the contour loops (yellow)
+        Silhouettes/<part>  guide BasisCurves: the silhouette loop before the fit (blue)
+        Anchors             guide Points: the correspondences on the contour (red)
 
-Through ``/Picture/Camera`` at the picture's working resolution every world
+A shot referencing the file (its defaultPrim) so gets the character with its picture
+camera, plate and fitting record. Files written before this layout (``/Picture`` and
+``/Fit`` beside ``/Character``) are still read by :func:`read_fit_record`.
+
+Through ``Picture/Camera`` at the picture's working resolution every world
 point lands on the picture pixel it came from (:mod:`usdanim.camera`).
 
 The fitting record (:mod:`usdanim.names` has every name; ``schemas/schema.usda``
@@ -58,10 +62,12 @@ from usdanim import names
 from usdanim.errors import InputError
 from usdanim.skeleton import Skeleton
 from usdanim.template.model import Material, Template
+from usdanim.usd.geometry import set_computed_extent
 from usdanim.usd.picture import (
     PictureRecord,
     define_picture_camera,
     define_plate,
+    fit_record_path,
     read_picture_record,
     write_picture_record,
 )
@@ -120,9 +126,7 @@ def _guide_curve(stage, path: str, world: np.ndarray, width: float, colour) -> N
     curves.CreateCurveVertexCountsAttr(Vt.IntArray([len(world)]))
     curves.CreateWidthsAttr(Vt.FloatArray([width]))
     curves.SetWidthsInterpolation(UsdGeom.Tokens.constant)
-    curves.CreateExtentAttr(
-        Vt.Vec3fArray([Gf.Vec3f(*world.min(axis=0)), Gf.Vec3f(*world.max(axis=0))])
-    )
+    set_computed_extent(curves)  # widths included
     curves.CreatePurposeAttr(UsdGeom.Tokens.guide)
     curves.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(*colour)]))
 
@@ -254,11 +258,10 @@ def _write_record(stage, character, skel, mesh, template_asset: str | None) -> U
     pts = UsdGeom.Points.Define(stage, prim.GetPath().AppendChild(names.ANCHORS_NAME))
     where = cam.pixel_to_world(r.anchor_pixels, z=cam.plane_z) / mpu
     pts.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(where.astype(np.float32)))
-    pts.CreateWidthsAttr(Vt.FloatArray([4.0 * width]))
-    pts.SetWidthsInterpolation(UsdGeom.Tokens.constant)
-    pts.CreateExtentAttr(
-        Vt.Vec3fArray([Gf.Vec3f(*where.min(axis=0)), Gf.Vec3f(*where.max(axis=0))])
-    )
+    # per-point widths: OpenUSD computes no extent for Points with a constant width
+    pts.CreateWidthsAttr(Vt.FloatArray.FromNumpy(np.full(len(where), 4.0 * width, np.float32)))
+    pts.SetWidthsInterpolation(UsdGeom.Tokens.vertex)
+    set_computed_extent(pts)
     pts.CreatePurposeAttr(UsdGeom.Tokens.guide)
     pts.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(*_RED)]))
     return prim
@@ -305,6 +308,7 @@ def write_fit_stage(character, path: str | os.PathLike[str], *, assets: dict[str
     if character.template_source and not packaged:
         template_asset = _relative(character.template_source, folder)
     _write_record(stage, character, skel, mesh, template_asset)
+    set_computed_extent(stage.GetPrimAtPath(names.CHARACTER_PATH))
     return save_stage(stage, path)
 
 
@@ -383,13 +387,12 @@ def read_fit_record(path: str | os.PathLike[str]) -> StoredFit:
 
     stage = open_stage(path)
     where = str(path)
-    picture = read_picture_record(stage)
-    prim = stage.GetPrimAtPath(names.FIT_PATH)
-    elem = names.FIT_PATH
+    elem = fit_record_path(stage)
+    picture = read_picture_record(stage, elem)
+    prim = stage.GetPrimAtPath(elem)
     if names.FIT_API not in prim.GetAppliedSchemas():
         raise InputError(
-            f"{names.FIT_PATH} has no {names.FIT_API} record; was this stage "
-            "written by usdanim fit?",
+            f"{elem} has no {names.FIT_API} record; was this stage written by usdanim fit?",
             path=where,
             element=elem,
         )

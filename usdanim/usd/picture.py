@@ -1,13 +1,18 @@
 """Writing and reading the picture side of a stage: camera, plate card, contour record.
 
-Layout (DESIGN.md, "USD output")::
+Layout (DESIGN.md, "USD output"), under the one root ``/Character`` (the default prim;
+the SkelRoot of a fitted stage, an Xform in a cut-out stage)::
 
-    /Picture                Xform
-      Camera                UsdGeom.Camera, orthographic, seeing the picture exactly
-      Plate                 Mesh quad filling the camera's view, behind the character
-      Looks/PlateMaterial   UsdPreviewSurface (emissive, unlit) + UsdUVTexture of the plate
-    /Fit                    Scope with UsdanimPictureAPI: assets, sizes, camera, contour loops
-      Contours/<part>       BasisCurves (purpose guide) drawing each loop in the picture plane
+    /Character
+      Picture               Xform (names.PICTURE_PATH)
+        Camera              UsdGeom.Camera, orthographic, seeing the picture exactly
+        Plate               Mesh quad filling the camera's view, behind the character
+        Looks/PlateMaterial UsdPreviewSurface (emissive, unlit) + UsdUVTexture of the plate
+      Fit                   Scope with UsdanimPictureAPI: assets, sizes, camera, contour loops
+        Contours/<part>     BasisCurves (purpose guide) drawing each loop in the picture plane
+
+Stages written before this layout keep ``/Picture`` and ``/Fit`` at the top; the
+readers find the record there too (:func:`fit_record_path`).
 
 World values in :class:`~usdanim.camera.PictureCamera` are metres; they are
 divided by the stage's metersPerUnit when authored. Asset paths are
@@ -27,6 +32,7 @@ from usdanim import names
 from usdanim.camera import PictureCamera
 from usdanim.errors import InputError
 from usdanim.image.contour import ContourLoop
+from usdanim.usd.geometry import set_computed_extent
 from usdanim.usd.template_io import define_uv_texture
 
 __all__ = [
@@ -36,6 +42,7 @@ __all__ = [
     "define_plate",
     "write_picture_record",
     "read_picture_record",
+    "fit_record_path",
     "write_picture_stage",
 ]
 
@@ -146,11 +153,13 @@ def define_plate(
     mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(corners.astype(np.float32)))
     mesh.CreateFaceVertexCountsAttr(Vt.IntArray([4]))
     mesh.CreateFaceVertexIndicesAttr(Vt.IntArray([0, 1, 2, 3]))
-    mesh.CreateExtentAttr(
-        Vt.Vec3fArray([Gf.Vec3f(*corners.min(axis=0)), Gf.Vec3f(*corners.max(axis=0))])
-    )
+    set_computed_extent(mesh)
     mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
     mesh.CreateDoubleSidedAttr(False)
+    mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
+    # the card faces the camera (+z); BL, BR, TR, TL is counter-clockwise seen from it
+    mesh.CreateNormalsAttr(Vt.Vec3fArray([Gf.Vec3f(0, 0, 1)] * 4))
+    mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
     st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(
         "st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex
     )
@@ -236,9 +245,7 @@ def write_picture_record(
         curves.CreateCurveVertexCountsAttr(Vt.IntArray([len(loop)]))
         curves.CreateWidthsAttr(Vt.FloatArray([2.0 * cam.meters_per_pixel / mpu]))
         curves.SetWidthsInterpolation(UsdGeom.Tokens.constant)
-        curves.CreateExtentAttr(
-            Vt.Vec3fArray([Gf.Vec3f(*world.min(axis=0)), Gf.Vec3f(*world.max(axis=0))])
-        )
+        set_computed_extent(curves)  # widths included
         curves.CreatePurposeAttr(UsdGeom.Tokens.guide)
         curves.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(1.0, 0.85, 0.0)]))
     return prim
@@ -254,8 +261,19 @@ def _get(prim: Usd.Prim, name: str, *, required: bool = True):
     return value
 
 
-def read_picture_record(stage: Usd.Stage, path: str = names.FIT_PATH) -> PictureRecord:
-    """Read back what :func:`write_picture_record` wrote (InputError if absent or broken)."""
+def fit_record_path(stage: Usd.Stage) -> str:
+    """Where ``stage`` keeps its record: ``names.FIT_PATH``, or ``/Fit`` in an older file."""
+    if not stage.GetPrimAtPath(names.FIT_PATH) and stage.GetPrimAtPath(names.LEGACY_FIT_PATH):
+        return names.LEGACY_FIT_PATH
+    return names.FIT_PATH
+
+
+def read_picture_record(stage: Usd.Stage, path: str | None = None) -> PictureRecord:
+    """Read back what :func:`write_picture_record` wrote (InputError if absent or broken).
+
+    ``path`` defaults to :func:`fit_record_path`.
+    """
+    path = path or fit_record_path(stage)
     prim = stage.GetPrimAtPath(path)
     where = stage.GetRootLayer().identifier
     if not prim:
@@ -316,16 +334,18 @@ def read_picture_record(stage: Usd.Stage, path: str = names.FIT_PATH) -> Picture
 def write_picture_stage(record: PictureRecord, path: str | os.PathLike[str]) -> Path:
     """A stage holding only the picture side (what ``usdanim cutout`` writes), saved atomically.
 
-    ``/Picture`` (camera and, if ``record.plate`` is set, the plate card) is
-    the default prim; ``/Fit`` holds the record.
+    ``/Character`` (an Xform, kind component) is the default prim, with ``Picture``
+    (camera and, if ``record.plate`` is set, the plate card) and ``Fit`` (the record)
+    beneath it, where the fitted stage has them.
     """
     from usdanim.usd.stage import check_usd_suffix, new_stage, save_stage
 
     check_usd_suffix(path)
     stage = new_stage()
-    root = UsdGeom.Xform.Define(stage, Sdf.Path(names.PICTURE_PATH))
-    Usd.ModelAPI(root.GetPrim()).SetKind("assembly")
+    root = UsdGeom.Xform.Define(stage, Sdf.Path(names.CHARACTER_PATH))
+    Usd.ModelAPI(root.GetPrim()).SetKind("component")
     stage.SetDefaultPrim(root.GetPrim())
+    UsdGeom.Xform.Define(stage, Sdf.Path(names.PICTURE_PATH))
     define_picture_camera(stage, record.camera)
     if record.plate:
         define_plate(stage, record.camera, record.plate)

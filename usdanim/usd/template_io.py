@@ -33,11 +33,13 @@ from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
 from usdanim.errors import InputError
 from usdanim.names import BODY_NAME, CHARACTER_PATH, LOOKS_NAME, SKELETON_NAME, sanitize_names
 from usdanim.template.model import Material, Template
+from usdanim.usd.geometry import set_computed_extent, vertex_normals
 from usdanim.usd.skel import define_skel_root, define_skeleton
 from usdanim.usd.stage import new_stage, save_stage
 
 __all__ = [
     "ATTR_BONE_TAILS",
+    "ATTR_BONE_TAIL_JOINTS",
     "ATTR_CONVERSION",
     "ATTR_SOURCE",
     "define_character_mesh",
@@ -51,7 +53,11 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 # Custom attributes keeping what UsdSkel has no slot for (so templates round-trip).
+#: The far end of the bones that have one (world, stage units), one per joint index in
+#: ATTR_BONE_TAIL_JOINTS (the Skeleton's joint order); older files: one per joint, NaN
+#: where none (unreadable by some parsers, so no longer written).
 ATTR_BONE_TAILS = "usdanim:boneTails"
+ATTR_BONE_TAIL_JOINTS = "usdanim:boneTailJoints"
 ATTR_CONVERSION = "usdanim:importConversion"
 ATTR_SOURCE = "usdanim:templateSource"
 
@@ -87,7 +93,8 @@ def define_character_mesh(
     uv_indices : (F, 3) int, optional
         Face-varying indices into ``uv`` (``primvars:st:indices``).
     normals : (V, 3) float, optional
-        Vertex normals.
+        Vertex normals; default area-weighted ones of the bind pose
+        (:func:`usdanim.usd.geometry.vertex_normals`; UsdSkel skins them with the points).
     display_color : (3,) float, optional
         Constant ``primvars:displayColor``.
     """
@@ -113,11 +120,11 @@ def define_character_mesh(
     mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(tri.ravel()))
     mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
     mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    mesh.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*map(float, lo)), Gf.Vec3f(*map(float, hi))]))
-    if normals is not None:
-        mesh.CreateNormalsAttr(Vt.Vec3fArray.FromNumpy(np.asarray(normals, np.float32)))
-        mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+    set_computed_extent(mesh)
+    if normals is None:
+        normals = vertex_normals(pts, tri)
+    mesh.CreateNormalsAttr(Vt.Vec3fArray.FromNumpy(np.asarray(normals, np.float32)))
+    mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
     api = UsdGeom.PrimvarsAPI(mesh)
     if uv is not None:
         interp = UsdGeom.Tokens.vertex if uv_indices is None else UsdGeom.Tokens.faceVarying
@@ -208,10 +215,16 @@ def author_template(
     skel_path = f"{root}/{SKELETON_NAME}"
     skel = define_skeleton(stage, skel_path, template.skeleton, bind_world=template.bind_world)
     if template.bone_tails is not None:
+        tails = np.asarray(template.bone_tails, dtype=np.float64)
+        known = np.flatnonzero(np.all(np.isfinite(tails), axis=1)).astype(np.int32)
         attr = skel.GetPrim().CreateAttribute(
             ATTR_BONE_TAILS, Sdf.ValueTypeNames.Point3dArray, custom=True
         )
-        attr.Set(Vt.Vec3dArray.FromNumpy(np.ascontiguousarray(template.bone_tails)))
+        attr.Set(Vt.Vec3dArray.FromNumpy(np.ascontiguousarray(tails[known])))
+        joints = skel.GetPrim().CreateAttribute(
+            ATTR_BONE_TAIL_JOINTS, Sdf.ValueTypeNames.IntArray, custom=True
+        )
+        joints.Set(Vt.IntArray.FromNumpy(known))
     conv = skel.GetPrim().CreateAttribute(ATTR_CONVERSION, Sdf.ValueTypeNames.String, custom=True)
     conv.Set(template.conversion.note)
     if template.source:
@@ -279,6 +292,7 @@ def write_template_stage(template: Template, path: str | os.PathLike[str]) -> Pa
             copies.append((material.texture_data or src, dst))
             assets[i] = dst.name
     author_template(stage, template, texture_assets=assets)
+    set_computed_extent(stage.GetPrimAtPath(CHARACTER_PATH))
     for src, dst in copies:
         if isinstance(src, bytes):
             dst.write_bytes(src)

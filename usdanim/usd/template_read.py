@@ -22,7 +22,7 @@ from pxr import Sdf, Usd, UsdGeom, UsdShade, UsdSkel
 
 from usdanim.errors import InputError
 from usdanim.template.model import Material, Template
-from usdanim.usd.template_io import ATTR_BONE_TAILS
+from usdanim.usd.template_io import ATTR_BONE_TAIL_JOINTS, ATTR_BONE_TAILS
 
 __all__ = ["read_template", "read_raw_template"]
 
@@ -387,6 +387,15 @@ def _bone_tails(skel, skeleton, token_index, c) -> np.ndarray | None:
     if not attr or not attr.HasAuthoredValue():
         return None
     tips = np.array(attr.Get(), dtype=np.float64).reshape(-1, 3)
+    which = skel.GetPrim().GetAttribute(ATTR_BONE_TAIL_JOINTS)
+    if which and which.HasAuthoredValue():  # the tails that exist, by joint index
+        joints = np.asarray(which.Get(), dtype=np.int64)
+        ok = (joints >= 0) & (joints < skeleton.n_joints)
+        if len(joints) != len(tips) or not ok.all():
+            return None
+        full = np.full((skeleton.n_joints, 3), np.nan)
+        full[joints] = tips
+        tips = full
     if len(tips) != skeleton.n_joints:
         return None
     out = np.full_like(tips, np.nan)
