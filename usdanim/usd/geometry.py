@@ -61,12 +61,17 @@ def set_computed_extent(
 
 
 def author_skel_root_extent(root: UsdSkel.Root, times: Iterable[float]) -> np.ndarray:
-    """Author the SkelRoot's extent at the default time and at every one of ``times``.
+    """Author the SkelRoot's extent at every one of ``times``, and at the default time.
 
-    Each value is UsdSkel's bound at that time (``ComputeExtentFromPlugins`` on the
-    SkelRoot). Authored at the current edit target (inside a variant, say).
-    Returns the (T, 2, 3) extents at ``times``.
+    Each time sample is UsdSkel's bound at that time (``ComputeExtentFromPlugins`` on the
+    SkelRoot: the joints padded by the skinned points' reach); the default value is their
+    union, a box for the whole take. Authored at the current edit target (inside a
+    variant, say). Returns the (T, 2, 3) extents at ``times``.
     """
-    set_computed_extent(root)
-    boxes = [np.asarray(set_computed_extent(root, float(t)), dtype=np.float64) for t in times]
-    return np.array(boxes).reshape(-1, 2, 3)
+    boxes = np.array(
+        [np.asarray(set_computed_extent(root, float(t)), dtype=np.float64) for t in times]
+    ).reshape(-1, 2, 3)
+    if len(boxes):
+        union = np.stack([boxes[:, 0].min(axis=0), boxes[:, 1].max(axis=0)]).astype(np.float32)
+        UsdGeom.Boundable(root).CreateExtentAttr().Set(Vt.Vec3fArray.FromNumpy(union))
+    return boxes

@@ -20,6 +20,7 @@ from pxr import Usd, UsdSkel, Vt
 from usdanim.names import ANIMATION_NAME, CHARACTER_PATH, SKELETON_NAME
 from usdanim.skeleton import Motion
 from usdanim.usd.anim import define_skel_animation
+from usdanim.usd.geometry import author_skel_root_extent
 from usdanim.usd.skel import define_skel_root, define_skeleton
 from usdanim.usd.stage import new_stage
 
@@ -48,7 +49,8 @@ def build_motion_stage(
     time_codes_per_second
         Also written as framesPerSecond.
     extent
-        (2, 3) min/max corner (metres) covering the motion, the SkelRoot's extent.
+        (2, 3) min/max corner (metres) covering the motion's joints: with UsdSkel's
+        per-frame bounds, the SkelRoot's extent at the default time.
     comment
         Written as the root layer's comment (e.g. the source file name).
     """
@@ -70,9 +72,19 @@ def build_motion_stage(
     )
     root = define_skel_root(stage, CHARACTER_PATH)
     stage.SetDefaultPrim(root.GetPrim())
-    root.CreateExtentAttr(Vt.Vec3fArray.FromNumpy(box.astype(np.float32)))
     skel = define_skeleton(stage, SKELETON_PATH, motion.skeleton)
     define_skel_animation(stage, ANIMATION_PATH, motion, times=times, skeleton=skel)
+    # UsdSkel's bound at each frame (what validators compare), the take's box as default
+    author_skel_root_extent(root, times)
+    extent_attr = root.GetExtentAttr()
+    union = np.asarray(extent_attr.Get(), dtype=np.float64)
+    extent_attr.Set(
+        Vt.Vec3fArray.FromNumpy(
+            np.stack([np.minimum(union[0], box[0]), np.maximum(union[1], box[1])]).astype(
+                np.float32
+            )
+        )
+    )
     if comment:
         stage.GetRootLayer().comment = comment
     return stage
