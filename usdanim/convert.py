@@ -12,7 +12,8 @@ What ``bvh_to_usd`` does to a motion, in this order (all documented in
    median, over frames, of the largest side of its joints' bounding box, and
    picks the unit of :data:`UNITS` that makes it closest to 1.5 m (logged;
    standing, crouching and bowing captures of adults measure 1.3-1.7 m).
-2. **Up axis.** ``up="z"`` rotates Z-up captures to Y-up (−90° about X),
+2. **Up axis.** ``up="auto"`` (default) detects it (:func:`detect_up`, shared with
+   animate); ``up="z"`` rotates Z-up captures to Y-up (−90° about X),
    baked into the root joints.
 3. **Frame range.** ``start``/``end`` are 0-based frame numbers, inclusive;
    a frame's time code is its frame number, so a range keeps its source timing.
@@ -106,7 +107,8 @@ class ConvertOptions:
     scale : float or None
         Metres per BVH unit; overrides ``units``.
     up : str
-        ``"y"`` or ``"z"``: the capture's up axis (output is always Y-up).
+        ``"y"`` or ``"z"``: the capture's up axis (output is always Y-up), or ``"auto"``
+        (:func:`detect_up`; the bvh2usd command's default).
     start, end : int or None
         First and last frame to keep (0-based, inclusive).
     fps : float or None
@@ -136,8 +138,8 @@ class ConvertOptions:
             )
         if self.scale is not None and not (math.isfinite(self.scale) and self.scale > 0):
             raise InputError(f"scale must be a positive number, got {self.scale}", element="scale")
-        if self.up not in ("y", "z"):
-            raise InputError(f"up axis must be y or z, got {self.up!r}", element="up")
+        if self.up not in ("auto", "y", "z"):
+            raise InputError(f"up axis must be auto, y or z, got {self.up!r}", element="up")
         check_frame_options(self.fps, self.start, self.end)
 
 
@@ -203,6 +205,37 @@ def _tallest_axis(motion: Motion) -> int:
     sub = Motion(motion.skeleton, motion.rotations[frames], motion.translations[frames], 1.0)
     points = sub.world_matrices()[..., 3, :3]
     return int(np.argmax(np.median(points.max(axis=1) - points.min(axis=1), axis=0)))
+
+
+def detect_up(motion: Motion, *, name: str = "motion") -> str:
+    """``"y"`` or ``"z"``: the capture's up axis, detected as ``usdanim animate`` does.
+
+    :func:`usdanim.motion.orient.detect_orientation` on (up to 50 of) the frames: the
+    median feet-to-head direction of the joints :func:`usdanim.motion.joint_map.joint_roles`
+    names, else the axis the figure is tallest along. Logged at info level (``-v``); an
+    up axis other than +y or +z is reported and taken as y (bvh2usd converts Z-up only).
+    """
+    from usdanim.motion.joint_map import joint_roles
+    from usdanim.motion.orient import detect_orientation
+
+    frames = np.unique(np.linspace(0, motion.n_frames - 1, min(motion.n_frames, 50)).astype(int))
+    sub = Motion(motion.skeleton, motion.rotations[frames], motion.translations[frames], 1.0)
+    positions = sub.world_matrices()[..., 3, :3]
+    index = {n: i for i, n in enumerate(motion.skeleton.names)}
+    roles = {role: index[joint] for joint, role in joint_roles(motion.skeleton).items()}
+    up, _ = detect_orientation(positions, roles, "auto", "+x")
+    how = "feet to head" if "head" in roles else "the tallest axis"
+    if up not in ("+y", "+z"):
+        log.warning(
+            "%s: the capture's up axis looks like %s (%s); bvh2usd converts Y-up and Z-up "
+            "captures only, so it is kept as Y-up; pass --up y or --up z to say which",
+            name,
+            up,
+            how,
+        )
+        return "y"
+    log.info("%s: up axis %s detected (%s); --up y or --up z overrides", name, up[1], how)
+    return up[1]
 
 
 def _scaled(motion: Motion, factor: float) -> Motion:
@@ -346,11 +379,14 @@ def prepare_motion(
         if unit == "auto":
             unit, _ = guess_units(motion, name=name)
         mpu = UNITS[unit]
-    if options.up == "y" and _tallest_axis(motion) == 2:
+    up = options.up
+    if up == "auto":
+        up = detect_up(motion, name=name)
+    elif up == "y" and _tallest_axis(motion) == 2:
         log.warning("%s: the figure is tallest along Z; if it is a Z-up capture use --up z", name)
 
     out = _scaled(cut, mpu)
-    if options.up == "z":
+    if up == "z":
         out = _z_up_to_y_up(out)
     if not options.root_motion:
         out = _without_root_travel(out)

@@ -59,9 +59,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--up",
-        choices=("y", "z"),
-        default="y",
-        help="up axis of the capture (default y); z converts a Z-up capture to Y-up",
+        choices=("auto", "y", "z"),
+        default="auto",
+        help="up axis of the capture (default auto: detected from its feet and head as "
+        "animate does, logged with -v); z converts a Z-up capture to Y-up",
     )
     parser.add_argument("--start", type=frame_number, metavar="N", help="first frame (0-based)")
     parser.add_argument("--end", type=frame_number, metavar="N", help="last frame (inclusive)")
