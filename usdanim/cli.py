@@ -28,6 +28,7 @@ COMMANDS: tuple[str, ...] = (
     "animate",
     "render",
     "validate",
+    "export",
 )
 
 EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
