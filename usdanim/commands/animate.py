@@ -108,6 +108,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--usdz", action="store_true", help="also package each output as a .usdz beside it"
     )
     parser.add_argument(
+        "--arkit",
+        action="store_true",
+        help="make every .usdz written an AR Quick Look / ARKit package (usdc root, "
+        "guides and fit record left out, PNG/JPEG textures of at most 2048 px)",
+    )
+    parser.add_argument(
         "--format",
         choices=("usda", "usdc", "usdz"),
         default="usdc",
@@ -141,6 +147,12 @@ def run(args: argparse.Namespace) -> int:
         suffix="." + args.format,
         usdz=args.usdz,
     )
+    if args.arkit:
+        from usdanim.usd.arkit import write_arkit_usdz
+
+        for path in result.outputs:
+            if path.suffix.lower() == ".usdz":
+                write_arkit_usdz(path, path)
     if not args.quiet:
         for clip in result.clips:
             print(f"{clip.source} -> {args.character}:")
