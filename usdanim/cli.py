@@ -29,6 +29,7 @@ COMMANDS: tuple[str, ...] = (
     "render",
     "validate",
     "export",
+    "blender_import",
 )
 
 EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
