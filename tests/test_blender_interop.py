@@ -119,7 +119,8 @@ def test_blender_import_fixes_fps_and_ortho_scale(files, tmp_path, run_cli):
     assert raw["cameras"][names.PICTURE_CAMERA_NAME][1] == pytest.approx(aperture, rel=1e-6)
     code = (
         "import bpy, json, sys; bpy.ops.wm.open_mainfile(filepath=sys.argv[1]);"
-        "s = bpy.context.scene; print(json.dumps([s.render.fps / s.render.fps_base, s.frame_start, s.frame_end,"
+        "s = bpy.context.scene; print(json.dumps([s.render.fps / s.render.fps_base,"
+        "s.frame_start, s.frame_end,"
         "{o.name: o.data.ortho_scale for o in s.objects if o.type == 'CAMERA'}]))"
     )
     run = subprocess.run([_python(), "-c", code, str(blend)], capture_output=True, text=True)
