@@ -267,3 +267,25 @@ def test_nvidia_validators_find_only_what_readme_explains(stages, label):
             if not explained:
                 left.append(f"{rule}: {issue.message} at {issue.at}")
         assert not left, f"{path.name}: " + "; ".join(left)
+
+
+def test_files_in_the_old_layout_are_still_read(fitted_stage, tmp_path):
+    """/Picture and /Fit beside /Character (before one root): fit --from still reads them."""
+    from pxr import Sdf
+
+    from usdanim.usd.fit_stage import read_fit_record
+
+    layer = Sdf.Layer.FindOrOpen(str(fitted_stage))
+    old = Sdf.Layer.CreateAnonymous(".usda")
+    old.TransferContent(layer)
+    edit = Sdf.BatchNamespaceEdit()
+    edit.Add(names.FIT_PATH, names.LEGACY_FIT_PATH)
+    edit.Add(names.PICTURE_PATH, names.LEGACY_PICTURE_PATH)
+    assert old.Apply(edit)
+    path = tmp_path / "old_layout.usda"
+    old.Export(str(path))
+    assert Usd.Stage.Open(str(path)).GetPrimAtPath(names.LEGACY_FIT_PATH)
+    new, legacy = read_fit_record(fitted_stage), read_fit_record(path)
+    assert np.array_equal(new.fitted_points, legacy.fitted_points)
+    assert np.array_equal(new.anchor_points, legacy.anchor_points)
+    assert new.picture.camera == legacy.picture.camera
