@@ -29,7 +29,7 @@ COMMANDS: tuple[str, ...] = (
     "render",
     "validate",
     "export",
-    "blender_import",
+    "blender-import",
 )
 
 EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -51,7 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"usdanim {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
-        module = importlib.import_module(f"usdanim.commands.{name}")
+        module = importlib.import_module(f"usdanim.commands.{name.replace('-', '_')}")
         p = sub.add_parser(
             module.NAME,
             help=module.HELP,
