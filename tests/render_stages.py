@@ -145,7 +145,8 @@ def two_bone_stage(*, picture: bool = True, plate_texture: str = "plate.png") ->
 
 
 def add_picture(stage: Usd.Stage, plate_texture: str | None) -> None:
-    UsdGeom.Xform.Define(stage, names.PICTURE_PATH)
+    # under the moved SkelRoot (names.PICTURE_PATH), but placed in world space as before
+    UsdGeom.Xform.Define(stage, names.PICTURE_PATH).SetResetXformStack(True)
     cam = UsdGeom.Camera.Define(stage, f"{names.PICTURE_PATH}/Camera")
     cam.GetProjectionAttr().Set(UsdGeom.Tokens.orthographic)
     cam.GetHorizontalApertureAttr().Set(VIEW_W * 10)  # tenths of a scene unit
