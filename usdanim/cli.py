@@ -33,6 +33,8 @@ COMMANDS: tuple[str, ...] = (
     "animate",
     "render",
     "validate",
+    "export",
+    "blender-import",
 )
 
 EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -54,7 +56,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"usdanim {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
-        module = importlib.import_module(f"usdanim.commands.{name}")
+        module = importlib.import_module(f"usdanim.commands.{name.replace('-', '_')}")
         p = sub.add_parser(
             module.NAME,
             help=module.HELP,
