@@ -68,6 +68,14 @@ __all__ = [
     "ATTR_BONE_DISTANCE_AFTER",
     "ATTR_BONE_RATIO",
     "ATTR_VERTEX_THICKNESS_RATIO",
+    "ATTR_QUALITY_IOU",
+    "ATTR_QUALITY_JOINT_RESIDUAL",
+    "ATTR_QUALITY_DISTORTION",
+    "ATTR_QUALITY_STRETCH",
+    "ATTR_QUALITY_FORCED",
+    "ATTR_WEIGHTS_SOURCE",
+    "ATTR_FIT_TEMPLATE_JOINT_INDICES",
+    "ATTR_FIT_TEMPLATE_JOINT_WEIGHTS",
     "sanitize_name",
     "unsanitize_name",
     "sanitize_names",
@@ -135,6 +143,14 @@ ATTR_BONE_DISTANCE_BEFORE = "usdanim:fit:bones:distanceBefore"
 ATTR_BONE_DISTANCE_AFTER = "usdanim:fit:bones:distanceAfter"
 ATTR_BONE_RATIO = "usdanim:fit:bones:ratio"
 ATTR_VERTEX_THICKNESS_RATIO = "usdanim:fit:vertices:thicknessRatio"
+ATTR_QUALITY_IOU = "usdanim:fit:quality:iou"
+ATTR_QUALITY_JOINT_RESIDUAL = "usdanim:fit:quality:jointResidual"
+ATTR_QUALITY_DISTORTION = "usdanim:fit:quality:distortion"
+ATTR_QUALITY_STRETCH = "usdanim:fit:quality:stretch"
+ATTR_QUALITY_FORCED = "usdanim:fit:quality:refusal"
+ATTR_WEIGHTS_SOURCE = "usdanim:fit:weights"
+ATTR_FIT_TEMPLATE_JOINT_INDICES = "usdanim:fit:templateJointIndices"
+ATTR_FIT_TEMPLATE_JOINT_WEIGHTS = "usdanim:fit:templateJointWeights"
 
 _VALID = re.compile(r"[A-Za-z0-9_]")
 _ESCAPE = re.compile(r"_x([0-9a-f]+)_")

@@ -33,6 +33,13 @@ OUT_STEM_plate.png and OUT_STEM_mask.png (the stage's assets), OUT_STEM_fit.png
 (the skeleton before and after the fit); with --usdz also OUT_STEM.usdz.
 --joints takes our JSON ({"joints": {"Head": [x, y], ...}}), an AnimatedDrawings
 char_cfg.yaml or a COCO keypoints file; it poses the template to the picture.
+Before writing, the fit measures its own quality (contour IoU through the
+camera, given-joint residual, fit distortion, tearing under a test walk; stored
+under usdanim:fit:quality:*) and refuses with one line, writing nothing, a
+character the template cannot represent (a four-legged figure on a two-legged
+template, IoU far below the usual); --force writes it anyway with a warning.
+--weights fitted binds the mesh with bone heat computed on the fitted shape
+instead of the template's weights.
 --correspondences takes {"correspondences": [{"name": "headTop", "vertex": N,
 "point": [x, y]}, ...]} (silhouette vertices and where they go on the outline).
 --from re-runs the fit from a stage written by usdanim fit, reusing its contour,
@@ -92,6 +99,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--correspondences",
         metavar="JSON",
         help="silhouette vertices and their places on the outline",
+    )
+    parser.add_argument(
+        "--weights",
+        choices=("template", "fitted"),
+        default="template",
+        help="skin weights: the template's (default, the paper) or bone heat on the fitted shape",
+    )
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="write the character even when the quality gate refuses it (with a warning)",
     )
     parser.add_argument("--usdz", action="store_true", help="also write OUT_STEM.usdz")
     parser.add_argument(
@@ -208,7 +226,12 @@ def run(args: argparse.Namespace) -> int:
             kind=args.kind,
             joints=args.joints,
             correspondences=args.correspondences,
+            weights=args.weights,
         )
+        if character.refusal is not None:
+            if not args.force:
+                raise InputError(character.refusal, path=args.image)
+            log.warning("%s: written anyway (--force): %s", args.image, character.refusal)
     files = write_fitted(character, args.output, inputs=inputs, usdz=args.usdz)
     if not args.quiet:
         r = character.result

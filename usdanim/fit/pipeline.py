@@ -40,7 +40,7 @@ from usdanim.fit.girth import girth_ratios, scale_girth
 from usdanim.fit.place import similarity_from_points
 from usdanim.fit.polyline import as_loop, points_at, signed_area
 from usdanim.fit.silhouette import outer_silhouette_loop
-from usdanim.fit.skeleton_fit import JointBinding, apply_binding, bind_joints
+from usdanim.fit.skeleton_fit import JointBinding, apply_binding, bind_joints, obey_joints
 from usdanim.fit.skin import keep_orientation, prepare_skin_fit
 from usdanim.fit.thickness import Thickness, adjust_depth, bone_distances, thickness_ratios
 
@@ -88,6 +88,12 @@ class FitOptions:
         pairs. At 0.05 true pairs are left out too (ad_char1's joints 5.1 %),
         at 0.12 the skier's false pair is matched again (IoU 0.93, joints
         5.7 %).
+    stretch
+        With 2D joints, step 2 also changes bone lengths so the template's joints
+        project onto the given ones (:func:`usdanim.fit.pose2d.stretch_bones`).
+    obey_joints
+        With 2D joints, after step 6 the given joints are put exactly on their
+        positions and the others follow (:func:`usdanim.fit.skeleton_fit.obey_joints`).
     girth
         Whether steps 3-4 may use the template shaped like the picture
         (:mod:`usdanim.fit.girth`; it acts only when the template is clearly
@@ -109,6 +115,8 @@ class FitOptions:
     correspondence_tolerance: float = 3.0
     reference: str = "traced"
     girth: bool = True
+    stretch: bool = True
+    obey_joints: bool = True
 
     def __post_init__(self) -> None:
         if self.spacing not in ("length", "paper"):
@@ -352,11 +360,11 @@ def fit_template(
         for _ in range(2):
             goal = {n: camera.pixel_to_world(np.array([xy], dtype=float))[0]
                     for n, xy in joints2d.items()}  # fmt: skip
-            posed = pose_template(template, goal)
+            posed = pose_template(template, goal, stretch=opts.stretch)
             camera = _camera_from_joints(posed, joints2d, width, height, plane_z)
         goal = {n: camera.pixel_to_world(np.array([xy], dtype=float))[0]
                 for n, xy in joints2d.items()}  # fmt: skip
-        template = pose_template(template, goal)
+        template = pose_template(template, goal, stretch=opts.stretch)
         pts = np.asarray(template.points, dtype=np.float64)
         joints = template.joint_positions()
     else:
@@ -429,6 +437,11 @@ def fit_template(
     # 6. skeleton fit
     binding = bind_joints(wp, wf, joints, parents, idx, wts)
     joints_xy = apply_binding(binding, wf, fitted_xy)
+    if joints2d and opts.obey_joints:  # the given joints exactly, the others follow
+        names = list(template.skeleton.names)
+        given = {names.index(n): camera.pixel_to_world(np.array([xy], dtype=float))[0]
+                 for n, xy in joints2d.items()}  # fmt: skip
+        joints_xy = obey_joints(joints_xy, parents, given)
 
     # 7. thickness
     d0 = bone_distances(wp[loop, :2], loop, joints, parents, idx, wts)

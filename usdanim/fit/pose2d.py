@@ -16,8 +16,14 @@ everything above it has moved):
   target (an "aim" step rather than copying the target direction, so a joint
   that could not reach its own target still points the right way).
 - Roots are not turned: the global placement is step 1's.
-- Only directions change; bone lengths stay the template's (a picture's
-  foreshortening is not undone).
+- By default only directions change; bone lengths stay the template's.
+  With ``stretch`` (what the fit uses) each bone aimed at exactly one child
+  is then also lengthened or shortened along itself so the child's projection
+  lands on its target (the factor clamped to [1/2, 2]): the mesh follows by
+  a scale along the bone in the skinning of that bone's vertices
+  (:func:`stretch_bones`), so the template's elbow is at the drawn elbow
+  *before* the skin fit, and the fit's correspondences see limbs of the
+  drawn proportions.
 
 Two passes are made; the second corrects for children whose own turn moved
 grandchildren that were aimed at.
@@ -32,7 +38,11 @@ import numpy as np
 
 from usdanim.skinning import skin_points, skinning_matrices
 
-__all__ = ["rotate_about_z", "aim_in_view_plane", "pose_template"]
+__all__ = ["rotate_about_z", "aim_in_view_plane", "stretch_bones", "stretched_skinning",
+           "pose_template"]
+
+#: Bones are stretched at most by this factor (or shrunk by its inverse).
+MAX_STRETCH = 2.0
 
 
 def rotate_about_z(angle: float, pivot: np.ndarray) -> np.ndarray:
@@ -129,7 +139,65 @@ def aim_in_view_plane(
     return w
 
 
-def pose_template(template, targets: Mapping[str, np.ndarray], **options):
+def stretch_bones(
+    world: np.ndarray,
+    parents: np.ndarray,
+    targets: Mapping[int, np.ndarray],
+    *,
+    min_length: float = 1e-6,
+    limit: float = MAX_STRETCH,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Lengthen or shorten bones along themselves so aimed children reach their targets.
+
+    Parents first; a joint with exactly one aimed child (:func:`aim_in_view_plane`'s
+    rule, through zero-length helpers) gets the factor ``s`` = target distance /
+    current distance in the view plane (clamped to ``[1/limit, limit]``); the
+    child's subtree moves by ``(s - 1)`` times the bone's 3D vector, so its
+    projection lands on the target when unclamped (a bone turned to aim at it
+    is parallel to it in the view plane).
+
+    Returns ``(world (J, 4, 4), scale (J, 3, 3))``: the moved world transforms
+    and, per joint, the scale along its bone in its own (local) frame (identity
+    for joints not stretched), for :func:`stretched_skinning`.
+    """
+    w = np.array(world, dtype=np.float64)
+    par = np.asarray(parents, dtype=np.int64)
+    n = len(par)
+    has = np.zeros(n, dtype=bool)
+    goal = np.zeros((n, 2))
+    for j, t in targets.items():
+        has[int(j)] = True
+        goal[int(j)] = np.asarray(t, dtype=np.float64)[:2]
+    subtree = _subtrees(par)
+    scale = np.tile(np.eye(3), (n, 1, 1))
+    for j in range(n):
+        aims = _aim_children(par, w, has, min_length)[j]
+        if par[j] < 0 or len(aims) != 1:
+            continue
+        c = aims[0]
+        bone = w[c, 3, :3] - w[j, 3, :3]
+        cur = float(np.linalg.norm(bone[:2]))
+        want = float(np.linalg.norm(goal[c] - w[j, 3, :2]))
+        if cur < min_length or want < min_length:
+            continue
+        s = float(np.clip(want / cur, 1.0 / limit, limit))
+        w[subtree[c], 3, :3] += (s - 1.0) * bone
+        d = bone @ np.linalg.inv(w[j, :3, :3])  # the bone in j's frame (row vectors)
+        d /= np.linalg.norm(d)
+        scale[j] = np.eye(3) + (s - 1.0) * np.outer(d, d)
+    return w, scale
+
+
+def stretched_skinning(bind_world: np.ndarray, posed_world: np.ndarray,
+                       scale: np.ndarray) -> np.ndarray:  # fmt: skip
+    """(J, 4, 4) ``inverse(bind) @ S @ posed``: LBS matrices with each joint's bone scale."""
+    s4 = np.tile(np.eye(4), (len(scale), 1, 1))
+    s4[:, :3, :3] = scale
+    return np.linalg.inv(np.asarray(bind_world, dtype=np.float64)) @ s4 @ posed_world
+
+
+def pose_template(template, targets: Mapping[str, np.ndarray], *, stretch: bool = False,
+                  **options):  # fmt: skip
     """The template re-posed (bind pose = the picture's pose) to aim at 2D joint targets.
 
     Parameters
@@ -139,6 +207,8 @@ def pose_template(template, targets: Mapping[str, np.ndarray], **options):
     targets
         ``{joint name: (x, y) world}`` (after placement); unknown names are
         the caller's to report.
+    stretch
+        Also change bone lengths so the targets are reached (:func:`stretch_bones`).
     options
         Passed to :func:`aim_in_view_plane`.
 
@@ -150,7 +220,12 @@ def pose_template(template, targets: Mapping[str, np.ndarray], **options):
     """
     names = list(template.skeleton.names)
     by_index = {names.index(n): np.asarray(t, dtype=np.float64) for n, t in targets.items()}
-    posed = aim_in_view_plane(template.bind_world, template.skeleton.parents, by_index, **options)
-    skin = skinning_matrices(template.bind_world, posed)
+    parents = template.skeleton.parents
+    posed = aim_in_view_plane(template.bind_world, parents, by_index, **options)
+    if stretch:
+        posed, scale = stretch_bones(posed, parents, by_index)
+        skin = stretched_skinning(template.bind_world, posed, scale)
+    else:
+        skin = skinning_matrices(template.bind_world, posed)
     points = skin_points(template.points, template.joint_indices, template.joint_weights, skin)
     return replace(template, points=points, bind_world=posed)

@@ -56,6 +56,7 @@ __all__ = [
     "fit_contour",
     "character_texture",
     "fit_picture",
+    "finish_fit",
     "refit",
     "write_fitted",
 ]
@@ -101,6 +102,15 @@ class FittedCharacter:
         The template file (absolute path), None for the built-in template.
     timings
         ``(step, seconds)`` of the steps run.
+    weights
+        ``(joint_indices, joint_weights)`` (V, K) the stage binds the fitted mesh
+        with, None for the template's (``weights_source`` says which:
+        ``"template"`` or ``"fitted"``, :mod:`usdanim.fit.rebind`).
+    quality
+        The fit's :class:`~usdanim.fit.quality.FitQuality`, when measured.
+    refusal
+        Why the quality gate refuses this fit (:func:`usdanim.fit.quality.gate`),
+        None when it passes or was not measured.
     """
 
     result: FitResult
@@ -121,6 +131,10 @@ class FittedCharacter:
     anchor_source: str = "auto"
     template_source: str | None = None
     timings: tuple[tuple[str, float], ...] = field(default=())
+    weights: tuple[np.ndarray, np.ndarray] | None = None
+    weights_source: str = "template"
+    quality: object | None = None
+    refusal: str | None = None
 
     @property
     def template(self) -> Template:
@@ -325,6 +339,8 @@ def fit_picture(
     options: FitOptions | None = None,
     texture: bool = True,
     template_source: str | os.PathLike[str] | None = None,
+    weights: str = "template",
+    quality: bool = True,
 ) -> FittedCharacter:
     """Fit a template to the character in ``image`` (the whole ``usdanim fit``, no writing).
 
@@ -345,6 +361,12 @@ def fit_picture(
     template_source
         The file a :class:`Template` given as ``template`` was loaded from (the
         stage records it, as for a ``template`` file); ignored otherwise.
+    weights
+        ``"template"`` (the paper: the template's weights) or ``"fitted"``
+        (bone heat on the fitted mesh and skeleton, :mod:`usdanim.fit.rebind`).
+    quality
+        Measure the fit's quality and apply the gate (``refusal``,
+        :mod:`usdanim.fit.quality`).
     """
     from usdanim.image.pipeline import prepare_picture
 
@@ -385,7 +407,7 @@ def fit_picture(
         clock.lap("texture (step 8)")
     loops = (loop,) + tuple(lp for lp in prepared.loops if lp.part != loop.part)
     cut = prepared.cutout
-    return FittedCharacter(
+    character = FittedCharacter(
         result=result,
         template_rest=np.array(tpl.skeleton.rest_local),
         material=tpl.materials[0],
@@ -405,6 +427,38 @@ def fit_picture(
         template_source=tpl_source,
         timings=tuple(clock.rows),
     )
+    return finish_fit(character, tpl, joints2d, weights=weights, quality=quality, clock=clock)
+
+
+def finish_fit(character: FittedCharacter, template: Template, joints2d=None, *,
+               weights: str = "template", quality: bool = True,
+               clock: _Clock | None = None) -> FittedCharacter:  # fmt: skip
+    """The weights choice and the quality gate for a fitted character.
+
+    ``template`` is the unposed template the fit started from, ``joints2d`` the
+    given 2D joints (working pixels) or None.
+    """
+    from dataclasses import replace
+
+    from usdanim.fit.quality import count_legs, gate, measure_quality
+    from usdanim.fit.rebind import WEIGHTS, fitted_weights
+
+    if weights not in WEIGHTS:
+        raise ValueError(f"weights must be one of {WEIGHTS}, got {weights!r}")
+    if weights == "fitted":
+        character = replace(character, weights=fitted_weights(character, template),
+                            weights_source="fitted")  # fmt: skip
+        if clock is not None:
+            clock.lap("weights on the fitted shape")
+    if quality:
+        q = measure_quality(character, character.mask, joints2d)
+        reason = gate(q, n_legs=count_legs(character.mask))
+        character = replace(character, quality=q, refusal=reason)
+        if clock is not None:
+            clock.lap("quality")
+    if clock is not None:
+        character = replace(character, timings=tuple(clock.rows))
+    return character
 
 
 def refit(

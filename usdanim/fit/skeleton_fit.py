@@ -28,6 +28,14 @@ projected mesh, e.g. between the legs), the triangle nearest to it in the view
 plane, preferring those that belong to it. In that last case the coordinates
 are the affine (possibly negative) barycentric coordinates, which still follow
 an affine map exactly.
+
+Given 2D joints (:func:`obey_joints`): the joints the user gave are put on
+their given positions, and every other joint moves by the correction
+interpolated along the skeleton (harmonic on the joint tree with edge
+weights 1 / bone length: linear along a chain between two given joints,
+constant on a branch beyond the last given one), added to its barycentric
+transfer. A clavicle between a given neck and a given shoulder so stays
+between them, and a toe moves with its given ankle.
 """
 
 from __future__ import annotations
@@ -41,6 +49,7 @@ __all__ = [
     "dominant_joints",
     "bind_joints",
     "apply_binding",
+    "obey_joints",
 ]
 
 
@@ -207,3 +216,48 @@ def apply_binding(binding: JointBinding, faces: np.ndarray, points: np.ndarray) 
     p = np.asarray(points, dtype=np.float64)[:, :2]
     tri = p[f[binding.triangles]]
     return np.einsum("jk,jkd->jd", binding.barycentric, tri)
+
+
+def obey_joints(
+    joints_xy: np.ndarray,
+    parents: np.ndarray,
+    given: dict[int, np.ndarray],
+    *,
+    min_length: float = 1e-9,
+) -> np.ndarray:
+    """(J, 2) joints with the ``given`` ones ``{joint index: (2,) x, y}`` exactly placed.
+
+    The others move by the harmonic interpolation of the given joints' corrections
+    over the joint tree (module docstring); joints in a tree with no given joint
+    do not move. Units are the caller's (world metres in the fit).
+    """
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import spsolve
+
+    xy = np.array(joints_xy, dtype=np.float64)[:, :2]
+    par = np.asarray(parents, dtype=np.int64)
+    n = len(par)
+    if not given:
+        return xy
+    fixed = np.zeros(n, dtype=bool)
+    corr = np.zeros((n, 2))
+    for j, t in given.items():
+        fixed[int(j)] = True
+        corr[int(j)] = np.asarray(t, dtype=np.float64)[:2] - xy[int(j)]
+    child = np.flatnonzero(par >= 0)
+    size = float(np.ptp(xy, axis=0).max()) or 1.0
+    length = np.linalg.norm(xy[child] - xy[par[child]], axis=1)
+    w = 1.0 / np.maximum(length, max(min_length, 1e-6 * size))
+    lap = sp.coo_matrix(
+        (np.r_[w, w, -w, -w], (np.r_[child, par[child], child, par[child]],
+                               np.r_[child, par[child], par[child], child])), shape=(n, n)
+    ).tocsr()  # fmt: skip
+    free = np.flatnonzero(~fixed)
+    out = corr.copy()
+    if len(free):
+        a = lap[free][:, free].tocsc()
+        rhs = -(lap[free][:, np.flatnonzero(fixed)] @ corr[fixed])
+        # joints of a tree with no given joint: a singular block; a tiny pull to zero
+        a = a + sp.identity(len(free), format="csc") * 1e-12 * float(w.max())
+        out[free] = np.asarray(spsolve(a, rhs)).reshape(-1, 2)
+    return xy + out

@@ -145,8 +145,8 @@ def _author_character(stage, character, assets) -> tuple[UsdSkel.Skeleton, UsdGe
         f"{names.CHARACTER_PATH}/{names.BODY_NAME}",
         r.points,
         t.faces,
-        t.joint_indices,
-        t.joint_weights,
+        t.joint_indices if character.weights is None else character.weights[0],
+        t.joint_weights if character.weights is None else character.weights[1],
         skel,
         uv=None if atlas is None else atlas.uv,
         uv_indices=None if atlas is None else atlas.uv_indices,
@@ -244,6 +244,27 @@ def _write_record(stage, character, skel, mesh, template_asset: str | None) -> U
         v.FloatArray,
         Vt.FloatArray.FromNumpy(character.vertex_ratio.astype(np.float32)),
     )
+
+    _set(prim, names.ATTR_WEIGHTS_SOURCE, v.Token, character.weights_source)
+    if character.weights is not None:  # the template's own, for --from
+        k = np.asarray(t.joint_indices).shape[1]
+        ti = np.zeros((len(t.points), max(k, character.weights[0].shape[1])), np.int32)
+        tw = np.zeros(ti.shape, np.float32)
+        ti[:, :k], tw[:, :k] = t.joint_indices, t.joint_weights
+        _set(prim, names.ATTR_FIT_TEMPLATE_JOINT_INDICES, v.IntArray,
+             Vt.IntArray.FromNumpy(ti.ravel()))  # fmt: skip
+        _set(prim, names.ATTR_FIT_TEMPLATE_JOINT_WEIGHTS, v.FloatArray,
+             Vt.FloatArray.FromNumpy(tw.ravel()))  # fmt: skip
+    quality = character.quality
+    if quality is not None:
+        for name, value in (
+            (names.ATTR_QUALITY_IOU, quality.iou),
+            (names.ATTR_QUALITY_JOINT_RESIDUAL, quality.joint_residual),
+            (names.ATTR_QUALITY_DISTORTION, quality.distortion),
+            (names.ATTR_QUALITY_STRETCH, quality.stretch),
+        ):
+            _set(prim, name, v.Float, float(value))
+        _set(prim, names.ATTR_QUALITY_FORCED, v.String, character.refusal or "")
 
     width = 2.0 * cam.meters_per_pixel / mpu
     group = UsdGeom.Scope.Define(stage, prim.GetPath().AppendChild(names.SILHOUETTES_NAME))
@@ -436,6 +457,13 @@ def read_fit_record(path: str | os.PathLike[str]) -> StoredFit:
     k = idx_pv.GetElementSize()
     idx = np.asarray(idx_pv.Get(), dtype=np.int64).reshape(-1, k)
     wts = np.asarray(wts_pv.Get(), dtype=np.float64).reshape(-1, k)
+    own_i = prim.GetAttribute(names.ATTR_FIT_TEMPLATE_JOINT_INDICES)
+    own_w = prim.GetAttribute(names.ATTR_FIT_TEMPLATE_JOINT_WEIGHTS)
+    if own_i and own_i.HasAuthoredValue() and own_w and own_w.HasAuthoredValue():
+        ti = np.asarray(own_i.Get(), dtype=np.int64)
+        tw = np.asarray(own_w.Get(), dtype=np.float64)
+        if len(ti) == len(tw) == k * len(fitted):  # the Body has fitted weights
+            idx, wts = ti.reshape(-1, k), tw.reshape(-1, k)
 
     rest = vt_to_matrices(get(names.ATTR_FIT_TEMPLATE_REST))
     bind = vt_to_matrices(get(names.ATTR_FIT_TEMPLATE_BIND))

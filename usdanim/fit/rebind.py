@@ -1,0 +1,78 @@
+"""Skin weights that follow the fitted shape: bone heat on the fitted mesh and skeleton.
+
+The paper keeps the template's weights on the fitted mesh. After the fit the
+mesh and the joints moved differently (the joints by their barycentric
+transfer and the given 2D joints, the mesh by the contour), so a vertex
+weighted to the upper arm in the template may now lie beside the forearm,
+or on the torso. :func:`fitted_weights` recomputes the weights on the fitted
+geometry with the same bone heat the built-in template uses
+(:func:`usdanim.template.weights.heat_weights`): each vertex is weighted by
+the bones it lies next to *as fitted*. Bone tails (head top, hands, feet
+ends) move with their joint: the template's tail offset, turned by the pose
+and scaled by the fitted parent bone's length change.
+
+``tools/eval_fit.py`` measures both choices on the evaluation family
+(BENCHMARKS.md, "weights" rows).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["WEIGHTS", "fitted_tails", "fitted_weights"]
+
+#: The ``--weights`` choices of ``usdanim fit``.
+WEIGHTS = ("fitted", "template")
+
+
+def fitted_tails(template, posed_world: np.ndarray, fitted_world: np.ndarray) -> np.ndarray | None:
+    """(J, 3) bone tails of the fitted skeleton, or None when the template has none.
+
+    ``template`` is the *unposed* template (its ``bone_tails`` are bind-pose world
+    points); ``posed_world`` the posed bind transforms, ``fitted_world`` the fitted.
+    """
+    tails = template.bone_tails
+    if tails is None:
+        return None
+    bind = np.asarray(template.bind_world, dtype=np.float64)
+    posed = np.asarray(posed_world, dtype=np.float64)
+    fit = np.asarray(fitted_world, dtype=np.float64)
+    par = template.skeleton.parents
+    out = np.full((len(par), 3), np.nan)
+    for j, tail in enumerate(np.asarray(tails, dtype=np.float64)):
+        if not np.all(np.isfinite(tail)):
+            continue
+        local = np.r_[tail, 1.0] @ np.linalg.inv(bind[j])
+        offset = (local @ posed[j])[:3] - posed[j, 3, :3]
+        s = 1.0
+        p = par[j]
+        if p >= 0:
+            before = np.linalg.norm(posed[j, 3, :3] - posed[p, 3, :3])
+            after = np.linalg.norm(fit[j, 3, :3] - fit[p, 3, :3])
+            if before > 1e-9:
+                s = float(np.clip(after / before, 0.5, 2.0))
+        out[j] = fit[j, 3, :3] + s * offset
+    return out
+
+
+def fitted_weights(character, template=None) -> tuple[np.ndarray, np.ndarray]:
+    """Bone-heat ``(joint_indices, joint_weights)`` (V, 4) on the fitted mesh and skeleton.
+
+    ``character`` is a :class:`~usdanim.fit.run.FittedCharacter`; ``template`` the
+    unposed template it was fitted from (for the bone tails; None: no tails, the
+    leaves continue their parent bone).
+    """
+    from dataclasses import replace
+
+    from usdanim.template.model import bones
+    from usdanim.template.weights import heat_weights
+
+    r = character.result
+    t = character.template
+    tails = None
+    if template is not None:
+        tails = fitted_tails(template, t.bind_world, r.bind_world)
+    bare = replace(t, points=r.points, bind_world=r.bind_world, bone_tails=tails)
+    k = max(4, int(np.asarray(t.joint_indices).shape[1]))
+    return heat_weights(r.points, t.faces, bones(bare), n_joints=t.skeleton.n_joints,
+                        max_influences=k)  # fmt: skip
