@@ -173,12 +173,12 @@ def _quadruped(rng: np.random.Generator):
         a, b = np.array([x, cy]), np.array([x + rng.uniform(-0.05, 0.05), 0.0 + r])
         shapes.append((lambda p, a=a, b=b: _sd_capsule(p, a, b, r, 0.8 * r), "legs"))
     neck = np.array([0.45 * length, cy + 0.1])
-    head = neck + np.array([0.12, 0.18])
+    head = neck + np.array([0.1, 0.07])
     shapes += [(lambda p, a=np.array([0.35 * length, cy]), b=neck: _sd_capsule(p, a, b, 0.07, 0.06),
                 "body"),
                (lambda p, c=head, ax=(0.13, 0.09): _sd_ellipse(p, c, ax), "skin"),
                (lambda p, a=np.array([-0.5 * length, cy + 0.05]),
-                b=np.array([-0.5 * length - 0.2, cy + 0.2]): _sd_capsule(p, a, b, 0.03, 0.015),
+                b=np.array([-0.5 * length - 0.2, cy + 0.2]): _sd_capsule(p, a, b, 0.04, 0.025),
                 "legs")]  # fmt: skip
     return shapes, {}, {"body": "quadruped"}
 

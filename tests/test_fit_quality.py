@@ -1,0 +1,162 @@
+"""The fit's own quality figures, given joints obeyed, the gate, and the weights choice.
+
+Analytic cases for the measures; the generated family (tests/fit_family.py)
+for the fit: its stage read back through OpenUSD (UsdSkel's joints seen
+through /Picture/Camera, the stage rendered through that camera) against the
+case's exact joints and mask; a generated four-legged figure for the refusal.
+The whole family runs in tools/eval_fit.py (BENCHMARKS.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from fit_cases import TEMPLATE, iou, seen_through_camera, stage_joint_pixels
+from fit_family import family_case, quadruped_case
+
+from usdanim.fit.pose2d import stretch_bones
+from usdanim.fit.quality import count_legs, edge_stretch, fit_distortion, gate, mesh_edges
+from usdanim.fit.skeleton_fit import obey_joints
+
+# -- measures on analytic cases ------------------------------------------------------------
+
+
+def test_edge_stretch_counts_edges_past_twice_or_under_half():
+    bind = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], float)
+    edges = mesh_edges(np.array([[0, 1, 2]]))
+    posed = bind.copy()
+    posed[1, 0] = 2.5  # edge 0-1 x2.5, edge 1-2 from sqrt2 to ~2.69 (x1.9), 0-2 kept
+    assert edge_stretch(bind, posed, edges) == pytest.approx(1 / 3)
+    frames = np.stack([bind, posed, bind * 0.4])
+    assert np.allclose(edge_stretch(bind, frames, edges), [0, 1 / 3, 1])
+
+
+def test_fit_distortion_is_zero_for_similarities_and_one_for_a_3_to_1_squash():
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(0, 1, (30, 2))
+    from scipy.spatial import Delaunay
+
+    faces = Delaunay(pts).simplices
+    rot = np.array([[0.6, 0.8], [-0.8, 0.6]]) * 1.7
+    assert fit_distortion(pts, pts @ rot + 3, faces) == 0.0
+    assert fit_distortion(pts, pts * [3.0, 1.0], faces) == 1.0
+
+
+def test_obey_joints_places_given_joints_and_interpolates_along_the_chain():
+    # a chain 0-1-2-3 along x plus a leaf 4 under 3; joints 0 and 2 given
+    xy = np.array([[0, 0], [1, 0], [2, 0], [3, 0], [3, -1]], float)
+    parents = np.array([-1, 0, 1, 2, 3])
+    out = obey_joints(xy, parents, {0: np.array([0.0, 1.0]), 2: np.array([2.0, 3.0])})
+    assert np.allclose(out[0], [0, 1]) and np.allclose(out[2], [2, 3])
+    assert np.allclose(out[1], [1, 2])  # halfway between corrections (0, 1) and (0, 3)
+    assert np.allclose(out[3], [3, 3]) and np.allclose(out[4], [3, 2])  # follow joint 2
+
+
+def test_stretch_bones_puts_the_child_on_its_target():
+    world = np.tile(np.eye(4), (3, 1, 1))
+    world[1, 3, :3] = [0, 1, 0]
+    world[2, 3, :3] = [0, 2, 0.5]
+    parents = np.array([-1, 0, 1])
+    out, scale = stretch_bones(world, parents, {2: np.array([0.0, 2.6])})
+    assert np.allclose(out[2, 3, :2], [0, 2.6])
+    assert np.allclose(out[2, 3, 2], 0.5 * 1.6)  # the 3D bone is scaled along itself
+    assert np.allclose(scale[0], np.eye(3)) and not np.allclose(scale[1], np.eye(3))
+
+
+def test_count_legs_tells_two_legged_from_four_legged_figures():
+    assert count_legs(quadruped_case(0).mask) >= 4
+    for k in range(4):
+        assert count_legs(family_case(k).mask) in (1, 2), family_case(k).params
+
+
+def test_gate_names_the_cause_and_the_fix():
+    from usdanim.fit.quality import FitQuality
+
+    good = FitQuality(iou=0.97, joint_residual=0.0, distortion=0.4, stretch=0.01)
+    assert gate(good, n_legs=2) is None
+    why = gate(good, n_legs=4)
+    assert "4 legs" in why and "--template" in why and "--force" in why
+    assert "IoU 0.50" in gate(FitQuality(0.5, 0.0, 0.0, 0.0), n_legs=2)
+
+
+# -- the fit on generated characters, read back through OpenUSD -------------------------------
+
+
+@pytest.mark.parametrize("k", [0, 3])
+def test_family_fit_obeys_given_joints_through_the_stage_camera(run_cli, tmp_path, k):
+    case = family_case(k)
+    files = case.save(tmp_path)
+    out = tmp_path / "c.usda"
+    r = run_cli("fit", "--image", files["picture"], "--mask", files["mask"], "--joints",
+                files["joints"], "--template", TEMPLATE, "-o", out)  # fmt: skip
+    assert r.code == 0, r.err
+    seen = stage_joint_pixels(out)
+    err = max(np.linalg.norm(seen[n] - np.asarray(xy)) for n, xy in case.joints.items())
+    score = iou(seen_through_camera(out), case.mask)
+    print(f"\n{case.name} {case.params}: joints within {err:.3f} px, IoU {score:.4f}")
+    assert err <= 1.0
+    assert score >= 0.95
+    from pxr import Usd
+
+    from usdanim import names
+
+    stage = Usd.Stage.Open(str(out))
+    fit = stage.GetPrimAtPath(names.FIT_PATH)
+    assert fit.GetAttribute(names.ATTR_QUALITY_IOU).Get() >= 0.95
+    assert fit.GetAttribute(names.ATTR_QUALITY_JOINT_RESIDUAL).Get() <= 1.0
+    assert fit.GetAttribute(names.ATTR_WEIGHTS_SOURCE).Get() == "template"
+
+
+def test_four_legged_figure_is_refused_with_one_line_and_nothing_written(run_cli, tmp_path):
+    case = quadruped_case(0)
+    files = case.save(tmp_path)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    out = tmp_path / "animal.usda"
+    r = run_cli("fit", "--image", files["picture"], "--mask", files["mask"], "--template",
+                TEMPLATE, "-o", out)  # fmt: skip
+    assert r.code == 1
+    lines = [ln for ln in r.err.splitlines() if ln.strip()]
+    assert len(lines) == 1, r.err
+    assert lines[0].startswith("usdanim fit: error:") and "4 legs" in lines[0]
+    assert "--template" in lines[0] and "--force" in lines[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    r = run_cli("fit", "--image", files["picture"], "--mask", files["mask"], "--template",
+                TEMPLATE, "-o", out, "--force")  # fmt: skip
+    assert r.code == 0, r.err
+    assert "4 legs" in r.err and out.exists()
+    from pxr import Usd
+
+    from usdanim import names
+
+    stage = Usd.Stage.Open(str(out))
+    fit = stage.GetPrimAtPath(names.FIT_PATH)
+    assert "4 legs" in fit.GetAttribute(names.ATTR_QUALITY_FORCED).Get()
+
+
+def test_fitted_weights_bind_the_mesh_and_refit_keeps_the_template_weights(run_cli, tmp_path):
+    from pxr import Usd, UsdSkel
+
+    from usdanim import names
+    from usdanim.template import load_template
+    from usdanim.usd.fit_stage import read_fit_record
+
+    case = family_case(1)
+    files = case.save(tmp_path)
+    out = tmp_path / "c.usda"
+    r = run_cli("fit", "--image", files["picture"], "--mask", files["mask"], "--joints",
+                files["joints"], "--template", TEMPLATE, "-o", out, "--weights", "fitted",
+                "--force")  # fmt: skip
+    assert r.code == 0, r.err
+    stage = Usd.Stage.Open(str(out))
+    assert stage.GetPrimAtPath(names.FIT_PATH).GetAttribute(names.ATTR_WEIGHTS_SOURCE).Get() == (
+        "fitted"
+    )
+    body = stage.GetPrimAtPath(f"{names.CHARACTER_PATH}/{names.BODY_NAME}")
+    pv = UsdSkel.BindingAPI(body).GetJointWeightsPrimvar()
+    w = np.asarray(pv.Get()).reshape(-1, pv.GetElementSize())
+    assert np.allclose(w.sum(axis=1), 1.0, atol=1e-5)
+    tpl = load_template(TEMPLATE)
+    k = tpl.joint_weights.shape[1]
+    stored = read_fit_record(out).template
+    assert np.allclose(stored.joint_weights[:, :k], tpl.joint_weights, atol=1e-6)
+    assert not np.allclose(w[:, :k], tpl.joint_weights, atol=1e-3)  # the Body's are new

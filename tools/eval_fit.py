@@ -1,0 +1,168 @@
+"""Evaluate the fit on the generated family and on every real picture in ../shared/data.
+
+    python tools/eval_fit.py [--cases 50] [--weights template fitted] [--every 4]
+                             [--no-real] [--start 0]
+
+Per case: the built-in template fitted to the exact mask with the case's given
+2D joints (steps 1-7, no texture), then
+
+- ``iou``: contour IoU of the fitted mesh through the picture camera;
+- ``joint``: largest distance (px) of a given joint to the fitted one;
+- ``dist``: fit distortion (share of triangles stretched past 2:1);
+- ``walk``: worst-frame torn-edge share under the built-in walk;
+- ``capN``: worst-frame share of edges past 2x / under 0.5x their bind length
+  under capture N (every ``--every``-th frame) retargeted onto the fitted
+  character, LBS (UsdSkel's; tests/test_fit_quality.py checks it against
+  UsdSkel.BakeSkinning);
+- ``time``: seconds for the fit and the weights.
+
+Then the distribution (min, 10 %, median, 90 %, max) of each column and the
+share of cases meeting the bars (IoU >= 0.95, joints <= 1 px, stretch <= 0.6 %).
+Every quadruped case must be refused by the gate.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+DATA = REPO.parent / "shared" / "data"
+sys.path.insert(0, str(REPO / "tests"))
+
+CAPTURES = ("cmu_12_01_walk.bvh", "ad_fair1_dab.bvh", "ad_rokoko_jesse_dance.bvh")
+
+
+def fit_case(template, mask: np.ndarray, joints2d: dict | None, weights: str):
+    """A :class:`FittedCharacter` for a mask (steps 1-7, weights, quality)."""
+    from usdanim.fit.pipeline import fit_template
+    from usdanim.fit.run import FittedCharacter, finish_fit, fit_contour
+
+    loop = fit_contour(mask)
+    size = (mask.shape[1], mask.shape[0])
+    result = fit_template(template, loop.points, size, joints2d=joints2d)
+    blank = np.zeros(mask.shape + (3,), np.float32)
+    ch = FittedCharacter(result=result, template_rest=np.array(template.skeleton.rest_local),
+                         material=template.materials[0], loops=(loop,), picture=blank,
+                         mask=mask, plate=blank, source="", original_size=size)  # fmt: skip
+    return finish_fit(ch, template, joints2d, weights=weights)
+
+
+def capture_motions(every: int):
+    from usdanim.bvh import read_bvh
+    from usdanim.skeleton import Motion
+
+    out = []
+    for name in CAPTURES:
+        m = read_bvh(DATA / "bvh" / name).to_motion()
+        out.append(Motion(m.skeleton, m.rotations[::every], m.translations[::every],
+                          m.frame_time * every))  # fmt: skip
+    return out
+
+
+def real_cases():
+    """(name, mask, joints2d in working pixels) of the real pictures with joint files."""
+    from usdanim.fit.joints2d import joints_to_template, read_joints
+    from usdanim.fit.run import builtin
+    from usdanim.image.io import read_mask
+
+    skel = builtin().skeleton
+    for name in ("ad_char1", "ad_char2"):
+        folder = DATA / "pictures" / name
+        import yaml
+
+        cfg = yaml.safe_load((folder / "char_cfg.yaml").read_text())
+        mask = read_mask(folder / "mask.png", (cfg["width"], cfg["height"]))
+        kind, raw = read_joints(folder / "char_cfg.yaml")
+        yield name, mask, joints_to_template(kind, raw, skel)
+    from fit_cases import coco_skier
+
+    folder, w, h, mask = coco_skier(DATA)
+    kind, raw = read_joints(folder / "test_coco.json", picture="000000000785.jpg")
+    yield "coco_000000000785", mask, joints_to_template(kind, raw, skel)
+
+
+def _row(name, ch, motions, seconds):
+    from usdanim.fit.quality import fitted_template, mesh_edges, motion_stretch
+
+    q = ch.quality
+    fitted = fitted_template(ch, weights=ch.weights)
+    edges = mesh_edges(fitted.faces)
+    caps = [float(np.max(motion_stretch(fitted, ch.rest_transforms, m, edges))) for m in motions]
+    return {"name": name, "iou": q.iou, "joint": q.joint_residual, "dist": q.distortion,
+            "walk": q.stretch, **{f"cap{k}": c for k, c in enumerate(caps)},
+            "worst": max(caps), "time": seconds, "refusal": ch.refusal}  # fmt: skip
+
+
+def _print_rows(rows, label):
+    keys = ["iou", "joint", "dist", "walk", "cap0", "cap1", "cap2", "time"]
+    print(f"\n== {label}")
+    print("case".ljust(20) + "".join(k.rjust(9) for k in keys) + "  gate")
+    for r in rows:
+        cells = "".join(f"{r[k]:9.4f}" for k in keys)
+        print(r["name"].ljust(20) + cells + ("  refused" if r["refusal"] else ""))
+    print("distribution (min / 10% / median / 90% / max):")
+    for k in ["iou", "joint", "dist", "walk", "worst", "time"]:
+        v = np.array([r[k] for r in rows])
+        qs = np.percentile(v, [0, 10, 50, 90, 100])
+        print(f"  {k:6s} " + " / ".join(f"{x:.4f}" for x in qs))
+    ok_iou = np.mean([r["iou"] >= 0.95 for r in rows])
+    ok_j = np.mean([r["joint"] <= 1.0 for r in rows])
+    ok_s = np.mean([r["worst"] <= 0.006 for r in rows])
+    ok_all = np.mean([r["iou"] >= 0.95 and r["joint"] <= 1 and r["worst"] <= 0.006 for r in rows])
+    print(f"  bars: IoU>=0.95 {ok_iou:.0%}, joints<=1px {ok_j:.0%}, stretch<=0.6% {ok_s:.0%}, "
+          f"all three {ok_all:.0%} of {len(rows)}")  # fmt: skip
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--cases", type=int, default=50)
+    parser.add_argument("--start", type=int, default=0)
+    parser.add_argument("--weights", nargs="+", default=["template", "fitted"])
+    parser.add_argument("--every", type=int, default=4, help="capture frame stride")
+    parser.add_argument("--no-real", action="store_true")
+    parser.add_argument("--quadrupeds", type=int, default=3)
+    args = parser.parse_args(argv)
+    import logging
+
+    logging.disable(logging.WARNING)
+    from fit_family import family_case, quadruped_case
+
+    from usdanim.fit.run import builtin
+
+    tpl = builtin()
+    motions = capture_motions(args.every)
+    print("captures:", ", ".join(CAPTURES), f"(every {args.every}th frame)")
+    for weights in args.weights:
+        rows = []
+        for k in range(args.start, args.start + args.cases):
+            case = family_case(k)
+            t0 = time.perf_counter()
+            ch = fit_case(tpl, case.mask, case.joints, weights)
+            rows.append(_row(case.name, ch, motions, time.perf_counter() - t0))
+            print(f"  {case.name} {case.params} iou {rows[-1]['iou']:.4f} "
+                  f"worst {rows[-1]['worst']:.4f}", flush=True)  # fmt: skip
+        _print_rows(rows, f"family, weights={weights}")
+        if not args.no_real:
+            real = []
+            for name, mask, joints in real_cases():
+                t0 = time.perf_counter()
+                ch = fit_case(tpl, mask, joints, weights)
+                real.append(_row(name, ch, motions, time.perf_counter() - t0))
+            _print_rows(real, f"real pictures, weights={weights}")
+    refused = 0
+    for k in range(args.quadrupeds):
+        q = quadruped_case(k)
+        ch = fit_case(tpl, q.mask, None, "template")
+        refused += ch.refusal is not None
+        print(f"{q.name}: {'refused: ' + ch.refusal if ch.refusal else 'NOT refused'}")
+    print(f"quadrupeds refused: {refused} of {args.quadrupeds}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
