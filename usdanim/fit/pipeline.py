@@ -51,6 +51,7 @@ __all__ = [
     "template_coverage",
     "traced_outline",
     "weld",
+    "keep_helpers",
     "fit_template",
 ]
 
@@ -289,6 +290,25 @@ def _girth(points, faces, joints, parents, camera: PictureCamera, contour_px: np
     return girth_ratios(pic > 0, tpl, camera.world_to_pixel(joints), parents, measure=measure)
 
 
+def keep_helpers(fitted: np.ndarray, before: np.ndarray, parents: np.ndarray) -> np.ndarray:
+    """(J, 3) fitted joints with each zero-length helper (a joint on its parent in the
+    template, like CMU's ``LowerBack``/``LHipJoint`` at the hips) kept on its parent.
+
+    Transferred through different triangles (4.3) a helper lands a fraction of a
+    millimetre off its parent; that tiny bone then has a direction, and
+    retargeting aims it like any bone: on ad_char1 under the built-in walk the
+    hips' and ``LowerBack``'s skinning turned 104 degrees apart and 6.0 % of the
+    edges tore (1.0 % with the helpers kept on their parents).
+    """
+    out = np.array(fitted, dtype=np.float64)
+    b = np.asarray(before, dtype=np.float64)
+    size = float(np.ptp(b, axis=0).max()) or 1.0
+    for j, p in enumerate(np.asarray(parents)):  # parents first
+        if p >= 0 and np.linalg.norm(b[j] - b[p]) <= 1e-6 * size:
+            out[j] = out[p]
+    return out
+
+
 def fit_template(
     template,
     contour: np.ndarray,
@@ -449,6 +469,7 @@ def fit_template(
     th = thickness_ratios(d0, d1, parents, min_distance=1e-3 * template.height)
     new_wp, new_joints = adjust_depth(wp, fitted_xy, joints, joints_xy, parents, idx, wts,
                                       th.ratio, depth_origin=plane_z)  # fmt: skip
+    new_joints = keep_helpers(new_joints, joints, parents)
 
     bind = np.array(template.bind_world, dtype=np.float64)
     bind[:, 3, :3] = new_joints

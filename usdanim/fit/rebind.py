@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["WEIGHTS", "fitted_tails", "fitted_weights"]
+__all__ = ["WEIGHTS", "fitted_tails", "fitted_weights", "helper_owner"]
 
 #: The ``--weights`` choices of ``usdanim fit``.
 WEIGHTS = ("fitted", "template")
@@ -55,12 +55,14 @@ def fitted_tails(template, posed_world: np.ndarray, fitted_world: np.ndarray) ->
     return out
 
 
-def fitted_weights(character, template=None) -> tuple[np.ndarray, np.ndarray]:
+def fitted_weights(character, template=None, *,
+                   pelvis_to_root: bool = True) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """Bone-heat ``(joint_indices, joint_weights)`` (V, 4) on the fitted mesh and skeleton.
 
     ``character`` is a :class:`~usdanim.fit.run.FittedCharacter`; ``template`` the
     unposed template it was fitted from (for the bone tails; None: no tails, the
-    leaves continue their parent bone).
+    leaves continue their parent bone). With ``pelvis_to_root`` the bones of
+    zero-length helpers belong to the joint they sit on (:func:`helper_owner`).
     """
     from dataclasses import replace
 
@@ -73,6 +75,27 @@ def fitted_weights(character, template=None) -> tuple[np.ndarray, np.ndarray]:
     if template is not None:
         tails = fitted_tails(template, t.bind_world, r.bind_world)
     bare = replace(t, points=r.points, bind_world=r.bind_world, bone_tails=tails)
+    segs = bones(bare)
+    if pelvis_to_root:
+        segs = replace(segs, joint=helper_owner(r.joints, t.skeleton.parents)[segs.joint])
     k = max(4, int(np.asarray(t.joint_indices).shape[1]))
-    return heat_weights(r.points, t.faces, bones(bare), n_joints=t.skeleton.n_joints,
+    return heat_weights(r.points, t.faces, segs, n_joints=t.skeleton.n_joints,
                         max_influences=k)  # fmt: skip
+
+
+def helper_owner(joints: np.ndarray, parents: np.ndarray) -> np.ndarray:
+    """(J,) int64: each joint, or for a zero-length helper (a joint on its parent, like
+    CMU's ``LHipJoint``/``LowerBack`` at the hips) the first ancestor it does not sit on.
+
+    A helper's bone (hips -> thigh top) is part of its parent's rigid block (the
+    pelvis); retargeting turns helpers to aim their bones like the source's, tens
+    of degrees from the parent, and vertices blending the two tear.
+    """
+    j3 = np.asarray(joints, dtype=np.float64)
+    par = np.asarray(parents, dtype=np.int64)
+    size = float(np.ptp(j3, axis=0).max()) or 1.0
+    out = np.arange(len(par))
+    for j, p in enumerate(par):
+        if p >= 0 and np.linalg.norm(j3[j] - j3[p]) <= 1e-6 * size:
+            out[j] = out[p]
+    return out
