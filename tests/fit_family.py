@@ -167,19 +167,21 @@ def _quadruped(rng: np.random.Generator):
     leg = float(rng.uniform(0.3, 0.45))
     r = float(rng.uniform(0.04, 0.07))
     cy = leg + body_h / 2
-    shapes = [(lambda p, c=np.array([0.0, cy]), ax=(length / 2, body_h / 2): _sd_ellipse(p, c, ax),
-               "body")]  # fmt: skip
+    centre, axes = np.array([0.0, cy]), (length / 2, body_h / 2)
+    shapes = [(lambda p: _sd_ellipse(p, centre, axes), "body")]
     for x in (-0.38 * length, -0.22 * length, 0.22 * length, 0.38 * length):
         a, b = np.array([x, cy]), np.array([x + rng.uniform(-0.05, 0.05), 0.0 + r])
         shapes.append((lambda p, a=a, b=b: _sd_capsule(p, a, b, r, 0.8 * r), "legs"))
     neck = np.array([0.45 * length, cy + 0.1])
+    shoulder = np.array([0.35 * length, cy])
     head = neck + np.array([0.1, 0.07])
-    shapes += [(lambda p, a=np.array([0.35 * length, cy]), b=neck: _sd_capsule(p, a, b, 0.07, 0.06),
-                "body"),
-               (lambda p, c=head, ax=(0.13, 0.09): _sd_ellipse(p, c, ax), "skin"),
-               (lambda p, a=np.array([-0.5 * length, cy + 0.05]),
-                b=np.array([-0.5 * length - 0.2, cy + 0.2]): _sd_capsule(p, a, b, 0.04, 0.025),
-                "legs")]  # fmt: skip
+    tail0 = np.array([-0.5 * length, cy + 0.05])
+    tail1 = np.array([-0.5 * length - 0.2, cy + 0.2])
+    shapes += [
+        (lambda p: _sd_capsule(p, shoulder, neck, 0.07, 0.06), "body"),
+        (lambda p: _sd_ellipse(p, head, (0.13, 0.09)), "skin"),
+        (lambda p: _sd_capsule(p, tail0, tail1, 0.04, 0.025), "legs"),
+    ]
     return shapes, {}, {"body": "quadruped"}
 
 
@@ -217,7 +219,9 @@ def _draw(name, shapes, joints, params, rng, *, width=360, height=540, fill=0.84
         for d in dists:
             line = np.maximum(line, np.clip(1.5 - np.abs(d + 1.0), 0, 1) * mask)
         img = img * (1 - line[..., None]) + 0.08 * line[..., None]
-    px = {n: (float(width / 2 + v[0] * scale), float(sole - v[1] * scale)) for n, v in joints.items()}
+    px = {
+        n: (float(width / 2 + v[0] * scale), float(sole - v[1] * scale)) for n, v in joints.items()
+    }
     return FamilyCase(name, np.clip(img, 0, 1).astype(np.float32), mask, px,
                       {**params, "style": style})  # fmt: skip
 

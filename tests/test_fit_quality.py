@@ -160,3 +160,44 @@ def test_fitted_weights_bind_the_mesh_and_refit_keeps_the_template_weights(run_c
     stored = read_fit_record(out).template
     assert np.allclose(stored.joint_weights[:, :k], tpl.joint_weights, atol=1e-6)
     assert not np.allclose(w[:, :k], tpl.joint_weights, atol=1e-3)  # the Body's are new
+
+
+def test_stretch_measure_agrees_with_usdskel_bakeskinning(run_cli, tmp_path, shared_data):
+    """The torn-edge share of our LBS (what tools/eval_fit.py reports) against the same
+    share on the points OpenUSD's UsdSkel.BakeSkinning computes for the animated stage."""
+    from pxr import Gf, Usd, UsdGeom, UsdSkel
+
+    from usdanim import names
+    from usdanim.animate import AnimateOptions, animate
+    from usdanim.bvh import read_bvh
+    from usdanim.fit.quality import motion_stretch
+    from usdanim.usd.fit_stage import read_fit_record
+    from usdanim.usd.template_io import read_template
+
+    case = family_case(3)
+    files = case.save(tmp_path)
+    out = tmp_path / "c.usda"
+    r = run_cli("fit", "--image", files["picture"], "--mask", files["mask"], "--joints",
+                files["joints"], "--template", TEMPLATE, "-o", out)  # fmt: skip
+    assert r.code == 0, r.err
+    bvh = shared_data / "bvh" / "cmu_12_01_walk.bvh"
+    anim = tmp_path / "walk.usdc"
+    animate(out, [bvh], anim, AnimateOptions(end=80))
+    stage = Usd.Stage.Open(str(anim))
+    times = np.arange(stage.GetStartTimeCode(), stage.GetEndTimeCode() + 0.5)
+    root = UsdSkel.Root(stage.GetPrimAtPath(names.CHARACTER_PATH))
+    assert UsdSkel.BakeSkinning(root, Gf.Interval(float(times[0]), float(times[-1])))
+    body = UsdGeom.Mesh(stage.GetPrimAtPath(f"{names.CHARACTER_PATH}/{names.BODY_NAME}"))
+    baked = np.array([np.array(body.GetPointsAttr().Get(float(t))) for t in times])
+    fitted = read_template(out)
+    edges = mesh_edges(fitted.faces)
+    theirs = edge_stretch(fitted.points, baked, edges)
+    motion = read_bvh(bvh).to_motion()
+    from usdanim.skeleton import Motion
+
+    motion = Motion(motion.skeleton, motion.rotations[: len(times)],
+                    motion.translations[: len(times)], motion.frame_time)  # fmt: skip
+    ours = motion_stretch(fitted, read_fit_record(out).template_rest, motion, edges)
+    print(f"\nworst frame: ours {ours.max():.4%}, BakeSkinning {theirs.max():.4%}")
+    assert len(ours) == len(theirs)
+    assert np.abs(ours - theirs).max() <= 2e-4  # a few edges at the 2x line, of ~30k

@@ -1,6 +1,6 @@
 """Evaluate the fit on the generated family and on every real picture in ../shared/data.
 
-    python tools/eval_fit.py [--cases 50] [--weights template fitted] [--every 4]
+    python tools/eval_fit.py [--cases 50] [--weights template fitted] [--every 10] [--hard]
                              [--no-real] [--start 0]
 
 Per case: the built-in template fitted to the exact mask with the case's given
@@ -38,8 +38,8 @@ sys.path.insert(0, str(REPO / "tests"))
 #: The three captures of the stretch bar (cap0-cap2; the built-in template itself, unfitted,
 #: tears 0.48 %, 0.54 % and 0.24 % of its edges in their worst frames), then two harder ones
 #: reported beside them (cap3-cap4: the template itself 1.34 % and 0.97 %).
-CAPTURES = ("cmu_12_01_walk.bvh", "ad_fair1_dab.bvh", "bandai1_bow_masculinity_001.bvh",
-            "ad_rokoko_jesse_dance.bvh", "bvhpython_test_mocapbank.bvh")
+CAPTURES = ("cmu_12_01_walk.bvh", "ad_fair1_dab.bvh", "bandai1_bow_masculinity_001.bvh")
+HARD = ("ad_rokoko_jesse_dance.bvh", "bvhpython_test_mocapbank.bvh")
 
 
 def fit_case(template, mask: np.ndarray, joints2d: dict | None, weights: str):
@@ -57,12 +57,12 @@ def fit_case(template, mask: np.ndarray, joints2d: dict | None, weights: str):
     return finish_fit(ch, template, joints2d, weights=weights)
 
 
-def capture_motions(every: int):
+def capture_motions(every: int, names=CAPTURES):
     from usdanim.bvh import read_bvh
     from usdanim.skeleton import Motion
 
     out = []
-    for name in CAPTURES:
+    for name in names:
         m = read_bvh(DATA / "bvh" / name).to_motion()
         out.append(Motion(m.skeleton, m.rotations[::every], m.translations[::every],
                           m.frame_time * every))  # fmt: skip
@@ -104,14 +104,15 @@ def _row(name, ch, motions, seconds):
 
 
 def _print_rows(rows, label):
-    keys = ["iou", "joint", "dist", "walk"] + [f"cap{k}" for k in range(len(CAPTURES))] + ["time"]
+    n_caps = sum(k.startswith("cap") for k in rows[0])
+    keys = ["iou", "joint", "dist", "walk"] + [f"cap{k}" for k in range(n_caps)] + ["time"]
     print(f"\n== {label}")
     print("case".ljust(20) + "".join(k.rjust(9) for k in keys) + "  gate")
     for r in rows:
         cells = "".join(f"{r[k]:9.4f}" for k in keys)
         print(r["name"].ljust(20) + cells + ("  refused" if r["refusal"] else ""))
     print("distribution (min / 10% / median / 90% / max):")
-    for k in ["iou", "joint", "dist", "walk", "worst", "cap3", "cap4", "time"]:
+    for k in ["iou", "joint", "dist", "walk", "worst"] + keys[7:-1] + ["time"]:
         v = np.array([r[k] for r in rows])
         qs = np.percentile(v, [0, 10, 50, 90, 100])
         print(f"  {k:6s} " + " / ".join(f"{x:.4f}" for x in qs))
@@ -128,7 +129,8 @@ def main(argv=None) -> int:
     parser.add_argument("--cases", type=int, default=50)
     parser.add_argument("--start", type=int, default=0)
     parser.add_argument("--weights", nargs="+", default=["template", "fitted"])
-    parser.add_argument("--every", type=int, default=4, help="capture frame stride")
+    parser.add_argument("--every", type=int, default=10, help="capture frame stride")
+    parser.add_argument("--hard", action="store_true", help="also the two harder captures")
     parser.add_argument("--no-real", action="store_true")
     parser.add_argument("--quadrupeds", type=int, default=3)
     args = parser.parse_args(argv)
@@ -140,8 +142,9 @@ def main(argv=None) -> int:
     from usdanim.fit.run import builtin
 
     tpl = builtin()
-    motions = capture_motions(args.every)
-    print("captures:", ", ".join(CAPTURES), f"(every {args.every}th frame)")
+    names = CAPTURES + (HARD if args.hard else ())
+    motions = capture_motions(args.every, names)
+    print("captures:", ", ".join(names), f"(every {args.every}th frame)")
     for weights in args.weights:
         rows = []
         for k in range(args.start, args.start + args.cases):

@@ -38,8 +38,13 @@ import numpy as np
 
 from usdanim.skinning import skin_points, skinning_matrices
 
-__all__ = ["rotate_about_z", "aim_in_view_plane", "stretch_bones", "stretched_skinning",
-           "pose_template"]
+__all__ = [
+    "rotate_about_z",
+    "aim_in_view_plane",
+    "stretch_bones",
+    "stretched_skinning",
+    "pose_template",
+]
 
 #: Bones are stretched at most by this factor (or shrunk by its inverse).
 MAX_STRETCH = 2.0

@@ -179,8 +179,9 @@ def walk_stretch(fitted, rest_transforms: np.ndarray, edges: np.ndarray | None =
     return float(np.max(motion_stretch(fitted, rest_transforms, walk(cycles=1), edges, every=2)))
 
 
-def measure_quality(character, mask: np.ndarray,
-                    joints2d: Mapping[str, Sequence[float]] | None = None) -> FitQuality:  # fmt: skip
+def measure_quality(
+    character, mask: np.ndarray, joints2d: Mapping[str, Sequence[float]] | None = None
+) -> FitQuality:
     """The :class:`FitQuality` of a :class:`~usdanim.fit.run.FittedCharacter`."""
     r = character.result
     t = character.template
