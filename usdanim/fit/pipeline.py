@@ -40,7 +40,13 @@ from usdanim.fit.girth import girth_ratios, scale_girth
 from usdanim.fit.place import similarity_from_points
 from usdanim.fit.polyline import as_loop, points_at, signed_area
 from usdanim.fit.silhouette import outer_silhouette_loop
-from usdanim.fit.skeleton_fit import JointBinding, apply_binding, bind_joints, obey_joints
+from usdanim.fit.skeleton_fit import (
+    JointBinding,
+    align_frames,
+    apply_binding,
+    bind_joints,
+    obey_joints,
+)
 from usdanim.fit.skin import keep_orientation, prepare_skin_fit
 from usdanim.fit.thickness import Thickness, adjust_depth, bone_distances, thickness_ratios
 
@@ -92,9 +98,17 @@ class FitOptions:
     stretch
         With 2D joints, step 2 also changes bone lengths so the template's joints
         project onto the given ones (:func:`usdanim.fit.pose2d.stretch_bones`).
+        Off by default: measured on the re-proportioned synthetic character of
+        tests/test_fit_synthetic.py it raises the mean error of all 31 joints from
+        0.83 % to 2.09 % of the height and drops the side-view IoU from 0.907 to
+        0.825 (the mesh stretched along each bone before the fit).
     obey_joints
         With 2D joints, after step 6 the given joints are put exactly on their
         positions and the others follow (:func:`usdanim.fit.skeleton_fit.obey_joints`).
+    align_frames
+        After step 7 each joint's frame is turned so its bones point, in it, where
+        the template's did (:func:`usdanim.fit.skeleton_fit.align_frames`); the
+        skinning is the same, retargeting sees the template's bone directions.
     girth
         Whether steps 3-4 may use the template shaped like the picture
         (:mod:`usdanim.fit.girth`; it acts only when the template is clearly
@@ -116,8 +130,9 @@ class FitOptions:
     correspondence_tolerance: float = 3.0
     reference: str = "traced"
     girth: bool = True
-    stretch: bool = True
+    stretch: bool = False
     obey_joints: bool = True
+    align_frames: bool = True
 
     def __post_init__(self) -> None:
         if self.spacing not in ("length", "paper"):
@@ -472,6 +487,8 @@ def fit_template(
     new_joints = keep_helpers(new_joints, joints, parents)
 
     bind = np.array(template.bind_world, dtype=np.float64)
+    if opts.align_frames:
+        bind[:, :3, :3] = align_frames(bind, joints, new_joints, parents)
     bind[:, 3, :3] = new_joints
     anchor_px = camera.world_to_pixel(points_at(c_world, arcs))
     log.info("fit: %d silhouette vertices, %d anchors, camera %.4g m/px",

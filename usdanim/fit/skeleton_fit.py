@@ -50,6 +50,7 @@ __all__ = [
     "bind_joints",
     "apply_binding",
     "obey_joints",
+    "align_frames",
 ]
 
 
@@ -261,3 +262,69 @@ def obey_joints(
         a = a + sp.identity(len(free), format="csc") * 1e-12 * float(w.max())
         out[free] = np.asarray(spsolve(a, rhs)).reshape(-1, 2)
     return xy + out
+
+
+def _rotation_between(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(3, 3) smallest rotation turning direction u to v, as a row-vector matrix
+    (``u @ R`` is along v)."""
+    a = u / np.linalg.norm(u)
+    b = v / np.linalg.norm(v)
+    axis = np.cross(a, b)
+    s, c = np.linalg.norm(axis), float(np.dot(a, b))
+    if s < 1e-12:
+        if c > 0:
+            return np.eye(3)
+        perp = np.cross(a, [1.0, 0, 0] if abs(a[0]) < 0.9 else [0, 1.0, 0])
+        perp /= np.linalg.norm(perp)
+        return 2 * np.outer(perp, perp) - np.eye(3)  # half turn about a perpendicular
+    k = axis / s
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    col = np.eye(3) + s * kx + (1 - c) * kx @ kx  # column-vector rotation a -> b
+    return col.T
+
+
+def align_frames(
+    bind_world: np.ndarray, before: np.ndarray, after: np.ndarray, parents: np.ndarray
+) -> np.ndarray:
+    """(J, 3, 3) joint rotations turned so each joint's bones point, in its own frame,
+    where they pointed before the fit (row-vector convention).
+
+    ``bind_world`` (J, 4, 4) holds the rotations as posed, ``before``/``after``
+    (J, 3) the joint positions before and after steps 5-7. For a joint with one
+    child (through nothing: zero-length children are skipped) the smallest
+    rotation turning its old bone onto the new; with several, the best rotation
+    of the old child offsets onto the new ones (Kabsch, weighted by length); a
+    leaf takes its parent's turn. Skinning is unchanged by the choice of joint
+    frames (``inverse(bind) @ pose`` per joint), but retargeting reads bones in
+    these frames: kept, the fitted character's rest pose (template rest rotations,
+    fitted offsets) has bones up to 60 degrees from the template's.
+    """
+    w = np.asarray(bind_world, dtype=np.float64)
+    b = np.asarray(before, dtype=np.float64)
+    a = np.asarray(after, dtype=np.float64)
+    par = np.asarray(parents, dtype=np.int64)
+    n = len(par)
+    size = float(np.ptp(b, axis=0).max()) or 1.0
+    turn = np.tile(np.eye(3), (n, 1, 1))
+    done = np.zeros(n, dtype=bool)
+    for j in range(n):
+        kids = [c for c in np.flatnonzero(par == j)
+                if np.linalg.norm(b[c] - b[j]) > 1e-6 * size
+                and np.linalg.norm(a[c] - a[j]) > 1e-6 * size]  # fmt: skip
+        if len(kids) == 1:
+            c = kids[0]
+            turn[j] = _rotation_between(b[c] - b[j], a[c] - a[j])
+            done[j] = True
+        elif len(kids) > 1:
+            u = b[kids] - b[j]
+            v = a[kids] - a[j]
+            wts = np.linalg.norm(u, axis=1)
+            h = (u / wts[:, None] * wts[:, None]).T @ (v / np.linalg.norm(v, axis=1)[:, None])
+            uu, _, vt = np.linalg.svd(h)
+            d = np.sign(np.linalg.det(uu @ vt))
+            turn[j] = uu @ np.diag([1.0, 1.0, d]) @ vt  # row vectors: u @ R ~ v
+            done[j] = True
+    for j in range(n):  # leaves and joints on their children turn with their parent
+        if not done[j] and par[j] >= 0:
+            turn[j] = turn[par[j]]
+    return w[:, :3, :3] @ turn
