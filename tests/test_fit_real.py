@@ -9,8 +9,18 @@ annotated joints (mean distance over the mask's height).
 
 from __future__ import annotations
 
+from pathlib import Path
+
+import numpy as np
 import pytest
-from fit_cases import TEMPLATE, coco_skier, iou, joint_error, seen_through_camera
+from fit_cases import (
+    TEMPLATE,
+    coco_skier,
+    iou,
+    joint_error,
+    seen_through_camera,
+    stage_joint_pixels,
+)
 
 from usdanim.fit.joints2d import joints_to_template, read_joints
 
@@ -36,6 +46,11 @@ def _fit_and_score(run_cli, tmp_path, picture, mask_path, joints_path, skeleton,
     mask = read_mask(mask_path, size)
     kind, roles = read_joints(joints_path, picture=picture_name)
     joints = joints_to_template(kind, roles, skeleton)
+    # every given joint is obeyed: within 1 px through the stage's camera (OpenUSD)
+    seen = stage_joint_pixels(out)
+    worst = max(float(np.linalg.norm(seen[n] - np.asarray(xy, float))) for n, xy in joints.items())
+    print(f"\n{Path(picture).name}: given joints within {worst:.4f} px")
+    assert worst <= 1.0
     return iou(seen_through_camera(out), mask), joint_error(out, joints, mask)
 
 
