@@ -31,7 +31,7 @@ import numpy as np
 
 from usdanim.image.sample import _sd_capsule, _sd_polygon
 
-__all__ = ["FamilyCase", "family_case", "quadruped_case", "BODIES", "STYLES"]
+__all__ = ["FamilyCase", "family_case", "quadruped_case", "fit_case", "BODIES", "STYLES"]
 
 BODIES = ("cone", "box", "blob", "coat")
 STYLES = ("flat", "stripes", "ink")
@@ -243,3 +243,19 @@ def quadruped_case(k: int = 0) -> FamilyCase:
     shapes, joints, params = _quadruped(rng)
     return _draw(f"quadruped{k:02d}", shapes, joints, params, rng, width=540, height=360,
                  fill=0.6, style=STYLES[k % 3])  # fmt: skip
+
+
+def fit_case(template, mask: np.ndarray, joints2d: dict | None, weights: str):
+    """A :class:`~usdanim.fit.run.FittedCharacter` for an exact mask and 2D joints (working
+    pixels): steps 1-7 without texture, then the weights choice and the quality gate."""
+    from usdanim.fit.pipeline import fit_template
+    from usdanim.fit.run import FittedCharacter, finish_fit, fit_contour
+
+    loop = fit_contour(mask)
+    size = (mask.shape[1], mask.shape[0])
+    result = fit_template(template, loop.points, size, joints2d=joints2d)
+    blank = np.zeros(mask.shape + (3,), np.float32)
+    ch = FittedCharacter(result=result, template_rest=np.array(template.skeleton.rest_local),
+                         material=template.materials[0], loops=(loop,), picture=blank,
+                         mask=mask, plate=blank, source="", original_size=size)  # fmt: skip
+    return finish_fit(ch, template, joints2d, weights=weights)

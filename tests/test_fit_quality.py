@@ -201,3 +201,24 @@ def test_stretch_measure_agrees_with_usdskel_bakeskinning(run_cli, tmp_path, sha
     print(f"\nworst frame: ours {ours.max():.4%}, BakeSkinning {theirs.max():.4%}")
     assert len(ours) == len(theirs)
     assert np.abs(ours - theirs).max() <= 2e-4  # a few edges at the 2x line, of ~30k
+
+
+def test_family_subset_meets_the_iou_and_joint_bars():
+    """Six more family cases fitted in memory (the whole family, with the 90 % bar, runs
+    in tools/eval_fit.py; BENCHMARKS.md): IoU >= 0.95 and every given joint within 1 px
+    for at least five of them (family022, a thin blob with an arm over the body, has
+    IoU 0.897)."""
+    from fit_family import fit_case
+
+    from usdanim.fit.run import builtin
+
+    tpl = builtin()
+    rows = []
+    for k in range(20, 26):
+        case = family_case(k)
+        ch = fit_case(tpl, case.mask, case.joints, "template")
+        rows.append((case.name, ch.quality.iou, ch.quality.joint_residual, ch.refusal))
+    print("\n" + "\n".join(f"{n}: IoU {i:.4f}, joints within {j:.2e} px" for n, i, j, _ in rows))
+    good = [i >= 0.95 and j <= 1.0 for _, i, j, _ in rows]
+    assert sum(good) >= 5
+    assert all(r is None for *_, r in rows)  # no humanoid is refused

@@ -42,21 +42,6 @@ CAPTURES = ("cmu_12_01_walk.bvh", "ad_fair1_dab.bvh", "bandai1_bow_masculinity_0
 HARD = ("ad_rokoko_jesse_dance.bvh", "bvhpython_test_mocapbank.bvh")
 
 
-def fit_case(template, mask: np.ndarray, joints2d: dict | None, weights: str):
-    """A :class:`FittedCharacter` for a mask (steps 1-7, weights, quality)."""
-    from usdanim.fit.pipeline import fit_template
-    from usdanim.fit.run import FittedCharacter, finish_fit, fit_contour
-
-    loop = fit_contour(mask)
-    size = (mask.shape[1], mask.shape[0])
-    result = fit_template(template, loop.points, size, joints2d=joints2d)
-    blank = np.zeros(mask.shape + (3,), np.float32)
-    ch = FittedCharacter(result=result, template_rest=np.array(template.skeleton.rest_local),
-                         material=template.materials[0], loops=(loop,), picture=blank,
-                         mask=mask, plate=blank, source="", original_size=size)  # fmt: skip
-    return finish_fit(ch, template, joints2d, weights=weights)
-
-
 def capture_motions(every: int, names=CAPTURES):
     from usdanim.bvh import read_bvh
     from usdanim.skeleton import Motion
@@ -137,7 +122,7 @@ def main(argv=None) -> int:
     import logging
 
     logging.disable(logging.WARNING)
-    from fit_family import family_case, quadruped_case
+    from fit_family import family_case, fit_case, quadruped_case
 
     from usdanim.fit.run import builtin
 
