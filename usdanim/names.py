@@ -74,6 +74,8 @@ __all__ = [
     "ATTR_QUALITY_STRETCH",
     "ATTR_QUALITY_FORCED",
     "ATTR_WEIGHTS_SOURCE",
+    "ATTR_GIVEN_JOINT_NAMES",
+    "ATTR_GIVEN_JOINT_POINTS",
     "ATTR_FIT_TEMPLATE_JOINT_INDICES",
     "ATTR_FIT_TEMPLATE_JOINT_WEIGHTS",
     "sanitize_name",
@@ -149,6 +151,8 @@ ATTR_QUALITY_DISTORTION = "usdanim:fit:quality:distortion"
 ATTR_QUALITY_STRETCH = "usdanim:fit:quality:stretch"
 ATTR_QUALITY_FORCED = "usdanim:fit:quality:refusal"
 ATTR_WEIGHTS_SOURCE = "usdanim:fit:weights"
+ATTR_GIVEN_JOINT_NAMES = "usdanim:fit:givenJoints:names"
+ATTR_GIVEN_JOINT_POINTS = "usdanim:fit:givenJoints:points"
 ATTR_FIT_TEMPLATE_JOINT_INDICES = "usdanim:fit:templateJointIndices"
 ATTR_FIT_TEMPLATE_JOINT_WEIGHTS = "usdanim:fit:templateJointWeights"
 

@@ -335,6 +335,7 @@ def fit_template(
     correspondence_path: str | None = None,
     options: FitOptions | None = None,
     camera: PictureCamera | None = None,
+    obey: Mapping[str, Sequence[float]] | None = None,
 ) -> FitResult:
     """Fit ``template`` (a :class:`usdanim.template.Template`) to a contour loop.
 
@@ -358,6 +359,9 @@ def fit_template(
         A picture camera to fit under instead of placing the template (step 1):
         a re-run passes the stored camera with the template as it was posed
         (so no ``joints2d``).
+    obey
+        A re-run's given joints ``{name: (x, y) pixels}``: placed exactly after
+        step 6 as ``joints2d`` would be (no placement or pose from them).
     """
     opts = options or FitOptions()
     width, height = int(size[0]), int(size[1])
@@ -472,10 +476,11 @@ def fit_template(
     # 6. skeleton fit
     binding = bind_joints(wp, wf, joints, parents, idx, wts)
     joints_xy = apply_binding(binding, wf, fitted_xy)
-    if joints2d and opts.obey_joints:  # the given joints exactly, the others follow
+    exact = joints2d or obey
+    if exact and opts.obey_joints:  # the given joints exactly, the others follow
         names = list(template.skeleton.names)
         given = {names.index(n): camera.pixel_to_world(np.array([xy], dtype=float))[0]
-                 for n, xy in joints2d.items()}  # fmt: skip
+                 for n, xy in exact.items() if n in names}  # fmt: skip
         joints_xy = obey_joints(joints_xy, parents, given)
 
     # 7. thickness

@@ -135,6 +135,7 @@ class FittedCharacter:
     weights_source: str = "template"
     quality: object | None = None
     refusal: str | None = None
+    given_joints: dict | None = None
 
     @property
     def template(self) -> Template:
@@ -426,6 +427,7 @@ def fit_picture(
         anchor_source="user" if given is not None else "auto",
         template_source=tpl_source,
         timings=tuple(clock.rows),
+        given_joints=joints2d,
     )
     return finish_fit(character, tpl, joints2d, weights=weights, quality=quality, clock=clock)
 
@@ -532,6 +534,7 @@ def refit(
         correspondence_path=c_path,
         options=options,
         camera=cam,
+        obey=stored.given_joints or None,
     )
     clock.lap("fit (steps 3-7)")
     atlas = character_texture(result, pic.rgb, mask) if texture else None
@@ -556,6 +559,7 @@ def refit(
         anchor_source=source,
         template_source=stored.template_path,
         timings=tuple(clock.rows),
+        given_joints=stored.given_joints or None,
     )
 
 

@@ -246,6 +246,11 @@ def _write_record(stage, character, skel, mesh, template_asset: str | None) -> U
     )
 
     _set(prim, names.ATTR_WEIGHTS_SOURCE, v.Token, character.weights_source)
+    if character.given_joints:
+        given = character.given_joints
+        _set(prim, names.ATTR_GIVEN_JOINT_NAMES, v.TokenArray, Vt.TokenArray(list(given)))
+        pts = np.array([given[n] for n in given], dtype=np.float32).reshape(-1, 2)
+        _set(prim, names.ATTR_GIVEN_JOINT_POINTS, v.Float2Array, Vt.Vec2fArray.FromNumpy(pts))
     if character.weights is not None:  # the template's own, for --from
         k = np.asarray(t.joint_indices).shape[1]
         ti = np.zeros((len(t.points), max(k, character.weights[0].shape[1])), np.int32)
@@ -372,6 +377,7 @@ class StoredFit:
     anchor_source: str
     joint_triangles: np.ndarray
     joint_barycentrics: np.ndarray
+    given_joints: dict
     bone_names: tuple[str, ...]
     bone_before: np.ndarray
     bone_after: np.ndarray
@@ -396,6 +402,17 @@ def _read_material(stage: Usd.Stage, mesh: Usd.Prim) -> Material:
             if diffuse and not diffuse.HasConnectedSource() and diffuse.Get() is not None:
                 colour = tuple(float(c) for c in diffuse.Get())
     return Material(name=name, diffuse_color=colour)
+
+
+def _given_joints(prim) -> dict:
+    """``{joint name: (x, y) working pixels}`` of ``usdanim:fit:givenJoints:*`` ({} if absent)."""
+    n_attr = prim.GetAttribute(names.ATTR_GIVEN_JOINT_NAMES)
+    p_attr = prim.GetAttribute(names.ATTR_GIVEN_JOINT_POINTS)
+    if not (n_attr and n_attr.HasAuthoredValue() and p_attr and p_attr.HasAuthoredValue()):
+        return {}
+    pts = np.asarray(p_attr.Get(), dtype=np.float64).reshape(-1, 2)
+    labels = [str(t) for t in n_attr.Get()]
+    return {n: (float(x), float(y)) for n, (x, y) in zip(labels, pts, strict=False)}
 
 
 def read_fit_record(path: str | os.PathLike[str]) -> StoredFit:
@@ -536,6 +553,7 @@ def read_fit_record(path: str | os.PathLike[str]) -> StoredFit:
         anchor_source=str(get(names.ATTR_ANCHOR_SOURCE, False) or "auto"),
         joint_triangles=arr(names.ATTR_JOINT_TRIANGLES, np.int64, (-1, 3)),
         joint_barycentrics=arr(names.ATTR_JOINT_BARYCENTRICS, np.float64, (-1, 3)),
+        given_joints=_given_joints(prim),
         bone_names=bone_names,
         bone_before=np.asarray(get(names.ATTR_BONE_DISTANCE_BEFORE, False) or [], np.float64),
         bone_after=np.asarray(get(names.ATTR_BONE_DISTANCE_AFTER, False) or [], np.float64),
