@@ -40,7 +40,13 @@ from usdanim.fit.girth import girth_ratios, scale_girth
 from usdanim.fit.place import similarity_from_points
 from usdanim.fit.polyline import as_loop, points_at, signed_area
 from usdanim.fit.silhouette import outer_silhouette_loop
-from usdanim.fit.skeleton_fit import JointBinding, apply_binding, bind_joints
+from usdanim.fit.skeleton_fit import (
+    JointBinding,
+    align_frames,
+    apply_binding,
+    bind_joints,
+    obey_joints,
+)
 from usdanim.fit.skin import keep_orientation, prepare_skin_fit
 from usdanim.fit.thickness import Thickness, adjust_depth, bone_distances, thickness_ratios
 
@@ -51,6 +57,7 @@ __all__ = [
     "template_coverage",
     "traced_outline",
     "weld",
+    "keep_helpers",
     "fit_template",
 ]
 
@@ -88,6 +95,20 @@ class FitOptions:
         pairs. At 0.05 true pairs are left out too (ad_char1's joints 5.1 %),
         at 0.12 the skier's false pair is matched again (IoU 0.93, joints
         5.7 %).
+    stretch
+        With 2D joints, step 2 also changes bone lengths so the template's joints
+        project onto the given ones (:func:`usdanim.fit.pose2d.stretch_bones`).
+        Off by default: measured on the re-proportioned synthetic character of
+        tests/test_fit_synthetic.py it raises the mean error of all 31 joints from
+        0.83 % to 2.09 % of the height and drops the side-view IoU from 0.907 to
+        0.825 (the mesh stretched along each bone before the fit).
+    obey_joints
+        With 2D joints, after step 6 the given joints are put exactly on their
+        positions and the others follow (:func:`usdanim.fit.skeleton_fit.obey_joints`).
+    align_frames
+        After step 7 each joint's frame is turned so its bones point, in it, where
+        the template's did (:func:`usdanim.fit.skeleton_fit.align_frames`); the
+        skinning is the same, retargeting sees the template's bone directions.
     girth
         Whether steps 3-4 may use the template shaped like the picture
         (:mod:`usdanim.fit.girth`; it acts only when the template is clearly
@@ -109,6 +130,9 @@ class FitOptions:
     correspondence_tolerance: float = 3.0
     reference: str = "traced"
     girth: bool = True
+    stretch: bool = False
+    obey_joints: bool = True
+    align_frames: bool = True
 
     def __post_init__(self) -> None:
         if self.spacing not in ("length", "paper"):
@@ -281,6 +305,25 @@ def _girth(points, faces, joints, parents, camera: PictureCamera, contour_px: np
     return girth_ratios(pic > 0, tpl, camera.world_to_pixel(joints), parents, measure=measure)
 
 
+def keep_helpers(fitted: np.ndarray, before: np.ndarray, parents: np.ndarray) -> np.ndarray:
+    """(J, 3) fitted joints with each zero-length helper (a joint on its parent in the
+    template, like CMU's ``LowerBack``/``LHipJoint`` at the hips) kept on its parent.
+
+    Transferred through different triangles (4.3) a helper lands a fraction of a
+    millimetre off its parent; that tiny bone then has a direction, and
+    retargeting aims it like any bone: on ad_char1 under the built-in walk the
+    hips' and ``LowerBack``'s skinning turned 104 degrees apart and 6.0 % of the
+    edges tore (1.0 % with the helpers kept on their parents).
+    """
+    out = np.array(fitted, dtype=np.float64)
+    b = np.asarray(before, dtype=np.float64)
+    size = float(np.ptp(b, axis=0).max()) or 1.0
+    for j, p in enumerate(np.asarray(parents)):  # parents first
+        if p >= 0 and np.linalg.norm(b[j] - b[p]) <= 1e-6 * size:
+            out[j] = out[p]
+    return out
+
+
 def fit_template(
     template,
     contour: np.ndarray,
@@ -292,6 +335,7 @@ def fit_template(
     correspondence_path: str | None = None,
     options: FitOptions | None = None,
     camera: PictureCamera | None = None,
+    obey: Mapping[str, Sequence[float]] | None = None,
 ) -> FitResult:
     """Fit ``template`` (a :class:`usdanim.template.Template`) to a contour loop.
 
@@ -315,6 +359,9 @@ def fit_template(
         A picture camera to fit under instead of placing the template (step 1):
         a re-run passes the stored camera with the template as it was posed
         (so no ``joints2d``).
+    obey
+        A re-run's given joints ``{name: (x, y) pixels}``: placed exactly after
+        step 6 as ``joints2d`` would be (no placement or pose from them).
     """
     opts = options or FitOptions()
     width, height = int(size[0]), int(size[1])
@@ -352,11 +399,11 @@ def fit_template(
         for _ in range(2):
             goal = {n: camera.pixel_to_world(np.array([xy], dtype=float))[0]
                     for n, xy in joints2d.items()}  # fmt: skip
-            posed = pose_template(template, goal)
+            posed = pose_template(template, goal, stretch=opts.stretch)
             camera = _camera_from_joints(posed, joints2d, width, height, plane_z)
         goal = {n: camera.pixel_to_world(np.array([xy], dtype=float))[0]
                 for n, xy in joints2d.items()}  # fmt: skip
-        template = pose_template(template, goal)
+        template = pose_template(template, goal, stretch=opts.stretch)
         pts = np.asarray(template.points, dtype=np.float64)
         joints = template.joint_positions()
     else:
@@ -429,6 +476,12 @@ def fit_template(
     # 6. skeleton fit
     binding = bind_joints(wp, wf, joints, parents, idx, wts)
     joints_xy = apply_binding(binding, wf, fitted_xy)
+    exact = joints2d or obey
+    if exact and opts.obey_joints:  # the given joints exactly, the others follow
+        names = list(template.skeleton.names)
+        given = {names.index(n): camera.pixel_to_world(np.array([xy], dtype=float))[0]
+                 for n, xy in exact.items() if n in names}  # fmt: skip
+        joints_xy = obey_joints(joints_xy, parents, given)
 
     # 7. thickness
     d0 = bone_distances(wp[loop, :2], loop, joints, parents, idx, wts)
@@ -436,8 +489,11 @@ def fit_template(
     th = thickness_ratios(d0, d1, parents, min_distance=1e-3 * template.height)
     new_wp, new_joints = adjust_depth(wp, fitted_xy, joints, joints_xy, parents, idx, wts,
                                       th.ratio, depth_origin=plane_z)  # fmt: skip
+    new_joints = keep_helpers(new_joints, joints, parents)
 
     bind = np.array(template.bind_world, dtype=np.float64)
+    if opts.align_frames:
+        bind[:, :3, :3] = align_frames(bind, joints, new_joints, parents)
     bind[:, 3, :3] = new_joints
     anchor_px = camera.world_to_pixel(points_at(c_world, arcs))
     log.info("fit: %d silhouette vertices, %d anchors, camera %.4g m/px",
