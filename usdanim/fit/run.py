@@ -313,6 +313,28 @@ def _checked_joints(
     return out
 
 
+def shape_joints_for(mask: np.ndarray, template: Template, *, source: str = "") -> dict:
+    """``{template joint: (x, y) mask pixels}`` found from the cut-out's shape
+    (:func:`usdanim.fit.shape_joints.shape_joints`, the template's bone ratios);
+    {} (the fit then places by the bounds) when the shape has no head and feet."""
+    from usdanim.fit.shape_joints import ratios_from_template, roles_to_names, shape_joints
+
+    try:
+        found = shape_joints(mask, ratios_from_template(template))
+    except (ValueError, KeyError) as exc:
+        log.warning("%s: no --joints, and none found from the cut-out's shape (%s); "
+                    "placing by the outline's bounds", source, exc)  # fmt: skip
+        return {}
+    names = roles_to_names(found.joints, template.skeleton)
+    low = sorted(k for k, c in found.confidence.items() if c < 0.5)
+    log.warning(
+        "%s: no --joints given; %d 2D joints found from the cut-out's shape%s "
+        "(see them with `usdanim joints`, correct and pass them back with --joints)",
+        source, len(names), f", guessed: {', '.join(low)}" if low else "",
+    )  # fmt: skip
+    return names
+
+
 def fit_picture(
     image: str | os.PathLike[str],
     *,
@@ -325,6 +347,7 @@ def fit_picture(
     options: FitOptions | None = None,
     texture: bool = True,
     template_source: str | os.PathLike[str] | None = None,
+    auto_joints: bool = True,
 ) -> FittedCharacter:
     """Fit a template to the character in ``image`` (the whole ``usdanim fit``, no writing).
 
@@ -338,6 +361,8 @@ def fit_picture(
         The cut-out (see :func:`usdanim.image.pipeline.prepare_picture`).
     joints
         Optional 2D joints file (our JSON, char_cfg.yaml, COCO keypoints).
+        Without it (and with ``auto_joints``) they are found from the cut-out's
+        shape (:func:`shape_joints_for`), with a warning saying so.
     correspondences
         Optional correspondences JSON (module notes) replacing the automatic ones.
     texture
@@ -365,6 +390,8 @@ def fit_picture(
         joints2d = _checked_joints(
             joints, tpl, Path(image).name, pic.scale, size, tuple(pic.original_size)
         )
+    elif auto_joints:
+        joints2d = shape_joints_for(prepared.cutout.mask, tpl, source=str(image))
     given = names = None
     if correspondences is not None:
         given, names = read_correspondences(correspondences, scale=pic.scale)
