@@ -24,6 +24,7 @@ COMMANDS: tuple[str, ...] = (
     "usd2bvh",
     "template",
     "cutout",
+    "joints",
     "fit",
     "animate",
     "render",

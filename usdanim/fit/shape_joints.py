@@ -66,7 +66,7 @@ class BodyRatios:
 
     upper_arm: float = 0.28
     forearm: float = 0.25
-    hand: float = 0.17
+    hand: float = 0.189
     thigh: float = 0.42
     shin: float = 0.405
     ankle: float = 0.085
@@ -341,14 +341,10 @@ def shape_joints(mask: np.ndarray, ratios: BodyRatios | None = None) -> ShapeJoi
     xy, rad = xy[alive_idx], rad[alive_idx]
     centre = pos[centre]
     leaves = [pos[j] for j in leaves]
-    if int(np.sum(parent == -1)) > 1 or len(leaves) < 3:
-        pass
     kids = _children(parent, np.ones(len(xy), bool))
     leaves = [j for j in range(len(xy)) if not kids[j] and j != centre]
     if len(leaves) < 3:
-        raise ValueError(
-            f"the shape has {len(leaves)} extremities; a head and two feet are needed"
-        )
+        raise ValueError(f"the shape has {len(leaves)} extremities; a head and two feet are needed")
     height = float(np.ptp(np.flatnonzero(m.any(axis=1))) + 1)
     px_per_m = height / r.height
     conf: dict[str, float] = {}
