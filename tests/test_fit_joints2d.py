@@ -408,3 +408,26 @@ def test_docstring_tables_match_the_dicts(skeleton):
     targets = {v for v in j2d.AD_ROLES.values() if v} | set(j2d.AD_DERIVED)
     targets |= {v for v in j2d.COCO_ROLES.values() if v} | set(j2d.COCO_DERIVED) | {"head"}
     assert targets <= set(joint_roles(skeleton).values())
+
+
+def test_coco_person_by_id_or_under_the_rectangle(shared_data, skeleton, caplog):
+    path, data = _coco(shared_data)
+    people = [a for a in data["annotations"]
+              if a["image_id"] == 40083 and any(v > 0 for v in a["keypoints"][2::3])]  # fmt: skip
+    assert len(people) >= 2
+    for ann in people:  # each person by its id: exactly its own keypoints
+        kind, roles = read_joints(path, size=(500, 333), image_id=40083, person=ann["id"])
+        kp = np.array(ann["keypoints"]).reshape(17, 3)
+        if kp[9, 2] > 0:
+            assert roles["hand.L"] == pytest.approx(tuple(kp[9, :2] + 0.5))
+        x, y, w, h = ann["bbox"]
+        # the rectangle around that person's box picks it, and the warning lists the ids
+        caplog.clear()
+        with caplog.at_level(logging.WARNING, logger=LOGGER):
+            _, by_rect = read_joints(path, size=(500, 333), image_id=40083,
+                                     rect=(x - 5, y - 5, w + 10, h + 10))  # fmt: skip
+        assert by_rect == roles
+        assert f"using annotation {ann['id']}" in caplog.text
+        assert all(str(a["id"]) in caplog.text for a in people)
+    with pytest.raises(InputError, match=r"no person with annotation id 999.*annotations"):
+        read_joints(path, size=(500, 333), image_id=40083, person=999)

@@ -89,6 +89,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--joints", metavar="FILE", help="2D joints: our JSON, char_cfg.yaml or COCO keypoints JSON"
     )
     parser.add_argument(
+        "--person", type=int, metavar="ID",
+        help="COCO joints: the person's annotation id (default: the one under --rect)",
+    )  # fmt: skip
+    parser.add_argument(
         "--correspondences",
         metavar="JSON",
         help="silhouette vertices and their places on the outline",
@@ -107,6 +111,7 @@ _PER_PICTURE = (
     ("mask", "--mask", "<stem>_mask.png (mask.png in an AnimatedDrawings folder)"),
     ("rect", "--rect", None),
     ("joints", "--joints", "<stem>_joints.json or <stem>_joints.yaml (char_cfg.yaml)"),
+    ("person", "--person", None),
     ("correspondences", "--correspondences", None),
 )
 
@@ -208,6 +213,7 @@ def run(args: argparse.Namespace) -> int:
             kind=args.kind,
             joints=args.joints,
             correspondences=args.correspondences,
+            person=args.person,
         )
     files = write_fitted(character, args.output, inputs=inputs, usdz=args.usdz)
     if not args.quiet:

@@ -86,8 +86,10 @@ else the mean of the labelled eyes and ears (0.7: the built-in template's Neck
 is at 1.42 m, Head at 1.56 m, its ears at about 1.62 m). Keypoints with
 visibility 0 are not labelled and are skipped. The image is the one named like
 the picture (by base name), or given by id, or the file's only image; of its
-people the one with the most labelled keypoints is used (ties: the larger box,
-then the lower annotation id), with a warning when there are several.
+people the one given by annotation id (``--person ID``), else the one whose box
+overlaps the ``--rect`` most, else the one with the most labelled keypoints
+(ties: the larger box, then the lower annotation id), with a warning listing
+the ids when there are several.
 """
 
 from __future__ import annotations
@@ -403,7 +405,7 @@ def _pick_image(path, data, *, picture, image_id) -> dict:
     return found[0]
 
 
-def _pick_person(path, data, iid, n_keypoints: int) -> dict:
+def _pick_person(path, data, iid, n_keypoints: int, *, person=None, rect=None) -> dict:
     people = []
     for ann in data.get("annotations") or []:
         if not isinstance(ann, dict) or ann.get("image_id") != iid or "keypoints" not in ann:
@@ -427,20 +429,52 @@ def _pick_person(path, data, iid, n_keypoints: int) -> dict:
     if not people:
         raise InputError(f"COCO image {iid} has no person with labelled keypoints", path=path)
     people.sort(key=lambda p: p[:3])
+    ids = ", ".join(str(p[3].get("id")) for p in people)
+    if person is not None:
+        chosen = [p for p in people if p[3].get("id") == person]
+        if not chosen:
+            raise InputError(
+                f"COCO image {iid} has no person with annotation id {person} and keypoints; "
+                f"its people are annotations {ids}",
+                path=path,
+            )
+        return chosen[0][3]
+    if rect is not None and len(people) > 1:
+        scored = [(-_box_iou(p[3].get("bbox"), rect), p[2], p[3]) for p in people]
+        best = min(scored, key=lambda t: t[:2])
+        if best[0] < 0:
+            log.warning("%s: image %s has %d people with keypoints (annotations %s); using "
+                        "annotation %s, whose box lies under the rectangle (--person ID to "
+                        "choose)", path, iid, len(people), ids, best[2].get("id"))  # fmt: skip
+            return best[2]
     ann = people[0][3]
     if len(people) > 1:
         log.warning(
-            "%s: image %s has %d people with keypoints; using annotation %s "
-            "(the most labelled keypoints)",
+            "%s: image %s has %d people with keypoints (annotations %s); using annotation %s "
+            "(the most labelled keypoints; --person ID or --rect to choose)",
             path,
             iid,
             len(people),
+            ids,
             ann.get("id"),
         )
     return ann
 
 
-def _read_coco(path, data: dict, *, size, picture, image_id) -> FileJoints:
+def _box_iou(box, rect) -> float:
+    """Intersection over union of a COCO bbox [x, y, w, h] and a rect (x, y, w, h)."""
+    if not isinstance(box, (list, tuple)) or len(box) != 4:
+        return 0.0
+    ax, ay, aw, ah = (float(v) for v in box)
+    bx, by, bw, bh = (float(v) for v in rect)
+    iw = max(0.0, min(ax + aw, bx + bw) - max(ax, bx))
+    ih = max(0.0, min(ay + ah, by + bh) - max(ay, by))
+    inter = iw * ih
+    union = aw * ah + bw * bh - inter
+    return inter / union if union > 0 else 0.0
+
+
+def _read_coco(path, data: dict, *, size, picture, image_id, person=None, rect=None) -> FileJoints:
     img = _pick_image(path, data, picture=picture, image_id=image_id)
     iid = img.get("id")
     if img.get("width") is not None and img.get("height") is not None:
@@ -452,7 +486,7 @@ def _read_coco(path, data: dict, *, size, picture, image_id) -> FileJoints:
         if isinstance(cat, dict) and isinstance(cat.get("keypoints"), list) and cat["keypoints"]:
             names = tuple(str(k) for k in cat["keypoints"])
             break
-    ann = _pick_person(path, data, iid, len(names))
+    ann = _pick_person(path, data, iid, len(names), person=person, rect=rect)
     kp = ann["keypoints"]
     found = {
         name: (float(kp[3 * k]) + 0.5, float(kp[3 * k + 1]) + 0.5)
@@ -487,6 +521,8 @@ def read_joints(
     picture: str | os.PathLike[str] | None = None,
     size: tuple[int, int] | None = None,
     image_id: int | None = None,
+    person: int | None = None,
+    rect: tuple[float, float, float, float] | None = None,
 ) -> tuple[str, FileJoints]:
     """Read a joints file: returns ``(kind, joints)``.
 
@@ -504,6 +540,12 @@ def read_joints(
         it, the size the file declares (char_cfg.yaml, COCO) bounds the joints.
     image_id
         COCO only: the image by id (instead of ``picture``).
+    person
+        COCO only: the person by annotation id (an InputError listing the ids
+        if it is not there).
+    rect
+        COCO only, without ``person``: of several people, the one whose box
+        overlaps this (x, y, w, h) rectangle (picture pixels) most.
 
     Returns
     -------
@@ -539,7 +581,9 @@ def read_joints(
     if isinstance(data, dict) and "joints" in data:
         return "names", _read_ours(p, text, data, size)
     if isinstance(data, dict) and "annotations" in data:
-        return "roles", _read_coco(p, data, size=size, picture=picture, image_id=image_id)
+        return "roles", _read_coco(
+            p, data, size=size, picture=picture, image_id=image_id, person=person, rect=rect
+        )
     raise InputError(
         f"not a joints file: {_OURS}, or a COCO keypoints file (images, annotations)", path=p
     )

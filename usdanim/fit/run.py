@@ -288,10 +288,13 @@ def _checked_joints(
     scale: float,
     size: tuple[int, int],
     original: tuple[int, int],
+    person: int | None = None,
+    rect: tuple[int, int, int, int] | None = None,
 ) -> dict[str, tuple[float, float]]:
     from usdanim.fit.joints2d import joints_to_template, read_joints
 
-    kind, raw = read_joints(joints_path, picture=picture_name, size=original)
+    kind, raw = read_joints(joints_path, picture=picture_name, size=original, person=person,
+                            rect=rect)  # fmt: skip
     joints = joints_to_template(kind, raw, template.skeleton, path=joints_path)
     if len(joints) < 2:
         raise InputError(
@@ -348,6 +351,7 @@ def fit_picture(
     texture: bool = True,
     template_source: str | os.PathLike[str] | None = None,
     auto_joints: bool = True,
+    person: int | None = None,
 ) -> FittedCharacter:
     """Fit a template to the character in ``image`` (the whole ``usdanim fit``, no writing).
 
@@ -363,6 +367,8 @@ def fit_picture(
         Optional 2D joints file (our JSON, char_cfg.yaml, COCO keypoints).
         Without it (and with ``auto_joints``) they are found from the cut-out's
         shape (:func:`shape_joints_for`), with a warning saying so.
+    person
+        A COCO file's person by annotation id (else the one under ``rect``).
     correspondences
         Optional correspondences JSON (module notes) replacing the automatic ones.
     texture
@@ -388,8 +394,9 @@ def fit_picture(
     joints2d = None
     if joints is not None:
         joints2d = _checked_joints(
-            joints, tpl, Path(image).name, pic.scale, size, tuple(pic.original_size)
-        )
+            joints, tpl, Path(image).name, pic.scale, size, tuple(pic.original_size),
+            person=person, rect=rect,
+        )  # fmt: skip
     elif auto_joints:
         joints2d = shape_joints_for(prepared.cutout.mask, tpl, source=str(image))
     given = names = None
