@@ -145,7 +145,7 @@ def test_fit_without_joints_generated(template, tmp_path, name, caplog):
         image = s.image
     write_image(tmp_path / "p.png", image)
     write_image(tmp_path / "m.png", mask)
-    with caplog.at_level("WARNING"):
+    with caplog.at_level("INFO"):
         iou, err = _fit_score(template, tmp_path / "p.png", tmp_path / "m.png", mask, truth)
     assert "found from the cut-out's shape" in caplog.text
     print(f"\n{name}: fitted with no joints file: IoU {iou:.4f}, mean joint error {err:.2%}")
@@ -177,6 +177,11 @@ def test_fit_without_joints_real_drawings(template, shared_data, name):
 
 def test_joints_command_round_trip(run_cli, tmp_path, shared_data):
     folder = shared_data / "pictures" / "ad_char2"
+    tpl = REPO / "samples" / "template.usda"
+    r = run_cli("fit", "--image", folder / "texture.png", "--mask", folder / "mask.png",
+                "--template", tpl, "-o", tmp_path / "auto.usda")  # fmt: skip
+    assert r.code == 0, r.err
+    assert "found from the cut-out's shape" in r.out and r.err == ""
     out = tmp_path / "joints.json"
     r = run_cli("joints", folder / "texture.png", "--mask", folder / "mask.png", "-o", out)
     assert r.code == 0, r.err
@@ -191,11 +196,10 @@ def test_joints_command_round_trip(run_cli, tmp_path, shared_data):
     kind, roles = read_joints(out, size=(333, 392))
     assert kind == "names" and roles["LeftHand"] == tuple(data["joints"]["LeftHand"])
     stage = tmp_path / "c.usda"
-    tpl = REPO / "samples" / "template.usda"
     r = run_cli("fit", "--image", folder / "texture.png", "--mask", folder / "mask.png",
                 "--joints", out, "--template", tpl, "-o", stage)  # fmt: skip
     assert r.code == 0, r.err
-    assert "found from the cut-out's shape" not in r.err
+    assert "found from the cut-out's shape" not in r.out + r.err
     assert stage.is_file()
 
 

@@ -33,6 +33,9 @@ OUT_STEM_plate.png and OUT_STEM_mask.png (the stage's assets), OUT_STEM_fit.png
 (the skeleton before and after the fit); with --usdz also OUT_STEM.usdz.
 --joints takes our JSON ({"joints": {"Head": [x, y], ...}}), an AnimatedDrawings
 char_cfg.yaml or a COCO keypoints file; it poses the template to the picture.
+Without --joints they are found from the cut-out's shape (as usdanim joints
+does; a note says so). With a COCO file of several people, --person ID picks
+one by annotation id, else the one whose box lies under --rect.
 --correspondences takes {"correspondences": [{"name": "headTop", "vertex": N,
 "point": [x, y]}, ...]} (silhouette vertices and where they go on the outline).
 --from re-runs the fit from a stage written by usdanim fit, reusing its contour,
@@ -226,6 +229,11 @@ def run(args: argparse.Namespace) -> int:
         for key, path in files.items():
             if key != "stage":
                 print(f"wrote {path}")
+        if args.joints is None and args.from_stage is None:
+            print(
+                "note: no --joints given: the 2D joints were found from the cut-out's shape; "
+                "see them with `usdanim joints`, correct and pass them back with --joints"
+            )
         if args.verbose:
             total = sum(s for _, s in character.timings)
             steps = ", ".join(f"{step} {s:.2f} s" for step, s in character.timings)

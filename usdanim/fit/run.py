@@ -330,7 +330,7 @@ def shape_joints_for(mask: np.ndarray, template: Template, *, source: str = "") 
         return {}
     names = roles_to_names(found.joints, template.skeleton)
     low = sorted(k for k, c in found.confidence.items() if c < 0.5)
-    log.warning(
+    log.info(
         "%s: no --joints given; %d 2D joints found from the cut-out's shape%s "
         "(see them with `usdanim joints`, correct and pass them back with --joints)",
         source, len(names), f", guessed: {', '.join(low)}" if low else "",
@@ -366,7 +366,7 @@ def fit_picture(
     joints
         Optional 2D joints file (our JSON, char_cfg.yaml, COCO keypoints).
         Without it (and with ``auto_joints``) they are found from the cut-out's
-        shape (:func:`shape_joints_for`), with a warning saying so.
+        shape (:func:`shape_joints_for`; ``usdanim fit`` says so).
     person
         A COCO file's person by annotation id (else the one under ``rect``).
     correspondences

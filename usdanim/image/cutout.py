@@ -7,9 +7,12 @@ Sources of the cut-out, in order of precedence (:func:`cut_out`):
 3. a rectangle ``(x, y, w, h)`` with optional foreground / background
    scribble masks: photos go through OpenCV's GrabCut (``"grabcut"``), line
    drawings through the drawing path (``"drawing"``);
-4. nothing: the whole picture is treated as the rectangle (drawings) or a
-   rectangle is guessed from how the picture differs from its border
-   (photos); the result is reported as a guess (``"guess"``).
+4. nothing: a photo of a drawing on a sheet of paper is cut out by the paper
+   path (:mod:`usdanim.image.paper`: the sheet, shadow-proof ink, the largest
+   closed figure; with ``kind="auto"``); else the whole picture is treated as
+   the rectangle (drawings) or a rectangle is guessed from how the picture
+   differs from its border (photos); the result is reported as a guess
+   (``"guess"``).
 
 The drawing path exists because GrabCut fails on line art: a drawing's inside
 is paper-coloured like its outside, so colour models cannot tell them apart
@@ -408,6 +411,16 @@ def cut_out(
         matte = np.clip(np.asarray(alpha, dtype=np.float32), 0.0, 1.0)
         return Cutout(check_mask(alpha >= 0.5, "picture's alpha"), "alpha", resolved,
                       matte=matte if is_soft_matte(matte) else None)  # fmt: skip
+    if rect is None and kind == "auto":
+        from usdanim.image.paper import paper_cutout
+
+        paper = paper_cutout(rgb, whole_sheet=resolved == "photo")
+        if paper is not None:
+            log.warning(
+                "no --mask or --rect given: the drawing was cut out of its sheet of paper "
+                "(an automatic guess); check the overlay"
+            )
+            return Cutout(_check_separated(paper.mask, None), "guess", "drawing")
     if rect is None:
         if resolved == "drawing":
             guess = Cutout(_check_separated(drawing_mask(rgb, None, fg=fg, bg=bg), None),
