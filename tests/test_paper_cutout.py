@@ -1,6 +1,6 @@
 """Cutting a drawing out of a photo of its sheet of paper with no hint (usdanim.image.paper).
 
-The photo is generated (tests/paper_photos.py): 12 megapixels, a wooden table,
+The photo is generated (usdanim.image.paper_sample): 12 megapixels, a wooden table,
 the sheet with a fibre texture, an ink outline drawing with strokes inside, a
 shadow gradient down to 45 % of the light, sensor noise, stored rotated with an
 EXIF Orientation tag. Its truth mask is exact (the figure's distance field).
@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from paper_photos import paper_photo, write_rotated_jpeg
 
 from usdanim.image.cutout import cut_out
 from usdanim.image.io import read_picture
 from usdanim.image.paper import find_sheet, paper_cutout
+from usdanim.image.paper_sample import paper_photo, write_rotated_jpeg
 
 
 @pytest.fixture(scope="module")

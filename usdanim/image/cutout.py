@@ -168,10 +168,16 @@ def classify_kind(rgb: np.ndarray) -> str:
 
     Heuristic: away from the ink, a drawing is paper, nearly unsaturated
     (median HSV saturation < 0.12) and even in brightness (10-90 % spread
-    < 0.085). Override it with ``kind=`` when it guesses wrong.
+    < 0.085). Override it with ``kind=`` when it guesses wrong. Pictures over
+    1.5 MP are judged at about 1 MP (statistics; the cost stays flat).
     """
     import cv2
 
+    h, w = rgb.shape[:2]
+    if h * w > 1_500_000:
+        s = (1_000_000 / (h * w)) ** 0.5
+        rgb = cv2.resize(np.asarray(rgb), (round(w * s), round(h * s)),
+                         interpolation=cv2.INTER_AREA)  # fmt: skip
     ink = _ink(rgb)
     paper = ~(cv2.dilate(ink.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0)
     if paper.sum() < 0.2 * paper.size:

@@ -12,13 +12,18 @@ that turns it upright (6: rotate 90 clockwise to display).
 
 from __future__ import annotations
 
-from pathlib import Path
+import os
 
 import numpy as np
 
+__all__ = ["paper_photo", "write_rotated_jpeg"]
 
-def paper_photo(width: int = 3000, height: int = 4000, seed: int = 0, pen: float = 0.003):
-    """(H, W, 3) float32 upright sRGB photo and its (H, W) bool truth mask."""
+
+def paper_photo(
+    width: int = 3000, height: int = 4000, seed: int = 0, pen: float = 0.003
+) -> tuple[np.ndarray, np.ndarray]:
+    """(H, W, 3) float32 upright sRGB photo and its (H, W) bool truth mask (pixels,
+    y down); ``pen`` is the stroke width as a fraction of the height."""
     from usdanim.image.sample import SampleParams, figure_sdf
 
     rng = np.random.default_rng(seed)
@@ -74,7 +79,7 @@ def paper_photo(width: int = 3000, height: int = 4000, seed: int = 0, pen: float
     return np.clip(img, 0, 1).astype(np.float32), truth
 
 
-def write_rotated_jpeg(path: Path, upright: np.ndarray) -> None:
+def write_rotated_jpeg(path: str | os.PathLike[str], upright: np.ndarray) -> None:
     """Store ``upright`` turned 90 degrees counter-clockwise, EXIF Orientation 6."""
     import OpenImageIO as oiio  # noqa: N813 (the conventional name)
 
