@@ -67,3 +67,18 @@ def test_sheet_is_found_and_a_uniform_picture_has_none():
     assert sheet[50:250, 40:160].mean() > 0.99  # the opening rounds its corners a little
     assert find_sheet(np.full((100, 100, 3), 240, np.uint8)) is None
     assert find_sheet(np.full((100, 100, 3), 240, np.uint8), whole=True).all()
+
+
+def test_cutout_command_writes_the_mask_at_the_pictures_size(run_cli, tmp_path):
+    from usdanim.image.io import read_mask
+
+    img, truth = paper_photo(width=1800, height=2400)  # read at 2048 px: the working size
+    write_rotated_jpeg(tmp_path / "photo.jpg", img)
+    r = run_cli("cutout", tmp_path / "photo.jpg", "-o", tmp_path / "cut.usda",
+                "--mask-out", tmp_path / "m.png")  # fmt: skip
+    assert r.code == 0, r.err
+    assert "sheet of paper" in r.err and "guess (drawing)" in r.out
+    mask = read_mask(tmp_path / "m.png", (1800, 2400))
+    iou = _iou(mask, truth)
+    print(f"\nusdanim cutout, 1800x2400 paper photo, no hint: mask at 1800x2400, IoU {iou:.4f}")
+    assert iou >= 0.9

@@ -190,7 +190,8 @@ def write_outputs(
     mask_out: str | os.PathLike[str] | None = None,
 ) -> dict[str, Path]:
     """Write ``output`` (the stage), ``<stem>_plate.png`` and ``<stem>_overlay.png``
-    beside it, and the 8-bit matte to ``mask_out``; returns what was written."""
+    beside it, and the 8-bit matte to ``mask_out`` (at the picture file's size);
+    returns what was written."""
     from usdanim.fileio import check_not_input
     from usdanim.image.io import write_image
     from usdanim.usd.picture import PictureRecord, write_picture_stage
@@ -226,7 +227,13 @@ def write_outputs(
     )
     write_image(files["plate"], prepared.plate)
     write_image(files["overlay"], overlay_image(prepared))
-    if mask_out is not None:
-        write_image(files["mask"], prepared.region)
+    if mask_out is not None:  # at the picture file's size (usdanim fit --mask takes it)
+        region = prepared.region
+        if tuple(pic.original_size) != tuple(pic.size):
+            import cv2
+
+            region = cv2.resize(region.astype(np.float32), tuple(pic.original_size),
+                                interpolation=cv2.INTER_LINEAR) >= 0.5  # fmt: skip
+        write_image(files["mask"], region)
     write_picture_stage(record, out)
     return files
