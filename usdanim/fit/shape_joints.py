@@ -17,14 +17,22 @@ joint. The method is geometric:
    head is the leaf most nearly straight above the centre; the deepest
    narrowing of D on the path from it (the neck) splits the head from the
    body, and leaves joining above it (hair, ears) are not limbs. The arms are,
-   per side of the spine, the farthest-reaching leaf joining below the neck.
-4. Joints along each limb's path: the shoulder / hip where the path leaves
-   the body (D rises above :data:`BODY_WIDTH` times the limb's own radius),
-   elbows, wrists, knees and ankles by the template's bone-length ratios
-   (:class:`BodyRatios`) along the path, the skeleton's tip extended by D to
-   the outline. An arm with no branch of its own (lying along the body) hangs
+   per side of the spine, of the leaves joining below the neck and reaching at
+   least half as far as the farthest, the one joining highest (so not a
+   skirt's corner).
+4. Joints along each limb's path. Shoulders: where the arm's path enters the
+   body's core (the mask opened by a disc of :data:`CORE` times the torso's
+   radius), the upper arm's line carried on into the body by at most an arm's
+   width; an arm hanging down has its shoulder raised to the top of the torso
+   (the first row below the neck more than three necks wide). Hips: a leg's
+   radius above the crotch (the outline's highest point between the feet) on
+   each leg's line, or, when the body overhangs the legs there (a skirt), where
+   the legs' paths meet. Elbows and wrists, knees and ankles by the template's
+   bone lengths (:class:`BodyRatios`) along the paths, the skeleton's tips
+   extended by D to the outline; ankles the template's ankle height above the
+   sole. An arm with no branch of its own (lying along the body) hangs
    straight down the body's side from the top of the torso, with a low
-   confidence.
+   confidence (0.2).
 
 Left and right follow :mod:`usdanim.fit.joints2d`: the figure faces the
 viewer, so its left (``.L``) is on the picture's right.
@@ -39,6 +47,7 @@ import numpy as np
 __all__ = [
     "WORK_HEIGHT",
     "PRUNE",
+    "CORE",
     "BodyRatios",
     "ShapeJoints",
     "ratios_from_template",
@@ -340,7 +349,6 @@ def shape_joints(mask: np.ndarray, ratios: BodyRatios | None = None) -> ShapeJoi
     dist, parent = _tree(sub, pos[centre])
     xy, rad = xy[alive_idx], rad[alive_idx]
     centre = pos[centre]
-    leaves = [pos[j] for j in leaves]
     kids = _children(parent, np.ones(len(xy), bool))
     leaves = [j for j in range(len(xy)) if not kids[j] and j != centre]
     if len(leaves) < 3:
@@ -402,7 +410,7 @@ def shape_joints(mask: np.ndarray, ratios: BodyRatios | None = None) -> ShapeJoi
         if found:
             far = max(c[2] for c in found)
             arms[side] = min((c for c in found if c[2] >= 0.5 * far), key=lambda c: c[1])[0]
-    # the body: the mask opened by a disc of half the torso's radius (limbs fall away)
+    # the body's core: the mask opened by a disc of CORE x the torso's radius (limbs fall away)
     torso_r = float(np.max(s_rad[neck_k:])) if neck_k < len(spine) else float(rad.max())
     rho = max(1, int(round(CORE * torso_r)))
     disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * rho + 1, 2 * rho + 1))
