@@ -320,11 +320,22 @@ def shape_joints_for(mask: np.ndarray, template: Template, *, source: str = "") 
     """``{template joint: (x, y) mask pixels}`` found from the cut-out's shape
     (:func:`usdanim.fit.shape_joints.shape_joints`, the template's bone ratios);
     {} (the fit then places by the bounds) when the shape has no head and feet."""
-    from usdanim.fit.shape_joints import ratios_from_template, roles_to_names, shape_joints
+    from usdanim.fit.shape_joints import (
+        NEEDED_ROLES,
+        ratios_from_template,
+        roles_to_names,
+        shape_joints,
+    )
+    from usdanim.motion.joint_map import joint_roles
 
+    missing = sorted(set(NEEDED_ROLES) - set(joint_roles(template.skeleton).values()))
+    if missing:  # not a humanoid template: nothing to match a figure's joints to
+        log.info("%s: the template has no %s joint; placing by the outline's bounds",
+                 source, ", ".join(missing))  # fmt: skip
+        return {}
     try:
         found = shape_joints(mask, ratios_from_template(template))
-    except (ValueError, KeyError) as exc:
+    except ValueError as exc:
         log.warning("%s: no --joints, and none found from the cut-out's shape (%s); "
                     "placing by the outline's bounds", source, exc)  # fmt: skip
         return {}

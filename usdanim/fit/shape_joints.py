@@ -48,6 +48,7 @@ __all__ = [
     "WORK_HEIGHT",
     "PRUNE",
     "CORE",
+    "NEEDED_ROLES",
     "BodyRatios",
     "ShapeJoints",
     "ratios_from_template",
@@ -55,6 +56,9 @@ __all__ = [
     "roles_to_names",
 ]
 
+#: The template roles the joints are placed by (ratios_from_template needs them).
+NEEDED_ROLES = ("hips", "neck.0", "head", "upper_arm.L", "forearm.L", "hand.L", "thigh.L",
+                "thigh.R", "shin.L", "foot.L")  # fmt: skip
 #: The body's core: the mask opened by a disc of CORE x the torso's radius.
 CORE = 0.8
 #: Working height (pixels) of the figure's bounding box: the mask is scaled to it.
