@@ -336,8 +336,9 @@ def shape_joints_for(mask: np.ndarray, template: Template, *, source: str = "") 
     try:
         found = shape_joints(mask, ratios_from_template(template))
     except ValueError as exc:
-        log.warning("%s: no --joints, and none found from the cut-out's shape (%s); "
-                    "placing by the outline's bounds", source, exc)  # fmt: skip
+        say = log.info if "too small" in str(exc) else log.warning  # tiny: the fit says so
+        say("%s: no --joints, and none found from the cut-out's shape (%s); "
+            "placing by the outline's bounds", source, exc)  # fmt: skip
         return {}
     names = roles_to_names(found.joints, template.skeleton)
     low = sorted(k for k, c in found.confidence.items() if c < 0.5)
