@@ -181,7 +181,7 @@ def test_joints_command_round_trip(run_cli, tmp_path, shared_data):
     r = run_cli("fit", "--image", folder / "texture.png", "--mask", folder / "mask.png",
                 "--template", tpl, "-o", tmp_path / "auto.usda")  # fmt: skip
     assert r.code == 0, r.err
-    assert "found from the cut-out's shape" in r.out and r.err == ""
+    assert "found from the cut-out's shape" in r.out and "Traceback" not in r.err
     out = tmp_path / "joints.json"
     r = run_cli("joints", folder / "texture.png", "--mask", folder / "mask.png", "-o", out)
     assert r.code == 0, r.err

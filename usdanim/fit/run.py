@@ -316,6 +316,29 @@ def _checked_joints(
     return out
 
 
+#: Joints found from the shape re-pose the template only when they lie farther than this
+#: (mean, fraction of the outline's height) from the template's own joints placed by the
+#: outline's bounds: its own projection deviates 2.1 %, the nearest generated pose that
+#: differs (the sample figure in a T-pose, tests/test_shape_joints.py) 4.2 %.
+POSE_TOLERANCE = 0.03
+
+
+def _pose_deviation(template: Template, contour: np.ndarray, size, joints2d: dict) -> float:
+    """Mean distance of ``joints2d`` (pixels) from the template's joints placed by the
+    contour's bounds (step 1 without joints), over the contour's height."""
+    from usdanim.camera import PictureCamera
+
+    pts = np.asarray(template.points, dtype=np.float64)
+    joints = template.joint_positions()
+    root = int(np.flatnonzero(template.skeleton.parents < 0)[0])
+    cam = PictureCamera.fit_to_pixels(int(size[0]), int(size[1]), np.asarray(contour),
+                                      pts[:, :2], plane_z=float(joints[root, 2]))  # fmt: skip
+    px = cam.world_to_pixel(joints)
+    names = list(template.skeleton.names)
+    d = [np.linalg.norm(px[names.index(n)] - np.asarray(xy)) for n, xy in joints2d.items()]
+    return float(np.mean(d)) / max(float(np.ptp(np.asarray(contour)[:, 1])), 1.0)
+
+
 def shape_joints_for(mask: np.ndarray, template: Template, *, source: str = "") -> dict:
     """``{template joint: (x, y) mask pixels}`` found from the cut-out's shape
     (:func:`usdanim.fit.shape_joints.shape_joints`, the template's bone ratios);
@@ -411,6 +434,9 @@ def fit_picture(
         )  # fmt: skip
     elif auto_joints:
         joints2d = shape_joints_for(prepared.cutout.mask, tpl, source=str(image))
+        if joints2d and _pose_deviation(tpl, loop.points, size, joints2d) < POSE_TOLERANCE:
+            log.info("%s: the joints found match the template's own pose; not re-posed", image)
+            joints2d = None
     given = names = None
     if correspondences is not None:
         given, names = read_correspondences(correspondences, scale=pic.scale)
