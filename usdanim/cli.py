@@ -29,6 +29,7 @@ COMMANDS: tuple[str, ...] = (
     "usd2bvh",
     "template",
     "cutout",
+    "joints",
     "fit",
     "animate",
     "render",

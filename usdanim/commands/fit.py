@@ -40,6 +40,9 @@ character the template cannot represent (a four-legged figure on a two-legged
 template, IoU far below the usual); --force writes it anyway with a warning.
 --weights fitted binds the mesh with bone heat computed on the fitted shape
 instead of the template's weights.
+Without --joints they are found from the cut-out's shape (as usdanim joints
+does; a note says so). With a COCO file of several people, --person ID picks
+one by annotation id, else the one whose box lies under --rect.
 --correspondences takes {"correspondences": [{"name": "headTop", "vertex": N,
 "point": [x, y]}, ...]} (silhouette vertices and where they go on the outline).
 --from re-runs the fit from a stage written by usdanim fit, reusing its contour,
@@ -96,6 +99,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--joints", metavar="FILE", help="2D joints: our JSON, char_cfg.yaml or COCO keypoints JSON"
     )
     parser.add_argument(
+        "--person", type=int, metavar="ID",
+        help="COCO joints: the person's annotation id (default: the one under --rect)",
+    )  # fmt: skip
+    parser.add_argument(
         "--correspondences",
         metavar="JSON",
         help="silhouette vertices and their places on the outline",
@@ -125,6 +132,7 @@ _PER_PICTURE = (
     ("mask", "--mask", "<stem>_mask.png (mask.png in an AnimatedDrawings folder)"),
     ("rect", "--rect", None),
     ("joints", "--joints", "<stem>_joints.json or <stem>_joints.yaml (char_cfg.yaml)"),
+    ("person", "--person", None),
     ("correspondences", "--correspondences", None),
 )
 
@@ -227,6 +235,7 @@ def run(args: argparse.Namespace) -> int:
             joints=args.joints,
             correspondences=args.correspondences,
             weights=args.weights,
+            person=args.person,
         )
         if character.refusal is not None:
             if not args.force:
@@ -243,6 +252,11 @@ def run(args: argparse.Namespace) -> int:
         for key, path in files.items():
             if key != "stage":
                 print(f"wrote {path}")
+        if args.joints is None and args.from_stage is None:
+            print(
+                "note: no --joints given: the 2D joints were found from the cut-out's shape; "
+                "see them with `usdanim joints`, correct and pass them back with --joints"
+            )
         if args.verbose:
             total = sum(s for _, s in character.timings)
             steps = ", ".join(f"{step} {s:.2f} s" for step, s in character.timings)

@@ -304,10 +304,13 @@ def _checked_joints(
     scale: float,
     size: tuple[int, int],
     original: tuple[int, int],
+    person: int | None = None,
+    rect: tuple[int, int, int, int] | None = None,
 ) -> dict[str, tuple[float, float]]:
     from usdanim.fit.joints2d import joints_to_template, read_joints
 
-    kind, raw = read_joints(joints_path, picture=picture_name, size=original)
+    kind, raw = read_joints(joints_path, picture=picture_name, size=original, person=person,
+                            rect=rect)  # fmt: skip
     joints = joints_to_template(kind, raw, template.skeleton, path=joints_path)
     if len(joints) < 2:
         raise InputError(
@@ -329,6 +332,63 @@ def _checked_joints(
     return out
 
 
+#: Joints found from the shape re-pose the template only when they lie farther than this
+#: (mean, fraction of the outline's height) from the template's own joints placed by the
+#: outline's bounds: its own projection deviates 2.1 %, the nearest generated pose that
+#: differs (the sample figure in a T-pose, tests/test_shape_joints.py) 4.2 %.
+POSE_TOLERANCE = 0.03
+
+
+def _pose_deviation(template: Template, contour: np.ndarray, size, joints2d: dict) -> float:
+    """Mean distance of ``joints2d`` (pixels) from the template's joints placed by the
+    contour's bounds (step 1 without joints), over the contour's height."""
+    from usdanim.camera import PictureCamera
+
+    pts = np.asarray(template.points, dtype=np.float64)
+    joints = template.joint_positions()
+    root = int(np.flatnonzero(template.skeleton.parents < 0)[0])
+    cam = PictureCamera.fit_to_pixels(int(size[0]), int(size[1]), np.asarray(contour),
+                                      pts[:, :2], plane_z=float(joints[root, 2]))  # fmt: skip
+    px = cam.world_to_pixel(joints)
+    names = list(template.skeleton.names)
+    d = [np.linalg.norm(px[names.index(n)] - np.asarray(xy)) for n, xy in joints2d.items()]
+    return float(np.mean(d)) / max(float(np.ptp(np.asarray(contour)[:, 1])), 1.0)
+
+
+def shape_joints_for(mask: np.ndarray, template: Template, *, source: str = "") -> dict:
+    """``{template joint: (x, y) mask pixels}`` found from the cut-out's shape
+    (:func:`usdanim.fit.shape_joints.shape_joints`, the template's bone ratios);
+    {} (the fit then places by the bounds) when the shape has no head and feet."""
+    from usdanim.fit.shape_joints import (
+        NEEDED_ROLES,
+        ratios_from_template,
+        roles_to_names,
+        shape_joints,
+    )
+    from usdanim.motion.joint_map import joint_roles
+
+    missing = sorted(set(NEEDED_ROLES) - set(joint_roles(template.skeleton).values()))
+    if missing:  # not a humanoid template: nothing to match a figure's joints to
+        log.info("%s: the template has no %s joint; placing by the outline's bounds",
+                 source, ", ".join(missing))  # fmt: skip
+        return {}
+    try:
+        found = shape_joints(mask, ratios_from_template(template))
+    except ValueError as exc:
+        say = log.info if "too small" in str(exc) else log.warning  # tiny: the fit says so
+        say("%s: no --joints, and none found from the cut-out's shape (%s); "
+            "placing by the outline's bounds", source, exc)  # fmt: skip
+        return {}
+    names = roles_to_names(found.joints, template.skeleton)
+    low = sorted(k for k, c in found.confidence.items() if c < 0.5)
+    log.info(
+        "%s: no --joints given; %d 2D joints found from the cut-out's shape%s "
+        "(see them with `usdanim joints`, correct and pass them back with --joints)",
+        source, len(names), f", guessed: {', '.join(low)}" if low else "",
+    )  # fmt: skip
+    return names
+
+
 def fit_picture(
     image: str | os.PathLike[str],
     *,
@@ -343,6 +403,8 @@ def fit_picture(
     template_source: str | os.PathLike[str] | None = None,
     weights: str = "template",
     quality: bool = True,
+    auto_joints: bool = True,
+    person: int | None = None,
 ) -> FittedCharacter:
     """Fit a template to the character in ``image`` (the whole ``usdanim fit``, no writing).
 
@@ -356,6 +418,10 @@ def fit_picture(
         The cut-out (see :func:`usdanim.image.pipeline.prepare_picture`).
     joints
         Optional 2D joints file (our JSON, char_cfg.yaml, COCO keypoints).
+        Without it (and with ``auto_joints``) they are found from the cut-out's
+        shape (:func:`shape_joints_for`; ``usdanim fit`` says so).
+    person
+        A COCO file's person by annotation id (else the one under ``rect``).
     correspondences
         Optional correspondences JSON (module notes) replacing the automatic ones.
     texture
@@ -387,8 +453,14 @@ def fit_picture(
     joints2d = None
     if joints is not None:
         joints2d = _checked_joints(
-            joints, tpl, Path(image).name, pic.scale, size, tuple(pic.original_size)
-        )
+            joints, tpl, Path(image).name, pic.scale, size, tuple(pic.original_size),
+            person=person, rect=rect,
+        )  # fmt: skip
+    elif auto_joints:
+        joints2d = shape_joints_for(prepared.cutout.mask, tpl, source=str(image))
+        if joints2d and _pose_deviation(tpl, loop.points, size, joints2d) < POSE_TOLERANCE:
+            log.info("%s: the joints found match the template's own pose; not re-posed", image)
+            joints2d = None
     given = names = None
     if correspondences is not None:
         given, names = read_correspondences(correspondences, scale=pic.scale)
