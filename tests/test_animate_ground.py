@@ -127,6 +127,9 @@ def measure(character, out, path, text=None) -> tuple[np.ndarray, np.ndarray, fl
     ground, height = character_ground(character)
     above = (lowest_foot(out) - ground) / height
     contact = source_contacts(path, text)
+    # The stage's time codes are BVH frame numbers (leading calibration frames dropped).
+    stage = Usd.Stage.Open(str(out))
+    contact = contact[int(stage.GetStartTimeCode()) : int(stage.GetEndTimeCode()) + 1]
     assert len(contact) == len(above)
     return above, contact, height
 

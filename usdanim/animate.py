@@ -91,7 +91,7 @@ class AnimateOptions:
     in_place : bool
         Keep the root's height and rotation, drop its horizontal travel.
     up, facing : str
-        The capture's up axis and facing at its first frame
+        The capture's up axis and facing over its take
         (:data:`usdanim.motion.retarget.AXES` keys) or ``"auto"``.
     ground : float or None
         Height of the ground (metres); None: the character's lowest rest point.
@@ -103,6 +103,10 @@ class AnimateOptions:
     bake_points : bool
         Write a point cache instead of UsdSkel skinning (see
         :mod:`usdanim.usd.animated_stage`).
+    keep_rest_frames : bool
+        Keep the capture's leading calibration frames (a T/A pose the take pops
+        out of, :func:`usdanim.motion.rest_frames.leading_rest_frames`); by
+        default they are dropped (the clip starts after them).
     """
 
     fps: float | None = None
@@ -115,6 +119,7 @@ class AnimateOptions:
     ground_mode: str = "contact"
     joint_map: Mapping[str, str | None] | None = None
     bake_points: bool = False
+    keep_rest_frames: bool = False
 
     def __post_init__(self) -> None:
         from usdanim.convert import check_frame_options
@@ -347,6 +352,31 @@ def _frames(motion: Motion, options: AnimateOptions, name: str, fps: float | Non
     return resample_to(cut, frames, wanted, name=name)
 
 
+def _skip_rest_frames(source: Motion, options: AnimateOptions, name: str) -> AnimateOptions:
+    """``options`` with ``start`` past the capture's leading calibration frames, if any."""
+    from usdanim.motion.quat import forward_kinematics
+    from usdanim.motion.rest_frames import leading_rest_frames
+
+    _, positions = forward_kinematics(
+        source.rotations, source.translations, source.skeleton.parents
+    )
+    n_rest = leading_rest_frames(positions, source.frame_time)
+    first = 0 if options.start is None else options.start
+    last = source.n_frames - 1 if options.end is None else options.end
+    if n_rest == 0 or first >= n_rest or last < n_rest:
+        return options
+    log.info(
+        "%s: dropped %d leading calibration frame%s (%d..%d: a pose the take pops out of); "
+        "--keep-rest-frames keeps them",
+        name,
+        n_rest - first,
+        "" if n_rest - first == 1 else "s",
+        first,
+        n_rest - 1,
+    )
+    return replace(options, start=n_rest)
+
+
 def prepare_clip(
     template: Template,
     rest: Skeleton,
@@ -366,6 +396,8 @@ def prepare_clip(
 
     options = options or AnimateOptions()
     source = read_bvh(bvh_path).to_motion()
+    if not options.keep_rest_frames:
+        options = _skip_rest_frames(source, options, str(bvh_path))
     cut, times, tcps = _frames(source, options, str(bvh_path), fps)
     joint_map = map_joints(
         source.skeleton, rest, overrides=options.joint_map, source_label=bvh_path

@@ -26,6 +26,8 @@ __all__ = [
     "FIT_API",
     "PICTURE_CAMERA_NAME",
     "PLATE_NAME",
+    "SHOT_CAMERA_NAME",
+    "SHOT_PLATE_NAME",
     "CONTOURS_NAME",
     "ATTR_PICTURE_SOURCE",
     "ATTR_PICTURE_MASK",
@@ -93,6 +95,8 @@ PICTURE_API = "UsdanimPictureAPI"
 FIT_API = "UsdanimFitAPI"
 PICTURE_CAMERA_NAME = "Camera"  # /Picture/Camera
 PLATE_NAME = "Plate"  # /Picture/Plate, the card showing the inpainted background
+SHOT_CAMERA_NAME = "ShotCamera"  # /Picture/ShotCamera, framing the whole take (animate)
+SHOT_PLATE_NAME = "ShotPlate"  # /Picture/ShotPlate, the plate extended (mirrored) to the shot
 CONTOURS_NAME = "Contours"  # /Fit/Contours/<part>: BasisCurves drawing the contour loops
 ATTR_PICTURE_SOURCE = "usdanim:picture:source"
 ATTR_PICTURE_MASK = "usdanim:picture:mask"

@@ -30,8 +30,10 @@ of leg lengths and the feet are put on the ground (y = the character's lowest
 rest point, or --ground): by default per frame, through the frames where a
 foot is planted (--ground-mode contact: the capture's floor drift goes, jumps
 stay), or by one offset for the whole take (--ground-mode constant). The
-capture's up axis and facing are found from the motion (--up/--facing to say
-them). Time codes are BVH frame numbers at the BVH's frame rate (or --fps).
+capture's up axis and facing are found from the whole take (--up/--facing to
+say them); leading calibration frames (a T/A pose the take pops out of) are
+dropped (-v reports them; --keep-rest-frames keeps them). Time codes are BVH
+frame numbers at the BVH's frame rate (or --fps).
 Several --bvh: one stage each in the -o folder, or with --variants one stage
 with a 'motion' variant set.
 --bake-points writes time-sampled points on the Body instead of skinning,
@@ -83,7 +85,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         choices=_AXES,
         default="auto",
         metavar="AXIS",
-        help="where the capture faces at its first frame (auto, or an axis as for --up)",
+        help="where the capture faces over its take (auto, or an axis as for --up)",
     )
     parser.add_argument(
         "--ground",
@@ -97,6 +99,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="contact",
         help="feet on the ground per frame through the foot contacts (default), "
         "or by one constant offset for the whole take",
+    )
+    parser.add_argument(
+        "--keep-rest-frames",
+        action="store_true",
+        help="keep the capture's leading calibration frames (a T/A pose the take pops "
+        "out of; dropped by default, reported with -v)",
     )
     parser.add_argument(
         "--variants", action="store_true", help="several --bvh as a 'motion' variant set"
@@ -131,6 +139,7 @@ def run(args: argparse.Namespace) -> int:
         ground_mode=args.ground_mode,
         joint_map=overrides,
         bake_points=args.bake_points,
+        keep_rest_frames=args.keep_rest_frames,
     )
     result = animate(
         args.character,

@@ -20,8 +20,12 @@ EXAMPLES = """\
   usdanim render walk.usda -o sheet.png --contact-sheet 12 --view three-quarter --shadow
   usdanim render walk.usda -o still.png --frames 10 --view side
 
-Camera: --camera PATH, else the stage's /Picture/Camera or first camera, else --view
-front. Through a stage camera with a picture plate (a textured card under /Picture
+Camera: --camera PATH, else the stage's /Picture/ShotCamera (authored by 'usdanim
+animate' on a fitted character: the picture's camera widened to keep the whole
+character in view through the whole take, the plate mirrored beyond the picture),
+else /Picture/Camera or the first camera, else --view front. --frame picture
+looks through /Picture/Camera instead: the picture's own frame.
+Through a stage camera with a picture plate (a textured card under /Picture
 filling the view), the plate image is composited directly behind the character;
 --no-plate leaves it out (transparent PNG/EXR, grey MP4/GIF). Free views
 (--view front|side|back|three-quarter|orbit) frame the character over all rendered
@@ -80,6 +84,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--camera", metavar="PATH", help="camera prim to look through")
     parser.add_argument("--view", choices=VIEWS, help="a free camera instead of the stage's")
+    parser.add_argument(
+        "--frame",
+        choices=("take", "picture"),
+        default="take",
+        help="through a fitted character's cameras: the whole take in view (default) "
+        "or the picture's own frame",
+    )
     parser.add_argument("--size", type=_size, metavar="WxH", help="image size in pixels")
     parser.add_argument("--frames", type=_frames, metavar="A:B:STEP", help="time codes")
     parser.add_argument(
@@ -180,6 +191,7 @@ def run(args: argparse.Namespace) -> int:
         lit=not args.unlit,
         samples=args.samples,
         transparent=transparent,
+        frame=args.frame,
         source=args.stage,
     )
     check_not_input(args.output, session.inputs)  # e.g. the plate or a texture

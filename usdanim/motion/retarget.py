@@ -43,8 +43,8 @@ whole motion, at the ground (``ground``, default the target's lowest rest
 point) plus the feet's rest clearance above it. First of all the source is
 turned by one rotation ``C`` taking its up axis to +y (the median direction
 from its feet to its head over the motion, snapped to an axis) and its facing
-at the first frame to +z (from the thighs' left-right line, snapped), unless
-``up``/``facing`` are given.
+over the take to +z (the median of the per-frame directions from the thighs'
+left-right line, snapped), unless ``up``/``facing`` are given.
 """
 
 from __future__ import annotations
@@ -100,8 +100,8 @@ class RetargetOptions:
     Attributes
     ----------
     up, facing : str
-        The source's up axis and the direction its figure faces at its first
-        frame, as a key of :data:`AXES` (``x`` means ``+x``), or ``"auto"`` (the
+        The source's up axis and the direction its figure faces over the take,
+        as a key of :data:`AXES` (``x`` means ``+x``), or ``"auto"`` (the
         default: found from the motion). The source is turned so that these
         become +y and +z.
     in_place : bool

@@ -312,6 +312,97 @@ def _warn_behind_plate(stage: Usd.Stage, box: np.ndarray) -> None:
         )
 
 
+def _take_points(template: Template, clips: list[Clip], max_vertices: int = 4000) -> np.ndarray:
+    """(N, 3) the skinned mesh (every k-th vertex, at most ``max_vertices``) at every frame."""
+    from usdanim.skinning import skin_frames, skinning_matrices
+
+    step = max(1, -(-len(template.points) // max_vertices))
+    keep = np.arange(0, len(template.points), step)
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    extremes = []
+    for clip in clips:
+        world = clip.motion.world_matrices()
+        for a in range(0, len(world), _BAKE_CHUNK):
+            skin = skinning_matrices(template.bind_world, world[a : a + _BAKE_CHUNK])
+            frames = skin_frames(
+                template.points[keep], template.joint_indices[keep], template.joint_weights[keep],
+                skin,
+            )  # fmt: skip
+            flat = frames.reshape(-1, 3)
+            lo, hi = np.minimum(lo, flat.min(axis=0)), np.maximum(hi, flat.max(axis=0))
+            extremes.append(flat[np.argmin(flat, axis=0)])
+            extremes.append(flat[np.argmax(flat, axis=0)])
+    return np.concatenate(extremes) if extremes else np.zeros((0, 3))
+
+
+def _plate_texture(stage: Usd.Stage) -> Sdf.AssetPath | None:
+    """The file of the UsdUVTexture on the picture's plate card (None: no plate)."""
+    from pxr import UsdShade
+
+    plate = stage.GetPrimAtPath(f"{names.PICTURE_PATH}/{names.PLATE_NAME}")
+    if not plate:
+        return None
+    material, _ = UsdShade.MaterialBindingAPI(plate).ComputeBoundMaterial()
+    if not material:
+        return None
+    for prim in Usd.PrimRange(material.GetPrim()):
+        shader = UsdShade.Shader(prim)
+        if shader and shader.GetIdAttr().Get() == "UsdUVTexture":
+            value = shader.GetInput("file").Get() if shader.GetInput("file") else None
+            if value is not None and value.path:
+                return value
+    return None
+
+
+def _author_shot(stage: Usd.Stage, template: Template, clips: list[Clip]) -> None:
+    """``<picture>/ShotCamera`` framing the whole take, and ``ShotPlate`` behind it.
+
+    For a character with a picture camera (a fitted character): the picture
+    camera widened and shifted to the union of the picture and the take's
+    screen bounds plus a margin (:mod:`usdanim.framing`); the plate card
+    extended to fill it, its texture mirrored beyond the picture (UsdUVTexture
+    ``wrap = mirror``), a centimetre behind the picture's own plate. Nothing
+    for a character without a picture.
+    """
+    from usdanim.framing import screen_bounds, shot_camera, shot_window
+    from usdanim.usd.picture import (
+        PLATE_OFFSET,
+        define_picture_camera,
+        define_plate,
+        read_picture_record,
+    )
+
+    camera_path = f"{names.PICTURE_PATH}/{names.PICTURE_CAMERA_NAME}"
+    if not stage.GetPrimAtPath(camera_path) or not stage.GetPrimAtPath(names.FIT_PATH):
+        return
+    try:
+        picture = read_picture_record(stage).camera
+    except InputError:
+        return
+    if float(UsdGeom.GetStageMetersPerUnit(stage)) != 1.0:
+        return  # our layout is metres; another stage keeps its own cameras
+    points = _take_points(template, clips)
+    bounds = screen_bounds(picture, points) if len(points) else None
+    window = shot_window(picture.width, picture.height, bounds)
+    shot = shot_camera(picture, window)
+    define_picture_camera(stage, shot, f"{names.PICTURE_PATH}/{names.SHOT_CAMERA_NAME}")
+    log.info(
+        "shot camera: picture pixels x %d..%d, y %d..%d (the picture is %dx%d)",
+        window[0], window[2], window[1], window[3], picture.width, picture.height,
+    )  # fmt: skip
+    texture = _plate_texture(stage)
+    if texture is None:
+        return
+    x0, y0, x1, y1 = window
+    # Corners BL, BR, TR, TL of the shot in picture pixels, as st of the picture's texture.
+    px = np.array([[x0, y1], [x1, y1], [x1, y0], [x0, y0]], dtype=np.float64)
+    st = np.stack([px[:, 0] / picture.width, 1.0 - px[:, 1] / picture.height], axis=1)
+    define_plate(
+        stage, shot, texture.path, f"{names.PICTURE_PATH}/{names.SHOT_PLATE_NAME}",
+        offset=PLATE_OFFSET + 0.01, st=st, wrap="mirror", material_name="ShotPlateMaterial",
+    )  # fmt: skip
+
+
 def _unskin(body: Usd.Prim) -> None:
     for name in _SKIN_PROPERTIES:
         if body.HasProperty(name):
@@ -407,6 +498,7 @@ def write_animated_stage(
     stage.SetEndTimeCode(last)
     box = _extent(template, clips)
     _warn_behind_plate(stage, box)
+    _author_shot(stage, template, clips)
     UsdGeom.Boundable(root).CreateExtentAttr().Set(Vt.Vec3fArray.FromNumpy(box.astype(np.float32)))
     if stage.GetPrimAtPath(anim_path):
         stage.RemovePrim(anim_path)

@@ -134,9 +134,17 @@ def define_plate(
     path: str | None = None,
     *,
     offset: float = PLATE_OFFSET,
+    st: np.ndarray | None = None,
+    wrap: str = "clamp",
+    material_name: str = "PlateMaterial",
 ) -> UsdGeom.Mesh:
     """A card filling the camera's view, ``offset`` metres behind the picture plane,
-    textured with ``plate_asset`` (an unlit UsdPreviewSurface: emissive texture)."""
+    textured with ``plate_asset`` (an unlit UsdPreviewSurface: emissive texture).
+
+    ``st`` (4, 2): the texture coordinates of the corners (bottom-left,
+    bottom-right, top-right, top-left; default the whole image once), read
+    with ``wrap`` (UsdUVTexture's wrapS/wrapT) outside [0, 1]; the material is
+    ``<picture>/Looks/<material_name>``."""
     if not plate_asset:
         raise ValueError("plate_asset must be a file path")
     path = path or f"{names.PICTURE_PATH}/{names.PLATE_NAME}"
@@ -151,19 +159,20 @@ def define_plate(
     )
     mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
     mesh.CreateDoubleSidedAttr(False)
-    st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(
+    primvar = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(
         "st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex
     )
     # UsdUVTexture's t runs from the bottom of the image (t = 0) to its top (t = 1)
-    st.Set(Vt.Vec2fArray([(0, 0), (1, 0), (1, 1), (0, 1)]))
+    corners_st = [(0, 0), (1, 0), (1, 1), (0, 1)] if st is None else np.asarray(st).tolist()
+    primvar.Set(Vt.Vec2fArray([Gf.Vec2f(*map(float, c)) for c in corners_st]))
 
     looks = f"{names.PICTURE_PATH}/{names.LOOKS_NAME}"
     UsdGeom.Scope.Define(stage, Sdf.Path(looks))
-    material = UsdShade.Material.Define(stage, Sdf.Path(f"{looks}/PlateMaterial"))
+    material = UsdShade.Material.Define(stage, Sdf.Path(f"{looks}/{material_name}"))
     surface = UsdShade.Shader.Define(stage, material.GetPath().AppendChild("Surface"))
     surface.CreateIdAttr("UsdPreviewSurface")
     rgb = define_uv_texture(stage, material.GetPath(), plate_asset, reader_name="StReader",
-                            texture_name="PlateTexture", wrap="clamp")  # fmt: skip
+                            texture_name="PlateTexture", wrap=wrap)  # fmt: skip
     surface.CreateInput("emissiveColor", Sdf.ValueTypeNames.Color3f).ConnectToSource(rgb)
     surface.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(0, 0, 0))
     surface.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(1.0)

@@ -11,8 +11,14 @@
 
 Choices (documented in ``usdanim render --help``):
 
-- **Camera**: ``camera`` (a prim path), else ``/Picture/Camera`` when the
-  stage has it, else its first camera, else the free ``front`` view. Free
+- **Camera**: ``camera`` (a prim path), else (``frame="take"``, the default)
+  ``/Picture/ShotCamera`` when the stage has it (``usdanim animate`` authors
+  it: the picture's camera framing the whole take, :mod:`usdanim.framing`),
+  else ``/Picture/Camera`` when the stage has it (``frame="picture"``: the
+  picture's own frame), else its first camera, else the free ``front`` view.
+  Through the shot camera the default size keeps the picture's pixel scale
+  and the plate is the extended ``ShotPlate`` card (mirrored beyond the
+  picture); through any other camera that card is left out. Free
   views (:mod:`usdanim.render.camera_views`) frame the meshes' points over
   (up to 60 of) the ``times`` and leave everything under ``/Picture`` out.
 - **Plate**: through a stage camera, the plate is the textured mesh under
@@ -40,17 +46,23 @@ import numpy as np
 from pxr import Usd
 
 from usdanim.errors import InputError
-from usdanim.names import PICTURE_PATH
+from usdanim.names import PICTURE_PATH, PLATE_NAME, SHOT_CAMERA_NAME, SHOT_PLATE_NAME
 from usdanim.render.camera_views import camera_relative_light, view_camera
 from usdanim.render.shade import GroundShadow, Light, render
 from usdanim.usd.evaluate import StageScene, list_cameras, read_camera, time_range, y_up_matrix
 
-__all__ = ["RenderSession", "DEFAULT_LONG_SIDE", "PICTURE_CAMERA"]
+__all__ = ["RenderSession", "DEFAULT_LONG_SIDE", "PICTURE_CAMERA", "SHOT_CAMERA", "FRAMES"]
 
 log = logging.getLogger(__name__)
 
 DEFAULT_LONG_SIDE = 512
 PICTURE_CAMERA = PICTURE_PATH + "/Camera"
+SHOT_CAMERA = f"{PICTURE_PATH}/{SHOT_CAMERA_NAME}"
+_SHOT_PLATE = f"{PICTURE_PATH}/{SHOT_PLATE_NAME}"
+_PLATE = f"{PICTURE_PATH}/{PLATE_NAME}"
+#: ``frame`` choices: the whole take (the shot camera) or the picture's own frame.
+FRAMES = ("take", "picture")
+_MAX_SIDE = 4096
 _BOUNDS_FRAMES = 60  # frames sampled for the bounds of free views and the ground
 
 
@@ -74,6 +86,9 @@ class RenderSession:
         Plate compositing, ground shadow, lighting, supersampling factor.
     transparent
         Nothing behind the character is transparent (else the caller flattens).
+    frame
+        Without ``camera``/``view``: ``"take"`` (the shot camera, when the
+        stage has one) or ``"picture"`` (the picture's camera); see the notes.
     source
         The stage's file, for messages.
     """
@@ -91,6 +106,7 @@ class RenderSession:
         lit: bool = True,
         samples: int = 2,
         transparent: bool = True,
+        frame: str = "take",
         source: str | None = None,
     ) -> None:
         self.stage = stage
@@ -111,15 +127,24 @@ class RenderSession:
         picture = [m for m in self.scene.meshes if m.in_picture]
         self.skip: set[str] = set()
 
+        if frame not in FRAMES:
+            raise ValueError(f"frame must be one of {FRAMES}, got {frame!r}")
         if view is None and camera is None:
             cams = list_cameras(stage)
-            camera = PICTURE_CAMERA if PICTURE_CAMERA in cams else (cams[0] if cams else None)
+            ordered = ([SHOT_CAMERA] if frame == "take" else []) + [PICTURE_CAMERA]
+            ordered += [c for c in cams if c != SHOT_CAMERA]
+            camera = next((c for c in ordered if c in cams), None)
             if camera is None:
                 view = "front"
                 log.info("the stage has no camera: using the free front view")
         self.view, self.camera_path = view, camera
         self.background: np.ndarray | None = None
-        plate_mesh = next((m for m in picture if m.surface.texture is not None), None)
+        # The extended plate belongs to the shot camera; the picture's own card to the others.
+        shot_plate = camera == SHOT_CAMERA and _has_mesh(picture, _SHOT_PLATE)
+        self.skip.add(_PLATE if shot_plate else _SHOT_PLATE)
+        plate_mesh = next(
+            (m for m in picture if m.surface.texture is not None and m.path not in self.skip), None
+        )
 
         if view is not None:
             self.skip |= {m.path for m in picture}
@@ -129,7 +154,7 @@ class RenderSession:
             if size is None:
                 if plate_mesh is not None:  # the picture's size, with or without the plate
                     th, tw = plate_mesh.surface.texture.shape[:2]
-                    size = (tw, th)
+                    size = _shot_size(stage, camera, (tw, th))
                 else:
                     a = cam0.aperture_aspect
                     long = DEFAULT_LONG_SIDE
@@ -164,16 +189,35 @@ class RenderSession:
         tol = np.array([1.0 / width, 1.0 / height])  # half a pixel in NDC units
         if not (np.abs(lo + 1) <= tol).all() or not (np.abs(hi - 1) <= tol).all():
             return False
-        # st must be the affine image of NDC: s = (x + 1) / 2, t = (y + 1) / 2 at every corner.
+        # st must be an affine image of NDC, upright: s = a x + b, t = c y + d (a, c > 0);
+        # the picture's own card has s = (x + 1) / 2, t = (y + 1) / 2 (the shot's runs past).
         used = ndc[plate_mesh.faces].reshape(-1, 2)
         st = plate_mesh.uv.reshape(-1, 2)
-        return bool(np.allclose(st, (used + 1) / 2, atol=0.01))
+        fits = []
+        for k in range(2):
+            design = np.stack([used[:, k], np.ones(len(used))], axis=1)
+            coef, *_ = np.linalg.lstsq(design, st[:, k], rcond=None)
+            if coef[0] <= 0 or not np.allclose(design @ coef, st[:, k], atol=0.01 * coef[0]):
+                return False
+            fits.append(coef)
+        self._plate_st = np.array(fits)  # (2, 2): st = scale * ndc + offset per axis
+        return True
 
     def _plate_image(self, plate_mesh) -> np.ndarray:
         import cv2
 
+        from usdanim.render.shade import sample_texture
+
         tex = plate_mesh.surface.texture
         width, height = self.size
+        fit = getattr(self, "_plate_st", np.array([[0.5, 0.5], [0.5, 0.5]]))
+        if not np.allclose(fit, 0.5, atol=1e-6):  # a card running past its image (the shot's)
+            x = (np.arange(width) + 0.5) / width * 2 - 1
+            y = 1 - (np.arange(height) + 0.5) / height * 2
+            xx, yy = np.meshgrid(x, y)
+            s_, t_ = fit[0, 0] * xx + fit[0, 1], fit[1, 0] * yy + fit[1, 1]
+            rgb = sample_texture(tex, s_.ravel(), t_.ravel(), plate_mesh.surface.wrap)
+            return rgb.reshape(height, width, -1).astype(tex.dtype)
         if tex.shape[1] == width and tex.shape[0] == height:
             return tex
         shrink = width < tex.shape[1] or height < tex.shape[0]
@@ -238,3 +282,29 @@ class RenderSession:
             shadow=self.shadow,
         )
         return result.rgba
+
+
+def _has_mesh(meshes, path: str) -> bool:
+    return any(m.path == path for m in meshes)
+
+
+def _shot_size(stage: Usd.Stage, camera: str, picture_size: tuple[int, int]) -> tuple[int, int]:
+    """The image size through ``camera`` at the picture's pixel scale.
+
+    ``picture_size`` is the plate's (the picture's) size, seen whole by
+    ``/Picture/Camera``; the shot camera's apertures are scaled from it (its
+    long side at most 4096 pixels). Other cameras: ``picture_size``.
+    """
+    from pxr import UsdGeom
+
+    pic, cam = stage.GetPrimAtPath(PICTURE_CAMERA), stage.GetPrimAtPath(camera)
+    if camera != SHOT_CAMERA or not pic or not cam:
+        return picture_size
+    a, b = UsdGeom.Camera(pic), UsdGeom.Camera(cam)
+    ph, pv = a.GetHorizontalApertureAttr().Get(), a.GetVerticalApertureAttr().Get()
+    sh, sv = b.GetHorizontalApertureAttr().Get(), b.GetVerticalApertureAttr().Get()
+    if not (ph and pv and sh and sv):
+        return picture_size
+    w, h = picture_size[0] * sh / ph, picture_size[1] * sv / pv
+    shrink = min(1.0, _MAX_SIDE / max(w, h))
+    return max(1, round(w * shrink)), max(1, round(h * shrink))
