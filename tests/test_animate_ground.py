@@ -187,9 +187,11 @@ def test_constant_mode_is_one_offset_and_keeps_the_drift(
     assert r.code == 0, r.err
     assert run_cli("animate", builtin_stage, "--bvh", path, "-o", contact_out).code == 0
     source_hips = world_positions(parse(path))[:, 0, 1]
-    design = np.stack([source_hips, np.ones_like(source_hips)], axis=1)
     for out, affine in ((constant, True), (contact_out, False)):
         hips = usd_hips(out)[:, 1]
+        first = int(Usd.Stage.Open(str(out)).GetStartTimeCode())  # after calibration frames
+        take = source_hips[first : first + len(hips)]
+        design = np.stack([take, np.ones_like(take)], axis=1)
         fit, *_ = np.linalg.lstsq(design, hips, rcond=None)
         residual = np.abs(design @ fit - hips).max()
         if affine:

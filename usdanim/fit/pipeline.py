@@ -42,7 +42,14 @@ from usdanim.fit.polyline import as_loop, points_at, signed_area
 from usdanim.fit.silhouette import outer_silhouette_loop
 from usdanim.fit.skeleton_fit import JointBinding, apply_binding, bind_joints
 from usdanim.fit.skin import keep_orientation, prepare_skin_fit
-from usdanim.fit.thickness import Thickness, adjust_depth, bone_distances, thickness_ratios
+from usdanim.fit.thickness import (
+    Thickness,
+    adjust_depth,
+    bone_distances,
+    head_weights,
+    round_head,
+    thickness_ratios,
+)
 
 __all__ = [
     "FitOptions",
@@ -436,6 +443,9 @@ def fit_template(
     th = thickness_ratios(d0, d1, parents, min_distance=1e-3 * template.height)
     new_wp, new_joints = adjust_depth(wp, fitted_xy, joints, joints_xy, parents, idx, wts,
                                       th.ratio, depth_origin=plane_z)  # fmt: skip
+    head_w = head_weights(template.skeleton, idx, wts)
+    if head_w is not None:  # a head as deep as it is drawn wide
+        new_wp = round_head(new_wp, head_w)
 
     bind = np.array(template.bind_world, dtype=np.float64)
     bind[:, 3, :3] = new_joints

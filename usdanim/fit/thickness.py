@@ -35,6 +35,13 @@ has no natural origin, so we scale each joint's depth offset from
 ``depth_origin`` (default: the depth of the first root joint) by its own ratio,
 ``z'_j = z_0 + r_j (z_j - z_0)``.
 
+The head (:func:`round_head`): a head is round, but equations (1)-(3) only
+scale the template head's depth by the change of its mean silhouette
+distance, so a big drawn head becomes a flat disc front to back. After
+them, the depth of the head's vertices (their weight on the head joint and
+its descendants) is scaled about the head's middle so that its depth equals
+its drawn width, blended by that weight so the neck stays continuous.
+
 Guards: a bone with no silhouette vertex, or with ``D`` below ``min_distance``,
 has no measured ratio; it inherits its parent's (roots: 1). Ratios are
 clamped to ``clamp`` so one bad correspondence cannot blow a limb up.
@@ -53,7 +60,12 @@ __all__ = [
     "thickness_ratios",
     "adjust_depth",
     "vertex_ratios",
+    "head_weights",
+    "round_head",
 ]
+
+#: Limits of the factor :func:`round_head` scales a head's depth by.
+HEAD_SCALE_LIMITS = (0.25, 4.0)
 
 
 @dataclass(frozen=True)
@@ -264,3 +276,52 @@ def vertex_ratios(
     weighted[rows] = True
     out[~weighted] = 1.0
     return out
+
+
+def head_weights(
+    skeleton, joint_indices: np.ndarray, joint_weights: np.ndarray
+) -> np.ndarray | None:
+    """(V,) each vertex's skin weight on the head joint (its ``head`` role) and its descendants.
+
+    None when the skeleton has no joint with the head role.
+    """
+    from usdanim.motion.joint_map import joint_roles
+
+    roles = joint_roles(skeleton)
+    names = [n for n, r in roles.items() if r == "head"]
+    if not names:
+        return None
+    inside = np.zeros(skeleton.n_joints, dtype=bool)
+    inside[list(skeleton.names).index(names[0])] = True
+    parents = np.asarray(skeleton.parents)
+    for j in range(skeleton.n_joints):  # parents come first
+        if parents[j] >= 0 and inside[parents[j]]:
+            inside[j] = True
+    idx = np.asarray(joint_indices, dtype=np.int64)
+    w = np.asarray(joint_weights, dtype=np.float64)
+    return (w * inside[idx]).sum(axis=1)
+
+
+def round_head(points: np.ndarray, head_weight: np.ndarray, *, core: float = 0.5) -> np.ndarray:
+    """(V, 3) points whose head is as deep as it is wide (see the module notes).
+
+    ``points`` (V, 3) world metres after the fit; ``head_weight`` (V,) from
+    :func:`head_weights`. Width and depth are the x and z extents of the
+    vertices with a head weight of at least ``core``; each vertex's depth
+    offset from the middle of that depth range is scaled by
+    ``1 + weight * (width / depth - 1)`` (the factor clamped to
+    :data:`HEAD_SCALE_LIMITS`). Unchanged when there is no such vertex.
+    """
+    p = np.array(points, dtype=np.float64)
+    w = np.clip(np.asarray(head_weight, dtype=np.float64), 0.0, 1.0)
+    sel = w >= core
+    if sel.sum() < 4:
+        return p
+    width = float(np.ptp(p[sel, 0]))
+    depth = float(np.ptp(p[sel, 2]))
+    if width <= 0 or depth <= 0:
+        return p
+    k = float(np.clip(width / depth, *HEAD_SCALE_LIMITS))
+    middle = (p[sel, 2].min() + p[sel, 2].max()) / 2.0
+    p[:, 2] = middle + (p[:, 2] - middle) * (1.0 + w * (k - 1.0))
+    return p
