@@ -134,9 +134,19 @@ def _outline_distance(mask: np.ndarray, px: np.ndarray) -> np.ndarray:
     return d[y, x]
 
 
+def _side(points, faces, side_cos=0.34):
+    """(F,) bool: faces more than acos(side_cos) from the view axis (world normals)."""
+    n = np.cross(
+        points[faces[:, 1]] - points[faces[:, 0]], points[faces[:, 2]] - points[faces[:, 0]]
+    )
+    return np.abs(n[:, 2]) < side_cos * np.linalg.norm(n, axis=1)
+
+
 def _corners(atlas, faces, points, which):
-    """Pixel positions and UVs of the corners of faces with ``face_panel == which``."""
-    sel = np.flatnonzero(atlas.face_panel == which)
+    """Pixel positions and UVs of the corners of faces with ``face_panel == which``
+    (side faces left out: they read their nearest front vertex, see test_side_faces...)."""
+    side = _side(points, faces) & (atlas.face_panel != HEAD_BACK)
+    sel = np.flatnonzero((atlas.face_panel == which) & ~side)
     uv = atlas.corner_uv()[sel].reshape(-1, 2)
     px = CAMERA.world_to_pixel(points[faces[sel].ravel()])
     return sel, px, uv
@@ -372,3 +382,35 @@ def test_usd_reads_the_face_varying_uvs(case, tmp_path):
     back = read_picture(png).rgb
     assert back.shape == atlas.image.shape
     assert np.abs(back - atlas.image).max() <= 0.5 / 255 + 1e-6
+
+
+def test_side_faces_read_their_nearest_front_vertex(case):
+    """A side face's corner shows the front panel at the projection of a vertex of a face turned
+    to (or from) the camera close to it on the surface: within twice its straight-line
+    distance to the nearest such vertex plus the longest edge (geodesic >= straight line)."""
+    from scipy.spatial import cKDTree
+
+    points, faces, head, picture, mask, atlas = case
+    side = _side(points, faces) & (atlas.face_panel != HEAD_BACK)
+    assert side.sum() > 100
+    anchors = np.unique(faces[~side].ravel())
+    tree = cKDTree(points[anchors])
+    corners = faces[side].ravel()
+    colours = _atlas_at(atlas, atlas.corner_uv()[side].reshape(-1, 2))
+    near, _ = tree.query(points[corners])
+    edge = max(np.linalg.norm(points[faces[:, a]] - points[faces[:, b]], axis=1).max()
+               for a, b in ((0, 1), (1, 2), (2, 0)))  # fmt: skip
+    # the front panel (the back one is its copy) at the anchors' projections
+    front = atlas.panel("front")
+    aw, ah = atlas.size
+    apx = CAMERA.world_to_pixel(points[anchors])
+    s = (front.rect[0] + apx[:, 0] - front.origin[0]) / aw
+    t = 1.0 - (front.rect[1] + apx[:, 1] - front.origin[1]) / ah
+    anchor_colours = _atlas_at(atlas, np.column_stack([s, t]))
+    bad = 0
+    for v, colour, d in zip(corners, colours, near, strict=True):
+        around = tree.query_ball_point(points[v], 2 * d + edge)
+        if np.abs(anchor_colours[around] - colour).max(axis=1).min() > 1e-3:
+            bad += 1
+    print(f"side faces: {side.sum()}, corners not from a nearby front vertex: {bad}")
+    assert bad == 0

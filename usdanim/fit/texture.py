@@ -60,6 +60,18 @@ Euclidean distance transform with labels), the result is blurred lightly
 put back unblurred. If the head does not touch the outline (a figure with its
 hands over its head), the ring is the head region's own boundary instead.
 
+Sides: colour from the nearest front texels along the surface
+-------------------------------------------------------------
+A face nearly edge-on to the picture camera (a limb's side, a foot's sole or
+top, the rim of the head) covers a sliver of the picture, so its own
+projection stretches that sliver (the outline's ink, the band's fill) along
+the depth: stripes and slabs as soon as it turns to the viewer. Such *side*
+faces (|n_z| of the world normal below ``side_cos``) keep their panel, but
+each corner reads the picture at the projection of its nearest vertex along
+the surface (Dijkstra over the mesh edges, metres) that belongs to a face
+turned clearly towards or away from the camera: the colour of the front just
+inside the outline, continued around the side.
+
 Reducing the stretching at the silhouette (the paper's limitation)
 ------------------------------------------------------------------
 Near the outline the fitted mesh turns edge-on: a thin sliver of picture
@@ -148,12 +160,19 @@ class TextureOptions:
         the head region's area (0.1: about a fifth of a round head's radius).
     hair_blur
         Sigma of the blur of the back of the head, same unit.
+    side_cos
+        A face whose world normal is more than ``acos(side_cos)`` from the
+        view axis (|n_z| below it: about 70 degrees) is a *side* face: its
+        corners read the picture at their nearest (along the surface) vertex
+        of a face turned towards or away from the camera, not at their own
+        projection (see the module notes). 0: no side faces.
     """
 
     band: float | None = None
     pad: int | None = None
     hair_ring: float = 0.1
     hair_blur: float = 0.03
+    side_cos: float = 0.34
 
     def __post_init__(self) -> None:
         if self.band is not None and not (math.isfinite(self.band) and self.band >= 0):
@@ -162,6 +181,8 @@ class TextureOptions:
             raise ValueError(f"pad must be a whole number >= 1, got {self.pad}")
         if not (self.hair_ring > 0 and self.hair_blur >= 0):
             raise ValueError("hair_ring must be > 0 and hair_blur >= 0")
+        if not 0 <= self.side_cos < 1:
+            raise ValueError(f"side_cos must be in [0, 1), got {self.side_cos}")
 
 
 @dataclass(frozen=True)
@@ -278,6 +299,44 @@ def head_vertex_mask(
     idx = np.asarray(joint_indices, dtype=np.int64)
     w = np.asarray(joint_weights, dtype=np.float64)
     return (w * inside[idx]).sum(axis=1) >= threshold
+
+
+def _side_faces(points: np.ndarray, faces: np.ndarray, side_cos: float) -> np.ndarray:
+    """(F,) bool: faces whose unit world normal has |z| below ``side_cos``."""
+    n = np.cross(
+        points[faces[:, 1]] - points[faces[:, 0]], points[faces[:, 2]] - points[faces[:, 0]]
+    )
+    length = np.linalg.norm(n, axis=1)
+    nz = np.abs(n[:, 2]) / np.where(length > 0, length, 1.0)
+    return (nz < side_cos) & (length > 0)
+
+
+def _nearest_front_pixels(
+    points: np.ndarray, faces: np.ndarray, side: np.ndarray, px: np.ndarray
+) -> np.ndarray:
+    """(V, 2) the projection of each vertex's nearest (along the mesh edges) non-side vertex.
+
+    A non-side vertex is a corner of a face that is not a side face; vertices
+    that reach none keep their own projection.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    out = px.copy()
+    if not side.any():
+        return out
+    anchors = np.zeros(len(points), dtype=bool)
+    anchors[faces[~side].ravel()] = True
+    if not anchors.any():
+        return out
+    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    length = np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1) + 1e-12
+    graph = coo_matrix((length, (edges[:, 0], edges[:, 1])), shape=(len(points),) * 2).tocsr()
+    _, _, source = dijkstra(graph, directed=False, indices=np.flatnonzero(anchors),
+                            min_only=True, return_predecessors=True)  # fmt: skip
+    reached = source >= 0
+    out[reached] = px[source[reached]]
+    return out
 
 
 # -- image operations -----------------------------------------------------------
@@ -544,17 +603,22 @@ def build_texture(
     image = np.ascontiguousarray(np.concatenate(columns, axis=1), dtype=np.float32)
     aw, ah = image.shape[1], image.shape[0]
 
-    # Face-varying UVs: one entry per (panel, vertex) pair that some corner uses.
+    # Face-varying UVs: one entry per (panel, vertex, side or not) that some corner uses.
     n_vert = len(pts)
-    keys = panel_of_face.astype(np.int64)[:, None] * n_vert + tri
+    side = _side_faces(pts, tri, opts.side_cos) & (panel_of_face != HEAD_BACK)
+    px_side = _nearest_front_pixels(pts, tri, side, px)
+    slot = panel_of_face.astype(np.int64) + np.where(side, len(panels), 0)
+    keys = slot[:, None] * n_vert + tri
     used, inverse = np.unique(keys.ravel(), return_inverse=True)
-    panel_idx, vert = np.divmod(used, n_vert)
+    slot_idx, vert = np.divmod(used, n_vert)
+    panel_idx = slot_idx % len(panels)
+    where = np.where((slot_idx >= len(panels))[:, None], px_side[vert], px[vert])
     ax = np.array([p.rect[0] for p in panels], dtype=np.float64)[panel_idx]
     ay = np.array([p.rect[1] for p in panels], dtype=np.float64)[panel_idx]
     ox = np.array([p.origin[0] for p in panels], dtype=np.float64)[panel_idx]
     oy = np.array([p.origin[1] for p in panels], dtype=np.float64)[panel_idx]
-    s = (ax + px[vert, 0] - ox) / aw
-    t = 1.0 - (ay + px[vert, 1] - oy) / ah
+    s = (ax + where[:, 0] - ox) / aw
+    t = 1.0 - (ay + where[:, 1] - oy) / ah
     uv = np.column_stack([s, t])
     uv_indices = inverse.reshape(tri.shape).astype(np.int64)
     for arr in (image, uv, uv_indices, panel_of_face):
