@@ -40,7 +40,9 @@ scale the template head's depth by the change of its mean silhouette
 distance, so a big drawn head becomes a flat disc front to back. After
 them, the depth of the head's vertices (their weight on the head joint and
 its descendants) is scaled about the head's middle so that its depth equals
-its drawn width, blended by that weight so the neck stays continuous.
+its drawn size (the smaller of its drawn width and height: pigtails, ears or
+a crown widen or heighten a drawn head, rarely both), blended by that weight
+so the neck stays continuous.
 
 Guards: a bone with no silhouette vertex, or with ``D`` below ``min_distance``,
 has no measured ratio; it inherits its parent's (roots: 1). Ratios are
@@ -306,8 +308,9 @@ def round_head(points: np.ndarray, head_weight: np.ndarray, *, core: float = 0.5
     """(V, 3) points whose head is as deep as it is wide (see the module notes).
 
     ``points`` (V, 3) world metres after the fit; ``head_weight`` (V,) from
-    :func:`head_weights`. Width and depth are the x and z extents of the
-    vertices with a head weight of at least ``core``; each vertex's depth
+    :func:`head_weights`. The head's drawn size is the smaller of the x and
+    y extents, its depth the z extent, of the vertices with a head weight of
+    at least ``core``; each vertex's depth
     offset from the middle of that depth range is scaled by
     ``1 + weight * (width / depth - 1)`` (the factor clamped to
     :data:`HEAD_SCALE_LIMITS`). Unchanged when there is no such vertex.
@@ -317,7 +320,9 @@ def round_head(points: np.ndarray, head_weight: np.ndarray, *, core: float = 0.5
     sel = w >= core
     if sel.sum() < 4:
         return p
-    width = float(np.ptp(p[sel, 0]))
+    # The drawn size: the smaller of the head's width and height (pigtails, ears or a
+    # crown widen or heighten a drawn head, not both), the depth it is given.
+    width = min(float(np.ptp(p[sel, 0])), float(np.ptp(p[sel, 1])))
     depth = float(np.ptp(p[sel, 2]))
     if width <= 0 or depth <= 0:
         return p
