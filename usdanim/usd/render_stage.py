@@ -140,8 +140,8 @@ class RenderSession:
         self.view, self.camera_path = view, camera
         self.background: np.ndarray | None = None
         # The extended plate belongs to the shot camera; the picture's own card to the others.
-        shot_plate = camera == SHOT_CAMERA and _has_mesh(picture, _SHOT_PLATE)
-        self.skip.add(_PLATE if shot_plate else _SHOT_PLATE)
+        if _has_mesh(picture, _SHOT_PLATE):
+            self.skip.add(_PLATE if camera == SHOT_CAMERA else _SHOT_PLATE)
         plate_mesh = next(
             (m for m in picture if m.surface.texture is not None and m.path not in self.skip), None
         )
