@@ -68,9 +68,10 @@ def test_bad_arguments():
 # -- grain (issue 13): pictures with a grainy background and an antialiased ink outline ------
 
 
-def grainy_scene(seed: int, width: int = 240, height: int = 360):
+def grainy_scene(seed: int, width: int = 240, height: int = 360, ink: int = 2):
     """(picture, true background, mask): a gradient with film/paper grain of random strength
-    and size, the sample figure over it with a dark antialiased ink outline around its mask."""
+    and size, the sample figure over it with a dark antialiased ink outline around its mask
+    (reaching ``ink`` px outside it)."""
     import cv2
 
     rng = np.random.default_rng(seed)
@@ -84,7 +85,8 @@ def grainy_scene(seed: int, width: int = 240, height: int = 360):
     bg = np.clip(base + noise, 0, 1).astype(np.float32)
     s = render_sample(SampleParams(width=width, height=height, noise=0.0))
     m = s.mask.astype(np.uint8)
-    ring = cv2.dilate(m, np.ones((5, 5), np.uint8)) - cv2.erode(m, np.ones((3, 3), np.uint8))
+    out = np.ones((2 * ink + 1, 2 * ink + 1), np.uint8)
+    ring = cv2.dilate(m, out) - cv2.erode(m, np.ones((3, 3), np.uint8))
     cover = cv2.GaussianBlur(np.maximum(m, ring).astype(np.float32), (0, 0), 0.8)[..., None]
     ink = cv2.GaussianBlur(ring.astype(np.float32), (0, 0), 0.8)[..., None]
     figure = s.image * (1 - ink) + 0.05 * ink
@@ -130,3 +132,20 @@ def test_patch_fill_is_deterministic():
     a = inpaint_background(picture, mask)
     b = inpaint_background(picture, mask)
     assert np.array_equal(a, b)
+
+
+def test_the_hole_grows_over_ink_outside_the_mask():
+    """An outline reaching 6 px outside the mask (the default dilation is 3 px here): no
+    ink is left in the plate (every pixel up to 8 px out is background-bright)."""
+    import cv2
+
+    picture, bg, mask = grainy_scene(5, ink=6)
+    plate = inpaint_background(picture, mask)
+    luma = np.array([0.2126, 0.7152, 0.0722], np.float32)
+    m = mask.astype(np.uint8)
+    band = (cv2.dilate(m, np.ones((17, 17), np.uint8)) > 0) & ~mask
+    floor = float((bg @ luma)[band].min())  # the darkest true background there
+    before, after = float((picture @ luma)[band].min()), float((plate @ luma)[band].min())
+    print(f"band: picture min {before:.3f}, plate min {after:.3f}, background min {floor:.3f}")
+    assert before < floor - 0.2  # there is ink to remove
+    assert after >= floor - 0.05

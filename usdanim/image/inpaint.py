@@ -1,7 +1,9 @@
 """The background plate: the picture with the character's region inpainted.
 
 The cut-out is dilated a little (its anti-aliased edge and any drawn outline
-belong to the character, not the background) and filled. Pixels outside the
+belong to the character, not the background), then grown over the dark rim
+still around it (ink outside the mask, up to twice the dilation further) and
+filled. Pixels outside the
 dilated region are left exactly as they were. Methods:
 
 - ``"patch"`` (the default): structure plus grain, as exemplar-based
@@ -115,6 +117,8 @@ def inpaint_background(
     if grow > 0:
         kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * grow + 1, 2 * grow + 1))
         hole = cv2.dilate(hole.astype(np.uint8), kernel) > 0
+    if grow > 0 and hole.any() and not hole.all():
+        hole = _grow_over_ink(img, hole, 2 * grow)
     if not hole.any():
         return img.copy()
     if hole.all():
@@ -127,6 +131,36 @@ def inpaint_background(
     out = img.copy()
     out[hole] = filled[hole]
     return np.clip(out, 0.0, 1.0)
+
+
+def _grow_over_ink(img: np.ndarray, hole: np.ndarray, reach: int) -> np.ndarray:
+    """``hole`` grown over the dark rim around it (an outline's ink and its antialiasing).
+
+    Within ``reach`` px of the hole, a pixel joins it when it is connected to
+    the hole through such pixels and darker than the background around it:
+    its luminance below the median of a ring of known pixels ``reach`` to
+    ``3 * reach`` px out, by more than three of that ring's robust deviations
+    (1.4826 x the median absolute deviation), so grain and gentle shading stay.
+    """
+    import cv2
+
+    def disc(r: int) -> np.ndarray:
+        return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+
+    luma = img @ np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)
+    h8 = hole.astype(np.uint8)
+    near = (cv2.dilate(h8, disc(reach)) > 0) & ~hole
+    ring = (cv2.dilate(h8, disc(3 * reach)) > 0) & ~(cv2.dilate(h8, disc(reach)) > 0)
+    if ring.sum() < 16 or not near.any():
+        return hole
+    centre = float(np.median(luma[ring]))
+    spread = 1.4826 * float(np.median(np.abs(luma[ring] - centre))) + 1e-3
+    dark = near & (luma < centre - 3.0 * spread)
+    count, labels = cv2.connectedComponents((dark | hole).astype(np.uint8), connectivity=8)
+    keep = np.zeros(count, dtype=bool)
+    keep[np.unique(labels[hole])] = True
+    keep[0] = False
+    return hole | (dark & keep[labels])
 
 
 def _at_working_size(img: np.ndarray, hole: np.ndarray, method: str, radius: float) -> np.ndarray:
