@@ -24,11 +24,10 @@ def test_a_flat_head_becomes_round_and_the_neck_stays():
     assert abs((out[: len(head), 2].min() + out[: len(head), 2].max()) / 2 - mid) < 1e-12
 
 
-def test_fitted_head_is_as_deep_as_wide(fitted_stage):
-    """On the sample picture's fitted stage, read by OpenUSD: the vertices skinned mostly to
-    the Head joint span about as much in depth (z) as the smaller of their width and
-    height (x, y)."""
-    stage = Usd.Stage.Open(str(fitted_stage))
+def _head_proportions(path) -> float:
+    """Depth over the smaller of width and height of the vertices skinned mostly (>= 0.5)
+    to the Head joint, from the stage as OpenUSD reads it."""
+    stage = Usd.Stage.Open(str(path))
     body = stage.GetPrimAtPath("/Character/Body")
     points = np.array(UsdGeom.Mesh(body).GetPointsAttr().Get())
     binding = UsdSkel.BindingAPI(body)
@@ -38,7 +37,28 @@ def test_fitted_head_is_as_deep_as_wide(fitted_stage):
     names = [str(t).split("/")[-1] for t in skeleton.GetJointsAttr().Get()]
     on_head = (weights * (indices == names.index("Head"))).sum(axis=1) >= 0.5
     assert on_head.sum() > 50
-    width = min(np.ptp(points[on_head, 0]), np.ptp(points[on_head, 1]))
-    depth = np.ptp(points[on_head, 2])
-    print(f"head width {width:.4f} m, depth {depth:.4f} m")
-    assert 0.85 <= depth / width <= 1.15
+    size = min(np.ptp(points[on_head, 0]), np.ptp(points[on_head, 1]))
+    return float(np.ptp(points[on_head, 2]) / size)
+
+
+def test_fitted_head_keeps_the_templates_proportions(fitted_stage):
+    """The sample picture fitted (its head drawn at another size than the template's): the
+    head's depth changed as much as its drawn size, within 10 %."""
+    from conftest import REPO
+
+    fitted = _head_proportions(fitted_stage)
+    template = _head_proportions(REPO / "samples" / "template.usda")
+    print(f"head depth / drawn size: fitted {fitted:.3f}, template {template:.3f}")
+    assert 0.9 <= fitted / template <= 1.1
+
+
+def test_a_big_drawn_head_gets_deeper():
+    rng = np.random.default_rng(4)
+    d = rng.standard_normal((300, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    template = d * [0.1, 0.12, 0.1]
+    fitted = template * [2.0, 2.0, 1.0]  # drawn twice as big, depth untouched by the fit
+    out = round_head(fitted, np.ones(len(d)), template)
+    assert np.isclose(np.ptp(out[:, 2]), 2 * np.ptp(template[:, 2]), rtol=1e-12)
+    same = round_head(template, np.ones(len(d)), template)
+    np.testing.assert_allclose(same, template, atol=1e-15)

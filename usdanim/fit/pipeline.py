@@ -444,8 +444,8 @@ def fit_template(
     new_wp, new_joints = adjust_depth(wp, fitted_xy, joints, joints_xy, parents, idx, wts,
                                       th.ratio, depth_origin=plane_z)  # fmt: skip
     head_w = head_weights(template.skeleton, idx, wts)
-    if head_w is not None:  # a head as deep as it is drawn wide
-        new_wp = round_head(new_wp, head_w)
+    if head_w is not None:  # the head's depth follows its drawn size
+        new_wp = round_head(new_wp, head_w, wp)
 
     bind = np.array(template.bind_world, dtype=np.float64)
     bind[:, 3, :3] = new_joints

@@ -35,14 +35,14 @@ has no natural origin, so we scale each joint's depth offset from
 ``depth_origin`` (default: the depth of the first root joint) by its own ratio,
 ``z'_j = z_0 + r_j (z_j - z_0)``.
 
-The head (:func:`round_head`): a head is round, but equations (1)-(3) only
-scale the template head's depth by the change of its mean silhouette
-distance, so a big drawn head becomes a flat disc front to back. After
-them, the depth of the head's vertices (their weight on the head joint and
-its descendants) is scaled about the head's middle so that its depth equals
-its drawn size (the smaller of its drawn width and height: pigtails, ears or
-a crown widen or heighten a drawn head, rarely both), blended by that weight
-so the neck stays continuous.
+The head (:func:`round_head`): equations (1)-(3) only scale the template
+head's depth by the change of its mean silhouette distance, so a big drawn
+head becomes a flat disc front to back. After them, the depth of the head's
+vertices (their weight on the head joint and its descendants) is scaled
+about the head's middle so that it changes as much as the head's drawn size
+(the smaller of its drawn width and height: pigtails, ears or a crown widen
+or heighten a drawn head, rarely both) did: the template's head proportions
+are kept. The scale is blended by that weight so the neck stays continuous.
 
 Guards: a bone with no silhouette vertex, or with ``D`` below ``min_distance``,
 has no measured ratio; it inherits its parent's (roots: 1). Ratios are
@@ -304,29 +304,47 @@ def head_weights(
     return (w * inside[idx]).sum(axis=1)
 
 
-def round_head(points: np.ndarray, head_weight: np.ndarray, *, core: float = 0.5) -> np.ndarray:
-    """(V, 3) points whose head is as deep as it is wide (see the module notes).
+def round_head(
+    points: np.ndarray,
+    head_weight: np.ndarray,
+    reference: np.ndarray | None = None,
+    *,
+    core: float = 0.5,
+) -> np.ndarray:
+    """(V, 3) points whose head depth follows its drawn size (see the module notes).
 
     ``points`` (V, 3) world metres after the fit; ``head_weight`` (V,) from
-    :func:`head_weights`. The head's drawn size is the smaller of the x and
-    y extents, its depth the z extent, of the vertices with a head weight of
-    at least ``core``; each vertex's depth
-    offset from the middle of that depth range is scaled by
-    ``1 + weight * (width / depth - 1)`` (the factor clamped to
-    :data:`HEAD_SCALE_LIMITS`). Unchanged when there is no such vertex.
+    :func:`head_weights`; ``reference`` (V, 3) the template before the fit.
+    A head's drawn size is the smaller of the x and y extents, its depth the
+    z extent, of the vertices with a head weight of at least ``core``. The
+    depth becomes the reference's depth times the change of the drawn size
+    (the template's head proportions kept; a template fitted to its own
+    projection is unchanged), or, without a reference, the drawn size (a
+    round head). Each vertex's depth offset from the middle of the head's
+    depth range is scaled by ``1 + weight * (k - 1)`` (``k`` the depth's
+    factor, clamped to :data:`HEAD_SCALE_LIMITS`). Unchanged when there is no
+    such vertex.
     """
     p = np.array(points, dtype=np.float64)
     w = np.clip(np.asarray(head_weight, dtype=np.float64), 0.0, 1.0)
     sel = w >= core
     if sel.sum() < 4:
         return p
-    # The drawn size: the smaller of the head's width and height (pigtails, ears or a
-    # crown widen or heighten a drawn head, not both), the depth it is given.
-    width = min(float(np.ptp(p[sel, 0])), float(np.ptp(p[sel, 1])))
-    depth = float(np.ptp(p[sel, 2]))
-    if width <= 0 or depth <= 0:
+
+    def extents(q: np.ndarray) -> tuple[float, float]:
+        # pigtails, ears or a crown widen or heighten a drawn head, rarely both
+        return min(float(np.ptp(q[sel, 0])), float(np.ptp(q[sel, 1]))), float(np.ptp(q[sel, 2]))
+
+    size, depth = extents(p)
+    target = size
+    if reference is not None:
+        ref_size, ref_depth = extents(np.asarray(reference, dtype=np.float64))
+        if ref_size <= 0 or ref_depth <= 0:
+            return p
+        target = ref_depth * size / ref_size
+    if size <= 0 or depth <= 0:
         return p
-    k = float(np.clip(width / depth, *HEAD_SCALE_LIMITS))
+    k = float(np.clip(target / depth, *HEAD_SCALE_LIMITS))
     middle = (p[sel, 2].min() + p[sel, 2].max()) / 2.0
     p[:, 2] = middle + (p[:, 2] - middle) * (1.0 + w * (k - 1.0))
     return p
