@@ -48,7 +48,14 @@ from usdanim.fit.skeleton_fit import (
     obey_joints,
 )
 from usdanim.fit.skin import keep_orientation, prepare_skin_fit
-from usdanim.fit.thickness import Thickness, adjust_depth, bone_distances, thickness_ratios
+from usdanim.fit.thickness import (
+    Thickness,
+    adjust_depth,
+    bone_distances,
+    head_weights,
+    round_head,
+    thickness_ratios,
+)
 
 __all__ = [
     "FitOptions",
@@ -490,6 +497,9 @@ def fit_template(
     new_wp, new_joints = adjust_depth(wp, fitted_xy, joints, joints_xy, parents, idx, wts,
                                       th.ratio, depth_origin=plane_z)  # fmt: skip
     new_joints = keep_helpers(new_joints, joints, parents)
+    head_w = head_weights(template.skeleton, idx, wts)
+    if head_w is not None:  # the head's depth follows its drawn size
+        new_wp = round_head(new_wp, head_w, wp)
 
     bind = np.array(template.bind_world, dtype=np.float64)
     if opts.align_frames:
