@@ -24,9 +24,13 @@ SHARED_DATA = Path(os.environ.get("USDANIM_SHARED_DATA", REPO.parent / "shared" 
 
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
-    """The folder of real third-party files; skips the test when it is absent."""
+    """The folder of real third-party files; skips the test when it is absent, except under
+    CI=true, where CI lays it beside the checkout and a missing copy fails the run."""
     if not SHARED_DATA.is_dir():
-        pytest.skip(f"real test data not found at {SHARED_DATA} (set USDANIM_SHARED_DATA)")
+        why = f"real test data not found at {SHARED_DATA} (set USDANIM_SHARED_DATA)"
+        if os.environ.get("CI") == "true":
+            pytest.fail(f"CI must run the real-data tests: {why}")
+        pytest.skip(why)
     return SHARED_DATA
 
 

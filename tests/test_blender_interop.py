@@ -4,7 +4,7 @@ Blender's own USD importer runs in a Python that has bpy (``USDANIM_BLENDER_PYTH
 ``.venv-blender`` in the checkout: ``python3.11 -m venv .venv-blender &&
 .venv-blender/bin/pip install bpy``); without one the tests skip with that reason. bpy
 5.0.1 is a 374 MB wheel that pins numpy 1.26, so it lives in its own environment, and
-``.ci/run`` installs it only with USDANIM_CI_BLENDER=1 (about 3 minutes here).
+``.ci/run`` installs it by default (about 3 minutes here; USDANIM_CI_BLENDER=0 leaves it out).
 
 On a template, a fitted character, the animated character as .usda, .usdc and .usdz,
 and a bvh2usd motion: the armature has our joints in our order, and the deformed Body
