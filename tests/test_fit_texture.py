@@ -22,6 +22,7 @@ from usdanim.fit.texture import (
     BACK,
     FRONT,
     HEAD_BACK,
+    HIDDEN,
     TextureOptions,
     build_texture,
     face_front,
@@ -124,6 +125,12 @@ def _core_footprint(mask: np.ndarray, px: np.ndarray, band: float) -> np.ndarray
     return ok
 
 
+def _in_head_disc(px: np.ndarray, margin: float) -> np.ndarray:
+    """(N,) bool: pixel positions within ``margin`` pixels of the drawn head's disc."""
+    r = np.hypot(*(CAMERA.pixel_to_world(px) - HEAD_C[:2]).T)
+    return r <= HEAD_R + margin * CAMERA.meters_per_pixel
+
+
 def _outline_distance(mask: np.ndarray, px: np.ndarray) -> np.ndarray:
     """(N,) approximate distance of pixel positions to the mask's outline."""
     inside = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
@@ -155,13 +162,19 @@ def _corners(atlas, faces, points, which):
 def test_layout_and_classification(case):
     points, faces, head, picture, mask, atlas = case
     names = [p.name for p in atlas.panels]
-    assert names == ["front", "back", "head_back"]
+    # the top of the body lies behind the head's disc in the picture: a hidden panel
+    assert names == ["front", "back", "head_back", "hidden"]
     # front / back from the world normals' z (independent of the projection's sign flip)
     normal_z = np.cross(points[faces[:, 1]] - points[faces[:, 0]],
                         points[faces[:, 2]] - points[faces[:, 0]])[:, 2]  # fmt: skip
     clear = np.abs(normal_z) > 1e-9
-    front = atlas.face_panel == FRONT
+    front = np.isin(atlas.face_panel, (FRONT, HIDDEN))
     assert np.array_equal(front[clear], normal_z[clear] > 0)
+    hidden = np.flatnonzero(atlas.face_panel == HIDDEN)
+    body_hidden = hidden[~head[faces[hidden]].all(axis=1)]
+    assert len(body_hidden) > 0.9 * len(hidden) > 0  # mostly body faces, under the head
+    centroid = points[faces[body_hidden]].mean(axis=1)
+    assert np.hypot(*(centroid[:, :2] - HEAD_C[:2]).T).max() < HEAD_R + 0.01
     assert np.array_equal(face_front(points, faces)[clear], normal_z[clear] > 0)
     head_face = head[faces].all(axis=1)
     assert np.all(atlas.face_panel[~front & head_face] == HEAD_BACK)
@@ -194,7 +207,8 @@ def test_front_samples_the_picture_at_the_projection(case):
 def test_back_is_the_front_at_the_same_projection(case):
     points, faces, head, picture, mask, atlas = case
     _, px, uv = _corners(atlas, faces, points, BACK)
-    core = _core_footprint(mask, px, BAND)
+    # the whole drawn head's back is hair (the back of the head), not the mirror
+    core = _core_footprint(mask, px, BAND) & ~_in_head_disc(px, 2.0)
     assert core.sum() > 1000
     err = np.abs(_atlas_at(atlas, uv[core]) - _picture_at(picture, px[core])).max()
     print(f"back: {core.sum()} corners, max |atlas - picture| = {err:.2e}")
@@ -258,7 +272,7 @@ def test_band_zero_keeps_the_cutout_pixels():
     picture, mask = _picture()
     atlas = build_texture(points, faces, picture, mask, camera=CAMERA,
                           options=TextureOptions(band=0.0))  # fmt: skip
-    assert [p.name for p in atlas.panels] == ["front", "back"]
+    assert [p.name for p in atlas.panels] == ["front", "back", "hidden"]
     x0, y0, w, h = atlas.crop
     front = atlas.image[:, :w][max(0, -y0) : H - y0, max(0, -x0) : W - x0]
     assert np.array_equal(front[mask[y0 : y0 + h, x0 : x0 + w]], picture[mask])
@@ -288,7 +302,9 @@ def test_raster_front_view_is_the_picture_and_back_view_its_mirror(case):
     # seen from behind, pixel column i shows world column W-1-i
     core_b = np.fliplr(core)
     head_px = (visible >= 0) & head[faces].all(axis=1)[np.maximum(visible, 0)]
-    body = core_b & ~head_px
+    u, v = np.meshgrid(np.arange(W) + 0.5, np.arange(H) + 0.5)
+    disc = np.fliplr(_in_head_disc(np.column_stack([u.ravel(), v.ravel()]), 2.0).reshape(H, W))
+    body = core_b & ~head_px & ~disc
     err_back = np.abs(back[..., :3] - np.fliplr(picture))[body].max()
     hair = np.linalg.norm(back[..., :3] - HAIR, axis=2)[core_b & head_px]
     print(f"raster: front max err {err_front:.2e}, back (body) max err {err_back:.2e}, "
@@ -406,10 +422,16 @@ def test_side_faces_read_their_nearest_front_vertex(case):
     apx = CAMERA.world_to_pixel(points[anchors])
     s = (front.rect[0] + apx[:, 0] - front.origin[0]) / aw
     t = 1.0 - (front.rect[1] + apx[:, 1] - front.origin[1]) / ah
-    anchor_colours = _atlas_at(atlas, np.column_stack([s, t]))
+    # or the back panel there (the same but over the drawn head, where it is hair)
+    back = atlas.panel("back")
+    s_b = (back.rect[0] + apx[:, 0] - back.origin[0]) / aw
+    anchor_colours = np.concatenate(
+        [_atlas_at(atlas, np.column_stack([s, t])), _atlas_at(atlas, np.column_stack([s_b, t]))]
+    )
     bad = 0
     for v, colour, d in zip(corners, colours, near, strict=True):
-        around = tree.query_ball_point(points[v], 2 * d + edge)
+        around = np.asarray(tree.query_ball_point(points[v], 2 * d + edge), dtype=int)
+        around = np.concatenate([around, around + len(anchors)])
         if np.abs(anchor_colours[around] - colour).max(axis=1).min() > 1e-3:
             bad += 1
     print(f"side faces: {side.sum()}, corners not from a nearby front vertex: {bad}")

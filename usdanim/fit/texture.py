@@ -117,12 +117,14 @@ __all__ = [
     "FRONT",
     "BACK",
     "HEAD_BACK",
+    "HIDDEN",
     "PANEL_NAMES",
     "TextureOptions",
     "Panel",
     "TextureAtlas",
     "default_band",
     "face_front",
+    "hidden_faces",
     "head_vertex_mask",
     "interior_core",
     "extend_interior",
@@ -130,8 +132,8 @@ __all__ = [
 ]
 
 #: Panel indices of :attr:`TextureAtlas.face_panel`.
-FRONT, BACK, HEAD_BACK = 0, 1, 2
-PANEL_NAMES = ("front", "back", "head_back")
+FRONT, BACK, HEAD_BACK, HIDDEN = 0, 1, 2, 3
+PANEL_NAMES = ("front", "back", "head_back", "hidden")
 
 
 def default_band(size: tuple[int, int]) -> float:
@@ -166,6 +168,15 @@ class TextureOptions:
         corners read the picture at their nearest (along the surface) vertex
         of a face turned towards or away from the camera, not at their own
         projection (see the module notes). 0: no side faces.
+    occlusion
+        Depth gap, as a fraction of the mesh's longest bounding-box side, by
+        which another surface must lie nearer the camera than a front face for
+        that face to count as hidden behind it in the picture (see
+        :func:`hidden_faces`). 0: no hidden panel.
+    hidden_grow
+        Pixels by which the picture area of the parts in front is grown before
+        the hidden panel is filled from around it (their outline's ink);
+        None: ``2 * band + 2``.
     """
 
     band: float | None = None
@@ -173,6 +184,8 @@ class TextureOptions:
     hair_ring: float = 0.1
     hair_blur: float = 0.03
     side_cos: float = 0.34
+    occlusion: float = 0.01
+    hidden_grow: float | None = None
 
     def __post_init__(self) -> None:
         if self.band is not None and not (math.isfinite(self.band) and self.band >= 0):
@@ -183,6 +196,12 @@ class TextureOptions:
             raise ValueError("hair_ring must be > 0 and hair_blur >= 0")
         if not 0 <= self.side_cos < 1:
             raise ValueError(f"side_cos must be in [0, 1), got {self.side_cos}")
+        if not (math.isfinite(self.occlusion) and self.occlusion >= 0):
+            raise ValueError(f"occlusion must be >= 0, got {self.occlusion}")
+        if self.hidden_grow is not None and not (
+            math.isfinite(self.hidden_grow) and self.hidden_grow >= 0
+        ):
+            raise ValueError(f"hidden_grow must be >= 0 pixels, got {self.hidden_grow}")
 
 
 @dataclass(frozen=True)
@@ -311,6 +330,76 @@ def _side_faces(points: np.ndarray, faces: np.ndarray, side_cos: float) -> np.nd
     return (nz < side_cos) & (length > 0)
 
 
+def hidden_faces(
+    points: np.ndarray,
+    faces: np.ndarray,
+    pixels: np.ndarray,
+    front: np.ndarray,
+    size: tuple[int, int],
+    *,
+    gap: float,
+    test: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Which front faces lie behind another part of the mesh in the picture.
+
+    ``points`` (V, 3) world metres (the picture camera looks down -z, so a
+    larger z is nearer), ``pixels`` (V, 2) their projections on a grid of
+    ``size`` = (width, height) pixels (x right, y down, centres at +0.5),
+    ``front`` (F,) the faces turned to the camera. The front faces are
+    z-buffered with :func:`usdanim.render.raster.rasterize` (orthographic: the
+    depth is z); a front face is *hidden* when at the pixel of its centroid or
+    of a point half-way from it to a corner the visible surface is more than
+    ``gap`` metres nearer than the face's own plane there. Only the faces
+    ``test`` (F,) bool (default all) are tested: faces nearly edge-on to the
+    camera change depth by more than ``gap`` within a pixel, so the caller
+    leaves them out.
+
+    Returns ``hidden`` (F,) bool and ``covered`` (height, width) bool: the
+    pixels where a hidden face lies more than ``gap`` behind the visible one.
+    """
+    from usdanim.render.raster import rasterize
+
+    w, h = size
+    hidden = np.zeros(len(faces), dtype=bool)
+    covered = np.zeros((h, w), dtype=bool)
+    sel = np.flatnonzero(front)
+    if not len(sel):
+        return hidden, covered
+    test = np.ones(len(faces), dtype=bool) if test is None else np.asarray(test, dtype=bool)
+    z = points[:, 2]
+    span = max(float(z.max() - z.min()), 1e-12)
+    zn = (float(z.max()) - z) / span * 1.8 - 0.9  # NDC depth: the nearest point at -0.9
+    gap_n = gap / span * 1.8
+    first = rasterize(pixels, zn, faces[sel], w, h).depth
+    bary = np.array([[2, 2, 2], [4, 1, 1], [1, 4, 1], [1, 1, 4]], dtype=np.float64) / 6.0
+    corner = pixels[faces[sel]]  # (n, 3, 2)
+    where = np.einsum("kc,fcd->fkd", bary, corner)
+    ix = np.floor(where[..., 0]).astype(np.int64)
+    iy = np.floor(where[..., 1]).astype(np.int64)
+    # the face's own depth at that pixel's centre (its plane), where the raster's depth is
+    e1, e2 = corner[:, 1] - corner[:, 0], corner[:, 2] - corner[:, 0]
+    det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    det = np.where(np.abs(det) > 1e-12, det, 1e-12)
+    q = np.stack([ix + 0.5, iy + 0.5], axis=-1) - corner[:, None, 0]
+    b1 = (q[..., 0] * e2[:, None, 1] - q[..., 1] * e2[:, None, 0]) / det[:, None]
+    b2 = (e1[:, None, 0] * q[..., 1] - e1[:, None, 1] * q[..., 0]) / det[:, None]
+    zf = zn[faces[sel]]
+    own = (
+        zf[:, None, 0]
+        + b1 * (zf[:, None, 1] - zf[:, None, 0])
+        + b2 * (zf[:, None, 2] - zf[:, None, 0])
+    )
+    ok = (ix >= 0) & (ix < w) & (iy >= 0) & (iy < h) & test[sel][:, None]
+    seen = np.full(ix.shape, np.inf)
+    seen[ok] = first[iy[ok], ix[ok]]
+    hid = (seen < own - gap_n).any(axis=1)
+    hidden[sel[hid]] = True
+    if hid.any():
+        layer = rasterize(pixels, zn, faces[sel[hid]], w, h).depth
+        covered = np.isfinite(layer) & (first < layer - gap_n)
+    return hidden, covered
+
+
 def _nearest_front_pixels(
     points: np.ndarray, faces: np.ndarray, side: np.ndarray, px: np.ndarray
 ) -> np.ndarray:
@@ -415,6 +504,18 @@ def _rasterize_faces(pixels: np.ndarray, faces: np.ndarray, shape: tuple[int, in
     for t in tri:  # fillPoly XORs overlapping polygons, so one convex fill per triangle
         cv2.fillConvexPoly(out, t, 1, lineType=cv2.LINE_8, shift=shift)
     return out.astype(bool)
+
+
+def _drawn_head(region: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """(h, w) bool: the drawn head, ``region`` (the head faces' projection) plus the
+    cut-out inside its smallest enclosing circle (heads are round: the chin and jaw
+    that the fit covers with neck faces)."""
+    import cv2
+
+    ys, xs = np.nonzero(region)
+    (cx, cy), r = cv2.minEnclosingCircle(np.column_stack([xs, ys]).astype(np.float32))
+    v, u = np.mgrid[0 : region.shape[0], 0 : region.shape[1]]
+    return region | (mask & ((u - cx) ** 2 + (v - cy) ** 2 <= r * r))
 
 
 def _head_panel(
@@ -571,14 +672,17 @@ def build_texture(
         Panel("front", (0, 0, cw, ch), (crop[0], crop[1])),
         Panel("back", (cw, 0, cw, ch), (crop[0], crop[1])),
     ]
-    columns = [front_img, front_img]
+    values = [FRONT, BACK]
+    back_img = front_img
+    columns = [front_img, back_img]
+    local = px - np.array([crop[0], crop[1]], dtype=np.float64)
     if is_head is not None:
         head_faces = is_head[tri].sum(axis=1) >= 2
         if head_faces.any():
-            local = px - np.array([crop[0], crop[1]], dtype=np.float64)
             region = _rasterize_faces(local, tri[head_faces], (ch, cw))
             if region.any():
-                hx0, hy0, hx1, hy1 = _bbox(region)
+                area = _drawn_head(region, crop_mask)
+                hx0, hy0, hx1, hy1 = _bbox(area)
                 hx0, hy0 = max(hx0 - pad, 0), max(hy0 - pad, 0)
                 hx1, hy1 = min(hx1 + pad, cw), min(hy1 + pad, ch)
                 back_head = _head_panel(
@@ -588,6 +692,12 @@ def build_texture(
                     band,
                     opts,
                 )
+                # The back panel shows the back of the head over the whole drawn head:
+                # faces of the neck or chin stretched over the drawn face read hair too.
+                back_img = front_img.copy()
+                inside = area[hy0:hy1, hx0:hx1]
+                back_img[hy0:hy1, hx0:hx1][inside] = back_head[inside]
+                columns[1] = back_img
                 column = cv2.copyMakeBorder(
                     back_head, 0, ch - (hy1 - hy0), 0, 0, cv2.BORDER_REPLICATE
                 )
@@ -599,15 +709,40 @@ def build_texture(
                         (crop[0] + hx0, crop[1] + hy0),
                     )
                 )
+                values.append(HEAD_BACK)
                 panel_of_face[~is_front & head_faces] = HEAD_BACK
+    if opts.occlusion > 0:
+        extent = float(np.ptp(pts, axis=0).max())
+        hidden, covered = hidden_faces(
+            pts,
+            tri,
+            local,
+            is_front,
+            (cw, ch),
+            gap=opts.occlusion * extent,
+            test=~_side_faces(pts, tri, opts.side_cos),
+        )
+        known = np.zeros_like(covered)
+        if hidden.any():
+            grow = 2.0 * band + 2.0 if opts.hidden_grow is None else float(opts.hidden_grow)
+            near = cv2.distanceTransform((~covered).astype(np.uint8), cv2.DIST_L2, 5)
+            known = interior_core(crop_mask, band) & (near > grow)
+        if known.any():
+            x_at = sum(c.shape[1] for c in columns)
+            columns.append(_nearest_fill(front_img, known))
+            panels.append(Panel("hidden", (x_at, 0, cw, ch), (crop[0], crop[1])))
+            values.append(HIDDEN)
+            panel_of_face[hidden] = HIDDEN
     image = np.ascontiguousarray(np.concatenate(columns, axis=1), dtype=np.float32)
     aw, ah = image.shape[1], image.shape[0]
 
     # Face-varying UVs: one entry per (panel, vertex, side or not) that some corner uses.
     n_vert = len(pts)
+    position = np.zeros(len(PANEL_NAMES), dtype=np.int64)
+    position[values] = np.arange(len(values))
     side = _side_faces(pts, tri, opts.side_cos) & (panel_of_face != HEAD_BACK)
     px_side = _nearest_front_pixels(pts, tri, side, px)
-    slot = panel_of_face.astype(np.int64) + np.where(side, len(panels), 0)
+    slot = position[panel_of_face] + np.where(side, len(panels), 0)
     keys = slot[:, None] * n_vert + tri
     used, inverse = np.unique(keys.ravel(), return_inverse=True)
     slot_idx, vert = np.divmod(used, n_vert)
