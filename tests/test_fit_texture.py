@@ -69,19 +69,19 @@ def _shade(x: np.ndarray, y: np.ndarray):
     return col, inside
 
 
-def _picture():
-    """(H, W, 3) anti-aliased picture and its mask (coverage >= 1/2)."""
+def _picture(shade=_shade):
+    """(H, W, 3) anti-aliased picture of ``shade`` and its mask (coverage >= 1/2)."""
     n = 4
     offs = (np.arange(n) + 0.5) / n
     u, v = np.meshgrid(np.arange(W), np.arange(H))
     col_acc = np.zeros((H, W, 3), np.float32)
     cover = np.zeros((H, W), np.float32)
     centre = CAMERA.pixel_to_world(np.column_stack([u.ravel() + 0.5, v.ravel() + 0.5]))
-    centre_col, _ = _shade(centre[:, 0].reshape(H, W), centre[:, 1].reshape(H, W))
+    centre_col, _ = shade(centre[:, 0].reshape(H, W), centre[:, 1].reshape(H, W))
     for oy in offs:
         for ox in offs:
             w = CAMERA.pixel_to_world(np.column_stack([u.ravel() + ox, v.ravel() + oy]))
-            _, inside = _shade(w[:, 0].reshape(H, W), w[:, 1].reshape(H, W))
+            _, inside = shade(w[:, 0].reshape(H, W), w[:, 1].reshape(H, W))
             cover += inside / (n * n)
     col_acc = centre_col * cover[..., None] + BG * (1.0 - cover[..., None])
     return col_acc.astype(np.float32), cover >= 0.5
@@ -174,7 +174,8 @@ def test_layout_and_classification(case):
     body_hidden = hidden[~head[faces[hidden]].all(axis=1)]
     assert len(body_hidden) > 0.9 * len(hidden) > 0  # mostly body faces, under the head
     centroid = points[faces[body_hidden]].mean(axis=1)
-    assert np.hypot(*(centroid[:, :2] - HEAD_C[:2]).T).max() < HEAD_R + 0.01
+    # (side faces there follow their nearest front vertex: within the fill's grown rim)
+    assert np.hypot(*(centroid[:, :2] - HEAD_C[:2]).T).max() < HEAD_R + (2 * BAND + 3) * 0.01
     assert np.array_equal(face_front(points, faces)[clear], normal_z[clear] > 0)
     head_face = head[faces].all(axis=1)
     assert np.all(atlas.face_panel[~front & head_face] == HEAD_BACK)
@@ -416,23 +417,124 @@ def test_side_faces_read_their_nearest_front_vertex(case):
     near, _ = tree.query(points[corners])
     edge = max(np.linalg.norm(points[faces[:, a]] - points[faces[:, b]], axis=1).max()
                for a, b in ((0, 1), (1, 2), (2, 0)))  # fmt: skip
-    # the front panel (the back one is its copy) at the anchors' projections
-    front = atlas.panel("front")
+    # the front, back or hidden panel (copies of the front but over the drawn head, where
+    # the back is hair, and behind other parts, see the tests below) at the anchors'
+    # projections
     aw, ah = atlas.size
     apx = CAMERA.world_to_pixel(points[anchors])
-    s = (front.rect[0] + apx[:, 0] - front.origin[0]) / aw
-    t = 1.0 - (front.rect[1] + apx[:, 1] - front.origin[1]) / ah
-    # or the back panel there (the same but over the drawn head, where it is hair)
-    back = atlas.panel("back")
-    s_b = (back.rect[0] + apx[:, 0] - back.origin[0]) / aw
-    anchor_colours = np.concatenate(
-        [_atlas_at(atlas, np.column_stack([s, t])), _atlas_at(atlas, np.column_stack([s_b, t]))]
-    )
+    looks = []
+    for name in ("front", "back", "hidden"):
+        panel = atlas.panel(name)
+        s = (panel.rect[0] + apx[:, 0] - panel.origin[0]) / aw
+        t = 1.0 - (panel.rect[1] + apx[:, 1] - panel.origin[1]) / ah
+        looks.append(_atlas_at(atlas, np.column_stack([s, t])))
+    anchor_colours = np.concatenate(looks)
     bad = 0
     for v, colour, d in zip(corners, colours, near, strict=True):
         around = np.asarray(tree.query_ball_point(points[v], 2 * d + edge), dtype=int)
-        around = np.concatenate([around, around + len(anchors)])
+        around = np.concatenate([around + k * len(anchors) for k in range(len(looks))])
         if np.abs(anchor_colours[around] - colour).max(axis=1).min() > 1e-3:
             bad += 1
     print(f"side faces: {side.sum()}, corners not from a nearby front vertex: {bad}")
     assert bad == 0
+
+
+EYE = np.array([0.1, 0.2, 0.95], np.float32)
+MOUTH = np.array([0.95, 0.05, 0.1], np.float32)
+EYES_AT = ((-0.1, 0.7), (0.1, 0.7))
+MOUTH_AT, MOUTH_AXES = (0.0, 0.46), (0.12, 0.035)
+
+
+def _shade_features(x: np.ndarray, y: np.ndarray):
+    """:func:`_shade` with two eyes and a mouth drawn inside the face (the mouth low on
+    the face, where a fit's neck faces lie on a drawing)."""
+    col, inside = _shade(x, y)
+    eye = np.zeros(x.shape, bool)
+    for ex, ey in EYES_AT:
+        eye |= np.hypot(x - ex, y - ey) <= 0.045
+    mouth = ((x - MOUTH_AT[0]) / MOUTH_AXES[0]) ** 2 + ((y - MOUTH_AT[1]) / MOUTH_AXES[1]) ** 2
+    col = np.where(eye[..., None], EYE, col)
+    col = np.where((mouth <= 1.0)[..., None], MOUTH, col)
+    return col, inside
+
+
+def test_back_of_head_shows_no_face_features():
+    """A drawn face with eyes and a mouth; the head's skin weights stop short of the chin
+    (as ``Head``/``Neck1`` do on a fit: neck faces cover the lower face). Seen from behind,
+    no pixel of the head sphere shows a feature colour, and the front still shows them."""
+    points, faces, sphere_v = _scene()
+    head = sphere_v & (points[:, 1] > MOUTH_AT[1] + 0.06)  # the chin is "neck"
+    picture, mask = _picture(_shade_features)
+    atlas = build_texture(points, faces, picture, mask, camera=CAMERA, head=head,
+                          options=TextureOptions(band=BAND))  # fmt: skip
+    mesh = RasterMesh(points, faces, uv=atlas.corner_uv(), texture=atlas.image,
+                      wrap=("clamp", "clamp"))  # fmt: skip
+    sphere = sphere_v[faces].all(axis=1)  # the head sphere's faces
+    dist = {}
+    for view, back in (("front", False), ("back", True)):
+        seen = render([mesh], _view(back), W, H, light=None, samples=1)
+        tri = seen.fragments.triangle
+        on = (tri >= 0) & sphere[np.maximum(tri, 0)]
+        col = seen.rgba[..., :3][on]
+        dist[view] = min(np.linalg.norm(col - c, axis=1).min() for c in (EYE, MOUTH))
+        assert on.sum() > 1000
+    print(f"head sphere: min distance to a feature colour: front {dist['front']:.3f}, "
+          f"back {dist['back']:.3f}")  # fmt: skip
+    assert dist["front"] < 0.05  # the features are drawn and seen from the front
+    assert dist["back"] > 0.5  # and none of them from behind
+
+
+def test_part_behind_a_limb_does_not_take_its_colour():
+    """An arm (thin ellipsoid) lies in front of a torso and is drawn over it. The torso's
+    front faces under the arm read no arm colour (the naive projection reads it all), and
+    they are filled from the torso around the arm."""
+    arm_c, arm_axes = np.array([0.1, 0.0, 0.32]), (0.6, 0.08, 0.08)
+    tp, tf = ellipsoid((0.4, 0.6, 0.2), (0.0, 0.0, 0.0), 5)
+    ap, af = ellipsoid(arm_axes, (0.0, 0.0, 0.0), 4)
+    points = np.concatenate([tp, ap + arm_c])
+    faces = np.concatenate([tf, af + len(tp)])
+    arm_col = np.array([0.1, 0.2, 0.95], np.float32)
+
+    def shade(x, y):
+        torso = np.stack([0.75 + 0.2 * np.sin(x * 9.0), 0.2 + 0.1 * np.cos(y * 7.0),
+                          0.15 + 0.1 * np.sin(y * 5.0)], axis=-1).astype(np.float32)  # fmt: skip
+        ra = ((x - arm_c[0]) / arm_axes[0]) ** 2 + ((y - arm_c[1]) / arm_axes[1]) ** 2
+        rt = (x / 0.4) ** 2 + (y / 0.6) ** 2
+        col = np.where((ra <= 1.0)[..., None], arm_col, torso)
+        return col, (ra <= 1.0) | (rt <= 1.0)
+
+    picture, mask = _picture(shade)
+    atlas = build_texture(points, faces, picture, mask, camera=CAMERA,
+                          options=TextureOptions(band=BAND))  # fmt: skip
+    torso_front = np.zeros(len(faces), bool)
+    torso_front[: len(tf)] = (
+        np.cross(tp[tf[:, 1]] - tp[tf[:, 0]], tp[tf[:, 2]] - tp[tf[:, 0]])[:, 2] > 0
+    )
+    # torso front faces whose every corner lies under the drawn arm (1 px inside its outline)
+    xy = points[faces][..., :2]
+    shrink = 1.0 - CAMERA.meters_per_pixel / arm_axes[1]
+    ra = ((xy[..., 0] - arm_c[0]) / arm_axes[0]) ** 2 + ((xy[..., 1] - arm_c[1]) / arm_axes[1]) ** 2
+    under = torso_front & (ra <= shrink**2).all(axis=1)
+    sel = np.flatnonzero(under)
+    assert len(sel) > 50
+    uv, px = _bary_samples(atlas, faces, points, sel)
+    ours = np.linalg.norm(_atlas_at(atlas, uv) - arm_col, axis=1)
+    naive = np.linalg.norm(_picture_at(picture, px) - arm_col, axis=1)
+    hidden = np.mean(atlas.face_panel[sel] == HIDDEN)
+    print(
+        f"torso under the arm: {len(sel)} faces, {hidden:.0%} in the hidden panel; min "
+        f"distance to the arm colour: ours {ours.min():.3f}, naive (max) {naive.max():.3f}"
+    )
+    assert naive.max() < 1e-3  # the picture there is the arm
+    assert hidden == 1.0
+    assert ours.min() > 0.8  # every torso colour is > 0.9 from the arm's
+    # the fill is the torso's own colour (red, little blue), not a blend with the arm
+    assert _atlas_at(atlas, uv)[:, 2].max() < 0.3 and _atlas_at(atlas, uv)[:, 0].min() > 0.5
+    # the arm's own front still shows the arm
+    arm_front = np.flatnonzero(atlas.face_panel[len(tf) :] == FRONT) + len(tf)
+    uv_a, px_a = _bary_samples(atlas, faces, points, arm_front)
+    wa = CAMERA.pixel_to_world(px_a)
+    ra_s = ((wa[:, 0] - arm_c[0]) / arm_axes[0]) ** 2 + ((wa[:, 1] - arm_c[1]) / arm_axes[1]) ** 2
+    core = ra_s <= (1.0 - 3 * CAMERA.meters_per_pixel / arm_axes[1]) ** 2  # 3 px inside the arm
+    assert core.sum() > 100
+    assert np.linalg.norm(_atlas_at(atlas, uv_a[core]) - arm_col, axis=1).max() < 1e-3

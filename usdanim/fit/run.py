@@ -294,7 +294,13 @@ def character_texture(result: FitResult, picture: np.ndarray, mask: np.ndarray):
         head = head_vertex_mask(t.skeleton, t.joint_indices, t.joint_weights)
     except ValueError:  # no head joint: the back of the head is mirrored like the rest
         head = None
-    return build_texture(result.points, t.faces, picture, mask, camera=result.camera, head=head)
+    # body parts (a face hidden behind another part in the picture is filled from its own):
+    # each vertex's dominant skin joint
+    rows = np.arange(len(t.joint_indices))
+    parts = np.asarray(t.joint_indices)[rows, np.argmax(np.asarray(t.joint_weights), axis=1)]
+    return build_texture(
+        result.points, t.faces, picture, mask, camera=result.camera, head=head, parts=parts
+    )
 
 
 def _checked_joints(

@@ -354,23 +354,29 @@ def hidden_faces(
     camera change depth by more than ``gap`` within a pixel, so the caller
     leaves them out.
 
-    Returns ``hidden`` (F,) bool and ``covered`` (height, width) bool: the
-    pixels where a hidden face lies more than ``gap`` behind the visible one.
+    Returns ``hidden`` (F,) bool, ``covered`` (height, width) bool: the pixels
+    where a hidden face lies more than ``gap`` behind the visible one, and two
+    (height, width) int64 maps of face indices (-1: none): the visible front
+    face and the nearest hidden face of each pixel.
     """
     from usdanim.render.raster import rasterize
 
     w, h = size
     hidden = np.zeros(len(faces), dtype=bool)
     covered = np.zeros((h, w), dtype=bool)
+    front_tri = np.full((h, w), -1, dtype=np.int64)
+    hidden_tri = np.full((h, w), -1, dtype=np.int64)
     sel = np.flatnonzero(front)
     if not len(sel):
-        return hidden, covered
+        return hidden, covered, front_tri, hidden_tri
     test = np.ones(len(faces), dtype=bool) if test is None else np.asarray(test, dtype=bool)
     z = points[:, 2]
     span = max(float(z.max() - z.min()), 1e-12)
     zn = (float(z.max()) - z) / span * 1.8 - 0.9  # NDC depth: the nearest point at -0.9
     gap_n = gap / span * 1.8
-    first = rasterize(pixels, zn, faces[sel], w, h).depth
+    frag = rasterize(pixels, zn, faces[sel], w, h)
+    first = frag.depth
+    front_tri = np.where(frag.triangle >= 0, sel[np.maximum(frag.triangle, 0)], -1)
     bary = np.array([[2, 2, 2], [4, 1, 1], [1, 4, 1], [1, 1, 4]], dtype=np.float64) / 6.0
     corner = pixels[faces[sel]]  # (n, 3, 2)
     where = np.einsum("kc,fcd->fkd", bary, corner)
@@ -395,9 +401,11 @@ def hidden_faces(
     hid = (seen < own - gap_n).any(axis=1)
     hidden[sel[hid]] = True
     if hid.any():
-        layer = rasterize(pixels, zn, faces[sel[hid]], w, h).depth
+        back = rasterize(pixels, zn, faces[sel[hid]], w, h)
+        layer = back.depth
         covered = np.isfinite(layer) & (first < layer - gap_n)
-    return hidden, covered
+        hidden_tri = np.where(back.triangle >= 0, sel[hid][np.maximum(back.triangle, 0)], -1)
+    return hidden, covered, front_tri, hidden_tri
 
 
 def _nearest_front_pixels(
@@ -506,6 +514,19 @@ def _rasterize_faces(pixels: np.ndarray, faces: np.ndarray, shape: tuple[int, in
     return out.astype(bool)
 
 
+def _face_parts(faces: np.ndarray, n_vert: int, parts: np.ndarray | None) -> np.ndarray:
+    """(F,) int part of each face: its first corner's entry of ``parts`` (V,), or
+    without it the mesh's connected component (scipy)."""
+    if parts is None:
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]]])
+        graph = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n_vert, n_vert))
+        _, parts = connected_components(graph, directed=False)
+    return np.asarray(parts, dtype=np.int64)[faces[:, 0]]
+
+
 def _drawn_head(region: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """(h, w) bool: the drawn head, ``region`` (the head faces' projection) plus the
     cut-out inside its smallest enclosing circle (heads are round: the chin and jaw
@@ -582,6 +603,7 @@ def build_texture(
     pixels: np.ndarray | None = None,
     front: np.ndarray | None = None,
     head: np.ndarray | None = None,
+    parts: np.ndarray | None = None,
     options: TextureOptions | None = None,
 ) -> TextureAtlas:
     """The texture atlas and UVs of a fitted character (paper 4.5; see the module notes).
@@ -605,6 +627,10 @@ def build_texture(
     head : (V,) bool, optional
         Head vertices (e.g. :func:`head_vertex_mask`); None: no head panel, the
         back of the head is mirrored like the rest.
+    parts : (V,) int, optional
+        A body-part label per vertex (e.g. its dominant skin joint): a front
+        face hidden behind another part in the picture is filled from the
+        visible pixels of its own part. None: the mesh's connected components.
     options
         :class:`TextureOptions`.
 
@@ -711,25 +737,39 @@ def build_texture(
                 )
                 values.append(HEAD_BACK)
                 panel_of_face[~is_front & head_faces] = HEAD_BACK
+    side = _side_faces(pts, tri, opts.side_cos) & (panel_of_face != HEAD_BACK)
+    px_side = _nearest_front_pixels(pts, tri, side, px)
     if opts.occlusion > 0:
         extent = float(np.ptp(pts, axis=0).max())
-        hidden, covered = hidden_faces(
-            pts,
-            tri,
-            local,
-            is_front,
-            (cw, ch),
-            gap=opts.occlusion * extent,
-            test=~_side_faces(pts, tri, opts.side_cos),
+        hidden, covered, front_tri, hidden_tri = hidden_faces(
+            pts, tri, local, is_front, (cw, ch), gap=opts.occlusion * extent, test=~side
         )
-        known = np.zeros_like(covered)
         if hidden.any():
             grow = 2.0 * band + 2.0 if opts.hidden_grow is None else float(opts.hidden_grow)
             near = cv2.distanceTransform((~covered).astype(np.uint8), cv2.DIST_L2, 5)
-            known = interior_core(crop_mask, band) & (near > grow)
-        if known.any():
+            part_of_face = _face_parts(tri, len(pts), parts)
+            seen_part = np.where(front_tri >= 0, part_of_face[np.maximum(front_tri, 0)], -1)
+            under_part = np.where(hidden_tri >= 0, part_of_face[np.maximum(hidden_tri, 0)], -1)
+            core = interior_core(crop_mask, band) & (near > grow)
+            # which part lies under each pixel near them: the nearest covered pixel's (an
+            # anchor of a side face may sit on the rim, outside the hidden faces' projection)
+            under_near = _nearest_fill(under_part[..., None], covered)[..., 0]
+            hidden_img = front_img.copy()
+            for k in np.unique(under_part[covered]):
+                # the part's own visible pixels, away from what lies in front of it
+                known = core & (seen_part == k)
+                if known.any():
+                    spot = (under_near == k) & (near <= grow)
+                    hidden_img[spot] = _nearest_fill(front_img, known)[spot]
+            # a front side face reads its nearest front vertex: hidden when that one is
+            at = np.clip(np.floor(px_side[tri] - [crop[0], crop[1]]).astype(np.int64), 0, None)
+            ix, iy = np.minimum(at[..., 0], cw - 1), np.minimum(at[..., 1], ch - 1)
+            own = part_of_face[:, None]
+            hidden |= (
+                side & is_front & ((near[iy, ix] <= grow) & (under_near[iy, ix] == own)).any(1)
+            )
             x_at = sum(c.shape[1] for c in columns)
-            columns.append(_nearest_fill(front_img, known))
+            columns.append(hidden_img)
             panels.append(Panel("hidden", (x_at, 0, cw, ch), (crop[0], crop[1])))
             values.append(HIDDEN)
             panel_of_face[hidden] = HIDDEN
@@ -740,8 +780,6 @@ def build_texture(
     n_vert = len(pts)
     position = np.zeros(len(PANEL_NAMES), dtype=np.int64)
     position[values] = np.arange(len(values))
-    side = _side_faces(pts, tri, opts.side_cos) & (panel_of_face != HEAD_BACK)
-    px_side = _nearest_front_pixels(pts, tri, side, px)
     slot = position[panel_of_face] + np.where(side, len(panels), 0)
     keys = slot[:, None] * n_vert + tri
     used, inverse = np.unique(keys.ravel(), return_inverse=True)
