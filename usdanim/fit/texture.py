@@ -18,7 +18,28 @@ front  ``[0, w) x [0, h)``          the picture, with the silhouette band re-col
 back   ``[w, 2w) x [0, h)``         a copy of the front panel (the mirror, see below)
 head   ``[2w, 2w+hw) x [0, hh)``    the back of the head: the head's outline colours
                                     (hair) extended over the head's whole projection
+hidden the next ``w`` columns       the front panel, but where a part lies behind
+                                    another in the picture, filled from that part's
+                                    own visible pixels (see below)
 ====== ============================ =================================================
+
+The back panel is the front panel except over the *drawn head* (the head
+faces' projection plus the cut-out inside its smallest enclosing circle: the
+chin and jaw that the fit covers with neck faces): there it holds the back of
+the head too, so no back face shows the drawn face.
+
+Parts behind parts
+------------------
+Where one part lies in front of another in the picture (an arm over the
+torso), the picture's pixels are the front part's. The front faces are
+z-buffered in the picture camera (:func:`hidden_faces`, our raster); a front
+face more than ``occlusion`` (a fraction of the mesh's size) behind the visible
+surface reads the *hidden* panel, in which the pixels under the parts in front
+(grown by ``hidden_grow`` over their outline's ink) take the colour of the
+nearest visible interior pixel of the hidden face's own body part (the
+``parts`` labels, the fit's dominant skin joints; else connected components).
+A side face whose nearest front vertex lies there is hidden with it. A hidden
+part with no visible pixel of its own keeps the picture.
 
 The head panel covers the picture rectangle of the head's projection (plus
 ``pad``); the texels below it in its column repeat its last row. Without a
@@ -34,7 +55,8 @@ face reads one panel, chosen by :attr:`TextureAtlas.face_panel`:
   ``front`` array given);
 - *head* (2): faces facing away whose corners are mostly (2 of 3) head
   vertices;
-- *back* (1): the other faces facing away.
+- *back* (1): the other faces facing away;
+- *hidden* (3): front faces behind another part in the picture.
 
 What "mirrored" means
 ---------------------
