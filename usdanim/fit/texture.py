@@ -18,7 +18,28 @@ front  ``[0, w) x [0, h)``          the picture, with the silhouette band re-col
 back   ``[w, 2w) x [0, h)``         a copy of the front panel (the mirror, see below)
 head   ``[2w, 2w+hw) x [0, hh)``    the back of the head: the head's outline colours
                                     (hair) extended over the head's whole projection
+hidden the next ``w`` columns       the front panel, but where a part lies behind
+                                    another in the picture, filled from that part's
+                                    own visible pixels (see below)
 ====== ============================ =================================================
+
+The back panel is the front panel except over the *drawn head* (the head
+faces' projection plus the cut-out inside its smallest enclosing circle: the
+chin and jaw that the fit covers with neck faces): there it holds the back of
+the head too, so no back face shows the drawn face.
+
+Parts behind parts
+------------------
+Where one part lies in front of another in the picture (an arm over the
+torso), the picture's pixels are the front part's. The front faces are
+z-buffered in the picture camera (:func:`hidden_faces`, our raster); a front
+face more than ``occlusion`` (a fraction of the mesh's size) behind the visible
+surface reads the *hidden* panel, in which the pixels under the parts in front
+(grown by ``hidden_grow`` over their outline's ink) take the colour of the
+nearest visible interior pixel of the hidden face's own body part (the
+``parts`` labels, the fit's dominant skin joints; else connected components).
+A side face whose nearest front vertex lies there is hidden with it. A hidden
+part with no visible pixel of its own keeps the picture.
 
 The head panel covers the picture rectangle of the head's projection (plus
 ``pad``); the texels below it in its column repeat its last row. Without a
@@ -34,7 +55,8 @@ face reads one panel, chosen by :attr:`TextureAtlas.face_panel`:
   ``front`` array given);
 - *head* (2): faces facing away whose corners are mostly (2 of 3) head
   vertices;
-- *back* (1): the other faces facing away.
+- *back* (1): the other faces facing away;
+- *hidden* (3): front faces behind another part in the picture.
 
 What "mirrored" means
 ---------------------
@@ -117,12 +139,14 @@ __all__ = [
     "FRONT",
     "BACK",
     "HEAD_BACK",
+    "HIDDEN",
     "PANEL_NAMES",
     "TextureOptions",
     "Panel",
     "TextureAtlas",
     "default_band",
     "face_front",
+    "hidden_faces",
     "head_vertex_mask",
     "interior_core",
     "extend_interior",
@@ -130,8 +154,8 @@ __all__ = [
 ]
 
 #: Panel indices of :attr:`TextureAtlas.face_panel`.
-FRONT, BACK, HEAD_BACK = 0, 1, 2
-PANEL_NAMES = ("front", "back", "head_back")
+FRONT, BACK, HEAD_BACK, HIDDEN = 0, 1, 2, 3
+PANEL_NAMES = ("front", "back", "head_back", "hidden")
 
 
 def default_band(size: tuple[int, int]) -> float:
@@ -166,6 +190,15 @@ class TextureOptions:
         corners read the picture at their nearest (along the surface) vertex
         of a face turned towards or away from the camera, not at their own
         projection (see the module notes). 0: no side faces.
+    occlusion
+        Depth gap, as a fraction of the mesh's longest bounding-box side, by
+        which another surface must lie nearer the camera than a front face for
+        that face to count as hidden behind it in the picture (see
+        :func:`hidden_faces`). 0: no hidden panel.
+    hidden_grow
+        Pixels by which the picture area of the parts in front is grown before
+        the hidden panel is filled from around it (their outline's ink);
+        None: ``2 * band + 2``.
     """
 
     band: float | None = None
@@ -173,6 +206,8 @@ class TextureOptions:
     hair_ring: float = 0.1
     hair_blur: float = 0.03
     side_cos: float = 0.34
+    occlusion: float = 0.01
+    hidden_grow: float | None = None
 
     def __post_init__(self) -> None:
         if self.band is not None and not (math.isfinite(self.band) and self.band >= 0):
@@ -183,6 +218,12 @@ class TextureOptions:
             raise ValueError("hair_ring must be > 0 and hair_blur >= 0")
         if not 0 <= self.side_cos < 1:
             raise ValueError(f"side_cos must be in [0, 1), got {self.side_cos}")
+        if not (math.isfinite(self.occlusion) and self.occlusion >= 0):
+            raise ValueError(f"occlusion must be >= 0, got {self.occlusion}")
+        if self.hidden_grow is not None and not (
+            math.isfinite(self.hidden_grow) and self.hidden_grow >= 0
+        ):
+            raise ValueError(f"hidden_grow must be >= 0 pixels, got {self.hidden_grow}")
 
 
 @dataclass(frozen=True)
@@ -311,6 +352,84 @@ def _side_faces(points: np.ndarray, faces: np.ndarray, side_cos: float) -> np.nd
     return (nz < side_cos) & (length > 0)
 
 
+def hidden_faces(
+    points: np.ndarray,
+    faces: np.ndarray,
+    pixels: np.ndarray,
+    front: np.ndarray,
+    size: tuple[int, int],
+    *,
+    gap: float,
+    test: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Which front faces lie behind another part of the mesh in the picture.
+
+    ``points`` (V, 3) world metres (the picture camera looks down -z, so a
+    larger z is nearer), ``pixels`` (V, 2) their projections on a grid of
+    ``size`` = (width, height) pixels (x right, y down, centres at +0.5),
+    ``front`` (F,) the faces turned to the camera. The front faces are
+    z-buffered with :func:`usdanim.render.raster.rasterize` (orthographic: the
+    depth is z); a front face is *hidden* when at the pixel of its centroid or
+    of a point half-way from it to a corner the visible surface is more than
+    ``gap`` metres nearer than the face's own plane there. Only the faces
+    ``test`` (F,) bool (default all) are tested: faces nearly edge-on to the
+    camera change depth by more than ``gap`` within a pixel, so the caller
+    leaves them out.
+
+    Returns ``hidden`` (F,) bool, ``covered`` (height, width) bool: the pixels
+    where a hidden face lies more than ``gap`` behind the visible one, and two
+    (height, width) int64 maps of face indices (-1: none): the visible front
+    face and the nearest hidden face of each pixel.
+    """
+    from usdanim.render.raster import rasterize
+
+    w, h = size
+    hidden = np.zeros(len(faces), dtype=bool)
+    covered = np.zeros((h, w), dtype=bool)
+    front_tri = np.full((h, w), -1, dtype=np.int64)
+    hidden_tri = np.full((h, w), -1, dtype=np.int64)
+    sel = np.flatnonzero(front)
+    if not len(sel):
+        return hidden, covered, front_tri, hidden_tri
+    test = np.ones(len(faces), dtype=bool) if test is None else np.asarray(test, dtype=bool)
+    z = points[:, 2]
+    span = max(float(z.max() - z.min()), 1e-12)
+    zn = (float(z.max()) - z) / span * 1.8 - 0.9  # NDC depth: the nearest point at -0.9
+    gap_n = gap / span * 1.8
+    frag = rasterize(pixels, zn, faces[sel], w, h)
+    first = frag.depth
+    front_tri = np.where(frag.triangle >= 0, sel[np.maximum(frag.triangle, 0)], -1)
+    bary = np.array([[2, 2, 2], [4, 1, 1], [1, 4, 1], [1, 1, 4]], dtype=np.float64) / 6.0
+    corner = pixels[faces[sel]]  # (n, 3, 2)
+    where = np.einsum("kc,fcd->fkd", bary, corner)
+    ix = np.floor(where[..., 0]).astype(np.int64)
+    iy = np.floor(where[..., 1]).astype(np.int64)
+    # the face's own depth at that pixel's centre (its plane), where the raster's depth is
+    e1, e2 = corner[:, 1] - corner[:, 0], corner[:, 2] - corner[:, 0]
+    det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    det = np.where(np.abs(det) > 1e-12, det, 1e-12)
+    q = np.stack([ix + 0.5, iy + 0.5], axis=-1) - corner[:, None, 0]
+    b1 = (q[..., 0] * e2[:, None, 1] - q[..., 1] * e2[:, None, 0]) / det[:, None]
+    b2 = (e1[:, None, 0] * q[..., 1] - e1[:, None, 1] * q[..., 0]) / det[:, None]
+    zf = zn[faces[sel]]
+    own = (
+        zf[:, None, 0]
+        + b1 * (zf[:, None, 1] - zf[:, None, 0])
+        + b2 * (zf[:, None, 2] - zf[:, None, 0])
+    )
+    ok = (ix >= 0) & (ix < w) & (iy >= 0) & (iy < h) & test[sel][:, None]
+    seen = np.full(ix.shape, np.inf)
+    seen[ok] = first[iy[ok], ix[ok]]
+    hid = (seen < own - gap_n).any(axis=1)
+    hidden[sel[hid]] = True
+    if hid.any():
+        back = rasterize(pixels, zn, faces[sel[hid]], w, h)
+        layer = back.depth
+        covered = np.isfinite(layer) & (first < layer - gap_n)
+        hidden_tri = np.where(back.triangle >= 0, sel[hid][np.maximum(back.triangle, 0)], -1)
+    return hidden, covered, front_tri, hidden_tri
+
+
 def _nearest_front_pixels(
     points: np.ndarray, faces: np.ndarray, side: np.ndarray, px: np.ndarray
 ) -> np.ndarray:
@@ -417,6 +536,31 @@ def _rasterize_faces(pixels: np.ndarray, faces: np.ndarray, shape: tuple[int, in
     return out.astype(bool)
 
 
+def _face_parts(faces: np.ndarray, n_vert: int, parts: np.ndarray | None) -> np.ndarray:
+    """(F,) int part of each face: its first corner's entry of ``parts`` (V,), or
+    without it the mesh's connected component (scipy)."""
+    if parts is None:
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]]])
+        graph = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n_vert, n_vert))
+        _, parts = connected_components(graph, directed=False)
+    return np.asarray(parts, dtype=np.int64)[faces[:, 0]]
+
+
+def _drawn_head(region: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """(h, w) bool: the drawn head, ``region`` (the head faces' projection) plus the
+    cut-out inside its smallest enclosing circle (heads are round: the chin and jaw
+    that the fit covers with neck faces)."""
+    import cv2
+
+    ys, xs = np.nonzero(region)
+    (cx, cy), r = cv2.minEnclosingCircle(np.column_stack([xs, ys]).astype(np.float32))
+    v, u = np.mgrid[0 : region.shape[0], 0 : region.shape[1]]
+    return region | (mask & ((u - cx) ** 2 + (v - cy) ** 2 <= r * r))
+
+
 def _head_panel(
     front: np.ndarray,
     depth: np.ndarray,
@@ -481,6 +625,7 @@ def build_texture(
     pixels: np.ndarray | None = None,
     front: np.ndarray | None = None,
     head: np.ndarray | None = None,
+    parts: np.ndarray | None = None,
     options: TextureOptions | None = None,
 ) -> TextureAtlas:
     """The texture atlas and UVs of a fitted character (paper 4.5; see the module notes).
@@ -504,6 +649,10 @@ def build_texture(
     head : (V,) bool, optional
         Head vertices (e.g. :func:`head_vertex_mask`); None: no head panel, the
         back of the head is mirrored like the rest.
+    parts : (V,) int, optional
+        A body-part label per vertex (e.g. its dominant skin joint): a front
+        face hidden behind another part in the picture is filled from the
+        visible pixels of its own part. None: the mesh's connected components.
     options
         :class:`TextureOptions`.
 
@@ -571,14 +720,17 @@ def build_texture(
         Panel("front", (0, 0, cw, ch), (crop[0], crop[1])),
         Panel("back", (cw, 0, cw, ch), (crop[0], crop[1])),
     ]
-    columns = [front_img, front_img]
+    values = [FRONT, BACK]
+    back_img = front_img
+    columns = [front_img, back_img]
+    local = px - np.array([crop[0], crop[1]], dtype=np.float64)
     if is_head is not None:
         head_faces = is_head[tri].sum(axis=1) >= 2
         if head_faces.any():
-            local = px - np.array([crop[0], crop[1]], dtype=np.float64)
             region = _rasterize_faces(local, tri[head_faces], (ch, cw))
             if region.any():
-                hx0, hy0, hx1, hy1 = _bbox(region)
+                area = _drawn_head(region, crop_mask)
+                hx0, hy0, hx1, hy1 = _bbox(area)
                 hx0, hy0 = max(hx0 - pad, 0), max(hy0 - pad, 0)
                 hx1, hy1 = min(hx1 + pad, cw), min(hy1 + pad, ch)
                 back_head = _head_panel(
@@ -588,6 +740,12 @@ def build_texture(
                     band,
                     opts,
                 )
+                # The back panel shows the back of the head over the whole drawn head:
+                # faces of the neck or chin stretched over the drawn face read hair too.
+                back_img = front_img.copy()
+                inside = area[hy0:hy1, hx0:hx1]
+                back_img[hy0:hy1, hx0:hx1][inside] = back_head[inside]
+                columns[1] = back_img
                 column = cv2.copyMakeBorder(
                     back_head, 0, ch - (hy1 - hy0), 0, 0, cv2.BORDER_REPLICATE
                 )
@@ -599,15 +757,52 @@ def build_texture(
                         (crop[0] + hx0, crop[1] + hy0),
                     )
                 )
+                values.append(HEAD_BACK)
                 panel_of_face[~is_front & head_faces] = HEAD_BACK
+    side = _side_faces(pts, tri, opts.side_cos) & (panel_of_face != HEAD_BACK)
+    px_side = _nearest_front_pixels(pts, tri, side, px)
+    if opts.occlusion > 0:
+        extent = float(np.ptp(pts, axis=0).max())
+        hidden, covered, front_tri, hidden_tri = hidden_faces(
+            pts, tri, local, is_front, (cw, ch), gap=opts.occlusion * extent, test=~side
+        )
+        if hidden.any():
+            grow = 2.0 * band + 2.0 if opts.hidden_grow is None else float(opts.hidden_grow)
+            near = cv2.distanceTransform((~covered).astype(np.uint8), cv2.DIST_L2, 5)
+            part_of_face = _face_parts(tri, len(pts), parts)
+            seen_part = np.where(front_tri >= 0, part_of_face[np.maximum(front_tri, 0)], -1)
+            under_part = np.where(hidden_tri >= 0, part_of_face[np.maximum(hidden_tri, 0)], -1)
+            core = interior_core(crop_mask, band) & (near > grow)
+            # which part lies under each pixel near them: the nearest covered pixel's (an
+            # anchor of a side face may sit on the rim, outside the hidden faces' projection)
+            under_near = _nearest_fill(under_part[..., None], covered)[..., 0]
+            hidden_img = front_img.copy()
+            for k in np.unique(under_part[covered]):
+                # the part's own visible pixels, away from what lies in front of it
+                known = core & (seen_part == k)
+                if known.any():
+                    spot = (under_near == k) & (near <= grow)
+                    hidden_img[spot] = _nearest_fill(front_img, known)[spot]
+            # a front side face reads its nearest front vertex: hidden when that one is
+            at = np.clip(np.floor(px_side[tri] - [crop[0], crop[1]]).astype(np.int64), 0, None)
+            ix, iy = np.minimum(at[..., 0], cw - 1), np.minimum(at[..., 1], ch - 1)
+            own = part_of_face[:, None]
+            hidden |= (
+                side & is_front & ((near[iy, ix] <= grow) & (under_near[iy, ix] == own)).any(1)
+            )
+            x_at = sum(c.shape[1] for c in columns)
+            columns.append(hidden_img)
+            panels.append(Panel("hidden", (x_at, 0, cw, ch), (crop[0], crop[1])))
+            values.append(HIDDEN)
+            panel_of_face[hidden] = HIDDEN
     image = np.ascontiguousarray(np.concatenate(columns, axis=1), dtype=np.float32)
     aw, ah = image.shape[1], image.shape[0]
 
     # Face-varying UVs: one entry per (panel, vertex, side or not) that some corner uses.
     n_vert = len(pts)
-    side = _side_faces(pts, tri, opts.side_cos) & (panel_of_face != HEAD_BACK)
-    px_side = _nearest_front_pixels(pts, tri, side, px)
-    slot = panel_of_face.astype(np.int64) + np.where(side, len(panels), 0)
+    position = np.zeros(len(PANEL_NAMES), dtype=np.int64)
+    position[values] = np.arange(len(values))
+    slot = position[panel_of_face] + np.where(side, len(panels), 0)
     keys = slot[:, None] * n_vert + tri
     used, inverse = np.unique(keys.ravel(), return_inverse=True)
     slot_idx, vert = np.divmod(used, n_vert)
