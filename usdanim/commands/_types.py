@@ -13,6 +13,7 @@ __all__ = [
     "frame_number",
     "whole_number",
     "add_jobs",
+    "add_arkit",
 ]
 
 
@@ -95,3 +96,13 @@ def whole_number(
 def add_jobs(parser, help: str) -> None:
     """The batch commands' ``-j/--jobs N`` option (worker processes, default 1)."""
     parser.add_argument("-j", "--jobs", type=whole_number(1), default=1, metavar="N", help=help)
+
+
+def add_arkit(parser) -> None:
+    """The ``--arkit`` option of every command that writes a ``.usdz`` (usdanim.usd.arkit)."""
+    parser.add_argument(
+        "--arkit",
+        action="store_true",
+        help="make every .usdz written an AR Quick Look / ARKit package (usdc root, "
+        "guides and fit record left out, PNG/JPEG textures of at most 2048 px)",
+    )

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import logging
 
-from usdanim.commands._types import bounded_float, frame_number, positive_float
+from usdanim.commands._types import add_arkit, bounded_float, frame_number, positive_float
 
 NAME = "animate"
 HELP = "retarget BVH motion onto a character and bake it into a UsdSkel SkelAnimation"
@@ -115,12 +115,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--usdz", action="store_true", help="also package each output as a .usdz beside it"
     )
-    parser.add_argument(
-        "--arkit",
-        action="store_true",
-        help="make every .usdz written an AR Quick Look / ARKit package (usdc root, "
-        "guides and fit record left out, PNG/JPEG textures of at most 2048 px)",
-    )
+    add_arkit(parser)
     parser.add_argument(
         "--format",
         choices=("usda", "usdc", "usdz"),
@@ -157,11 +152,9 @@ def run(args: argparse.Namespace) -> int:
         usdz=args.usdz,
     )
     if args.arkit:
-        from usdanim.usd.arkit import write_arkit_usdz
+        from usdanim.usd.arkit import make_arkit_packages
 
-        for path in result.outputs:
-            if path.suffix.lower() == ".usdz":
-                write_arkit_usdz(path, path)
+        make_arkit_packages(result.outputs)
     if not args.quiet:
         for clip in result.clips:
             print(f"{clip.source} -> {args.character}:")

@@ -8,7 +8,7 @@ import os
 import sys
 from pathlib import Path
 
-from usdanim.commands._types import add_jobs, bounded_float, frame_number, positive_float
+from usdanim.commands._types import add_arkit, add_jobs, bounded_float, frame_number, positive_float
 
 NAME = "bvh2usd"
 HELP = "convert BVH motion capture to a UsdSkel Skeleton and SkelAnimation"
@@ -93,6 +93,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--usdz", action="store_true", help="also package each output as a .usdz beside it"
     )
+    add_arkit(parser)
     add_jobs(parser, "worker processes for several files (default 1)")
 
 
@@ -127,6 +128,10 @@ def run(args: argparse.Namespace) -> int:
     if single:
         bvh_to_usd(inputs[0], out, options)
         written = [out] + _also_usdz([out], args.usdz)
+        if args.arkit:
+            from usdanim.usd.arkit import make_arkit_packages
+
+            make_arkit_packages(written)
         if not args.quiet:
             for path in written:
                 print(f"wrote {path}")
@@ -146,7 +151,11 @@ def run(args: argparse.Namespace) -> int:
                 log.debug("%s", result.detail)
         else:
             log.info("wrote %s", result.dst)
-            _also_usdz([Path(result.dst)], args.usdz)
+            written = [Path(result.dst), *_also_usdz([Path(result.dst)], args.usdz)]
+            if args.arkit:
+                from usdanim.usd.arkit import make_arkit_packages
+
+                make_arkit_packages(written)
     failures.sort(key=lambda r: order[r.src])
     for result in failures:
         print(f"usdanim {NAME}: error: {result.error}", file=sys.stderr)

@@ -13,7 +13,7 @@ import argparse
 import logging
 import sys
 
-from usdanim.commands._types import add_jobs
+from usdanim.commands._types import add_arkit, add_jobs
 
 NAME = "fit"
 HELP = "fit a rigged template to the character in a picture: a textured UsdSkel character"
@@ -31,6 +31,7 @@ Writes OUT (the character under /Character, the picture camera and plate under
 OUT_STEM_plate.png and OUT_STEM_mask.png (the stage's assets), OUT_STEM_fit.png
 (contour yellow, silhouette blue, correspondences red) and OUT_STEM_skeleton.png
 (the skeleton before and after the fit); with --usdz also OUT_STEM.usdz.
+--arkit makes each .usdz an AR Quick Look / ARKit package (see usdanim animate).
 --joints takes our JSON ({"joints": {"Head": [x, y], ...}}), an AnimatedDrawings
 char_cfg.yaml or a COCO keypoints file; it poses the template to the picture.
 Before writing, the fit measures its own quality (contour IoU through the
@@ -119,6 +120,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="write the character even when the quality gate refuses it (with a warning)",
     )
     parser.add_argument("--usdz", action="store_true", help="also write OUT_STEM.usdz")
+    add_arkit(parser)
     parser.add_argument(
         "--format",
         choices=("usda", "usdc", "usdz"),
@@ -170,6 +172,10 @@ def _run_folder(args: argparse.Namespace) -> int:
         elif result.detail:
             log.debug("%s", result.detail)
     results.sort(key=lambda r: r.index)
+    if args.arkit:
+        from usdanim.usd.arkit import make_arkit_packages
+
+        make_arkit_packages(p for r in results if r.error is None for _, p in r.files)
     failures = [r for r in results if r.error is not None]
     for result in failures:
         print(f"usdanim {NAME}: error: {result.error}", file=sys.stderr)
@@ -242,6 +248,10 @@ def run(args: argparse.Namespace) -> int:
                 raise InputError(character.refusal, path=args.image)
             log.warning("%s: written anyway (--force): %s", args.image, character.refusal)
     files = write_fitted(character, args.output, inputs=inputs, usdz=args.usdz)
+    if args.arkit:
+        from usdanim.usd.arkit import make_arkit_packages
+
+        make_arkit_packages(files.values())
     if not args.quiet:
         r = character.result
         print(

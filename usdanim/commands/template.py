@@ -6,7 +6,7 @@ import argparse
 import logging
 from pathlib import Path
 
-from usdanim.commands._types import whole_number
+from usdanim.commands._types import add_arkit, whole_number
 
 NAME = "template"
 HELP = "write the built-in template character, or import a rigged character, as UsdSkel"
@@ -32,6 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--usdz", action="store_true", help="also package OUT as OUT_STEM.usdz beside it"
     )
+    add_arkit(parser)
     parser.add_argument(
         "source", nargs="?", metavar="SRC", help="asset to import (default: the built-in)"
     )
@@ -80,6 +81,10 @@ def run(args: argparse.Namespace) -> int:
         from usdanim.usd.stage import package_usdz
 
         written.append(package_usdz(out, out.with_suffix(".usdz")))
+    if args.arkit:
+        from usdanim.usd.arkit import make_arkit_packages
+
+        make_arkit_packages(written)
     if not args.quiet:
         print(
             f"wrote {out}: {template.n_points} vertices, {len(template.faces)} triangles, "

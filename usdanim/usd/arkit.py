@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import logging
 import os
-import tempfile
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +24,7 @@ from pxr import Ar, Sdf, Usd, UsdGeom, UsdUtils
 from usdanim import names
 from usdanim.errors import InputError
 
-__all__ = ["ARKIT_PRIM_TYPES", "MAX_TEXTURE_SIDE", "write_arkit_usdz"]
+__all__ = ["ARKIT_PRIM_TYPES", "MAX_TEXTURE_SIDE", "make_arkit_packages", "write_arkit_usdz"]
 
 log = logging.getLogger(__name__)
 
@@ -72,14 +72,18 @@ def _texture_bytes(resolved: str) -> tuple[bytes, str]:
 def write_arkit_usdz(source: str | os.PathLike[str], target: str | os.PathLike[str]) -> Path:
     """Package the stage ``source`` as an ARKit ``.usdz`` at ``target`` (atomically).
 
-    ``target`` may be ``source`` itself (a ``.usdz`` re-packaged in place).
+    ``target`` may be ``source`` itself (a ``.usdz`` re-packaged in place). ``source``
+    may be an output of this run still staged by the output transaction
+    (:mod:`usdanim.fileio`): it is read from there, and ``target`` goes into place
+    with the transaction.
     """
+    from usdanim.fileio import resolve, scratch_folder
     from usdanim.usd.stage import open_stage, package_usdz
 
     out = Path(target)
     if out.suffix.lower() != ".usdz":
         raise InputError("an ARKit package must be a .usdz", path=out)
-    stage = open_stage(source)
+    stage = open_stage(resolve(source))
     flat = Usd.Stage.Open(stage.Flatten())
     dropped = []
     for prim in list(flat.Traverse(Usd.PrimAllPrimsPredicate)):
@@ -94,8 +98,7 @@ def write_arkit_usdz(source: str | os.PathLike[str], target: str | os.PathLike[s
             flat.RemovePrim(prim.GetPath())
     if dropped:
         log.info("ARKit package: left out %s", ", ".join(dropped))
-    folder = out.parent if str(out.parent) else Path(".")
-    with tempfile.TemporaryDirectory(dir=folder, prefix=".arkit.") as tmpdir:
+    with scratch_folder(out) as tmpdir:
         work = Path(tmpdir)
         written: dict[str, str] = {}
         for prim in flat.Traverse(Usd.PrimAllPrimsPredicate):
@@ -118,7 +121,22 @@ def write_arkit_usdz(source: str | os.PathLike[str], target: str | os.PathLike[s
         root = work / f"{out.stem}.usdc"
         flat.GetRootLayer().Export(str(root))
         diagnostics = UsdUtils.CoalescingDiagnosticDelegate()
-        package_usdz(root, work / "package.usdz")
+        # staged like any output (OpenUSD's zip writer replaces the file by a rename, so
+        # re-packaging the staged source in place is safe)
+        package_usdz(root, out)
         del diagnostics
-        os.replace(work / "package.usdz", out)
     return out
+
+
+def make_arkit_packages(paths: Iterable[str | os.PathLike[str]]) -> list[Path]:
+    """Re-package, in place, every ``.usdz`` among ``paths`` (a command's outputs) as an
+    ARKit package (:func:`write_arkit_usdz`); the other files are left alone.
+
+    What each command's ``--arkit`` calls; returns the packages re-made.
+    """
+    done = []
+    for path in paths:
+        p = Path(path)
+        if p.suffix.lower() == ".usdz":
+            done.append(write_arkit_usdz(p, p))
+    return done
