@@ -184,3 +184,21 @@ def test_template_arkit(tmp_path, run_cli):
     r = run_cli("template", "-o", direct, "--vertices", "3000", "--arkit", "-q")
     assert r.code == 0, r.err
     assert _failures(direct) == []
+
+
+def test_arkit_without_a_usdz_is_one_error(tmp_path, run_cli):
+    """``--arkit`` on a run that writes no .usdz: one error line, nothing written."""
+    from conftest import one_error
+
+    walk = REPO / "samples" / "walk.bvh"
+    r = run_cli("bvh2usd", walk, "-o", tmp_path / "w.usda", "--arkit")
+    one_error(r, "bvh2usd", "--arkit", "add --usdz")
+    r = run_cli("template", "-o", tmp_path / "t.usdc", "--vertices", "3000", "--arkit")
+    one_error(r, "template", "--arkit", "add --usdz")
+    r = run_cli("animate", tmp_path / "absent.usda", "--bvh", walk, "-o", tmp_path / "a.usda",
+                "--arkit")  # fmt: skip
+    one_error(r, "animate", "--arkit", "add --usdz")
+    r = run_cli("fit", "--image", REPO / "samples" / "picture.png", "-o", tmp_path / "f.usda",
+                "--arkit")  # fmt: skip
+    one_error(r, "fit", "--arkit", "add --usdz")
+    assert list(tmp_path.iterdir()) == []

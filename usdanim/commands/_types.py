@@ -14,6 +14,7 @@ __all__ = [
     "whole_number",
     "add_jobs",
     "add_arkit",
+    "check_arkit",
 ]
 
 
@@ -105,4 +106,24 @@ def add_arkit(parser) -> None:
         action="store_true",
         help="make every .usdz written an AR Quick Look / ARKit package (usdc root, "
         "guides and fit record left out, PNG/JPEG textures of at most 2048 px)",
+    )
+
+
+def check_arkit(args: argparse.Namespace, folder_usdz: bool = False) -> None:
+    """Refuse ``--arkit`` (before any work) when the run writes no ``.usdz``.
+
+    A ``.usdz`` is written for ``--usdz``, an ``-o`` ending in ``.usdz``, or (in
+    folder mode, ``folder_usdz``) ``--format usdz``.
+    """
+    from pathlib import Path
+
+    from usdanim.errors import InputError
+
+    if not getattr(args, "arkit", False):
+        return
+    if getattr(args, "usdz", False) or Path(args.output).suffix.lower() == ".usdz" or folder_usdz:
+        return
+    raise InputError(
+        "--arkit makes the .usdz outputs AR Quick Look packages, and this run writes none; "
+        "add --usdz or write -o OUT.usdz" + (" (or --format usdz)" if "format" in args else "")
     )

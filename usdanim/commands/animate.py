@@ -5,7 +5,13 @@ from __future__ import annotations
 import argparse
 import logging
 
-from usdanim.commands._types import add_arkit, bounded_float, frame_number, positive_float
+from usdanim.commands._types import (
+    add_arkit,
+    bounded_float,
+    check_arkit,
+    frame_number,
+    positive_float,
+)
 
 NAME = "animate"
 HELP = "retarget BVH motion onto a character and bake it into a UsdSkel SkelAnimation"
@@ -128,6 +134,7 @@ def run(args: argparse.Namespace) -> int:
     from usdanim.animate import AnimateOptions, animate
     from usdanim.motion.joint_map import read_joint_map_json
 
+    check_arkit(args, folder_usdz=args.format == "usdz")
     overrides = read_joint_map_json(args.map) if args.map else None
     options = AnimateOptions(
         fps=args.fps,

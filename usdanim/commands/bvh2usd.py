@@ -8,7 +8,14 @@ import os
 import sys
 from pathlib import Path
 
-from usdanim.commands._types import add_arkit, add_jobs, bounded_float, frame_number, positive_float
+from usdanim.commands._types import (
+    add_arkit,
+    add_jobs,
+    bounded_float,
+    check_arkit,
+    frame_number,
+    positive_float,
+)
 
 NAME = "bvh2usd"
 HELP = "convert BVH motion capture to a UsdSkel Skeleton and SkelAnimation"
@@ -111,6 +118,7 @@ def run(args: argparse.Namespace) -> int:
     from usdanim.errors import InputError
     from usdanim.progress import progress
 
+    check_arkit(args, folder_usdz=args.format == "usdz")
     options = ConvertOptions(
         units=args.units,
         scale=args.scale,

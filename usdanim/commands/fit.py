@@ -13,7 +13,7 @@ import argparse
 import logging
 import sys
 
-from usdanim.commands._types import add_arkit, add_jobs
+from usdanim.commands._types import add_arkit, add_jobs, check_arkit
 
 NAME = "fit"
 HELP = "fit a rigged template to the character in a picture: a textured UsdSkel character"
@@ -193,6 +193,7 @@ def run(args: argparse.Namespace) -> int:
     from usdanim.image.cutout import parse_rect
     from usdanim.usd.stage import check_usd_suffix
 
+    check_arkit(args, folder_usdz=args.format == "usdz")
     if args.image is not None and Path(args.image).is_dir():
         return _run_folder(args)
     if args.from_stage is not None and Path(args.from_stage).is_dir():

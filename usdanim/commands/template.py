@@ -6,7 +6,7 @@ import argparse
 import logging
 from pathlib import Path
 
-from usdanim.commands._types import add_arkit, whole_number
+from usdanim.commands._types import add_arkit, check_arkit, whole_number
 
 NAME = "template"
 HELP = "write the built-in template character, or import a rigged character, as UsdSkel"
@@ -56,6 +56,7 @@ def run(args: argparse.Namespace) -> int:
     from usdanim.usd.stage import check_usd_suffix
 
     check_usd_suffix(args.output)
+    check_arkit(args)
     inputs = [p for p in (args.source, args.skeleton, args.weights) if p]
     check_not_input(args.output, inputs)
     if args.usdz:
