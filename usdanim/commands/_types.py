@@ -13,6 +13,8 @@ __all__ = [
     "frame_number",
     "whole_number",
     "add_jobs",
+    "add_arkit",
+    "check_arkit",
 ]
 
 
@@ -95,3 +97,33 @@ def whole_number(
 def add_jobs(parser, help: str) -> None:
     """The batch commands' ``-j/--jobs N`` option (worker processes, default 1)."""
     parser.add_argument("-j", "--jobs", type=whole_number(1), default=1, metavar="N", help=help)
+
+
+def add_arkit(parser) -> None:
+    """The ``--arkit`` option of every command that writes a ``.usdz`` (usdanim.usd.arkit)."""
+    parser.add_argument(
+        "--arkit",
+        action="store_true",
+        help="make every .usdz written an AR Quick Look / ARKit package (usdc root, "
+        "guides and fit record left out, PNG/JPEG textures of at most 2048 px)",
+    )
+
+
+def check_arkit(args: argparse.Namespace, folder_usdz: bool = False) -> None:
+    """Refuse ``--arkit`` (before any work) when the run writes no ``.usdz``.
+
+    A ``.usdz`` is written for ``--usdz``, an ``-o`` ending in ``.usdz``, or (in
+    folder mode, ``folder_usdz``) ``--format usdz``.
+    """
+    from pathlib import Path
+
+    from usdanim.errors import InputError
+
+    if not getattr(args, "arkit", False):
+        return
+    if getattr(args, "usdz", False) or Path(args.output).suffix.lower() == ".usdz" or folder_usdz:
+        return
+    raise InputError(
+        "--arkit makes the .usdz outputs AR Quick Look packages, and this run writes none; "
+        "add --usdz or write -o OUT.usdz" + (" (or --format usdz)" if "format" in args else "")
+    )
