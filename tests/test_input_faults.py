@@ -187,3 +187,59 @@ def test_render_of_a_very_long_stage_asks_for_frames(tmp_path, run_cli):
     assert _files(out) == []
     r = run_cli("render", path, "-o", out / "x.mp4", "--frames", "0:1:0.5")
     assert r.code == 0, r.err
+
+
+# Every error names its file: errors raised where only pixels or names are seen
+# (the cut-out, a joint map's contents) carry the file they are about.
+
+
+def _flat_png(path: Path, size=(160, 120), colour=(0.8, 0.8, 0.8)) -> Path:
+    import OpenImageIO as oiio  # noqa: N813
+
+    buf = oiio.ImageBuf(oiio.ImageSpec(size[0], size[1], 3, oiio.UINT8))
+    oiio.ImageBufAlgo.fill(buf, list(colour))
+    assert buf.write(str(path))
+    return path
+
+
+def test_cutout_with_no_foreground_names_the_picture(tmp_path, run_cli):
+    pic = _flat_png(tmp_path / "flat.png")
+    out = tmp_path / "out"
+    out.mkdir()
+    r = run_cli("cutout", pic, "-o", out / "c.usda")
+    one_error(r, "cutout", f"{pic}: ", "no foreground")
+    assert _files(out) == []
+
+
+def test_cutout_failing_inside_a_rect_names_the_picture(tmp_path, run_cli):
+    pic = _flat_png(tmp_path / "flat.png")
+    out = tmp_path / "out"
+    out.mkdir()
+    r = run_cli("cutout", pic, "--rect", "20,20,100,80", "-o", out / "c.usda")
+    one_error(r, "cutout", f"{pic}: ")
+    assert _files(out) == []
+
+
+def test_fit_cutout_failure_names_the_picture(tmp_path, run_cli):
+    pic = _flat_png(tmp_path / "flat.png")
+    out = tmp_path / "out"
+    out.mkdir()
+    r = run_cli("fit", "--image", pic, "-o", out / "c.usda")
+    one_error(r, "fit", f"{pic}: ", "no foreground")
+    assert _files(out) == []
+
+
+@pytest.mark.parametrize("mapping", [{"LeftWing": None}, {"LeftArm": "LeftWing"}])
+def test_a_joint_maps_unknown_joint_names_the_map(mapping, builtin_small, tmp_path, run_cli):
+    from usdanim.usd.template_io import write_template_stage
+
+    character = tmp_path / "t.usda"
+    write_template_stage(builtin_small, character)
+    path = tmp_path / "map.json"
+    path.write_text(json.dumps(mapping))
+    out = tmp_path / "out"
+    out.mkdir()
+    argv = ("animate", character, "--bvh", SAMPLES / "walk.bvh", "--map", path)
+    r = run_cli(*argv, "-o", out / "a.usda", "--end", "3")
+    one_error(r, "animate", f"{path}: LeftWing: ", "not a ")
+    assert _files(out) == []

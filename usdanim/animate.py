@@ -100,6 +100,8 @@ class AnimateOptions:
         ``"constant"``: one offset for the whole take (see the module notes).
     joint_map : mapping or None
         Target joint → source joint (or None: unmapped) over the automatic map.
+    joint_map_path : str or None
+        The file ``joint_map`` was read from (named in its errors).
     bake_points : bool
         Write a point cache instead of UsdSkel skinning (see
         :mod:`usdanim.usd.animated_stage`).
@@ -118,6 +120,7 @@ class AnimateOptions:
     ground: float | None = None
     ground_mode: str = "contact"
     joint_map: Mapping[str, str | None] | None = None
+    joint_map_path: str | None = None
     bake_points: bool = False
     keep_rest_frames: bool = False
 
@@ -400,7 +403,11 @@ def prepare_clip(
         options = _skip_rest_frames(source, options, str(bvh_path))
     cut, times, tcps = _frames(source, options, str(bvh_path), fps)
     joint_map = map_joints(
-        source.skeleton, rest, overrides=options.joint_map, source_label=bvh_path
+        source.skeleton,
+        rest,
+        overrides=options.joint_map,
+        source_label=bvh_path,
+        overrides_label=options.joint_map_path,
     )
     rest_points = _skin(template, np.arange(len(template.points)), rest.rest_world())
     # Retargeted with its root travel: the contacts are found on the feet as they walk.

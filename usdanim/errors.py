@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import errno
 import re
+from collections.abc import Iterator
+from contextlib import contextmanager
 from os import PathLike
 
 __all__ = [
@@ -18,6 +20,7 @@ __all__ = [
     "ProcessingError",
     "Interrupted",
     "os_reason",
+    "naming",
 ]
 
 
@@ -65,6 +68,22 @@ class InputError(UsdanimError, ValueError):
         if self.element is not None:
             where += f"{self.element}: "
         return where + self.message
+
+
+@contextmanager
+def naming(path: str | PathLike[str] | None) -> Iterator[None]:
+    """Give ``path`` to every :class:`InputError` raised inside that names no file.
+
+    For processing that only sees arrays (a cut-out, a joint map's contents): the
+    error's one line then names the file the problem is in.
+    """
+    try:
+        yield
+    except InputError as exc:
+        if exc.path is None and path is not None:
+            exc.path = str(path)
+            exc.args = (exc.format(),)
+        raise
 
 
 class ProcessingError(UsdanimError):

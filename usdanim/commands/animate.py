@@ -144,6 +144,7 @@ def run(args: argparse.Namespace) -> int:
         ground=args.ground,
         ground_mode=args.ground_mode,
         joint_map=overrides,
+        joint_map_path=args.map,
         bake_points=args.bake_points,
         keep_rest_frames=args.keep_rest_frames,
     )

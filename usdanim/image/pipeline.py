@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from usdanim.camera import PictureCamera
-from usdanim.errors import InputError
+from usdanim.errors import InputError, naming
 from usdanim.image.contour import DEFAULT_COUNT, ContourLoop, contour_loop
 from usdanim.image.cutout import Cutout, check_mask, check_rect, cut_out, parse_rect
 from usdanim.image.io import DEFAULT_MAX_SIDE, Picture, read_mask, read_picture
@@ -130,21 +130,22 @@ def prepare_picture(
         check_mask(main_mask >= 0.5, path=mask)
 
     cutouts: list[tuple[str, Cutout]] = []
-    if main_mask is not None or main_rect is not None or not part_specs:
-        alpha = pic.alpha if main_mask is None else None
-        cutouts.append(("body", cut_out(pic.rgb, mask=main_mask, alpha=alpha, rect=main_rect,
-                                        fg=fg_mask, bg=bg_mask, kind=kind)))  # fmt: skip
-    for name, value in loaded:
-        if isinstance(value, tuple):
-            cutouts.append((name, cut_out(pic.rgb, rect=value, kind=kind)))
-        else:
-            cutouts.append(
-                (name, cut_out(pic.rgb, mask=_checked_soft(value, f"mask of part {name!r}")))
-            )
-    loops = tuple(contour_loop(c.outline_source, count=count, part=n) for n, c in cutouts)
-    region = np.logical_or.reduce([c.mask for _, c in cutouts])
-    if region.all():
-        raise InputError("the cut-out covers the whole picture: nothing is left as background")
+    with naming(image):  # the cut-out sees only pixels: its errors are about the picture
+        if main_mask is not None or main_rect is not None or not part_specs:
+            alpha = pic.alpha if main_mask is None else None
+            cutouts.append(("body", cut_out(pic.rgb, mask=main_mask, alpha=alpha, rect=main_rect,
+                                            fg=fg_mask, bg=bg_mask, kind=kind)))  # fmt: skip
+        for name, value in loaded:
+            if isinstance(value, tuple):
+                cutouts.append((name, cut_out(pic.rgb, rect=value, kind=kind)))
+            else:
+                cutouts.append(
+                    (name, cut_out(pic.rgb, mask=_checked_soft(value, f"mask of part {name!r}")))
+                )
+        loops = tuple(contour_loop(c.outline_source, count=count, part=n) for n, c in cutouts)
+        region = np.logical_or.reduce([c.mask for _, c in cutouts])
+        if region.all():
+            raise InputError("the cut-out covers the whole picture: nothing is left as background")
     plate = inpaint_background(pic.rgb, region)
     camera = place_camera(size, loops, figure_height)
     first = cutouts[0][1]

@@ -267,6 +267,7 @@ def map_joints(
     *,
     overrides: Mapping[str, str | None] | None = None,
     source_label: str | os.PathLike[str] | None = None,
+    overrides_label: str | os.PathLike[str] | None = None,
 ) -> JointMap:
     """Map ``source`` (the motion's) joints onto ``target`` (the character's) joints.
 
@@ -277,6 +278,8 @@ def map_joints(
         the automatic pairs; see :func:`read_joint_map_json`.
     source_label
         Names the motion (e.g. its file) in errors.
+    overrides_label
+        Names the file ``overrides`` came from (the ``--map`` JSON) in errors.
 
     Raises
     ------
@@ -299,6 +302,7 @@ def map_joints(
                 raise InputError(
                     f"the joint map names {name!r}, which is not a {what} joint; "
                     f"{what} joints: {', '.join(names)}",
+                    path=overrides_label,
                     element=name,
                 )
         if s is None:
