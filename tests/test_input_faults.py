@@ -243,3 +243,122 @@ def test_a_joint_maps_unknown_joint_names_the_map(mapping, builtin_small, tmp_pa
     r = run_cli(*argv, "-o", out / "a.usda", "--end", "3")
     one_error(r, "animate", f"{path}: LeftWing: ", "not a ")
     assert _files(out) == []
+
+
+# Huge pictures: above MAX_PICTURE_BYTES a picture is read in strips of scanlines at the
+# working resolution; above MAX_HUGE_PICTURE_BYTES it is still refused from its header.
+
+
+def _figure_png(path: Path, w: int, h: int, alpha: bool = False) -> Path:
+    """Flat blue-grey with a drawn orange figure (a box body, a disc head), made by OIIO."""
+    import OpenImageIO as oiio  # noqa: N813
+
+    nch = 4 if alpha else 3
+    buf = oiio.ImageBuf(oiio.ImageSpec(w, h, nch, oiio.UINT8))
+    oiio.ImageBufAlgo.fill(buf, [0.4, 0.5, 0.6, 1.0][:nch])
+    body = oiio.ROI(w * 2 // 5, w * 3 // 5, h * 3 // 10, h * 9 // 10)
+    oiio.ImageBufAlgo.fill(buf, [0.9, 0.5, 0.1, 1.0][:nch], roi=body)
+    oiio.ImageBufAlgo.render_box(
+        buf, w // 3, h // 20, w * 2 // 3, h // 4, [0.9, 0.5, 0.1, 0.5][:nch], fill=True
+    )
+    assert buf.write(str(path)), buf.geterror()
+    return path
+
+
+def _srgb_decode(v):
+    return np.where(v <= 0.04045, v / 12.92, ((v + 0.055) / 1.055) ** 2.4)
+
+
+def _srgb_encode(v):
+    return np.where(v <= 0.0031308, v * 12.92, 1.055 * np.power(v, 1 / 2.4) - 0.055)
+
+
+@pytest.mark.parametrize(
+    ("name", "alpha"), [("big.png", False), ("big.png", True), ("big.exr", True)]
+)
+def test_huge_picture_is_read_in_strips_like_a_direct_downsample(
+    tmp_path, monkeypatch, name, alpha
+):
+    """With the limits lowered, a 1500x1100 picture takes the strip path (strips of a few
+    dozen rows, not aligned with the output rows); the result equals the whole picture
+    area-averaged in linear light by cv2.resize INTER_AREA (8-bit sRGB PNG: the byte
+    table; half-float EXR: linear values)."""
+    import cv2
+    import OpenImageIO as oiio  # noqa: N813
+
+    import usdanim.image.io as io
+
+    pic = _figure_png(tmp_path / name, 1500, 1100, alpha)
+    raw = oiio.ImageBuf(str(pic)).get_pixels(oiio.FLOAT)  # independent full decode
+    monkeypatch.setattr(io, "MAX_PICTURE_BYTES", 1 << 20)
+    monkeypatch.setattr(io, "STRIP_BYTES", 37 * 1500 * raw.shape[2] * 4)  # 37 rows a strip
+    got = io.read_picture(pic, max_side=400)
+    assert got.original_size == (1500, 1100) and got.size == (400, 293)
+    assert got.scale == pytest.approx(400 / 1500)
+    lin = raw[..., :3].astype(np.float64)
+    lin = (_srgb_decode(lin) if name.endswith(".png") else lin).astype(np.float32)
+    want = _srgb_encode(cv2.resize(lin, (400, 293), interpolation=cv2.INTER_AREA))
+    np.testing.assert_allclose(got.rgb, want, atol=2e-4)
+    if alpha:
+        want_a = cv2.resize(raw[..., 3], (400, 293), interpolation=cv2.INTER_AREA)
+        np.testing.assert_allclose(got.alpha, want_a, atol=2e-4)
+    else:
+        assert got.alpha is None
+
+
+def test_huge_picture_above_the_hard_limit_is_refused(tmp_path, run_cli, monkeypatch):
+    import usdanim.image.io as io
+
+    pic = _figure_png(tmp_path / "big.png", 1500, 1100)
+    monkeypatch.setattr(io, "MAX_PICTURE_BYTES", 1 << 20)
+    monkeypatch.setattr(io, "MAX_HUGE_PICTURE_BYTES", 8 << 20)  # the picture needs 18.9 MiB
+    out = tmp_path / "out"
+    out.mkdir()
+    r = run_cli("cutout", pic, "-o", out / "c.usda")
+    one_error(r, "cutout", f"{pic}: ", "1500x1100", "scale it down")
+    assert _files(out) == []
+    # below the hard limit the same picture is cut out at the working resolution
+    monkeypatch.setattr(io, "MAX_HUGE_PICTURE_BYTES", 32 << 20)
+    r = run_cli("cutout", pic, "--max-side", "500", "-o", out / "c.usda")
+    assert r.code == 0, r.err
+
+
+@pytest.mark.slow
+def test_a_12000x9000_picture_is_read_at_the_working_resolution(tmp_path):
+    """A real picture over the default 1 GiB limit (1.2 GiB as float RGB): read in strips,
+    the flat background and the box body keep their exact colours at 2048x1536. (Slow:
+    writing the 108-megapixel PNG alone takes ~20 s on a loaded machine.)"""
+    import usdanim.image.io as io
+
+    pic = _figure_png(tmp_path / "huge.png", 12000, 9000)
+    assert io.MAX_PICTURE_BYTES < 12000 * 9000 * 3 * 4
+    got = io.read_picture(pic)
+    assert got.original_size == (12000, 9000) and got.size == (2048, 1536)
+    q = lambda v: round(v * 255) / 255  # noqa: E731 (the 8-bit values OIIO wrote)
+    np.testing.assert_allclose(got.rgb[5, 5], [q(0.4), q(0.5), q(0.6)], atol=1e-4)
+    np.testing.assert_allclose(got.rgb[1000, 1024], [q(0.9), q(0.5), q(0.1)], atol=1e-4)
+
+
+def test_mask_of_a_huge_picture_is_read_at_the_working_resolution(tmp_path, run_cli, monkeypatch):
+    """cutout --mask on a picture over the limit: the mask (as big) is read in strips too,
+    and --mask-out is written at the picture file's size."""
+    import OpenImageIO as oiio  # noqa: N813
+
+    import usdanim.image.io as io
+
+    pic = _figure_png(tmp_path / "big.png", 1500, 1100)
+    mask = oiio.ImageBuf(oiio.ImageSpec(1500, 1100, 1, oiio.UINT8))
+    oiio.ImageBufAlgo.fill(mask, [1.0], roi=oiio.ROI(600, 900, 330, 990))
+    assert mask.write(str(tmp_path / "mask.png"))
+    monkeypatch.setattr(io, "MAX_PICTURE_BYTES", 1 << 20)
+    out = tmp_path / "out"
+    out.mkdir()
+    argv = ("cutout", pic, "--mask", tmp_path / "mask.png", "--max-side", "500")
+    r = run_cli(*argv, "--mask-out", out / "m.png", "-o", out / "c.usda")
+    assert r.code == 0, r.err
+    written = oiio.ImageBuf(str(out / "m.png"))
+    assert (written.spec().width, written.spec().height) == (1500, 1100)
+    got = written.get_pixels(oiio.FLOAT)[..., 0] >= 0.5
+    want = np.zeros((1100, 1500), bool)
+    want[330:990, 600:900] = True
+    assert (got != want).mean() < 0.005  # the edge is resampled through 500 px

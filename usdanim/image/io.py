@@ -19,6 +19,10 @@ inpainting expect (they are tuned for 8-bit display images).
 - Pictures larger than ``max_side`` pixels (default 2048) are resized (in
   linear light) to a *working resolution* whose longer side is ``max_side``;
   :attr:`Picture.scale` records working pixels per original pixel.
+- A picture that would need more than :data:`MAX_PICTURE_BYTES` as float (from its
+  header) is decoded in strips of scanlines, each area-averaged in linear light
+  straight to the working resolution; above :data:`MAX_HUGE_PICTURE_BYTES` it is
+  refused before decoding.
 
 Writing goes through :func:`usdanim.fileio.atomic_output`: PNG as 8-bit,
 EXR as half float; a failed write leaves nothing behind.
@@ -144,11 +148,13 @@ def _first_line(text: str) -> str:
     return lines[0] if lines else "unknown error"
 
 
-def _read_buf(path: Path, what: str):
-    """Read a whole file into an ImageBuf (float), oriented; InputError on any failure."""
+def _read_buf(path: Path, what: str, checked: bool = False):
+    """Read a whole file into an ImageBuf (float), oriented; InputError on any failure
+    (``checked``: :func:`_check_header` has passed already)."""
     import OpenImageIO as oiio  # noqa: N813 (the conventional name)
 
-    _check_header(path, what)
+    if not checked:
+        _check_header(path, what)
     # Keep the file's own (unassociated) colour values under a partial alpha.
     config = oiio.ImageSpec()
     config.attribute("oiio:UnassociatedAlpha", 1)
@@ -175,32 +181,46 @@ def _read_buf(path: Path, what: str):
     return buf, colorspace
 
 
-#: The most pixel memory a picture may need as float32 (bytes): 30000 x 30000 RGB would
-#: need 10 GiB; 1 GiB is about 89 megapixels RGB.
+#: The most pixel memory a picture may need as float32 (bytes) to be decoded whole: 1 GiB
+#: is about 89 megapixels RGB. A larger picture read at a smaller working resolution
+#: (``max_side``) is decoded in strips of scanlines instead (:func:`_read_in_strips`).
 MAX_PICTURE_BYTES = 1 << 30
+#: Above this (as float32 for the whole picture) even the strip read is refused: the
+#: matte written at the picture file's size (``cutout --mask-out``) and the decode time
+#: grow with the pixel count; 4 GiB is about 358 megapixels RGB (e.g. 19000 x 19000).
+MAX_HUGE_PICTURE_BYTES = 4 << 30
+#: Scanlines are decoded this many bytes (as float32) at a time by the strip read.
+STRIP_BYTES = 64 << 20
 
 
-def _check_header(path: Path, what: str) -> None:
+def _too_big(path: Path, what: str, spec, need: int, limit: int) -> InputError:
+    return InputError(
+        f"the {what} is {spec.width}x{spec.height} pixels, which would need "
+        f"{need / (1 << 30):.1f} GiB to decode (the limit is "
+        f"{limit / (1 << 30):.0f} GiB); scale it down first, e.g. "
+        f"oiiotool {path.name} --resize 25% -o smaller.png",
+        path=path,
+    )
+
+
+def _check_header(path: Path, what: str, limit: int = MAX_PICTURE_BYTES) -> bool:
     """From the header, before decoding: InputError if the picture would need more than
-    :data:`MAX_PICTURE_BYTES` of memory; and a JPEG whose data ends early (libjpeg only
-    warns and fills the rest with grey) is refused as truncated."""
+    ``limit`` bytes of memory; and a JPEG whose data ends early (libjpeg only
+    warns and fills the rest with grey) is refused as truncated. True when the picture
+    needs more than :data:`MAX_PICTURE_BYTES` (and so must be read in strips)."""
     import OpenImageIO as oiio  # noqa: N813 (the conventional name)
 
     with _native_stderr_silenced():
         inp = oiio.ImageInput.open(str(path))
     if inp is None:
-        return  # the full read reports why
+        return False  # the full read reports why
     try:
         spec = inp.spec()
         need = int(spec.width) * int(spec.height) * max(1, int(spec.nchannels)) * 4
+        if need > limit:
+            raise _too_big(path, what, spec, need, limit)
         if need > MAX_PICTURE_BYTES:
-            raise InputError(
-                f"the {what} is {spec.width}x{spec.height} pixels, which would need "
-                f"{need / (1 << 30):.1f} GiB to decode (the limit is "
-                f"{MAX_PICTURE_BYTES / (1 << 30):.0f} GiB); scale it down first, e.g. "
-                f"oiiotool {path.name} --resize 25% -o smaller.png",
-                path=path,
-            )
+            return True  # the strip read checks the scanlines as it decodes them
         if inp.format_name() == "jpeg":
             with _native_stderr_silenced():
                 pixels = inp.read_image(oiio.UINT8)
@@ -213,6 +233,149 @@ def _check_header(path: Path, what: str) -> None:
                 )
     finally:
         inp.close()
+    return False
+
+
+def _area_rows(n_in: int, n_out: int, lo: int, hi: int) -> tuple[int, np.ndarray]:
+    """Box-filter weights of input rows ``lo:hi`` onto the output rows they overlap.
+
+    Returns (first output row, (k, hi - lo) weights); output row i averages the input
+    interval [i * n_in / n_out, (i + 1) * n_in / n_out), as cv2.INTER_AREA does.
+    """
+    f = n_in / n_out
+    first, last = int(lo // f), min(n_out - 1, int((hi - 1e-9) // f))
+    starts = np.arange(first, last + 1)[:, None] * f
+    rows = np.arange(lo, hi)[None, :]
+    overlap = np.clip(np.minimum(rows + 1, starts + f) - np.maximum(rows, starts), 0.0, None)
+    return first, overlap / f
+
+
+def _to_linear(rgb: np.ndarray, colorspace: str, path: Path, what: str) -> np.ndarray | None:
+    """(H, W, 3) file colour values in linear Rec.709 (None: they are sRGB-encoded)."""
+    import OpenImageIO as oiio  # noqa: N813 (the conventional name)
+
+    if oiio.ColorConfig().equivalent(colorspace, _SRGB):
+        return None
+    if oiio.ColorConfig().equivalent(colorspace, _LINEAR):
+        return np.maximum(rgb, 0.0)
+    h, w = rgb.shape[:2]
+    conv = oiio.ImageBuf(oiio.ImageSpec(w, h, 3, oiio.FLOAT))
+    conv.set_pixels(oiio.ROI(), np.ascontiguousarray(rgb))
+    conv = oiio.ImageBufAlgo.colorconvert(conv, colorspace, _LINEAR)
+    if conv.has_error:
+        raise InputError(
+            f"unknown colour space {colorspace!r} in the {what}: " + _first_line(conv.geterror()),
+            path=path,
+        )
+    return np.maximum(conv.get_pixels(oiio.FLOAT).reshape(h, w, 3), 0)
+
+
+def _channels(spec) -> tuple[int, list[int]]:
+    """(alpha channel or -1, up to three colour channels) of an image spec."""
+    alpha_index = spec.alpha_channel
+    if alpha_index < 0 and spec.nchannels in (2, 4):
+        alpha_index = spec.nchannels - 1
+    return alpha_index, [c for c in range(spec.nchannels) if c != alpha_index][:3]
+
+
+def _rgb3(colour: np.ndarray) -> np.ndarray:
+    """(H, W, 1-3) colour channels as (H, W, 3): grey (or an odd two-channel file) repeated."""
+    if colour.shape[2] == 3:
+        return colour
+    return np.repeat(colour[..., :1], 3, axis=2)
+
+
+def _area_rows(n_in: int, n_out: int, lo: int, hi: int) -> tuple[int, np.ndarray]:
+    """Box-filter weights of input rows ``lo:hi`` onto the output rows they overlap.
+
+    Returns (first output row, (k, hi - lo) weights); output row i averages the input
+    interval [i * n_in / n_out, (i + 1) * n_in / n_out), as cv2.INTER_AREA does.
+    """
+    f = n_in / n_out
+    first, last = int(lo // f), min(n_out - 1, int(np.ceil(hi / f)) - 1)
+    starts = np.arange(first, last + 1)[:, None] * f
+    rows = np.arange(lo, hi)[None, :]
+    overlap = np.clip(np.minimum(rows + 1, starts + f) - np.maximum(rows, starts), 0.0, None)
+    return first, overlap / f
+
+
+def _read_in_strips(path: Path, what: str, max_side: int) -> Picture:
+    """A picture too big to decode whole, read at the working resolution (longer side
+    ``max_side``): scanlines are decoded :data:`STRIP_BYTES` at a time, each strip taken
+    to linear light and area-averaged (cv2.INTER_AREA across, box weights down) into
+    the result, so peak memory is one strip plus the working-resolution picture."""
+    import cv2
+    import OpenImageIO as oiio  # noqa: N813 (the conventional name)
+
+    config = oiio.ImageSpec()
+    config.attribute("oiio:UnassociatedAlpha", 1)
+    with _native_stderr_silenced():
+        inp = oiio.ImageInput.open(str(path), config)
+    if inp is None:
+        raise InputError(f"cannot read the {what} ({_first_line(oiio.geterror())})", path=path)
+    try:
+        spec = inp.spec()
+        w, h, nch = spec.width, spec.height, spec.nchannels
+        need = w * h * nch * 4
+        if not max_side or max(w, h) <= max_side:
+            raise _too_big(path, what, spec, need, MAX_PICTURE_BYTES)
+        colorspace = _source_colorspace(spec, inp.format_name())
+        orientation = spec.get_int_attribute("Orientation", 1)
+        alpha_index, colour = _channels(spec)
+        scale = max_side / max(w, h)
+        new_w, new_h = max(1, round(w * scale)), max(1, round(h * scale))
+        planes = 3 + (alpha_index >= 0)
+        out = np.zeros((new_h, new_w * planes), np.float64)
+        step = max(1, STRIP_BYTES // (w * nch * 4))
+        # 8-bit sRGB (most huge pictures): decoded as bytes, to linear by a table
+        lut = None
+        if spec.format == oiio.UINT8 and oiio.ColorConfig().equivalent(colorspace, _SRGB):
+            lut = srgb_to_linear(np.arange(256, dtype=np.float32) / 255).astype(np.float32)
+        for y0 in range(0, h, step):
+            y1 = min(h, y0 + step)
+            fmt = oiio.UINT8 if lut is not None else oiio.FLOAT
+            with _native_stderr_silenced():
+                px = inp.read_scanlines(0, 0, spec.y + y0, spec.y + y1, 0, 0, nch, fmt)
+            err = inp.geterror()
+            if px is None or err:
+                raise InputError(
+                    f"cannot read the {what} ({_first_line(err)}); is it a complete file?",
+                    path=path,
+                )
+            px = np.asarray(px).reshape(y1 - y0, w, nch)
+            if lut is not None:
+                lin = _rgb3(lut[px[..., colour]])
+                px = px.astype(np.float32) / 255 if alpha_index >= 0 else px
+            else:
+                rgb = np.nan_to_num(_rgb3(px[..., colour]), nan=0.0, posinf=1.0, neginf=0.0)
+                lin = _to_linear(rgb, colorspace, path, what)
+                lin = srgb_to_linear(np.clip(rgb, 0.0, 1.0)) if lin is None else lin
+            parts = [lin] if alpha_index < 0 else [lin, px[..., alpha_index : alpha_index + 1]]
+            strip = np.ascontiguousarray(np.concatenate(parts, axis=2), dtype=np.float32)
+            strip = cv2.resize(strip, (new_w, y1 - y0), interpolation=cv2.INTER_AREA)
+            first, weights = _area_rows(h, new_h, y0, y1)
+            out[first : first + len(weights)] += weights @ strip.reshape(y1 - y0, -1)
+    finally:
+        inp.close()
+    small = out.reshape(new_h, new_w, planes).astype(np.float32)
+    if orientation != 1:
+        buf = oiio.ImageBuf(oiio.ImageSpec(new_w, new_h, planes, oiio.FLOAT))
+        buf.set_pixels(oiio.ROI(), small)
+        buf.specmod().attribute("Orientation", orientation)
+        buf = oiio.ImageBufAlgo.reorient(buf)
+        small = buf.get_pixels(oiio.FLOAT).reshape(buf.spec().height, buf.spec().width, planes)
+        if orientation >= 5:
+            w, h = h, w
+    log.info("%s: %dx%d read in strips at the working resolution %dx%d", path, w, h,
+             small.shape[1], small.shape[0])  # fmt: skip
+    return Picture(
+        rgb=linear_to_srgb(small[..., :3]),
+        alpha=None if alpha_index < 0 else np.clip(small[..., 3], 0.0, 1.0),
+        path=str(path),
+        original_size=(w, h),
+        scale=scale,
+        colorspace=colorspace,
+    )
 
 
 def _source_colorspace(nativespec, file_format: str) -> str:
@@ -242,12 +405,16 @@ def read_picture(
     Raises
     ------
     InputError
-        The file is missing, unreadable, truncated or has no pixels.
+        The file is missing, unreadable, truncated or has no pixels, or too big:
+        over :data:`MAX_HUGE_PICTURE_BYTES`, or over :data:`MAX_PICTURE_BYTES` with
+        no smaller working resolution (``max_side`` 0 or not below its longer side).
     """
     import OpenImageIO as oiio  # noqa: N813 (the conventional name)
 
     p = check_readable(path, what)
-    buf, colorspace = _read_buf(p, what)
+    if _check_header(p, what, MAX_HUGE_PICTURE_BYTES if max_side else MAX_PICTURE_BYTES):
+        return _read_in_strips(p, what, max_side)
+    buf, colorspace = _read_buf(p, what, checked=True)
     spec = buf.spec()
     nch = spec.nchannels
     alpha_index = spec.alpha_channel
@@ -333,7 +500,18 @@ def read_mask(
     import cv2
 
     p = check_readable(path, what)
-    img = read_picture(p, max_side=0, what=what)
+    if original_size is not None and _check_header(p, what, MAX_HUGE_PICTURE_BYTES):
+        # a mask of a huge picture: read in strips straight to the working size
+        img = _read_in_strips(p, what, max(size))
+        if tuple(img.original_size) != tuple(original_size) or tuple(img.size) != tuple(size):
+            w, h = img.original_size
+            raise InputError(
+                f"the {what} is {w}x{h} pixels but the picture is "
+                f"{original_size[0]}x{original_size[1]}; give a mask of the picture's size",
+                path=p,
+            )
+    else:
+        img = read_picture(p, max_side=0, what=what)
     w, h = img.size
     value = img.rgb.mean(axis=2)
     if img.alpha is not None and float(np.ptp(value)) == 0.0:
