@@ -41,9 +41,9 @@ def test_truncated_jpeg_is_refused(tmp_path, run_cli):
 
 def test_huge_picture_is_refused_from_its_header(tmp_path, run_cli, monkeypatch):
     """The memory estimate comes from the header, before any pixel is decoded: with the
-    limit lowered to 1 MiB the 512x768 sample (4.5 MiB as float RGB) is refused, and the
-    decoder is never called. (A real 10000x10000 PNG is refused the same way at the
-    default 1 GiB limit; it takes ~10 s to make, so it is not made here.)"""
+    limit lowered to 1 MiB the 512x768 sample (4.5 MiB as float RGB), which is smaller
+    than the working resolution and so cannot be read in strips at a smaller one, is
+    refused, and the decoder is never called."""
     import OpenImageIO as oiio  # noqa: N813
 
     import usdanim.image.io as io
