@@ -195,8 +195,9 @@ def test_stretch_measure_agrees_with_usdskel_bakeskinning(run_cli, tmp_path, sha
     motion = read_bvh(bvh).to_motion()
     from usdanim.skeleton import Motion
 
-    motion = Motion(motion.skeleton, motion.rotations[: len(times)],
-                    motion.translations[: len(times)], motion.frame_time)  # fmt: skip
+    frames = times.astype(np.int64)  # time code N is BVH frame N (a calibration frame 0 is dropped)
+    motion = Motion(motion.skeleton, motion.rotations[frames],
+                    motion.translations[frames], motion.frame_time)  # fmt: skip
     ours = motion_stretch(fitted, read_fit_record(out).template_rest, motion, edges)
     print(f"\nworst frame: ours {ours.max():.4%}, BakeSkinning {theirs.max():.4%}")
     assert len(ours) == len(theirs)

@@ -24,6 +24,8 @@ from conftest import REPO
 from fit_cases import TEMPLATE
 from pxr import Gf, Usd, UsdGeom, UsdSkel
 
+from usdanim import names
+
 CAPTURES = ("cmu_12_01_walk.bvh", "ad_fair1_dab.bvh", "bandai1_bow_masculinity_001.bvh")
 
 
@@ -69,7 +71,7 @@ def _inside_margin(stage_path) -> float:
     times = np.arange(stage.GetStartTimeCode(), stage.GetEndTimeCode() + 0.5)
     root = UsdSkel.Root(stage.GetPrimAtPath("/Character"))
     assert UsdSkel.BakeSkinning(root, Gf.Interval(float(times[0]), float(times[-1])))
-    camera = UsdGeom.Camera(stage.GetPrimAtPath("/Picture/ShotCamera"))
+    camera = UsdGeom.Camera(stage.GetPrimAtPath(f"{names.PICTURE_PATH}/{names.SHOT_CAMERA_NAME}"))
     frustum = camera.GetCamera(Usd.TimeCode.Default()).frustum
     assert frustum.GetProjectionType() == Gf.Frustum.Orthographic
     view = np.array(frustum.ComputeViewMatrix())
@@ -89,7 +91,7 @@ def _inside_margin(stage_path) -> float:
 def test_the_whole_character_stays_in_the_shot(animated, which):
     path = animated[which]
     stage = Usd.Stage.Open(str(path))
-    assert stage.GetPrimAtPath("/Picture/ShotCamera").IsA(UsdGeom.Camera)
+    assert stage.GetPrimAtPath(f"{names.PICTURE_PATH}/{names.SHOT_CAMERA_NAME}").IsA(UsdGeom.Camera)
     margin = _inside_margin(path)
     print(f"{CAPTURES[which]}: smallest gap to the shot's border {margin:.3%} of its width")
     assert margin > 0.0
@@ -104,7 +106,7 @@ def test_default_render_never_touches_the_border(animated, tight_character, whic
     start, end = stage.GetStartTimeCode(), stage.GetEndTimeCode()
     times = [float(t) for t in np.unique(np.round(np.linspace(start, end, 8)))]
     session = RenderSession(stage, times, plate=False, samples=1)
-    assert session.camera_label == "/Picture/ShotCamera"
+    assert session.camera_label == f"{names.PICTURE_PATH}/{names.SHOT_CAMERA_NAME}"
     w, h = session.size
     pw, ph = tight_character[1]
     assert w >= pw and h >= ph and (w, h) != (pw, ph)  # the shot is wider than the tight crop
@@ -120,7 +122,7 @@ def test_frame_picture_keeps_the_pictures_framing(animated, tight_character):
     stage = Usd.Stage.Open(str(animated[0]))
     t = stage.GetStartTimeCode()
     session = RenderSession(stage, [t], frame="picture", samples=1, transparent=False)
-    assert session.camera_label == "/Picture/Camera"
+    assert session.camera_label == f"{names.PICTURE_PATH}/{names.PICTURE_CAMERA_NAME}"
     assert session.size == tight_character[1]
     plate = session.background
     assert plate is not None and plate.shape[:2] == tight_character[1][::-1]

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from render_stages import save_with_plate
 
+from usdanim import names
 from usdanim.render.camera_views import look_at, orthographic, perspective
 from usdanim.render.shade import GroundShadow, Light, RasterMesh, StaticLayer, render
 
@@ -111,8 +112,8 @@ def test_render_session_draws_a_still_plate_once(tmp_path):
     stage = open_stage(save_with_plate(tmp_path))
     times = [0.0, 0.5, 1.0]
     fast = RenderSession(stage, times, size=(80, 48), transparent=False, shadow=True)
-    assert fast.background is None and "/Picture/Plate" not in fast.skip
-    assert fast.still == {"/Picture/Plate"}
+    assert fast.background is None and f"{names.PICTURE_PATH}/Plate" not in fast.skip
+    assert fast.still == {f"{names.PICTURE_PATH}/Plate"}
     slow = RenderSession(stage, times, size=(80, 48), transparent=False, shadow=True)
     slow.still = frozenset()
     for t in times:

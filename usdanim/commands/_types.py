@@ -127,3 +127,13 @@ def check_arkit(args: argparse.Namespace, folder_usdz: bool = False) -> None:
         "--arkit makes the .usdz outputs AR Quick Look packages, and this run writes none; "
         "add --usdz or write -o OUT.usdz" + (" (or --format usdz)" if "format" in args else "")
     )
+
+
+def add_cutout_hints(parser: argparse.ArgumentParser) -> None:
+    """``--mask`` or ``--rect`` (the cut-out's hint) and ``--kind``, for the picture commands."""
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument("--mask", metavar="PNG", help="cut-out mask (white = character)")
+    source.add_argument("--rect", metavar="X,Y,W,H", help="rectangle around the character")
+    parser.add_argument(
+        "--kind", choices=("auto", "drawing", "photo"), default="auto", help="picture kind"
+    )

@@ -13,7 +13,7 @@ import argparse
 import logging
 import sys
 
-from usdanim.commands._types import add_arkit, add_jobs, check_arkit
+from usdanim.commands._types import add_arkit, add_cutout_hints, add_jobs, check_arkit
 
 NAME = "fit"
 HELP = "fit a rigged template to the character in a picture: a textured UsdSkel character"
@@ -90,12 +90,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="rigged template (.usda/.usdc/.usdz/.gltf/.glb); default built-in",
     )
-    source = parser.add_mutually_exclusive_group()
-    source.add_argument("--mask", metavar="PNG", help="cut-out mask (white = character)")
-    source.add_argument("--rect", metavar="X,Y,W,H", help="rectangle around the character")
-    parser.add_argument(
-        "--kind", choices=("auto", "drawing", "photo"), default="auto", help="picture kind"
-    )
+    add_cutout_hints(parser)
     parser.add_argument(
         "--joints", metavar="FILE", help="2D joints: our JSON, char_cfg.yaml or COCO keypoints JSON"
     )

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import logging
 
+from usdanim.commands._types import add_cutout_hints
+
 NAME = "joints"
 HELP = "find the character's 2D joints from its cut-out's shape: a joints JSON and an overlay"
 EXAMPLES = """\
@@ -26,12 +28,7 @@ log = logging.getLogger("usdanim.commands.joints")
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("picture", metavar="PICTURE", help="PNG, JPEG, TIFF, EXR ... picture")
     parser.add_argument("-o", "--output", required=True, metavar="OUT", help="joints .json")
-    source = parser.add_mutually_exclusive_group()
-    source.add_argument("--mask", metavar="PNG", help="cut-out mask (white = character)")
-    source.add_argument("--rect", metavar="X,Y,W,H", help="rectangle around the character")
-    parser.add_argument(
-        "--kind", choices=("auto", "drawing", "photo"), default="auto", help="picture kind"
-    )
+    add_cutout_hints(parser)
     parser.add_argument(
         "--template", metavar="FILE", help="template whose joint names and bones to use"
     )

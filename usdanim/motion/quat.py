@@ -12,7 +12,6 @@ per-call object overhead.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from usdanim.skeleton import Skeleton
 
@@ -83,6 +82,8 @@ def rest_rotations(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
     the column-vector matrix), orthonormalised by scipy.
     """
     linear = np.transpose(skeleton.rest_local[:, :3, :3], (0, 2, 1))
+    from scipy.spatial.transform import Rotation  # lazy: bvh2usd's up-axis check needs no scipy
+
     return Rotation.from_matrix(linear).as_quat(), skeleton.rest_local[:, 3, :3].copy()
 
 

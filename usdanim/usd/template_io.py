@@ -129,9 +129,13 @@ def define_character_mesh(
     if uv is not None:
         interp = UsdGeom.Tokens.vertex if uv_indices is None else UsdGeom.Tokens.faceVarying
         st = api.CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, interp)
-        st.Set(Vt.Vec2fArray.FromNumpy(uv_arr))
+        values = np.asarray(uv_arr, np.float32)
         if uv_indices is not None:
-            st.SetIndices(Vt.IntArray.FromNumpy(np.ascontiguousarray(uv_indices, np.int32).ravel()))
+            # each stored value once (validators flag repeated values of an indexed primvar)
+            values, inverse = np.unique(values, axis=0, return_inverse=True)
+            corners = inverse.reshape(-1)[np.asarray(uv_indices, np.int64).ravel()]
+            st.SetIndices(Vt.IntArray.FromNumpy(np.ascontiguousarray(corners, np.int32)))
+        st.Set(Vt.Vec2fArray.FromNumpy(np.ascontiguousarray(values)))
     if display_color is not None:
         mesh.CreateDisplayColorPrimvar(UsdGeom.Tokens.constant).Set(
             Vt.Vec3fArray([Gf.Vec3f(*map(float, display_color))])
