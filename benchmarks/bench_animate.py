@@ -52,7 +52,7 @@ def _walk_bvh(path: Path, frames: int) -> None:
 def _bake_rows(tmp: Path) -> list:
     from pxr import Gf, Usd, UsdSkel
 
-    from usdanim.animate import AnimateOptions, animate
+    from usdanim.app.animate import AnimateOptions, animate
     from usdanim.skinning import skin_frames, skinning_matrices
     from usdanim.template.builtin import builtin_template
     from usdanim.usd.template_io import write_template_stage
@@ -105,7 +105,7 @@ def _bake_rows(tmp: Path) -> list:
 
 
 def _long_rows(tmp: Path) -> list:
-    from usdanim.animate import prepare_clip, rest_skeleton
+    from usdanim.app.animate import prepare_clip, rest_skeleton
     from usdanim.template.builtin import builtin_template
     from usdanim.usd.animated_stage import Clip, load_character, write_animated_stage
     from usdanim.usd.template_io import write_template_stage

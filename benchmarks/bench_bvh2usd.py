@@ -26,8 +26,8 @@ N_FRAMES = 10_000
 
 
 def run() -> list[tuple[str, float, str | None, float | None, str]]:
+    from usdanim.app.convert import ConvertOptions, bvh_to_usd, prepare_motion, usd_to_bvh
     from usdanim.bvh import BvhFile, read_bvh, write_bvh
-    from usdanim.convert import ConvertOptions, bvh_to_usd, prepare_motion, usd_to_bvh
     from usdanim.motion import walk
     from usdanim.usd.motion_stage import build_motion_stage
     from usdanim.usd.stage import save_stage

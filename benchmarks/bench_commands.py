@@ -153,7 +153,7 @@ def run() -> list[Row]:
             + ["-o", str(tmp / "fit_mask" / "c.usda"), "-q"],
             4.0,
         )
-        from usdanim.demo import _sample_rect
+        from usdanim.app.demo import _sample_rect
 
         x, y, w, h = _sample_rect(sample.mask)
         command(

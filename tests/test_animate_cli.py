@@ -18,7 +18,7 @@ from pxr import Gf, Usd, UsdGeom, UsdSkel
 from scipy.spatial.transform import Rotation
 
 from usdanim import names
-from usdanim.animate import AnimateOptions, animate
+from usdanim.app.animate import AnimateOptions, animate
 from usdanim.bvh import BvhFile, write_bvh
 from usdanim.skeleton import Motion
 from usdanim.skinning import skin_points, skinning_matrices
@@ -226,7 +226,7 @@ def test_every_capture_animates_the_builtin_template(builtin_stage, shared_data,
 
 def test_a_motion_in_the_fitted_pose_reproduces_the_fitted_mesh(fitted_stage, tmp_path):
     """The BVH stands in the template's T pose at rest and in the picture pose at frame 0."""
-    from usdanim.animate import rest_skeleton
+    from usdanim.app.animate import rest_skeleton
     from usdanim.usd.animated_stage import load_character
 
     loaded = load_character(fitted_stage)

@@ -33,7 +33,7 @@ from conftest import SHARED_BVHS
 from numpy.lib.stride_tricks import sliding_window_view
 from pxr import Gf, Usd, UsdGeom, UsdSkel
 
-from usdanim.animate import AnimateOptions, animate
+from usdanim.app.animate import AnimateOptions, animate
 from usdanim.motion.floor import (
     contact_frames,
     floor_through,

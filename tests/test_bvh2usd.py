@@ -20,7 +20,7 @@ from scipy.spatial.transform import Rotation, Slerp
 from usdskel_eval import frame_strides, joint_names, skeleton_query
 from usdskel_eval import world_positions as usd_world_positions
 
-from usdanim.convert import ConvertOptions, bvh_to_usd, snap_fps
+from usdanim.app.convert import ConvertOptions, bvh_to_usd, snap_fps
 
 CMU_UNIT = 0.0254 / 0.45  # metres per CMU ASF unit (inches / 0.45)
 Z_TO_Y = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])  # (x, y, z) -> (x, z, -y)
@@ -305,7 +305,7 @@ def test_same_input_gives_same_bytes(tmp_path):
 def test_constant_scales_read_as_per_frame_samples_do(tmp_path):
     """Scales authored once (default value) give OpenUSD the same joint transforms, skinning
     and usd2bvh output as the same unit scales sampled at every frame (the old layout)."""
-    from usdanim.convert import usd_to_bvh
+    from usdanim.app.convert import usd_to_bvh
 
     src = tmp_path / "a.bvh"
     src.write_text(synthetic_bvh(frames=30, roots=1, seed=4))

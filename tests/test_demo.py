@@ -5,7 +5,7 @@ import OpenImageIO as oiio  # noqa: N813 (the conventional name)
 import pytest
 from pxr import Usd, UsdSkel
 
-from usdanim.demo import DEMO_FILES
+from usdanim.app.demo import DEMO_FILES
 from usdanim.usd.validate import errors_only, validate_file
 
 pytestmark = pytest.mark.slow  # whole commands end to end (pyproject markers)

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 from conftest import one_error
 
-from usdanim.fit.batch import find_characters, plan_fit_batch
+from usdanim.app.fit_batch import find_characters, plan_fit_batch
 from usdanim.usd.validate import errors_only, validate_file
 
 pytestmark = pytest.mark.slow  # whole commands end to end (pyproject markers)
@@ -193,7 +193,7 @@ def test_format_and_usdz_apply_to_every_character(run_cli, shared_data, template
 def test_an_internal_error_is_that_characters_line(run_cli, pictures, template, tmp_path,
                                                     monkeypatch):  # fmt: skip
     """A bug in one fit (here injected) is reported like a bad file, traceback at debug."""
-    import usdanim.fit.run as run
+    import usdanim.app.fit_run as run
 
     folder = tmp_path / "in"
     folder.mkdir()

@@ -302,7 +302,7 @@ def test_contour_too_small_to_fit(run_cli, tmp_path, picture, small_template):
 
 
 def test_from_needs_a_fitted_stage_and_no_picture_options(run_cli, tmp_path, picture, fitted):
-    from usdanim.image.pipeline import prepare_picture, write_outputs
+    from usdanim.app.cutout import prepare_picture, write_outputs
 
     cut = tmp_path / "cut.usda"
     write_outputs(prepare_picture(picture["picture"], mask=picture["mask"]), cut,

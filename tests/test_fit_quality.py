@@ -168,7 +168,7 @@ def test_stretch_measure_agrees_with_usdskel_bakeskinning(run_cli, tmp_path, sha
     from pxr import Gf, Usd, UsdGeom, UsdSkel
 
     from usdanim import names
-    from usdanim.animate import AnimateOptions, animate
+    from usdanim.app.animate import AnimateOptions, animate
     from usdanim.bvh import read_bvh
     from usdanim.fit.quality import motion_stretch
     from usdanim.usd.fit_stage import read_fit_record
@@ -211,7 +211,7 @@ def test_family_subset_meets_the_iou_and_joint_bars():
     IoU 0.897)."""
     from fit_family import fit_case
 
-    from usdanim.fit.run import builtin
+    from usdanim.app.fit_run import builtin
 
     tpl = builtin()
     rows = []

@@ -26,7 +26,7 @@ from usdanim import names
 
 @pytest.fixture(scope="module")
 def case(tmp_path_factory):
-    from usdanim.fit.run import fit_picture, write_fitted
+    from usdanim.app.fit_run import fit_picture, write_fitted
 
     folder = tmp_path_factory.mktemp("fit_stage")
     files = write_sample(folder)
@@ -198,7 +198,7 @@ def test_record_round_trips_through_the_reader(case):
 
 def test_template_rest_transforms_are_the_template_pose_with_fitted_bones(case, stage):
     """What retargeting reads: the template's rest rotations, the fitted bone lengths."""
-    from usdanim.animate import rest_skeleton
+    from usdanim.app.animate import rest_skeleton
     from usdanim.skeleton import local_to_world
     from usdanim.template import load_template
     from usdanim.usd.skel import vt_to_matrices

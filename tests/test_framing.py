@@ -56,7 +56,7 @@ def tight_character(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def animated(tight_character, shared_data, tmp_path_factory):
-    from usdanim.animate import AnimateOptions, animate
+    from usdanim.app.animate import AnimateOptions, animate
 
     character, _ = tight_character
     folder = tmp_path_factory.mktemp("takes")

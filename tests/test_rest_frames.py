@@ -17,7 +17,7 @@ from pxr import Usd
 from scipy.spatial.transform import Rotation
 from usdskel_eval import joint_names, skeleton_query, world_positions
 
-from usdanim.animate import AnimateOptions, animate
+from usdanim.app.animate import AnimateOptions, animate
 from usdanim.bvh.writer import motion_to_bvh, write_bvh
 from usdanim.motion.rest_frames import leading_rest_frames
 from usdanim.motion.walk import walk

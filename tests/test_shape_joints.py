@@ -113,8 +113,8 @@ def template():
 
 
 def _fit_score(template, picture, mask_path, mask, truth_names):
+    from usdanim.app.fit_run import fit_picture
     from usdanim.fit.pipeline import template_mask
-    from usdanim.fit.run import fit_picture
 
     ch = fit_picture(picture, template=template, mask=mask_path, texture=False)
     r = ch.result

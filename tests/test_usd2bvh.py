@@ -21,7 +21,7 @@ from test_bvh2usd import CMU_UNIT, SHARED, Z_TO_Y
 from usdskel_eval import skeleton_query
 from usdskel_eval import world_positions as usd_world_positions
 
-from usdanim.convert import ConvertOptions, bvh_to_usd, usd_to_bvh
+from usdanim.app.convert import ConvertOptions, bvh_to_usd, usd_to_bvh
 from usdanim.usd.anim import read_skel_animation, read_skel_animation_source
 
 

@@ -7,7 +7,7 @@ import pytest
 from bvh_reference import synthetic_bvh
 from pxr import Gf, Sdf, Usd, UsdSkel, UsdValidation, Vt
 
-from usdanim.convert import ConvertOptions, bvh_to_usd
+from usdanim.app.convert import ConvertOptions, bvh_to_usd
 from usdanim.usd.validate import check_skeletons, errors_only, validate_file, validate_stage
 
 

@@ -56,8 +56,8 @@ def capture_motions(every: int, names=CAPTURES):
 
 def real_cases():
     """(name, mask, joints2d in working pixels) of the real pictures with joint files."""
+    from usdanim.app.fit_run import builtin
     from usdanim.fit.joints2d import joints_to_template, read_joints
-    from usdanim.fit.run import builtin
     from usdanim.image.io import read_mask
 
     skel = builtin().skeleton
@@ -124,7 +124,7 @@ def main(argv=None) -> int:
     logging.disable(logging.WARNING)
     from fit_family import family_case, fit_case, quadruped_case
 
-    from usdanim.fit.run import builtin
+    from usdanim.app.fit_run import builtin
 
     tpl = builtin()
     names = CAPTURES + (HARD if args.hard else ())

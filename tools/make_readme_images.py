@@ -37,7 +37,7 @@ def _strip(images: list[np.ndarray], gap: int = 8) -> np.ndarray:
 
 
 def main() -> int:
-    from usdanim.demo import run_demo
+    from usdanim.app.demo import run_demo
     from usdanim.image.io import write_image
     from usdanim.render.output import to_srgb8
     from usdanim.usd.render_stage import RenderSession

@@ -131,7 +131,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from usdanim.animate import AnimateOptions, animate
+    from usdanim.app.animate import AnimateOptions, animate
     from usdanim.motion.joint_map import read_joint_map_json
 
     check_arkit(args, folder_usdz=args.format == "usdz")

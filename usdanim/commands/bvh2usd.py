@@ -114,7 +114,7 @@ def _also_usdz(stages: list[Path], wanted: bool) -> list[Path]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from usdanim.convert import ConvertOptions, bvh_to_usd, convert_many, plan_batch
+    from usdanim.app.convert import ConvertOptions, bvh_to_usd, convert_many, plan_batch
     from usdanim.errors import InputError
     from usdanim.progress import progress
 

@@ -62,11 +62,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from usdanim.app.cutout import parse_part, prepare_picture, write_outputs
     from usdanim.fileio import check_not_input, check_readable
     from usdanim.image.contour import DEFAULT_COUNT
     from usdanim.image.cutout import parse_rect
     from usdanim.image.io import DEFAULT_MAX_SIDE
-    from usdanim.image.pipeline import parse_part, prepare_picture, write_outputs
     from usdanim.usd.stage import check_usd_suffix
 
     check_usd_suffix(args.output)

@@ -31,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from usdanim.demo import run_demo
+    from usdanim.app.demo import run_demo
 
     say = (lambda line: None) if args.quiet else print
     say(f"usdanim demo -> {args.output}/")

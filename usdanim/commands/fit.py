@@ -4,7 +4,7 @@ With ``--image DIR`` it fits every character in a folder (one level deep,
 sorted by name) into ``-o OUTDIR/``: AnimatedDrawings subfolders
 (``texture.png``, ``mask.png``, ``char_cfg.yaml``) and loose pictures with
 optional ``<stem>_mask.png`` and ``<stem>_joints.json|yaml`` sidecars; see
-:mod:`usdanim.fit.batch`.
+:mod:`usdanim.app.fit_batch`.
 """
 
 from __future__ import annotations
@@ -135,12 +135,12 @@ _PER_PICTURE = (
 
 
 def _run_folder(args: argparse.Namespace) -> int:
-    """``--image DIR -o OUTDIR/``: every character of the folder (usdanim.fit.batch)."""
+    """``--image DIR -o OUTDIR/``: every character of the folder (usdanim.app.fit_batch)."""
     from pathlib import Path
 
+    from usdanim.app.fit_batch import fit_many, plan_fit_batch
     from usdanim.errors import InputError
     from usdanim.fileio import check_readable
-    from usdanim.fit.batch import fit_many, plan_fit_batch
     from usdanim.progress import progress
 
     given = [(flag, sidecar) for attr, flag, sidecar in _PER_PICTURE if getattr(args, attr)]
@@ -182,9 +182,9 @@ def _run_folder(args: argparse.Namespace) -> int:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from usdanim.app.fit_run import fit_picture, refit, write_fitted
     from usdanim.errors import InputError
     from usdanim.fileio import check_not_input, check_readable
-    from usdanim.fit.run import fit_picture, refit, write_fitted
     from usdanim.image.cutout import parse_rect
     from usdanim.usd.stage import check_usd_suffix
 

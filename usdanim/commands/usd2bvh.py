@@ -44,7 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from usdanim.convert import usd_to_bvh
+    from usdanim.app.convert import usd_to_bvh
 
     usd_to_bvh(
         args.input,

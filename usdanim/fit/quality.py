@@ -154,7 +154,7 @@ def motion_stretch(fitted, rest_transforms: np.ndarray, source, edges: np.ndarra
     character's template-rest local transforms (what ``usdanim animate`` retargets
     from). Frames are skinned with :mod:`usdanim.skinning` (UsdSkel's LBS).
     """
-    from usdanim.animate import rest_skeleton
+    from usdanim.app.animate import rest_skeleton
     from usdanim.motion.joint_map import map_joints
     from usdanim.motion.retarget import retarget
     from usdanim.skinning import skin_points, skinning_matrices
@@ -182,7 +182,7 @@ def walk_stretch(fitted, rest_transforms: np.ndarray, edges: np.ndarray | None =
 def measure_quality(
     character, mask: np.ndarray, joints2d: Mapping[str, Sequence[float]] | None = None
 ) -> FitQuality:
-    """The :class:`FitQuality` of a :class:`~usdanim.fit.run.FittedCharacter`."""
+    """The :class:`FitQuality` of a :class:`~usdanim.app.fit_run.FittedCharacter`."""
     r = character.result
     t = character.template
     faces = np.asarray(t.faces)

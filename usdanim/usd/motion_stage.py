@@ -43,7 +43,7 @@ def build_motion_stage(
     Parameters
     ----------
     motion
-        Local joint transforms in metres, Y up (see :mod:`usdanim.convert`).
+        Local joint transforms in metres, Y up (see :mod:`usdanim.app.convert`).
     times
         (F,) time codes of the frames, strictly increasing.
     time_codes_per_second

@@ -99,10 +99,10 @@ def run_demo(
     ``report`` receives one line per finished stage (its time and outputs);
     the CLI prints them. Returns the files written and the stage timings.
     """
-    from usdanim.animate import AnimateOptions, animate
+    from usdanim.app.animate import AnimateOptions, animate
+    from usdanim.app.fit_run import builtin, fit_picture, write_fitted
     from usdanim.bvh import motion_to_bvh, write_bvh
     from usdanim.fileio import transaction
-    from usdanim.fit.run import builtin, fit_picture, write_fitted
     from usdanim.image.sample import render_sample
     from usdanim.motion.walk import walk
     from usdanim.progress import progress

@@ -90,7 +90,7 @@ class FitBatchResult:
     """The outcome of fitting one planned character.
 
     ``files`` are the files written, by role (see
-    :func:`usdanim.fit.run.write_fitted`), empty on failure; ``summary`` a
+    :func:`usdanim.app.fit_run.write_fitted`), empty on failure; ``summary`` a
     short description of the fit. ``error`` is the one-line message of a
     failure, naming the file (None on success); ``detail`` a traceback for
     unexpected errors (bugs), else None.
@@ -284,8 +284,8 @@ class _NameTag(logging.Filter):
 
 
 def _fit_one(item, template, template_source, *, kind, usdz, failed) -> FitBatchResult:
+    from usdanim.app.fit_run import fit_picture, write_fitted
     from usdanim.fileio import check_not_input, check_readable
-    from usdanim.fit.run import fit_picture, write_fitted
 
     inputs = [*item.inputs]
     if template_source is not None:
@@ -331,8 +331,8 @@ _worker_template: tuple[Template, str | None] | str | None = None
 
 
 def _init_worker(template: str | None) -> None:
-    """Worker set-up (after :func:`usdanim.workers.log_to_stderr`): load the template once."""
-    from usdanim.fit.run import load_fit_template
+    """Worker set-up (after :func:`usdanim.app.workers.log_to_stderr`): load the template once."""
+    from usdanim.app.fit_run import load_fit_template
 
     global _worker_template
     try:
@@ -370,7 +370,7 @@ def fit_many(
     character's files are the same bytes whatever ``jobs``. The output
     folders must exist when iteration starts.
     """
-    from usdanim.fit.run import load_fit_template
+    from usdanim.app.fit_run import load_fit_template
 
     if jobs < 1:
         raise InputError(f"jobs must be at least 1, got {jobs}", element="jobs")
@@ -386,7 +386,7 @@ def fit_many(
 def _fit_in_pool(
     plan: list[PlannedCharacter], template: str | None, kind: str, usdz: bool, jobs: int
 ) -> Iterator[FitBatchResult]:
-    from usdanim.workers import run_in_workers
+    from usdanim.app.workers import run_in_workers
 
     calls = [(item, kind, usdz) for item in plan]
     yield from run_in_workers(_fit_in_worker, calls, jobs, setup=_init_worker,

@@ -1,7 +1,7 @@
 """``usdanim fit`` as functions: picture -> cut-out -> template -> fit -> texture -> files.
 
 :func:`fit_picture` runs the whole fit for a picture file: the cut-out, its
-contour loop and the inpainted plate (:func:`usdanim.image.pipeline.prepare_picture`),
+contour loop and the inpainted plate (:func:`usdanim.app.cutout.prepare_picture`),
 the template (a file, or the built-in one, built once per process), the 2D
 joints (:mod:`usdanim.fit.joints2d`), steps 1-7 (:func:`usdanim.fit.pipeline.fit_template`)
 and the texture (step 8, :func:`usdanim.fit.texture.build_texture`).
@@ -421,7 +421,7 @@ def fit_picture(
     template
         A template file, a :class:`Template`, or None for the built-in one.
     mask, rect, kind
-        The cut-out (see :func:`usdanim.image.pipeline.prepare_picture`).
+        The cut-out (see :func:`usdanim.app.cutout.prepare_picture`).
     joints
         Optional 2D joints file (our JSON, char_cfg.yaml, COCO keypoints).
         Without it (and with ``auto_joints``) they are found from the cut-out's
@@ -442,7 +442,7 @@ def fit_picture(
         Measure the fit's quality and apply the gate (``refusal``,
         :mod:`usdanim.fit.quality`).
     """
-    from usdanim.image.pipeline import prepare_picture
+    from usdanim.app.cutout import prepare_picture
 
     clock = _Clock()
     if isinstance(template, Template):

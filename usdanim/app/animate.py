@@ -125,7 +125,7 @@ class AnimateOptions:
     keep_rest_frames: bool = False
 
     def __post_init__(self) -> None:
-        from usdanim.convert import check_frame_options
+        from usdanim.app.convert import check_frame_options
 
         check_frame_options(self.fps, self.start, self.end)
         if self.ground_mode not in GROUND_MODES:
@@ -348,7 +348,7 @@ def ground_offset(
 
 def _frames(motion: Motion, options: AnimateOptions, name: str, fps: float | None):
     """Cut the frame range and resample: (motion, time codes, time codes per second)."""
-    from usdanim.convert import cut_frames, resample_to
+    from usdanim.app.convert import cut_frames, resample_to
 
     cut, frames = cut_frames(motion, options.start, options.end, name=name)
     wanted = options.fps if options.fps is not None else fps

@@ -641,6 +641,6 @@ def convert_many(
         for src, dst in pairs:
             yield _convert_one(src, dst, options)
         return
-    from usdanim.workers import run_in_workers
+    from usdanim.app.workers import run_in_workers
 
     yield from run_in_workers(_convert_one, [(src, dst, options) for src, dst in pairs], jobs)
