@@ -149,31 +149,19 @@ def diagnostics_to_log() -> Iterator[None]:
             if not record.name.startswith("usdanim"):
                 log.info("%s: %s", record.name, record.getMessage())
 
+    from usdanim.usd.diagnostics import openusd_diagnostics_to
+
     root = logging.getLogger()
     forward = Forward()
     saved_show = warnings.showwarning
     warnings.showwarning = show
     root.addHandler(forward)
-    delegate = None
     try:
-        from pxr import UsdUtils
-
-        delegate = UsdUtils.CoalescingDiagnosticDelegate()
-    except ImportError:  # pragma: no cover (usd-core is a dependency)
-        pass
-    try:
-        yield
+        with openusd_diagnostics_to(log):
+            yield
     finally:
         warnings.showwarning = saved_show
         root.removeHandler(forward)
-        if delegate is not None:
-            seen = set()
-            for d in delegate.TakeUncoalescedDiagnostics():
-                text = " ".join(d.commentary.split())
-                if text not in seen:
-                    seen.add(text)
-                    log.info("OpenUSD: %s", text)
-            del delegate
 
 
 def interrupted_exit(exc: KeyboardInterrupt) -> tuple[str, int]:

@@ -50,6 +50,8 @@ import numpy as np
 
 from usdanim.errors import InputError
 from usdanim.motion.joint_map import JointMap
+from usdanim.motion.resample import check_frame_options, cut_frames, resample_to
+from usdanim.motion.rest_pose import rest_skeleton
 from usdanim.motion.retarget import Retargeted, RetargetOptions
 from usdanim.names import sanitize_name
 from usdanim.skeleton import Motion, Skeleton, descends
@@ -125,8 +127,6 @@ class AnimateOptions:
     keep_rest_frames: bool = False
 
     def __post_init__(self) -> None:
-        from usdanim.app.convert import check_frame_options
-
         check_frame_options(self.fps, self.start, self.end)
         if self.ground_mode not in GROUND_MODES:
             raise InputError(
@@ -177,30 +177,6 @@ class AnimatedClip:
     retargeted: Retargeted
     ground_offset: np.ndarray
     contact: np.ndarray
-
-
-def rest_skeleton(template: Template, template_rest: np.ndarray | None = None) -> Skeleton:
-    """The skeleton (and rest pose) motions are retargeted onto.
-
-    ``template_rest`` (J, 4, 4) local transforms from a fitting record replace
-    the rest pose when their bone offsets are the skeleton's (a fitted
-    character whose bones kept the template's lengths); otherwise the stage's
-    own rest pose is used and a warning says so.
-    """
-    skel = template.skeleton
-    if template_rest is None:
-        return skel
-    rest = np.asarray(template_rest, dtype=np.float64)
-    if rest.shape == skel.rest_local.shape:
-        lengths = np.linalg.norm(rest[:, 3, :3], axis=1)
-        own = np.linalg.norm(skel.rest_local[:, 3, :3], axis=1)
-        if np.allclose(lengths[skel.parents >= 0], own[skel.parents >= 0], rtol=1e-4, atol=1e-6):
-            return Skeleton(skel.names, skel.parents, rest)
-    log.warning(
-        "the fitting record's template rest pose does not fit this skeleton's bones; "
-        "retargeting from the stage's rest pose"
-    )
-    return skel
 
 
 def _foot_vertices(template: Template, feet: Sequence[str]) -> np.ndarray:
@@ -348,8 +324,6 @@ def ground_offset(
 
 def _frames(motion: Motion, options: AnimateOptions, name: str, fps: float | None):
     """Cut the frame range and resample: (motion, time codes, time codes per second)."""
-    from usdanim.app.convert import cut_frames, resample_to
-
     cut, frames = cut_frames(motion, options.start, options.end, name=name)
     wanted = options.fps if options.fps is not None else fps
     return resample_to(cut, frames, wanted, name=name)

@@ -1,8 +1,9 @@
 """BVH ⇄ UsdSkel conversion: options, unit and axis handling, frame ranges, resampling.
 
-The numerical preparation lives here (plain arrays, no ``pxr``); the stage is
-built by :mod:`usdanim.usd.motion_stage` and BVH files are read and written by
-:mod:`usdanim.bvh`.
+The numerical steps are in :mod:`usdanim.motion.units` (units, up axis) and
+:mod:`usdanim.motion.resample` (frame range, frame rate); the stage is built by
+:mod:`usdanim.usd.motion_stage` (with the BVH's rotation orders kept by
+:mod:`usdanim.usd.bvh_record`) and BVH files are read and written by :mod:`usdanim.bvh`.
 
 What ``bvh_to_usd`` does to a motion, in this order (all documented in
 ``usdanim bvh2usd --help``):
@@ -42,6 +43,16 @@ import numpy as np
 
 from usdanim.errors import InputError
 from usdanim.fileio import check_not_input, check_readable
+from usdanim.motion.resample import check_frame_options, cut_frames, resample, resample_to, snap_fps
+from usdanim.motion.units import (
+    UNITS,
+    detect_up,
+    guess_units,
+    scaled,
+    tallest_axis,
+    without_root_travel,
+    z_up_to_y_up,
+)
 from usdanim.skeleton import Motion, Skeleton
 
 __all__ = [
@@ -66,34 +77,8 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-#: Metres per unit. ``cmu`` is the CMU ASF length unit (inches / 0.45), which
-#: the cgspeed BVH conversions of the CMU database keep.
-UNITS: dict[str, float] = {
-    "mm": 0.001,
-    "cm": 0.01,
-    "in": 0.0254,
-    "cmu": 0.0254 / 0.45,
-    "ft": 0.3048,
-    "m": 1.0,
-}
 #: Units usd2bvh writes unless told otherwise (most BVH tools expect centimetres).
 DEFAULT_BVH_UNITS = "cm"
-# The median pose size of adult captures (a little under body height).
-_TYPICAL_SIZE_M = 1.5
-_NTSC = (24000 / 1001, 30000 / 1001, 60000 / 1001)
-# Z-up → Y-up as a column-vector rotation: -90° about X, (x, y, z) → (x, z, -y).
-_Z_TO_Y = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
-
-
-def check_frame_options(fps: float | None, start: int | None, end: int | None) -> None:
-    """InputError unless ``fps`` is in (0, 10000] and ``start <= end`` are frame numbers >= 0."""
-    for name, value in (("start", start), ("end", end)):
-        if value is not None and (int(value) != value or value < 0):
-            raise InputError(f"{name} must be a frame number >= 0, got {value}", element=name)
-    if start is not None and end is not None and end < start:
-        raise InputError(f"end ({end}) is before start ({start})", element="end")
-    if fps is not None and not (math.isfinite(fps) and 0 < fps <= 10000):
-        raise InputError(f"fps must be in (0, 10000], got {fps}", element="fps")
 
 
 @dataclass(frozen=True)
@@ -167,202 +152,6 @@ class PreparedMotion:
     meters_per_unit: float
 
 
-def snap_fps(fps: float) -> float:
-    """``fps`` snapped to a whole or NTSC rate within 0.01 %, else unchanged."""
-    for candidate in (float(round(fps)), *_NTSC):
-        if candidate > 0 and abs(fps - candidate) <= 1e-4 * candidate:
-            return candidate
-    return float(fps)
-
-
-def guess_units(motion: Motion, *, name: str = "motion") -> tuple[str, float]:
-    """Guess the length unit of ``motion`` from the figure's size (see the module notes).
-
-    Returns the unit name and the estimated height in the motion's units.
-    """
-    frames = np.unique(np.linspace(0, motion.n_frames - 1, min(motion.n_frames, 50)).astype(int))
-    sub = Motion(motion.skeleton, motion.rotations[frames], motion.translations[frames], 1.0)
-    points = sub.world_matrices()[..., 3, :3]  # (f, J, 3)
-    sides = points.max(axis=1) - points.min(axis=1)
-    height = float(np.median(sides.max(axis=1)))
-    if not height > 0:
-        log.warning("%s: the figure has no size; assuming centimetres", name)
-        return "cm", height
-    unit = min(UNITS, key=lambda u: abs(math.log(height * UNITS[u] / _TYPICAL_SIZE_M)))
-    log.info(
-        "%s: figure about %.4g units tall; guessing units '%s' (%.2f m); "
-        "pass --units or --scale to choose",
-        name,
-        height,
-        unit,
-        height * UNITS[unit],
-    )
-    return unit, height
-
-
-def _tallest_axis(motion: Motion) -> int:
-    frames = np.unique(np.linspace(0, motion.n_frames - 1, min(motion.n_frames, 50)).astype(int))
-    sub = Motion(motion.skeleton, motion.rotations[frames], motion.translations[frames], 1.0)
-    points = sub.world_matrices()[..., 3, :3]
-    return int(np.argmax(np.median(points.max(axis=1) - points.min(axis=1), axis=0)))
-
-
-def detect_up(motion: Motion, *, name: str = "motion") -> str:
-    """``"y"`` or ``"z"``: the capture's up axis, detected as ``usdanim animate`` does.
-
-    :func:`usdanim.motion.orient.detect_orientation` on (up to 50 of) the frames: the
-    median feet-to-head direction of the joints :func:`usdanim.motion.joint_map.joint_roles`
-    names, else the axis the figure is tallest along. Logged at info level (``-v``); an
-    up axis other than +y or +z is reported and taken as y (bvh2usd converts Z-up only).
-    """
-    from usdanim.motion.joint_map import joint_roles
-    from usdanim.motion.orient import detect_orientation
-
-    frames = np.unique(np.linspace(0, motion.n_frames - 1, min(motion.n_frames, 50)).astype(int))
-    sub = Motion(motion.skeleton, motion.rotations[frames], motion.translations[frames], 1.0)
-    positions = sub.world_matrices()[..., 3, :3]
-    index = {n: i for i, n in enumerate(motion.skeleton.names)}
-    roles = {role: index[joint] for joint, role in joint_roles(motion.skeleton).items()}
-    up, _ = detect_orientation(positions, roles, "auto", "+x")
-    how = "feet to head" if "head" in roles else "the tallest axis"
-    if up not in ("+y", "+z"):
-        log.warning(
-            "%s: the capture's up axis looks like %s (%s); bvh2usd converts Y-up and Z-up "
-            "captures only, so it is kept as Y-up; pass --up y or --up z to say which",
-            name,
-            up,
-            how,
-        )
-        return "y"
-    log.info("%s: up axis %s detected (%s); --up y or --up z overrides", name, up[1], how)
-    return up[1]
-
-
-def _scaled(motion: Motion, factor: float) -> Motion:
-    rest = motion.skeleton.rest_local.copy()
-    rest[:, 3, :3] *= factor
-    skel = Skeleton(motion.skeleton.names, motion.skeleton.parents, rest)
-    return Motion(skel, motion.rotations, motion.translations * factor, motion.frame_time)
-
-
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of (..., 4) xyzw quaternions (a then b in column convention: a·b)."""
-    from scipy.spatial.transform import Rotation
-
-    shape = np.broadcast_shapes(a.shape, b.shape)
-    ra = Rotation.from_quat(np.broadcast_to(a, shape).reshape(-1, 4))
-    rb = Rotation.from_quat(np.broadcast_to(b, shape).reshape(-1, 4))
-    return (ra * rb).as_quat().reshape(shape)
-
-
-def _z_up_to_y_up(motion: Motion) -> Motion:
-    """Rotate the whole figure from Z-up to Y-up by changing its root joints."""
-    from scipy.spatial.transform import Rotation
-
-    q = Rotation.from_matrix(_Z_TO_Y).as_quat()
-    roots = np.flatnonzero(motion.skeleton.parents < 0)
-    rot = motion.rotations.copy()
-    tra = motion.translations.copy()
-    rot[:, roots] = _quat_mul(q, rot[:, roots])
-    tra[:, roots] = tra[:, roots] @ _Z_TO_Y.T
-    rest = motion.skeleton.rest_local.copy()
-    row = np.eye(4)
-    row[:3, :3] = _Z_TO_Y.T  # row-vector form of the same rotation
-    rest[roots] = rest[roots] @ row
-    skel = Skeleton(motion.skeleton.names, motion.skeleton.parents, rest)
-    return Motion(skel, rot, tra, motion.frame_time)
-
-
-def _without_root_travel(motion: Motion) -> Motion:
-    roots = np.flatnonzero(motion.skeleton.parents < 0)
-    tra = motion.translations.copy()
-    travel = tra[:, roots[0], :] - tra[0, roots[0], :]
-    travel[:, 1] = 0.0  # keep the height
-    tra[:, roots] -= travel[:, None, :]
-    return Motion(motion.skeleton, motion.rotations, tra, motion.frame_time)
-
-
-def resample(motion: Motion, times_s: np.ndarray, source_times_s: np.ndarray) -> Motion:
-    """Sample ``motion`` (frames at ``source_times_s``) at ``times_s`` seconds.
-
-    Rotations: spherical linear interpolation per joint (scipy ``Slerp``);
-    translations: linear. ``times_s`` must lie within the source times.
-    The result's ``frame_time`` is ``times_s[1] - times_s[0]`` (or the source's).
-    """
-    from scipy.spatial.transform import Rotation, Slerp
-
-    src = np.asarray(source_times_s, np.float64)
-    dst = np.clip(np.asarray(times_s, np.float64), src[0], src[-1])
-    n_joints = motion.skeleton.n_joints
-    rot = np.empty((len(dst), n_joints, 4))
-    tra = np.empty((len(dst), n_joints, 3))
-    for j in range(n_joints):
-        if len(src) > 1:
-            rot[:, j] = Slerp(src, Rotation.from_quat(motion.rotations[:, j]))(dst).as_quat()
-        else:
-            rot[:, j] = motion.rotations[0, j]
-        for axis in range(3):
-            tra[:, j, axis] = np.interp(dst, src, motion.translations[:, j, axis])
-    frame_time = float(dst[1] - dst[0]) if len(dst) > 1 else motion.frame_time
-    return Motion(motion.skeleton, rot, tra, frame_time)
-
-
-def cut_frames(
-    motion: Motion, start: int | None, end: int | None, *, name: str = "motion"
-) -> tuple[Motion, np.ndarray]:
-    """Frames ``start``..``end`` (0-based, inclusive; None: the first, the last) of ``motion``.
-
-    Returns the cut motion and its frame numbers (F,) float64. InputError for
-    an empty motion or a start past the last frame; an end past it is clamped
-    with a warning.
-    """
-    n = motion.n_frames
-    if n == 0:
-        raise InputError("the motion has no frames", path=name)
-    first = 0 if start is None else int(start)
-    last = n - 1 if end is None else int(end)
-    if first > n - 1:
-        raise InputError(f"start frame {first} is past the last frame ({n - 1})", path=name)
-    if last > n - 1:
-        log.warning("%s: end frame %d is past the last frame; using %d", name, last, n - 1)
-        last = n - 1
-    cut = Motion(
-        motion.skeleton,
-        motion.rotations[first : last + 1],
-        motion.translations[first : last + 1],
-        motion.frame_time,
-    )
-    return cut, np.arange(first, last + 1, dtype=np.float64)
-
-
-def resample_to(
-    motion: Motion, frames: np.ndarray, fps: float | None, *, name: str = "motion"
-) -> tuple[Motion, np.ndarray, float]:
-    """Resample ``motion`` (whose frame numbers are ``frames``) to ``fps`` time codes a second.
-
-    Returns the motion, its time codes and timeCodesPerSecond. Without ``fps``
-    (or at the source's own, snapped, rate) the frames are the time codes;
-    otherwise the time codes are the whole ticks of ``fps`` inside the source's
-    time span (slerp rotations, lerp translations).
-    """
-    source_fps = snap_fps(1.0 / motion.frame_time)
-    if fps is None or math.isclose(snap_fps(fps), source_fps, rel_tol=1e-9):
-        return replace(motion, frame_time=1.0 / source_fps), frames, source_fps
-    tcps = snap_fps(float(fps))
-    src_s = frames / source_fps  # the snapped rate: .0333333 means 1/30
-    first = math.ceil(src_s[0] * tcps - 1e-6)
-    last = math.floor(src_s[-1] * tcps + 1e-6)
-    times = np.arange(first, last + 1, dtype=np.float64)
-    if times.size == 0:
-        raise InputError("the frame range is too short to resample", path=name)
-    out = replace(resample(motion, times / tcps, src_s), frame_time=1.0 / tcps)
-    log.info(
-        "%s: resampled %d frames at %.6g fps to %d at %.6g",
-        name, len(frames), source_fps, len(times), tcps,
-    )  # fmt: skip
-    return out, times, tcps
-
-
 def prepare_motion(
     motion: Motion, options: ConvertOptions, *, name: str = "motion"
 ) -> PreparedMotion:
@@ -382,14 +171,14 @@ def prepare_motion(
     up = options.up
     if up == "auto":
         up = detect_up(motion, name=name)
-    elif up == "y" and _tallest_axis(motion) == 2:
+    elif up == "y" and tallest_axis(motion) == 2:
         log.warning("%s: the figure is tallest along Z; if it is a Z-up capture use --up z", name)
 
-    out = _scaled(cut, mpu)
+    out = scaled(cut, mpu)
     if up == "z":
-        out = _z_up_to_y_up(out)
+        out = z_up_to_y_up(out)
     if not options.root_motion:
-        out = _without_root_travel(out)
+        out = without_root_travel(out)
     out, times, tcps = resample_to(out, frames, options.fps, name=name)
     points = out.world_matrices()[..., 3, :3].reshape(-1, 3)
     extent = np.stack([points.min(axis=0), points.max(axis=0)])
@@ -433,6 +222,7 @@ def bvh_to_usd(
     failure.
     """
     from usdanim.bvh import read_bvh
+    from usdanim.usd.bvh_record import record_rotation_orders
     from usdanim.usd.stage import check_usd_suffix, save_stage
 
     options = options or ConvertOptions()
@@ -442,22 +232,8 @@ def bvh_to_usd(
     motion = bvh.to_motion(end_sites=options.end_sites)
     comment = f"converted by usdanim bvh2usd from {Path(src).name}"
     stage = motion_to_stage(motion, options, name=str(src), comment=comment)
-    _record_rotation_orders(stage, bvh.rotation_orders())
+    record_rotation_orders(stage, bvh.rotation_orders())
     return save_stage(stage, dst)
-
-
-def _record_rotation_orders(stage, orders: dict[str, str]) -> None:
-    """Keep each joint's source Euler order on the Skeleton (ATTR_BVH_ROTATION_ORDERS)."""
-    from pxr import Sdf, Vt
-
-    from usdanim.names import ATTR_BVH_ROTATION_ORDERS, ATTR_ORIGINAL_JOINT_NAMES
-    from usdanim.usd.motion_stage import SKELETON_PATH
-
-    prim = stage.GetPrimAtPath(SKELETON_PATH)
-    names = prim.GetAttribute(ATTR_ORIGINAL_JOINT_NAMES).Get()
-    attr = prim.CreateAttribute(ATTR_BVH_ROTATION_ORDERS, Sdf.ValueTypeNames.StringArray,
-                                custom=True)  # fmt: skip
-    attr.Set(Vt.StringArray([orders.get(str(n), "") for n in names]))
 
 
 def _bvh_names(names: tuple[str, ...]) -> tuple[str, ...]:
@@ -502,6 +278,7 @@ def usd_to_bvh(
     """
     from usdanim.bvh import DEFAULT_ROTATION_ORDER, BvhFile, write_bvh
     from usdanim.usd.anim import read_skel_animation_source
+    from usdanim.usd.bvh_record import recorded_rotation_orders
     from usdanim.usd.stage import open_stage
 
     if Path(dst).suffix.lower() != ".bvh":
@@ -520,8 +297,8 @@ def usd_to_bvh(
         source = read_skel_animation_source(stage, skeleton=skeleton)
     except InputError as exc:
         raise InputError(exc.message, path=src, element=exc.element) from None
-    kept = None if rotation_order is not None else _recorded_rotation_orders(stage, source, order)
-    motion = _scaled(source.motion, 1.0 / UNITS[units])
+    kept = None if rotation_order is not None else recorded_rotation_orders(stage, source, order)
+    motion = scaled(source.motion, 1.0 / UNITS[units])
     skel = motion.skeleton
     motion = replace(
         motion, skeleton=Skeleton(_bvh_names(skel.names), skel.parents, skel.rest_local)
@@ -533,18 +310,6 @@ def usd_to_bvh(
     orders = order if kept is None else dict(zip(motion.skeleton.names, kept, strict=True))
     bvh = BvhFile.from_motion(motion, rotation_order=orders, tolerance=max(1e-6 * size, 1e-9))
     return write_bvh(bvh, dst)
-
-
-def _recorded_rotation_orders(stage, source, default: str) -> list[str] | None:
-    """Per-joint orders bvh2usd kept on the Skeleton, in ``source``'s joint order, with
-    ``default`` for joints it had none for; None when none (or not one per joint) were kept."""
-    from usdanim.names import ATTR_BVH_ROTATION_ORDERS
-
-    attr = stage.GetPrimAtPath(source.skeleton_path).GetAttribute(ATTR_BVH_ROTATION_ORDERS)
-    kept = [str(o).upper() for o in attr.Get() or []] if attr and attr.HasAuthoredValue() else []
-    if len(kept) != source.motion.skeleton.n_joints:
-        return None
-    return [o if sorted(o) == ["X", "Y", "Z"] else default for o in kept]
 
 
 # -- batch ---------------------------------------------------------------------

@@ -154,8 +154,8 @@ def motion_stretch(fitted, rest_transforms: np.ndarray, source, edges: np.ndarra
     character's template-rest local transforms (what ``usdanim animate`` retargets
     from). Frames are skinned with :mod:`usdanim.skinning` (UsdSkel's LBS).
     """
-    from usdanim.app.animate import rest_skeleton
     from usdanim.motion.joint_map import map_joints
+    from usdanim.motion.rest_pose import rest_skeleton
     from usdanim.motion.retarget import retarget
     from usdanim.skinning import skin_points, skinning_matrices
 
