@@ -37,9 +37,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from usdanim.app.joints import found_joints, write_joints_files
     from usdanim.errors import InputError
     from usdanim.fileio import check_not_input, check_readable
-    from usdanim.fit.joints_file import found_joints, write_joints_files
 
     out = Path(args.output)
     if out.suffix.lower() != ".json":
