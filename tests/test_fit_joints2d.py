@@ -29,7 +29,7 @@ LOGGER = "usdanim.fit.joints2d"
 
 @pytest.fixture(scope="module")
 def skeleton():
-    from usdanim.template import load_template
+    from usdanim.app.template import load_template
 
     return load_template(REPO / "samples" / "template.usda").skeleton
 

@@ -23,7 +23,7 @@ W, H = 1024, 768
 
 @pytest.fixture(scope="module")
 def template():
-    from usdanim.template import load_template
+    from usdanim.app.template import load_template
 
     return load_template(REPO / "samples" / "template.usda")
 

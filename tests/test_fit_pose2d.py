@@ -13,7 +13,7 @@ from usdanim.skinning import skin_points, skinning_matrices
 
 @pytest.fixture(scope="module")
 def template():
-    from usdanim.template import load_template
+    from usdanim.app.template import load_template
 
     return load_template(REPO / "samples" / "template.usda")
 

@@ -137,7 +137,7 @@ def test_fitted_weights_bind_the_mesh_and_refit_keeps_the_template_weights(run_c
     from pxr import Usd, UsdSkel
 
     from usdanim import names
-    from usdanim.template import load_template
+    from usdanim.app.template import load_template
     from usdanim.usd.fit_stage import read_fit_record
 
     case = family_case(1)

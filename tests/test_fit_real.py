@@ -29,7 +29,7 @@ pytestmark = pytest.mark.slow  # whole commands end to end (pyproject markers)
 
 @pytest.fixture(scope="module")
 def skeleton():
-    from usdanim.template import load_template
+    from usdanim.app.template import load_template
 
     return load_template(TEMPLATE).skeleton
 

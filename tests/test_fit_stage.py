@@ -199,8 +199,8 @@ def test_record_round_trips_through_the_reader(case):
 def test_template_rest_transforms_are_the_template_pose_with_fitted_bones(case, stage):
     """What retargeting reads: the template's rest rotations, the fitted bone lengths."""
     from usdanim.app.animate import rest_skeleton
+    from usdanim.app.template import load_template
     from usdanim.skeleton import local_to_world
-    from usdanim.template import load_template
     from usdanim.usd.skel import vt_to_matrices
 
     tpl = load_template(TEMPLATE)

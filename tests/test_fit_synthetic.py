@@ -41,7 +41,7 @@ BULKY = dict.fromkeys(["Hips", "LowerBack", "Spine", "Spine1", "LeftArm", "LeftF
 
 @pytest.fixture(scope="module")
 def template():
-    from usdanim.template import load_template
+    from usdanim.app.template import load_template
 
     return load_template(TEMPLATE)
 

@@ -86,7 +86,7 @@ def test_mirror_swaps_left_and_right():
 
 
 def test_builtin_ratios_are_the_builtin_templates():
-    from usdanim.template import load_template
+    from usdanim.app.template import load_template
 
     got = ratios_from_template(load_template(REPO / "samples" / "template.usda"))
     want = BodyRatios()
@@ -107,7 +107,7 @@ def test_empty_and_blob_masks():
 
 @pytest.fixture(scope="module")
 def template():
-    from usdanim.template import load_template
+    from usdanim.app.template import load_template
 
     return load_template(REPO / "samples" / "template.usda")
 

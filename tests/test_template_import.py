@@ -8,7 +8,7 @@ import pytest
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
 from template_helpers import author_pose, baked_points, flattened, the_skeleton, validation_errors
 
-from usdanim.template import load_template
+from usdanim.app.template import load_template
 from usdanim.usd.template_io import write_template_stage
 
 

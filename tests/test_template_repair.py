@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from pxr import Gf, Usd, UsdGeom, UsdSkel, Vt
 
+from usdanim.app.template import load_template
 from usdanim.errors import InputError
-from usdanim.template import load_template
 
 # An octahedron around a 2-joint chain: a closed 2-manifold of 6 vertices and 8 faces.
 OCT_POINTS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)

@@ -202,7 +202,7 @@ def load_fit_template(path: str | os.PathLike[str] | None) -> tuple[Template, st
     """The template to fit and its file (absolute) - the built-in one for None."""
     if path is None:
         return builtin(), None
-    from usdanim.template import load_template
+    from usdanim.app.template import load_template
 
     return load_template(path), str(Path(path).resolve())
 

@@ -44,7 +44,7 @@ def _template_skeleton(template):
         from usdanim.template.builtin import builtin_skeleton
 
         return builtin_skeleton()[0], BodyRatios()
-    from usdanim.template import load_template
+    from usdanim.app.template import load_template
 
     tpl = load_template(template)
     return tpl.skeleton, ratios_from_template(tpl)

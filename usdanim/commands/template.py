@@ -71,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         if args.vertices is not None:
             raise InputError("--vertices applies to the built-in template only (no SRC)")
-        from usdanim.template import load_template
+        from usdanim.app.template import load_template
 
         template = load_template(args.source, skeleton=args.skeleton, weights=args.weights)
     from usdanim.usd.template_io import write_template_stage
