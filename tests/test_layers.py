@@ -1,5 +1,6 @@
-"""The layers of docs/DESIGN.md hold: import-linter's contracts (``[tool.importlinter]`` in
-pyproject.toml) pass on the package, and fail on a copy of it with one import breaking them."""
+"""The layers of docs/DESIGN.md hold and no imports go round in a cycle: import-linter's
+contracts (``[tool.importlinter]`` in pyproject.toml) pass on the package, and fail on a
+copy of it with one import breaking them."""
 
 from __future__ import annotations
 
@@ -58,7 +59,7 @@ def _verdicts(output: str) -> dict[str, str]:
 
 def test_the_contracts_hold():
     names = _contract_names()
-    assert len(names) == 3
+    assert len(names) == 4
     done = _lint(REPO)
     assert done.returncode == 0, done.stdout + done.stderr
     assert _verdicts(done.stdout) == dict.fromkeys(names, "KEPT"), done.stdout
@@ -82,6 +83,8 @@ def test_the_copy_alone_keeps_them(tmp_path):
         ("usd/stage.py", "    import usdanim.app.convert", "Layers:"),
         # the application importing pxr itself rather than through usd/
         ("app/demo.py", "    from pxr import Sdf", "Only usd/ and blender/ import pxr"),
+        # a cycle hidden by a function-level import (validate imports validate_record)
+        ("usd/validate_record.py", "    from usdanim.usd import validate", "No import cycles"),
     ],
 )
 def test_a_violation_is_caught(tmp_path, module, line, contract):
@@ -100,6 +103,6 @@ def test_a_violation_is_caught(tmp_path, module, line, contract):
     done = _lint(root)
     assert done.returncode == 1, done.stdout + done.stderr
     verdicts = _verdicts(done.stdout)
-    assert len(verdicts) == 3, done.stdout
+    assert len(verdicts) == 4, done.stdout
     broken = [name for name, verdict in verdicts.items() if verdict == "BROKEN"]
     assert any(name.startswith(contract) for name in broken), done.stdout

@@ -24,6 +24,10 @@ __all__ = [
     "LEGACY_PICTURE_PATH",
     "LEGACY_FIT_PATH",
     "ATTR_ORIGINAL_JOINT_NAMES",
+    "ATTR_BONE_TAILS",
+    "ATTR_BONE_TAIL_JOINTS",
+    "ATTR_TEMPLATE_CONVERSION",
+    "ATTR_TEMPLATE_SOURCE",
     "PICTURE_API",
     "FIT_API",
     "PICTURE_CAMERA_NAME",
@@ -105,6 +109,15 @@ ATTR_ORIGINAL_JOINT_NAMES = "usdanim:originalJointNames"
 #: On a Skeleton made by bvh2usd: each joint's Euler channel order in the source BVH
 #: ("ZXY"; "" for a joint without rotation channels), so usd2bvh writes it back alike.
 ATTR_BVH_ROTATION_ORDERS = "usdanim:bvh:rotationOrders"
+# On a template's Skeleton (usd/template_io, usd/template_read): what UsdSkel has no slot for.
+#: The far end of the bones that have one (world, stage units), one per joint index in
+#: ATTR_BONE_TAIL_JOINTS (the Skeleton's joint order); older files: one per joint, NaN
+#: where none (unreadable by some parsers, so no longer written).
+ATTR_BONE_TAILS = "usdanim:boneTails"
+ATTR_BONE_TAIL_JOINTS = "usdanim:boneTailJoints"
+#: How an imported template was converted (units, axes), and the file it came from.
+ATTR_TEMPLATE_CONVERSION = "usdanim:importConversion"
+ATTR_TEMPLATE_SOURCE = "usdanim:templateSource"
 
 # The applied API schemas (schemas/schema.usda) and their properties.
 PICTURE_API = "UsdanimPictureAPI"

@@ -31,11 +31,22 @@ import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
 
 from usdanim.errors import InputError
-from usdanim.names import BODY_NAME, CHARACTER_PATH, LOOKS_NAME, SKELETON_NAME, sanitize_names
+from usdanim.names import (
+    ATTR_BONE_TAIL_JOINTS,
+    ATTR_BONE_TAILS,
+    ATTR_TEMPLATE_CONVERSION,
+    ATTR_TEMPLATE_SOURCE,
+    BODY_NAME,
+    CHARACTER_PATH,
+    LOOKS_NAME,
+    SKELETON_NAME,
+    sanitize_names,
+)
 from usdanim.template.model import Material, Template
 from usdanim.usd.geometry import set_computed_extent, vertex_normals
 from usdanim.usd.skel import define_skel_root, define_skeleton
 from usdanim.usd.stage import new_stage, save_stage
+from usdanim.usd.template_read import read_template
 
 __all__ = [
     "ATTR_BONE_TAILS",
@@ -52,14 +63,9 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
-# Custom attributes keeping what UsdSkel has no slot for (so templates round-trip).
-#: The far end of the bones that have one (world, stage units), one per joint index in
-#: ATTR_BONE_TAIL_JOINTS (the Skeleton's joint order); older files: one per joint, NaN
-#: where none (unreadable by some parsers, so no longer written).
-ATTR_BONE_TAILS = "usdanim:boneTails"
-ATTR_BONE_TAIL_JOINTS = "usdanim:boneTailJoints"
-ATTR_CONVERSION = "usdanim:importConversion"
-ATTR_SOURCE = "usdanim:templateSource"
+# Custom attributes keeping what UsdSkel has no slot for (so templates round-trip; names.py).
+ATTR_CONVERSION = ATTR_TEMPLATE_CONVERSION
+ATTR_SOURCE = ATTR_TEMPLATE_SOURCE
 
 
 def define_character_mesh(
@@ -322,10 +328,3 @@ def _copy_asset(src: str, dst: Path) -> None:
     if asset is None:
         raise InputError("texture not found", path=src)
     dst.write_bytes(bytes(asset.GetBuffer()))
-
-
-def read_template(path: str | os.PathLike[str]) -> Template:
-    """Read a Template from a UsdSkel asset: :func:`usdanim.usd.template_read.read_template`."""
-    from usdanim.usd.template_read import read_template as _read
-
-    return _read(path)

@@ -21,8 +21,8 @@ import numpy as np
 from pxr import Sdf, Usd, UsdGeom, UsdShade, UsdSkel
 
 from usdanim.errors import InputError
+from usdanim.names import ATTR_BONE_TAIL_JOINTS, ATTR_BONE_TAILS
 from usdanim.template.model import Material, Template
-from usdanim.usd.template_io import ATTR_BONE_TAIL_JOINTS, ATTR_BONE_TAILS
 
 __all__ = ["read_template", "read_raw_template"]
 

@@ -29,12 +29,13 @@ Ours add what OpenUSD does not check:
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
 
 import numpy as np
 from pxr import Sdf, Usd, UsdGeom, UsdSkel, UsdValidation
 
+from usdanim.usd.finding import Finding
 from usdanim.usd.stage import open_stage
+from usdanim.usd.validate_record import check_assets, check_fit_records
 
 __all__ = [
     "Finding",
@@ -60,31 +61,6 @@ _SEVERITY = {
     UsdValidation.ValidationErrorType.Info: "info",
 }
 _ORDER = {"error": 0, "warning": 1, "info": 2}
-
-
-@dataclass(frozen=True, order=True)
-class Finding:
-    """One validation result.
-
-    Attributes
-    ----------
-    severity : str
-        ``"error"``, ``"warning"`` or ``"info"``.
-    check : str
-        The validator's identifier (``usdSkelValidators:…``) or ours (``usdanim:…``).
-    message : str
-    sites : tuple of str
-        Prim or property paths (or layer identifiers) the finding is about.
-    """
-
-    severity: str
-    check: str
-    message: str
-    sites: tuple[str, ...] = ()
-
-    def format(self) -> str:
-        where = f" [{', '.join(self.sites)}]" if self.sites else ""
-        return f"{self.severity}: {self.check}: {self.message}{where}"
 
 
 def _sort(findings: list[Finding]) -> list[Finding]:
@@ -384,8 +360,6 @@ def _check_influences(prim, binding, indices, weights) -> list[Finding]:
 
 def validate(stage: Usd.Stage) -> list[Finding]:
     """Every check: OpenUSD's validators and ours (sorted findings)."""
-    from usdanim.usd.validate_record import check_assets, check_fit_records
-
     return _sort(
         validate_stage(stage)
         + check_skeletons(stage)

@@ -24,7 +24,7 @@ import numpy as np
 from pxr import Sdf, Usd, UsdGeom, UsdSkel
 
 from usdanim import names as n
-from usdanim.usd.validate import Finding
+from usdanim.usd.finding import Finding
 
 __all__ = ["check_assets", "check_fit_records", "RECORD_RULES", "REQUIRED"]
 
