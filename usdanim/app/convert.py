@@ -370,25 +370,20 @@ def plan_batch(
 
 
 def _convert_one(src: Path, dst: Path, options: ConvertOptions) -> BatchResult:
-    from usdanim.errors import OutputError, UsdanimError
+    from usdanim.app.batch import guarded
+    from usdanim.errors import OutputError
     from usdanim.fileio import transaction
 
-    try:
+    def work() -> None:
         try:
             dst.parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise OutputError.from_os(dst, exc) from None
         with transaction():  # this file goes into place now, whatever the others do
             bvh_to_usd(src, dst, options)
-    except UsdanimError as exc:
-        return BatchResult(str(src), str(dst), str(exc))
-    except Exception as exc:  # a bug: report it with the file, keep the traceback
-        import traceback
 
-        return BatchResult(
-            str(src), str(dst), f"{src}: internal error: {exc!r}", traceback.format_exc()
-        )
-    return BatchResult(str(src), str(dst))
+    _, error, detail = guarded(work, src)
+    return BatchResult(str(src), str(dst), error, detail)
 
 
 def convert_many(
@@ -398,14 +393,8 @@ def convert_many(
 
     Never stops at a failed file. ``jobs > 1`` uses that many worker
     processes (spawned, so no USD thread state is forked); each file's output
-    is the same bytes whatever ``jobs`` is.
+    is the same bytes whatever ``jobs`` is (:func:`usdanim.app.batch.run_batch`).
     """
-    if jobs < 1:
-        raise InputError(f"jobs must be at least 1, got {jobs}", element="jobs")
-    if jobs == 1 or len(pairs) < 2:
-        for src, dst in pairs:
-            yield _convert_one(src, dst, options)
-        return
-    from usdanim.app.workers import run_in_workers
+    from usdanim.app.batch import run_batch
 
-    yield from run_in_workers(_convert_one, [(src, dst, options) for src, dst in pairs], jobs)
+    yield from run_batch(_convert_one, [(src, dst, options) for src, dst in pairs], jobs=jobs)

@@ -21,9 +21,10 @@ single ``usdanim fit --image ... -o OUTDIR/<name>.<format>`` writes.
 :func:`fit_many` fits them, in worker processes when ``jobs > 1`` (spawned,
 the template loaded once per worker), and yields one :class:`FitBatchResult`
 per character as it finishes; a failed character (bad picture or sidecar, a
-fit that fails) is reported in its result and leaves no file, the others go
-on. Results carry their place in the plan, so callers can report them in
-plan order whatever ``jobs`` is.
+fit that fails, a fit the quality gate refuses without ``force``) is reported in
+its result and leaves no file, the others go on (:mod:`usdanim.app.batch`).
+Results carry their place in the plan, so callers can report them in plan
+order whatever ``jobs`` is.
 """
 
 from __future__ import annotations
@@ -242,12 +243,16 @@ def fit_one(
     *,
     kind: str = "auto",
     usdz: bool = False,
+    force: bool = False,
 ) -> FitBatchResult:
     """Fit and write one planned character; never raises for a bad character.
 
     ``template`` is the :class:`~usdanim.template.model.Template` every
     character is fitted to (loaded once), ``template_source`` its file
-    (None: the built-in one). Returns the files written, or the error.
+    (None: the built-in one). Returns the files written, or the error. A
+    character the quality gate refuses (:func:`usdanim.fit.quality.gate`) is
+    an error naming its picture, with nothing written, unless ``force``: then
+    it is written with a warning, as a single ``usdanim fit --force`` does.
     """
 
     def failed(message: str, detail: str | None = None) -> FitBatchResult:
@@ -262,7 +267,8 @@ def fit_one(
     for handler in logging.getLogger("usdanim").handlers:
         handler.addFilter(tag)
     try:
-        return _fit_one(item, template, template_source, kind=kind, usdz=usdz, failed=failed)
+        return _fit_one(item, template, template_source, kind=kind, usdz=usdz, force=force,
+                        failed=failed)  # fmt: skip
     finally:
         for handler in logging.getLogger("usdanim").handlers:
             handler.removeFilter(tag)
@@ -283,14 +289,16 @@ class _NameTag(logging.Filter):
         return True
 
 
-def _fit_one(item, template, template_source, *, kind, usdz, failed) -> FitBatchResult:
+def _fit_one(item, template, template_source, *, kind, usdz, force, failed) -> FitBatchResult:
+    from usdanim.app.batch import guarded
     from usdanim.app.fit_run import fit_picture, write_fitted
     from usdanim.fileio import check_not_input, check_readable
 
     inputs = [*item.inputs]
     if template_source is not None:
         inputs.append(Path(template_source))
-    try:
+
+    def work():
         log.info("fitting %s (%s)", item.name, item.image)
         for path in item.inputs:
             check_readable(path)
@@ -303,13 +311,16 @@ def _fit_one(item, template, template_source, *, kind, usdz, failed) -> FitBatch
             kind=kind,
             joints=item.joints,
         )
-        files = write_fitted(character, item.output, inputs=inputs, usdz=usdz)
-    except UsdanimError as exc:
-        return failed(_error_line(exc, item.image))
-    except Exception as exc:  # a bug: report it with the file, keep the traceback
-        import traceback
+        if character.refusal is not None:  # the quality gate, as for one picture
+            if not force:
+                raise InputError(character.refusal, path=item.image)
+            log.warning("%s: written anyway (--force): %s", item.image, character.refusal)
+        return character, write_fitted(character, item.output, inputs=inputs, usdz=usdz)
 
-        return failed(f"{item.image}: internal error: {exc!r}", traceback.format_exc())
+    done, error, detail = guarded(work, item.image, lambda exc: _error_line(exc, item.image))
+    if done is None:
+        return failed(error, detail)
+    character, files = done
     r = character.result
     summary = (
         f"{r.posed.n_points} vertices, {r.posed.n_joints} joints, {len(r.silhouette)} "
@@ -341,14 +352,14 @@ def _init_worker(template: str | None) -> None:
         _worker_template = str(exc)
 
 
-def _fit_in_worker(item: PlannedCharacter, kind: str, usdz: bool) -> FitBatchResult:
+def _fit_in_worker(item: PlannedCharacter, kind: str, usdz: bool, force: bool) -> FitBatchResult:
     loaded = _worker_template
     if not isinstance(loaded, tuple):
         message = loaded or "the worker has no template (internal error)"
         return FitBatchResult(
             item.index, item.name, str(item.image), str(item.output), error=message
         )
-    return fit_one(item, loaded[0], loaded[1], kind=kind, usdz=usdz)
+    return fit_one(item, loaded[0], loaded[1], kind=kind, usdz=usdz, force=force)
 
 
 def fit_many(
@@ -358,6 +369,7 @@ def fit_many(
     kind: str = "auto",
     usdz: bool = False,
     jobs: int = 1,
+    force: bool = False,
 ) -> Iterator[FitBatchResult]:
     """Fit every planned character; returns an iterator of results as characters finish.
 
@@ -366,28 +378,24 @@ def fit_many(
     raised by this call, not one per character): the template used in this
     process with ``jobs == 1``; with ``jobs > 1`` a template file is only
     checked here and every worker (a spawned process, so no USD thread state
-    is forked) loads it once. Never stops at a failed character. Each
-    character's files are the same bytes whatever ``jobs``. The output
-    folders must exist when iteration starts.
+    is forked) loads it once (:func:`usdanim.app.batch.run_batch`). Never stops
+    at a failed character. Each character's files are the same bytes whatever
+    ``jobs``. The output folders must exist when iteration starts. ``force``
+    writes the characters the quality gate refuses (see :func:`fit_one`).
     """
+    from usdanim.app.batch import check_jobs, in_process, run_batch
     from usdanim.app.fit_run import load_fit_template
 
-    if jobs < 1:
-        raise InputError(f"jobs must be at least 1, got {jobs}", element="jobs")
+    check_jobs(jobs)
     path = None if template is None else str(template)
-    if jobs == 1 or len(plan) < 2:
+    calls = [(item, kind, usdz, force) for item in plan]
+    if in_process(jobs, len(plan)):
         tpl, source = load_fit_template(path)
-        return (fit_one(item, tpl, source, kind=kind, usdz=usdz) for item in plan)
+
+        def local(item, kind, usdz, force):
+            return fit_one(item, tpl, source, kind=kind, usdz=usdz, force=force)
+
+        return run_batch(_fit_in_worker, calls, jobs=jobs, local=local)
     if path is not None:
         load_fit_template(path)  # a bad template: one error now, not one per character
-    return _fit_in_pool(plan, path, kind, usdz, jobs)
-
-
-def _fit_in_pool(
-    plan: list[PlannedCharacter], template: str | None, kind: str, usdz: bool, jobs: int
-) -> Iterator[FitBatchResult]:
-    from usdanim.app.workers import run_in_workers
-
-    calls = [(item, kind, usdz) for item in plan]
-    yield from run_in_workers(_fit_in_worker, calls, jobs, setup=_init_worker,
-                              setup_args=(template,))  # fmt: skip
+    return run_batch(_fit_in_worker, calls, jobs=jobs, setup=_init_worker, setup_args=(path,))

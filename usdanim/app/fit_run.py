@@ -57,6 +57,7 @@ __all__ = [
     "character_texture",
     "fit_picture",
     "finish_fit",
+    "judge",
     "refit",
     "write_fitted",
 ]
@@ -521,7 +522,6 @@ def finish_fit(character: FittedCharacter, template: Template, joints2d=None, *,
     """
     from dataclasses import replace
 
-    from usdanim.fit.quality import count_legs, gate, measure_quality
     from usdanim.fit.rebind import WEIGHTS, fitted_weights
 
     if weights not in WEIGHTS:
@@ -532,14 +532,24 @@ def finish_fit(character: FittedCharacter, template: Template, joints2d=None, *,
         if clock is not None:
             clock.lap("weights on the fitted shape")
     if quality:
-        q = measure_quality(character, character.mask, joints2d)
-        reason = gate(q, n_legs=count_legs(character.mask))
-        character = replace(character, quality=q, refusal=reason)
+        character = judge(character, joints2d)
         if clock is not None:
             clock.lap("quality")
     if clock is not None:
         character = replace(character, timings=tuple(clock.rows))
     return character
+
+
+def judge(character: FittedCharacter, joints2d=None) -> FittedCharacter:
+    """``character`` with its measured quality and the gate's verdict (``refusal``, None
+    when it passes; :mod:`usdanim.fit.quality`). ``joints2d``: the given 2D joints
+    (working pixels) or None."""
+    from dataclasses import replace
+
+    from usdanim.fit.quality import count_legs, gate, measure_quality
+
+    q = measure_quality(character, character.mask, joints2d)
+    return replace(character, quality=q, refusal=gate(q, n_legs=count_legs(character.mask)))
 
 
 def refit(
@@ -548,6 +558,7 @@ def refit(
     correspondences: str | os.PathLike[str] | None = None,
     options: FitOptions | None = None,
     texture: bool = True,
+    quality: bool = True,
 ) -> FittedCharacter:
     """Re-run steps 3-8 from a fitted stage (``usdanim fit --from``).
 
@@ -555,6 +566,8 @@ def refit(
     from and its correspondences (``usdanim:fit:anchors:vertices`` and
     ``:points``, edited or not; a ``correspondences`` file replaces them).
     The picture, mask and plate are read from the files the record names.
+    ``quality`` measures the refitted character and applies the gate (``refusal``)
+    as :func:`fit_picture` does.
     """
     from usdanim.image.io import read_mask, read_picture
     from usdanim.usd.fit_stage import read_fit_record
@@ -619,7 +632,7 @@ def refit(
     atlas = character_texture(result, pic.rgb, mask) if texture else None
     if texture:
         clock.lap("texture (step 8)")
-    return FittedCharacter(
+    character = FittedCharacter(
         result=result,
         template_rest=stored.template_rest,
         material=stored.material,
@@ -640,6 +653,13 @@ def refit(
         timings=tuple(clock.rows),
         given_joints=stored.given_joints or None,
     )
+    if quality:
+        from dataclasses import replace
+
+        character = judge(character, stored.given_joints or None)
+        clock.lap("quality")
+        character = replace(character, timings=tuple(clock.rows))
+    return character
 
 
 def write_fitted(

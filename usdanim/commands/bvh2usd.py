@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import logging
 import os
-import sys
 from pathlib import Path
 
 from usdanim.commands._types import (
@@ -114,9 +113,9 @@ def _also_usdz(stages: list[Path], wanted: bool) -> list[Path]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from usdanim.app.batch import collect, report_failures
     from usdanim.app.convert import ConvertOptions, bvh_to_usd, convert_many, plan_batch
     from usdanim.errors import InputError
-    from usdanim.progress import progress
 
     check_arkit(args, folder_usdz=args.format == "usdz")
     options = ConvertOptions(
@@ -150,24 +149,19 @@ def run(args: argparse.Namespace) -> int:
     pairs = plan_batch(inputs, out, "." + args.format)
     out.mkdir(parents=True, exist_ok=True)
     order = {str(src): i for i, (src, _) in enumerate(pairs)}
-    failures = []
-    results = convert_many(pairs, options, jobs=args.jobs)
-    for result in progress(results, total=len(pairs), desc=NAME):
-        if result.error is not None:
-            failures.append(result)
-            if result.detail:
-                log.debug("%s", result.detail)
-        else:
-            log.info("wrote %s", result.dst)
-            written = [Path(result.dst), *_also_usdz([Path(result.dst)], args.usdz)]
-            if args.arkit:
-                from usdanim.usd.arkit import make_arkit_packages
 
-                make_arkit_packages(written)
-    failures.sort(key=lambda r: order[r.src])
-    for result in failures:
-        print(f"usdanim {NAME}: error: {result.error}", file=sys.stderr)
-    done = len(pairs) - len(failures)
+    def done(result) -> None:
+        log.info("wrote %s", result.dst)
+        written = [Path(result.dst), *_also_usdz([Path(result.dst)], args.usdz)]
+        if args.arkit:
+            from usdanim.usd.arkit import make_arkit_packages
+
+            make_arkit_packages(written)
+
+    results = collect(convert_many(pairs, options, jobs=args.jobs), total=len(pairs), desc=NAME,
+                      order=lambda r: order[r.src], done=done)  # fmt: skip
+    status = report_failures(results, NAME)
     if not args.quiet:
-        print(f"converted {done} of {len(pairs)} file(s) into {out}")
-    return 1 if failures else 0
+        converted = sum(r.error is None for r in results)
+        print(f"converted {converted} of {len(pairs)} file(s) into {out}")
+    return status

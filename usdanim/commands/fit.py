@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import sys
 
 from usdanim.commands._types import add_arkit, add_cutout_hints, add_jobs, check_arkit
 
@@ -39,6 +38,7 @@ camera, given-joint residual, fit distortion, tearing under a test walk; stored
 under usdanim:fit:quality:*) and refuses with one line, writing nothing, a
 character the template cannot represent (a four-legged figure on a two-legged
 template, IoU far below the usual); --force writes it anyway with a warning.
+The gate applies to --from and to every character of a folder too.
 --weights fitted binds the mesh with bone heat computed on the fitted shape
 instead of the template's weights.
 Without --joints they are found from the cut-out's shape (as usdanim joints
@@ -138,10 +138,10 @@ def _run_folder(args: argparse.Namespace) -> int:
     """``--image DIR -o OUTDIR/``: every character of the folder (usdanim.app.fit_batch)."""
     from pathlib import Path
 
+    from usdanim.app.batch import collect, report_failures
     from usdanim.app.fit_batch import fit_many, plan_fit_batch
     from usdanim.errors import InputError
     from usdanim.fileio import check_readable
-    from usdanim.progress import progress
 
     given = [(flag, sidecar) for attr, flag, sidecar in _PER_PICTURE if getattr(args, attr)]
     if given:
@@ -157,26 +157,23 @@ def _run_folder(args: argparse.Namespace) -> int:
         check_readable(args.template, "template")
     out = Path(args.output)
     plan = plan_fit_batch(args.image, out, "." + (args.format or "usda"))
-    pending = fit_many(plan, args.template, kind=args.kind, usdz=args.usdz, jobs=args.jobs)
+    pending = fit_many(plan, args.template, kind=args.kind, usdz=args.usdz, jobs=args.jobs,
+                       force=args.force)  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)  # only once the plan and template are good
-    results = []
-    for result in progress(pending, total=len(plan), desc=NAME):
-        results.append(result)
-        if result.error is None:
-            log.info("wrote %s: %s", result.output, result.summary)
-        elif result.detail:
-            log.debug("%s", result.detail)
-    results.sort(key=lambda r: r.index)
+
+    def done(result) -> None:
+        log.info("wrote %s: %s", result.output, result.summary)
+
+    results = collect(pending, total=len(plan), desc=NAME, order=lambda r: r.index, done=done)
     if args.arkit:
         from usdanim.usd.arkit import make_arkit_packages
 
         make_arkit_packages(p for r in results if r.error is None for _, p in r.files)
-    failures = [r for r in results if r.error is not None]
-    for result in failures:
-        print(f"usdanim {NAME}: error: {result.error}", file=sys.stderr)
+    status = report_failures(results, NAME)
     if not args.quiet:
-        print(f"fitted {len(plan) - len(failures)} of {len(plan)} characters -> {out}")
-    return 1 if failures else 0
+        fitted = sum(r.error is None for r in results)
+        print(f"fitted {fitted} of {len(plan)} characters -> {out}")
+    return status
 
 
 def run(args: argparse.Namespace) -> int:
@@ -239,10 +236,11 @@ def run(args: argparse.Namespace) -> int:
             weights=args.weights,
             person=args.person,
         )
-        if character.refusal is not None:
-            if not args.force:
-                raise InputError(character.refusal, path=args.image)
-            log.warning("%s: written anyway (--force): %s", args.image, character.refusal)
+    if character.refusal is not None:  # the quality gate, for a fit and a refit alike
+        where = args.from_stage if args.from_stage is not None else args.image
+        if not args.force:
+            raise InputError(character.refusal, path=where)
+        log.warning("%s: written anyway (--force): %s", where, character.refusal)
     files = write_fitted(character, args.output, inputs=inputs, usdz=args.usdz)
     if args.arkit:
         from usdanim.usd.arkit import make_arkit_packages
