@@ -246,7 +246,7 @@ def quadruped_case(k: int = 0) -> FamilyCase:
 
 
 def fit_case(template, mask: np.ndarray, joints2d: dict | None, weights: str):
-    """A :class:`~usdanim.app.fit_run.FittedCharacter` for an exact mask and 2D joints (working
+    """A :class:`~usdanim.fit.character.FittedCharacter` for an exact mask and 2D joints (working
     pixels): steps 1-7 without texture, then the weights choice and the quality gate."""
     from usdanim.app.fit_run import FittedCharacter, finish_fit, fit_contour
     from usdanim.fit.pipeline import fit_template

@@ -46,7 +46,7 @@ def _thickness(shape) -> int:
 def fit_overlay(character) -> np.ndarray:
     """(H, W, 3) uint8: contour yellow, silhouette blue, anchors red (Figure 2).
 
-    ``character`` is a :class:`usdanim.app.fit_run.FittedCharacter`.
+    ``character`` is a :class:`usdanim.fit.character.FittedCharacter`.
     """
     import cv2
 

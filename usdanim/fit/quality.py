@@ -182,7 +182,7 @@ def walk_stretch(fitted, rest_transforms: np.ndarray, edges: np.ndarray | None =
 def measure_quality(
     character, mask: np.ndarray, joints2d: Mapping[str, Sequence[float]] | None = None
 ) -> FitQuality:
-    """The :class:`FitQuality` of a :class:`~usdanim.app.fit_run.FittedCharacter`."""
+    """The :class:`FitQuality` of a :class:`~usdanim.fit.character.FittedCharacter`."""
     r = character.result
     t = character.template
     faces = np.asarray(t.faces)

@@ -59,7 +59,7 @@ def fitted_weights(character, template=None, *,
                    pelvis_to_root: bool = True) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """Bone-heat ``(joint_indices, joint_weights)`` (V, 4) on the fitted mesh and skeleton.
 
-    ``character`` is a :class:`~usdanim.app.fit_run.FittedCharacter`; ``template`` the
+    ``character`` is a :class:`~usdanim.fit.character.FittedCharacter`; ``template`` the
     unposed template it was fitted from (for the bone tails; None: no tails, the
     leaves continue their parent bone). With ``pelvis_to_root`` the bones of
     zero-length helpers belong to the joint they sit on (:func:`helper_owner`).

@@ -35,7 +35,7 @@ documents each attribute). What is not obvious from the schema:
   camera's.
 - ``usdanim:fit:templateRestTransforms``: local transforms of the fitted
   character in the template's rest pose (template rest rotations, fitted bone
-  offsets; :func:`usdanim.app.fit_run.fitted_rest_transforms`). Retargeting starts
+  offsets; :func:`usdanim.fit.character.fitted_rest_transforms`). Retargeting starts
   from it.
 - ``usdanim:fit:templatePoints`` / ``templateBindTransforms``: the template as
   the fit started from (placed and posed, before step 3), what ``--from``
@@ -294,7 +294,7 @@ def _write_record(stage, character, skel, mesh, template_asset: str | None) -> U
 
 
 def write_fit_stage(character, path: str | os.PathLike[str], *, assets: dict[str, str]) -> Path:
-    """Write a :class:`usdanim.app.fit_run.FittedCharacter` as a stage (atomically).
+    """Write a :class:`usdanim.fit.character.FittedCharacter` as a stage (atomically).
 
     ``assets`` names the files beside the stage (paths relative to it):
     ``"plate"`` and ``"mask"`` (required) and ``"texture"`` (when the character
