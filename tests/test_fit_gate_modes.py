@@ -20,7 +20,9 @@ def _forced_reason(stage) -> str:
 
     from usdanim import names
 
-    fit = Usd.Stage.Open(str(stage)).GetPrimAtPath(names.FIT_PATH)
+    opened = Usd.Stage.Open(str(stage))  # kept open while its prim is read
+    fit = opened.GetPrimAtPath(names.FIT_PATH)
+    assert fit.IsValid()
     return fit.GetAttribute(names.ATTR_QUALITY_FORCED).Get() or ""
 
 
@@ -39,8 +41,8 @@ def test_a_folder_refuses_the_four_legged_figure_and_fits_the_other(run_cli, fol
     out = tmp_path / "out"
     r = run_cli("fit", "--image", folder, "-o", f"{out}/", "--template", TEMPLATE)
     assert r.code == 1
-    lines = [ln for ln in r.err.splitlines() if ln.strip()]
-    assert len(lines) == 1, r.err
+    lines = [ln for ln in r.err.splitlines() if ln.startswith("usdanim fit: error:")]
+    assert len(lines) == 1, r.err  # (the fits' own warnings may come before it)
     head = f"usdanim fit: error: {folder / 'quadruped00.png'}: the character stands on 4 legs"
     assert lines[0].startswith(head), lines[0]
     assert "--template" in lines[0] and "--force" in lines[0]
