@@ -1,1 +1,1 @@
-"""USD at the edges: the only subpackage that imports ``pxr``."""
+"""USD at the edges: with ``usdanim.blender`` the only code that imports ``pxr``."""
