@@ -245,7 +245,7 @@ def quadruped_case(k: int = 0) -> FamilyCase:
                  fill=0.6, style=STYLES[k % 3])  # fmt: skip
 
 
-def fit_case(template, mask: np.ndarray, joints2d: dict | None, weights: str):
+def fit_case(template, mask: np.ndarray, joints2d: dict | None, weights: str, options=None):
     """A :class:`~usdanim.fit.run.FittedCharacter` for an exact mask and 2D joints (working
     pixels): steps 1-7 without texture, then the weights choice and the quality gate."""
     from usdanim.fit.pipeline import fit_template
@@ -253,7 +253,8 @@ def fit_case(template, mask: np.ndarray, joints2d: dict | None, weights: str):
 
     loop = fit_contour(mask)
     size = (mask.shape[1], mask.shape[0])
-    result = fit_template(template, loop.points, size, joints2d=joints2d)
+    result = fit_template(template, loop.points, size, joints2d=joints2d, options=options,
+                          mask=mask)
     blank = np.zeros(mask.shape + (3,), np.float32)
     ch = FittedCharacter(result=result, template_rest=np.array(template.skeleton.rest_local),
                          material=template.materials[0], loops=(loop,), picture=blank,

@@ -1,7 +1,7 @@
 """Evaluate the fit on the generated family and on every real picture in ../shared/data.
 
     python tools/eval_fit.py [--cases 50] [--weights template fitted] [--every 10] [--hard]
-                             [--no-real] [--start 0]
+                             [--no-real] [--start 0] [--iou-only] [--option NAME=VALUE ...]
 
 Per case: the built-in template fitted to the exact mask with the case's given
 2D joints (steps 1-7, no texture), then
@@ -16,6 +16,11 @@ Per case: the built-in template fitted to the exact mask with the case's given
   UsdSkel.BakeSkinning);
 - ``worst``: the largest of cap0-cap2 (the stretch bar's three captures);
 - ``time``: seconds for the fit and the weights.
+
+With ``--iou-only`` only steps 1-7 run (no weights, walk or captures: ``iou``,
+``joint`` and ``time``), which is what the correspondence constants are swept
+with; ``--option NAME=VALUE`` sets a :class:`~usdanim.fit.pipeline.FitOptions`
+field (e.g. ``notch_skip_cost=0.1``) for every fit.
 
 Then the distribution (min, 10 %, median, 90 %, max) of each column and the
 share of cases meeting the bars (IoU >= 0.95, joints <= 1 px, stretch <= 0.6 %).
@@ -88,7 +93,22 @@ def _row(name, ch, motions, seconds):
             "worst": max(caps[:3]), "time": seconds, "refusal": ch.refusal}  # fmt: skip
 
 
+def _iou_row(name, tpl, mask, joints, options, seconds0):
+    from usdanim.fit.pipeline import fit_template
+    from usdanim.fit.quality import joint_residual, mesh_iou
+    from usdanim.fit.run import fit_contour
+
+    loop = fit_contour(mask)
+    r = fit_template(tpl, loop.points, (mask.shape[1], mask.shape[0]), joints2d=joints,
+                     options=options, mask=mask)  # fmt: skip
+    return {"name": name, "iou": mesh_iou(r.points, tpl.faces, r.camera, mask),
+            "joint": joint_residual(r.joints, tpl.skeleton.names, r.camera, joints),
+            "time": time.perf_counter() - seconds0, "refusal": None}  # fmt: skip
+
+
 def _print_rows(rows, label):
+    if "walk" not in rows[0]:
+        return _print_iou_rows(rows, label)
     n_caps = sum(k.startswith("cap") for k in rows[0])
     keys = ["iou", "joint", "dist", "walk"] + [f"cap{k}" for k in range(n_caps)] + ["time"]
     print(f"\n== {label}")
@@ -109,6 +129,35 @@ def _print_rows(rows, label):
           f"all three {ok_all:.0%} of {len(rows)}")  # fmt: skip
 
 
+def _print_iou_rows(rows, label):
+    print(f"\n== {label}")
+    for r in rows:
+        print(r["name"].ljust(20) + "".join(f"{r[k]:9.4f}" for k in ("iou", "joint", "time")))
+    v = np.array([r["iou"] for r in rows])
+    qs = np.percentile(v, [0, 10, 50, 90, 100])
+    print("  iou (min / 10% / median / 90% / max) " + " / ".join(f"{x:.4f}" for x in qs))
+    below = [f"{r['name']} {r['iou']:.3f}" for r in rows if r["iou"] < 0.95]
+    print(f"  IoU>=0.95 {len(rows) - len(below)} of {len(rows)}; below: {', '.join(below)}")
+    print(f"  joints<=1px {sum(r['joint'] <= 1.0 for r in rows)} of {len(rows)}")
+
+
+def _options(pairs):
+    from dataclasses import fields
+
+    from usdanim.fit.pipeline import FitOptions
+
+    types = {f.name: f.type for f in fields(FitOptions)}
+    values = {}
+    for pair in pairs:
+        name, _, value = pair.partition("=")
+        if name not in types:
+            raise SystemExit(f"eval_fit: error: unknown FitOptions field {name!r}")
+        kind = types[name] if isinstance(types[name], str) else types[name].__name__
+        values[name] = (value.lower() in ("1", "true", "yes") if kind == "bool"
+                        else float(value) if kind == "float" else value)  # fmt: skip
+    return FitOptions(**values)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--cases", type=int, default=50)
@@ -118,7 +167,13 @@ def main(argv=None) -> int:
     parser.add_argument("--hard", action="store_true", help="also the two harder captures")
     parser.add_argument("--no-real", action="store_true")
     parser.add_argument("--quadrupeds", type=int, default=3)
+    parser.add_argument("--iou-only", action="store_true",
+                        help="steps 1-7 only: IoU and given-joint residual, no motion")
+    parser.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
+                        help="a FitOptions field for every fit (repeatable)")
+    parser.add_argument("--list", type=int, nargs="+", help="these case numbers instead")
     args = parser.parse_args(argv)
+    options = _options(args.option)
     import logging
 
     logging.disable(logging.WARNING)
@@ -127,12 +182,27 @@ def main(argv=None) -> int:
     from usdanim.fit.run import builtin
 
     tpl = builtin()
+    ks = args.list if args.list else range(args.start, args.start + args.cases)
+    if args.iou_only:
+        rows = []
+        for k in ks:
+            case = family_case(k)
+            rows.append(_iou_row(case.name, tpl, case.mask, case.joints, options,
+                                 time.perf_counter()))  # fmt: skip
+            print(f"  {case.name} {case.params} iou {rows[-1]['iou']:.4f}", flush=True)
+        if rows:
+            _print_rows(rows, f"family, {options}")
+        if not args.no_real:
+            real = [_iou_row(n, tpl, m, j, options, time.perf_counter())
+                    for n, m, j in real_cases()]  # fmt: skip
+            _print_rows(real, "real pictures")
+        return 0
     names = CAPTURES + (HARD if args.hard else ())
     motions = capture_motions(args.every, names)
     print("captures:", ", ".join(names), f"(every {args.every}th frame)")
     for weights in args.weights:
         rows = []
-        for k in range(args.start, args.start + args.cases):
+        for k in ks:
             case = family_case(k)
             t0 = time.perf_counter()
             ch = fit_case(tpl, case.mask, case.joints, weights)

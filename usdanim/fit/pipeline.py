@@ -120,6 +120,11 @@ class FitOptions:
         Whether steps 3-4 may use the template shaped like the picture
         (:mod:`usdanim.fit.girth`; it acts only when the template is clearly
         thinner or fatter than the picture).
+    close_gaps
+        After the skin fit, close the gaps of uncovered character between parts
+        the outer silhouette cannot reach (an arm over a wide body, legs under a
+        coat) by a second solve with their border vertices as extra handles
+        (:mod:`usdanim.fit.holes`).
     correspondence_tolerance
         How far (pixels) a given correspondence may lie from the contour.
     reference
@@ -134,6 +139,7 @@ class FitOptions:
     min_depth: float = 0.04
     skip_cost: float = 0.2
     notch_skip_cost: float = 0.08
+    close_gaps: bool = True
     correspondence_tolerance: float = 3.0
     reference: str = "traced"
     girth: bool = True
@@ -312,6 +318,30 @@ def _girth(points, faces, joints, parents, camera: PictureCamera, contour_px: np
     return girth_ratios(pic > 0, tpl, camera.world_to_pixel(joints), parents, measure=measure)
 
 
+def _close_gaps(xy, wp, wf, loop, targets, camera, c_px, mask, parents, idx, wts, rounds=2):
+    """Skin fit re-solved with the gaps' border vertices as extra handles
+    (:func:`usdanim.fit.holes.gap_handles`), ``rounds`` times; ``xy`` when there are none."""
+    from usdanim.fit.holes import gap_handles, joint_depths
+
+    if mask is None:
+        import cv2
+
+        inside = np.zeros((camera.height, camera.width), np.uint8)
+        cv2.fillPoly(inside, [np.round((c_px - 0.5) * 16).astype(np.int32)], 1, shift=4)
+        mask = inside > 0
+    dominant = np.take_along_axis(idx, np.argmax(wts, axis=1)[:, None], axis=1)[:, 0]
+    depth = joint_depths(parents)
+    extra_v, extra_t = np.zeros(0, np.int64), np.zeros((0, 2))
+    for _ in range(rounds):
+        v, t = gap_handles(xy, wf, np.r_[loop, extra_v], camera, mask, dominant, depth)
+        if not len(v):
+            break
+        extra_v, extra_t = np.r_[extra_v, v], np.r_[extra_t, t]
+        xy = prepare_skin_fit(wp, wf, np.r_[loop, extra_v]).solve(np.r_[targets, extra_t])
+        log.info("fit: %d gap vertices handled", len(v))
+    return xy
+
+
 def keep_helpers(fitted: np.ndarray, before: np.ndarray, parents: np.ndarray) -> np.ndarray:
     """(J, 3) fitted joints with each zero-length helper (a joint on its parent in the
     template, like CMU's ``LowerBack``/``LHipJoint`` at the hips) kept on its parent.
@@ -343,6 +373,7 @@ def fit_template(
     options: FitOptions | None = None,
     camera: PictureCamera | None = None,
     obey: Mapping[str, Sequence[float]] | None = None,
+    mask: np.ndarray | None = None,
 ) -> FitResult:
     """Fit ``template`` (a :class:`usdanim.template.Template`) to a contour loop.
 
@@ -369,6 +400,10 @@ def fit_template(
     obey
         A re-run's given joints ``{name: (x, y) pixels}``: placed exactly after
         step 6 as ``joints2d`` would be (no placement or pose from them).
+    mask
+        The character's (H, W) bool mask, where the gaps are looked for
+        (``close_gaps``); default the contour's filled polygon (which also
+        fills the picture's own holes: an arm akimbo).
     """
     opts = options or FitOptions()
     width, height = int(size[0]), int(size[1])
@@ -472,6 +507,9 @@ def fit_template(
     # 5. skin fit (x, y), z kept; then no triangle may flip (edge-on slivers at
     # the silhouette can): a margin of 0.01 px² survives float32 points
     fitted_xy = prepare_skin_fit(wp, wf, loop).solve(targets)
+    if opts.close_gaps:
+        fitted_xy = _close_gaps(fitted_xy, wp, wf, loop, targets, camera, c_px, mask,
+                                parents, idx, wts)  # fmt: skip
     px2 = camera.meters_per_pixel**2
     mpp = camera.meters_per_pixel
     fitted_xy, flipped = keep_orientation(fitted_xy, wp, wf, loop, min_area=0.01 * px2,
