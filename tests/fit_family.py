@@ -12,7 +12,10 @@ its 2D joints are where the shapes were built from. Over the family:
 - arms from 70 degrees above to 80 below horizontal, elbows -30..70 degrees,
   legs apart 0-25 degrees, knees bent 0-40 degrees;
 - flat colours, stripes, or ink outlines (a dark line inside the edge) on a
-  paper background with grain.
+  paper background with grain;
+- appended (so the numbers above stay): four stick figures (cases 50-53:
+  lines 1.2-3 % of the height wide, a round head) and two figures with a leg
+  kicked out sideways 45-80 degrees (54-55).
 
 Given joints (our JSON names, the built-in template's): Hips, Neck, Head and
 the arm and leg joints; the spine, clavicles and toes are not given. The
@@ -31,7 +34,7 @@ import numpy as np
 
 from usdanim.image.sample import _sd_capsule, _sd_polygon
 
-__all__ = ["FamilyCase", "family_case", "quadruped_case", "fit_case", "BODIES", "STYLES"]
+__all__ = ["FAMILY_SIZE", "FamilyCase", "family_case", "quadruped_case", "fit_case", "BODIES", "STYLES"]
 
 BODIES = ("cone", "box", "blob", "coat")
 STYLES = ("flat", "stripes", "ink")
@@ -79,7 +82,7 @@ def _sd_ellipse(p: np.ndarray, centre, axes) -> np.ndarray:
     return (np.linalg.norm(q, axis=-1) - 1.0) * min(axes)
 
 
-def _figure(rng: np.random.Generator):
+def _figure(rng: np.random.Generator, *, kick: bool = False):
     hf = float(rng.uniform(0.10, 0.35))
     g = float(rng.uniform(0.5, 2.0))
     body = BODIES[int(rng.integers(len(BODIES)))]
@@ -98,6 +101,8 @@ def _figure(rng: np.random.Generator):
         hip = np.array([sx * 0.45 * half, hips_y - 0.02 * below])
         spread = float(rng.uniform(0, 25))
         knee_bend = float(rng.uniform(0, 40))
+        if kick and side == "Left":  # a leg kicked out sideways
+            spread = 45.0 + 1.4 * spread
         thigh = _rot(np.array([0.0, -1.0]), sx * spread)
         knee = hip + thigh * 0.5 * leg
         shin = _rot(thigh, -sx * knee_bend * (1 if rng.uniform() < 0.5 else -1))
@@ -158,7 +163,43 @@ def _figure(rng: np.random.Generator):
     hc = np.array([0.0, 1.0 - hf / 2])
     shapes.append((lambda p, c=hc, ax=(ecc * hf / 2, hf / 2): _sd_ellipse(p, c, ax), "skin"))
     params = {"head": round(hf, 3), "girth": round(g, 3), "body": body}
+    if kick:
+        params["pose"] = "kick"
     return shapes, joints, params
+
+
+def _stick(rng: np.random.Generator):
+    """A stick figure: lines of one width (1.2-3 % of the height) and a round head."""
+    hf = float(rng.uniform(0.15, 0.30))
+    r = float(rng.uniform(0.006, 0.015))
+    below = 1.0 - hf
+    leg = 0.47 * below
+    hips = np.array([0.0, leg + 0.03 * below])
+    neck = np.array([0.0, below - 0.04 * below])
+    chin = np.array([0.0, below])
+    shoulder_y = neck[1] - 0.06 * below
+    joints = {"Hips": hips, "Neck": neck, "Head": chin}
+    line = lambda a, b: (lambda p, a=a, b=b: _sd_capsule(p, a, b, r, r))  # noqa: E731
+    shapes = [(line(hips, chin), "body")]
+    for side, sx in (("Left", 1.0), ("Right", -1.0)):
+        spread = float(rng.uniform(5, 35))
+        thigh = _rot(np.array([0.0, -1.0]), sx * spread)
+        knee = hips + thigh * 0.5 * leg
+        ankle = knee + _rot(thigh, -sx * float(rng.uniform(-20, 20))) * 0.48 * leg
+        toe = ankle + np.array([sx * 0.05, 0.0])
+        joints[f"{side}UpLeg"], joints[f"{side}Leg"], joints[f"{side}Foot"] = hips, knee, ankle
+        shapes += [(line(hips, knee), "legs"), (line(knee, ankle), "legs"),
+                   (line(ankle, toe), "legs")]  # fmt: skip
+        shoulder = np.array([0.0, shoulder_y])
+        up = _rot(np.array([sx, 0.0]), -sx * float(rng.uniform(-60, 70)))
+        elbow = shoulder + up * 0.2 * below
+        wrist = elbow + _rot(up, -sx * float(rng.uniform(-30, 60))) * 0.18 * below
+        joints[f"{side}Arm"], joints[f"{side}ForeArm"], joints[f"{side}Hand"] = (
+            shoulder + np.array([sx * 1e-3, 0.0]), elbow, wrist)  # fmt: skip
+        shapes += [(line(shoulder, elbow), "arms"), (line(elbow, wrist), "arms")]
+    hc = np.array([0.0, 1.0 - hf / 2])
+    shapes.append((lambda p, c=hc, ax=(hf / 2, hf / 2): _sd_ellipse(p, c, ax), "skin"))
+    return shapes, joints, {"head": round(hf, 3), "girth": round(r, 4), "body": "stick"}
 
 
 def _quadruped(rng: np.random.Generator):
@@ -226,10 +267,17 @@ def _draw(name, shapes, joints, params, rng, *, width=360, height=540, fill=0.84
                       {**params, "style": style})  # fmt: skip
 
 
+#: Cases 0-49: the drawn bodies above; 50-53: stick figures; 54-55: a leg kicked out.
+FAMILY_SIZE = 56
+
+
 def family_case(k: int) -> FamilyCase:
-    """Case ``k`` of the family (deterministic)."""
+    """Case ``k`` of the family (deterministic; ``0 <= k < FAMILY_SIZE``)."""
     rng = np.random.default_rng(1000 + k)
-    shapes, joints, params = _figure(rng)
+    if 50 <= k < 54:
+        shapes, joints, params = _stick(rng)
+    else:
+        shapes, joints, params = _figure(rng, kick=54 <= k < 56)
     style = STYLES[k % len(STYLES)]
     # wide poses (arms out) need a narrower figure to fit the picture
     xs = np.array([v[0] for v in joints.values()])

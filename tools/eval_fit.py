@@ -1,6 +1,6 @@
 """Evaluate the fit on the generated family and on every real picture in ../shared/data.
 
-    python tools/eval_fit.py [--cases 50] [--weights template fitted] [--every 10] [--hard]
+    python tools/eval_fit.py [--cases N] [--weights template fitted] [--every 10] [--hard]
                              [--no-real] [--start 0] [--iou-only] [--option NAME=VALUE ...]
 
 Per case: the built-in template fitted to the exact mask with the case's given
@@ -20,7 +20,9 @@ Per case: the built-in template fitted to the exact mask with the case's given
 With ``--iou-only`` only steps 1-7 run (no weights, walk or captures: ``iou``,
 ``joint`` and ``time``), which is what the correspondence constants are swept
 with; ``--option NAME=VALUE`` sets a :class:`~usdanim.fit.pipeline.FitOptions`
-field (e.g. ``notch_skip_cost=0.1``) for every fit.
+field (e.g. ``notch_skip_cost=0.1``) for every fit, ``--girth NAME=VALUE`` a
+keyword of :func:`usdanim.fit.girth.girth_ratios` (e.g. ``threshold=1.3``);
+``--list K ...`` fits those cases only.
 
 Then the distribution (min, 10 %, median, 90 %, max) of each column and the
 share of cases meeting the bars (IoU >= 0.95, joints <= 1 px, stretch <= 0.6 %).
@@ -160,7 +162,7 @@ def _options(pairs):
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--cases", type=int, default=50)
+    parser.add_argument("--cases", type=int, default=None, help="default: the whole family")
     parser.add_argument("--start", type=int, default=0)
     parser.add_argument("--weights", nargs="+", default=["template", "fitted"])
     parser.add_argument("--every", type=int, default=10, help="capture frame stride")
@@ -172,8 +174,18 @@ def main(argv=None) -> int:
     parser.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                         help="a FitOptions field for every fit (repeatable)")
     parser.add_argument("--list", type=int, nargs="+", help="these case numbers instead")
+    parser.add_argument("--girth", action="append", default=[], metavar="NAME=VALUE",
+                        help="a keyword of usdanim.fit.girth.girth_ratios for every fit")
     args = parser.parse_args(argv)
     options = _options(args.option)
+    if args.girth:
+        import functools
+
+        import usdanim.fit.pipeline as pipeline
+
+        kw = {k: float(v) for k, v in (g.split("=") for g in args.girth)}
+        pipeline.girth_ratios = functools.partial(pipeline.girth_ratios, **kw)
+        print("girth_ratios:", kw)
     import logging
 
     logging.disable(logging.WARNING)
@@ -182,7 +194,10 @@ def main(argv=None) -> int:
     from usdanim.fit.run import builtin
 
     tpl = builtin()
-    ks = args.list if args.list else range(args.start, args.start + args.cases)
+    from fit_family import FAMILY_SIZE
+
+    n = FAMILY_SIZE - args.start if args.cases is None else args.cases
+    ks = args.list if args.list else range(args.start, args.start + n)
     if args.iou_only:
         rows = []
         for k in ks:

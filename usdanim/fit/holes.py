@@ -199,3 +199,35 @@ def gap_handles(
     hv = np.flatnonzero(held)
     verts = np.r_[cand, hv].astype(np.int64)
     return verts, camera.pixel_to_world(np.r_[target_px, px[hv]])
+
+
+def spill_handles(
+    xy: np.ndarray,
+    handles: np.ndarray,
+    camera: PictureCamera,
+    inside: np.ndarray,
+    *,
+    tolerance: float = 1.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Extra skin-fit handles that bring back what the fit pushed out of the outline.
+
+    A skin fit that squeezes a wide template into thin drawn parts (a stick
+    figure's neck and shoulders) folds free vertices out past the contour (a
+    flap by the shoulder). Each free vertex projecting more than ``tolerance``
+    pixels outside ``inside`` (the character's mask) is sent to the centre of the
+    nearest pixel inside. Returns ``(vertices (K,), targets (K, 2) world x, y)``.
+    """
+    from scipy.ndimage import distance_transform_edt
+
+    m = np.asarray(inside, dtype=bool)
+    px = camera.world_to_pixel(xy)
+    h, w = m.shape
+    dist, (iy, ix) = distance_transform_edt(~m, return_indices=True)
+    x = np.clip(np.floor(px[:, 0]).astype(np.int64), 0, w - 1)
+    y = np.clip(np.floor(px[:, 1]).astype(np.int64), 0, h - 1)
+    off_picture = (px[:, 0] < 0) | (px[:, 0] >= w) | (px[:, 1] < 0) | (px[:, 1] >= h)
+    out = (dist[y, x] > tolerance) | off_picture
+    out[np.asarray(handles, dtype=np.int64)] = False
+    v = np.flatnonzero(out)
+    target = np.stack([ix[y[v], x[v]] + 0.5, iy[y[v], x[v]] + 0.5], axis=1)
+    return v.astype(np.int64), camera.pixel_to_world(target)

@@ -318,22 +318,27 @@ def _girth(points, faces, joints, parents, camera: PictureCamera, contour_px: np
     return girth_ratios(pic > 0, tpl, camera.world_to_pixel(joints), parents, measure=measure)
 
 
-def _close_gaps(xy, wp, wf, loop, targets, camera, c_px, mask, parents, idx, wts, rounds=2):
+def _close_gaps(xy, wp, wf, loop, targets, camera, c_px, mask, parents, idx, wts, rounds=2,
+                spill=True):
     """Skin fit re-solved with the gaps' border vertices as extra handles
     (:func:`usdanim.fit.holes.gap_handles`), ``rounds`` times; ``xy`` when there are none."""
-    from usdanim.fit.holes import gap_handles, joint_depths
+    from usdanim.fit.holes import gap_handles, joint_depths, spill_handles
 
-    if mask is None:
-        import cv2
+    import cv2
 
-        inside = np.zeros((camera.height, camera.width), np.uint8)
-        cv2.fillPoly(inside, [np.round((c_px - 0.5) * 16).astype(np.int32)], 1, shift=4)
-        mask = inside > 0
+    inside = np.zeros((camera.height, camera.width), np.uint8)
+    cv2.fillPoly(inside, [np.round((c_px - 0.5) * 16).astype(np.int32)], 1, shift=4)
+    # the contour's part only (a cut-out's other parts are not this fit's), less the
+    # picture's own holes when the mask is known
+    mask = inside > 0 if mask is None else (inside > 0) & np.asarray(mask, dtype=bool)
     dominant = np.take_along_axis(idx, np.argmax(wts, axis=1)[:, None], axis=1)[:, 0]
     depth = joint_depths(parents)
     extra_v, extra_t = np.zeros(0, np.int64), np.zeros((0, 2))
     for _ in range(rounds):
         v, t = gap_handles(xy, wf, np.r_[loop, extra_v], camera, mask, dominant, depth)
+        if spill:
+            sv, st = spill_handles(xy, np.r_[loop, extra_v, v], camera, mask)
+            v, t = np.r_[v, sv], np.r_[t, st]
         if not len(v):
             break
         extra_v, extra_t = np.r_[extra_v, v], np.r_[extra_t, t]
@@ -401,9 +406,9 @@ def fit_template(
         A re-run's given joints ``{name: (x, y) pixels}``: placed exactly after
         step 6 as ``joints2d`` would be (no placement or pose from them).
     mask
-        The character's (H, W) bool mask, where the gaps are looked for
-        (``close_gaps``); default the contour's filled polygon (which also
-        fills the picture's own holes: an arm akimbo).
+        The character's (H, W) bool mask: the gaps (``close_gaps``) are looked
+        for in it and inside the contour; without it, in the contour's filled
+        polygon (which also fills the picture's own holes: an arm akimbo).
     """
     opts = options or FitOptions()
     width, height = int(size[0]), int(size[1])

@@ -480,6 +480,7 @@ def fit_picture(
         correspondence_names=names,
         correspondence_path=None if correspondences is None else str(correspondences),
         options=options,
+        mask=np.asarray(prepared.cutout.mask, dtype=bool),
     )
     clock.lap("fit (steps 1-7)")
     atlas = character_texture(result, pic.rgb, prepared.cutout.mask) if texture else None
@@ -614,6 +615,7 @@ def refit(
         options=options,
         camera=cam,
         obey=stored.given_joints or None,
+        mask=np.asarray(mask, dtype=bool),
     )
     clock.lap("fit (steps 3-7)")
     atlas = character_texture(result, pic.rgb, mask) if texture else None
