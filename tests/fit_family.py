@@ -34,7 +34,15 @@ import numpy as np
 
 from usdanim.image.sample import _sd_capsule, _sd_polygon
 
-__all__ = ["FAMILY_SIZE", "FamilyCase", "family_case", "quadruped_case", "fit_case", "BODIES", "STYLES"]
+__all__ = [
+    "FAMILY_SIZE",
+    "FamilyCase",
+    "family_case",
+    "quadruped_case",
+    "fit_case",
+    "BODIES",
+    "STYLES",
+]
 
 BODIES = ("cone", "box", "blob", "coat")
 STYLES = ("flat", "stripes", "ink")
@@ -179,7 +187,7 @@ def _stick(rng: np.random.Generator):
     chin = np.array([0.0, below])
     shoulder_y = neck[1] - 0.06 * below
     joints = {"Hips": hips, "Neck": neck, "Head": chin}
-    line = lambda a, b: (lambda p, a=a, b=b: _sd_capsule(p, a, b, r, r))  # noqa: E731
+    line = lambda a, b: lambda p, a=a, b=b: _sd_capsule(p, a, b, r, r)  # noqa: E731
     shapes = [(line(hips, chin), "body")]
     for side, sx in (("Left", 1.0), ("Right", -1.0)):
         spread = float(rng.uniform(5, 35))
@@ -301,8 +309,9 @@ def fit_case(template, mask: np.ndarray, joints2d: dict | None, weights: str, op
 
     loop = fit_contour(mask)
     size = (mask.shape[1], mask.shape[0])
-    result = fit_template(template, loop.points, size, joints2d=joints2d, options=options,
-                          mask=mask)
+    result = fit_template(
+        template, loop.points, size, joints2d=joints2d, options=options, mask=mask
+    )
     blank = np.zeros(mask.shape + (3,), np.float32)
     ch = FittedCharacter(result=result, template_rest=np.array(template.skeleton.rest_local),
                          material=template.materials[0], loops=(loop,), picture=blank,

@@ -169,13 +169,26 @@ def main(argv=None) -> int:
     parser.add_argument("--hard", action="store_true", help="also the two harder captures")
     parser.add_argument("--no-real", action="store_true")
     parser.add_argument("--quadrupeds", type=int, default=3)
-    parser.add_argument("--iou-only", action="store_true",
-                        help="steps 1-7 only: IoU and given-joint residual, no motion")
-    parser.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
-                        help="a FitOptions field for every fit (repeatable)")
+    parser.add_argument(
+        "--iou-only",
+        action="store_true",
+        help="steps 1-7 only: IoU and given-joint residual, no motion",
+    )
+    parser.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a FitOptions field for every fit (repeatable)",
+    )
     parser.add_argument("--list", type=int, nargs="+", help="these case numbers instead")
-    parser.add_argument("--girth", action="append", default=[], metavar="NAME=VALUE",
-                        help="a keyword of usdanim.fit.girth.girth_ratios for every fit")
+    parser.add_argument(
+        "--girth",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a keyword of usdanim.fit.girth.girth_ratios for every fit",
+    )
     args = parser.parse_args(argv)
     options = _options(args.option)
     if args.girth:

@@ -318,13 +318,14 @@ def _girth(points, faces, joints, parents, camera: PictureCamera, contour_px: np
     return girth_ratios(pic > 0, tpl, camera.world_to_pixel(joints), parents, measure=measure)
 
 
-def _close_gaps(xy, wp, wf, loop, targets, camera, c_px, mask, parents, idx, wts, rounds=2,
-                spill=True):
+def _close_gaps(
+    xy, wp, wf, loop, targets, camera, c_px, mask, parents, idx, wts, rounds=2, spill=True
+):
     """Skin fit re-solved with the gaps' border vertices as extra handles
     (:func:`usdanim.fit.holes.gap_handles`), ``rounds`` times; ``xy`` when there are none."""
-    from usdanim.fit.holes import gap_handles, joint_depths, spill_handles
-
     import cv2
+
+    from usdanim.fit.holes import gap_handles, joint_depths, spill_handles
 
     inside = np.zeros((camera.height, camera.width), np.uint8)
     cv2.fillPoly(inside, [np.round((c_px - 0.5) * 16).astype(np.int32)], 1, shift=4)
