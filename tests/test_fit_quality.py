@@ -207,19 +207,22 @@ def test_stretch_measure_agrees_with_usdskel_bakeskinning(run_cli, tmp_path, sha
 def test_family_subset_meets_the_iou_and_joint_bars():
     """Six more family cases fitted in memory (the whole family, with the 90 % bar, runs
     in tools/eval_fit.py; BENCHMARKS.md): IoU >= 0.95 and every given joint within 1 px
-    for at least five of them (family022, a thin blob with an arm over the body, has
-    IoU 0.897)."""
+    for all of them, and each case's IoU within 0.01 of what it measured (family022, a
+    thin blob with an arm over the body, was 0.897 before the gaps between parts were
+    closed: usdanim.fit.holes)."""
     from fit_family import fit_case
 
     from usdanim.fit.run import builtin
 
+    measured = {20: 0.9948, 21: 0.9943, 22: 0.9954, 23: 0.9956, 24: 0.9952,
+                25: 0.9943}  # fmt: skip
     tpl = builtin()
     rows = []
     for k in range(20, 26):
         case = family_case(k)
         ch = fit_case(tpl, case.mask, case.joints, "template")
-        rows.append((case.name, ch.quality.iou, ch.quality.joint_residual, ch.refusal))
-    print("\n" + "\n".join(f"{n}: IoU {i:.4f}, joints within {j:.2e} px" for n, i, j, _ in rows))
-    good = [i >= 0.95 and j <= 1.0 for _, i, j, _ in rows]
-    assert sum(good) >= 5
+        rows.append((k, case.name, ch.quality.iou, ch.quality.joint_residual, ch.refusal))
+    print("\n" + "\n".join(f"{n}: IoU {i:.4f}, joints within {j:.2e} px" for _, n, i, j, _ in rows))
+    assert all(i >= 0.95 and j <= 1.0 for _, _, i, j, _ in rows)
+    assert all(i >= measured[k] - 0.01 for k, _, i, _, _ in rows)
     assert all(r is None for *_, r in rows)  # no humanoid is refused

@@ -3,7 +3,8 @@
 ``fit_template`` places the template in front of the picture camera (step 1),
 poses it to given 2D joints (2, :mod:`usdanim.fit.pose2d`), extracts its
 outer silhouette loop (3), pairs it with the contour (4, paper 4.1), fits the
-skin (5, 4.2), the skeleton (6, 4.3) and the thickness (7, 4.4). Step 8
+skin (5, 4.2; then closes the gaps between parts the outer loop cannot reach,
+:mod:`usdanim.fit.holes`), the skeleton (6, 4.3) and the thickness (7, 4.4). Step 8
 (texture) is not here. With 2D joints the placement is least squares on
 them instead of the bounds.
 
@@ -123,8 +124,9 @@ class FitOptions:
     close_gaps
         After the skin fit, close the gaps of uncovered character between parts
         the outer silhouette cannot reach (an arm over a wide body, legs under a
-        coat) by a second solve with their border vertices as extra handles
-        (:mod:`usdanim.fit.holes`).
+        coat) by a second solve with their border vertices as extra handles, and
+        bring back free vertices the fit pushed out of the outline (a stick
+        figure's shoulders) (:mod:`usdanim.fit.holes`).
     correspondence_tolerance
         How far (pixels) a given correspondence may lie from the contour.
     reference
@@ -321,8 +323,10 @@ def _girth(points, faces, joints, parents, camera: PictureCamera, contour_px: np
 def _close_gaps(
     xy, wp, wf, loop, targets, camera, c_px, mask, parents, idx, wts, rounds=2, spill=True
 ):
-    """Skin fit re-solved with the gaps' border vertices as extra handles
-    (:func:`usdanim.fit.holes.gap_handles`), ``rounds`` times; ``xy`` when there are none."""
+    """Skin fit re-solved with the gaps' border vertices (:func:`usdanim.fit.holes.gap_handles`)
+    and, with ``spill``, the free vertices pushed out of the outline
+    (:func:`usdanim.fit.holes.spill_handles`) as extra handles, ``rounds`` times on the
+    last result; ``xy`` unchanged when there are none."""
     import cv2
 
     from usdanim.fit.holes import gap_handles, joint_depths, spill_handles
