@@ -66,6 +66,24 @@ ad_char2   0.937 / 2.6 %  ->  0.948 / 2.6 %        0.937 / 2.6 %  ->  0.948 / 2.
 The skier needs both: shaped, the template's armpit still pairs with the
 contour's waist at 0.2 (its forearm and hand hang out further than the
 picture's, so the shaped outline keeps a smaller armpit pocket).
+
+Re-measured on the generated family (``tools/eval_fit.py --iou-only --list 0 3
+6 9 12 15 17 18 21 22 24 27 30 33 36 39 42 45 48 51 54 55``, with the gaps
+between parts closed: :mod:`usdanim.fit.holes`; BENCHMARKS.md), IoU min / 10 % /
+median and the real pictures (ad_char1 / ad_char2 / COCO):
+
+=====================  ========================  ========================
+setting                family                    real pictures
+=====================  ========================  ========================
+threshold 1.25         0.931 / 0.964 / 0.994     0.996 / 0.968 / 0.989
+threshold 1.5 (used)   0.931 / 0.964 / 0.994     0.996 / 0.968 / 0.989
+off (or threshold 2)   0.884 / 0.985 / 0.995     0.989 / 0.962 / 0.984
+=====================  ========================  ========================
+
+The threshold is flat from 1.25 to 1.5. Without the step four family cases
+gain (family015 0.962 -> 0.996: the shaped template's crotch notch is missed)
+and the stick figure loses (family051 0.937 -> 0.884), as do the real
+pictures; the step stays on.
 """
 
 from __future__ import annotations

@@ -102,7 +102,13 @@ class FitOptions:
         0.129 (ad_char1's other armpit), so skip costs from 0.065 to 0.10 give the same
         pairs. At 0.05 true pairs are left out too (ad_char1's joints 5.1 %),
         at 0.12 the skier's false pair is matched again (IoU 0.93, joints
-        5.7 %).
+        5.7 %). Re-measured on the generated family with the gaps closed
+        (``tools/eval_fit.py --iou-only --list 0 3 6 9 12 15 17 18 21 22 24 27 30
+        33 36 39 42 45 48 51 54 55 --option notch_skip_cost=X``; BENCHMARKS.md):
+        IoU min / 10 % / median 0.931 / 0.964 / 0.994 and the same two cases
+        under 0.95 for every X from 0.05 to 0.12 (mean 0.9868-0.9869), 10 %
+        0.963 at 0.2; the skier 0.989 up to 0.08 and 0.985 from 0.12. So 0.08,
+        in the middle of the range the family cannot tell apart.
     stretch
         With 2D joints, step 2 also changes bone lengths so the template's joints
         project onto the given ones (:func:`usdanim.fit.pose2d.stretch_bones`).
