@@ -3,7 +3,8 @@
 ``fit_template`` places the template in front of the picture camera (step 1),
 poses it to given 2D joints (2, :mod:`usdanim.fit.pose2d`), extracts its
 outer silhouette loop (3), pairs it with the contour (4, paper 4.1), fits the
-skin (5, 4.2), the skeleton (6, 4.3) and the thickness (7, 4.4). Step 8
+skin (5, 4.2; then closes the gaps between parts the outer loop cannot reach,
+:mod:`usdanim.fit.holes`), the skeleton (6, 4.3) and the thickness (7, 4.4). Step 8
 (texture) is not here. With 2D joints the placement is least squares on
 them instead of the bounds.
 
@@ -101,7 +102,13 @@ class FitOptions:
         0.129 (ad_char1's other armpit), so skip costs from 0.065 to 0.10 give the same
         pairs. At 0.05 true pairs are left out too (ad_char1's joints 5.1 %),
         at 0.12 the skier's false pair is matched again (IoU 0.93, joints
-        5.7 %).
+        5.7 %). Re-measured on the generated family with the gaps closed
+        (``tools/eval_fit.py --iou-only --list 0 3 6 9 12 15 17 18 21 22 24 27 30
+        33 36 39 42 45 48 51 54 55 --option notch_skip_cost=X``; BENCHMARKS.md):
+        IoU min / 10 % / median 0.931 / 0.964 / 0.994 and the same two cases
+        under 0.95 for every X from 0.05 to 0.12 (mean 0.9868-0.9869), 10 %
+        0.963 at 0.2; the skier 0.989 up to 0.08 and 0.985 from 0.12. So 0.08,
+        in the middle of the range the family cannot tell apart.
     stretch
         With 2D joints, step 2 also changes bone lengths so the template's joints
         project onto the given ones (:func:`usdanim.fit.pose2d.stretch_bones`).
@@ -120,6 +127,12 @@ class FitOptions:
         Whether steps 3-4 may use the template shaped like the picture
         (:mod:`usdanim.fit.girth`; it acts only when the template is clearly
         thinner or fatter than the picture).
+    close_gaps
+        After the skin fit, close the gaps of uncovered character between parts
+        the outer silhouette cannot reach (an arm over a wide body, legs under a
+        coat) by a second solve with their border vertices as extra handles, and
+        bring back free vertices the fit pushed out of the outline (a stick
+        figure's shoulders) (:mod:`usdanim.fit.holes`).
     correspondence_tolerance
         How far (pixels) a given correspondence may lie from the contour.
     reference
@@ -134,6 +147,7 @@ class FitOptions:
     min_depth: float = 0.04
     skip_cost: float = 0.2
     notch_skip_cost: float = 0.08
+    close_gaps: bool = True
     correspondence_tolerance: float = 3.0
     reference: str = "traced"
     girth: bool = True
@@ -312,6 +326,38 @@ def _girth(points, faces, joints, parents, camera: PictureCamera, contour_px: np
     return girth_ratios(pic > 0, tpl, camera.world_to_pixel(joints), parents, measure=measure)
 
 
+def _close_gaps(
+    xy, wp, wf, loop, targets, camera, c_px, mask, parents, idx, wts, rounds=2, spill=True
+):
+    """Skin fit re-solved with the gaps' border vertices (:func:`usdanim.fit.holes.gap_handles`)
+    and, with ``spill``, the free vertices pushed out of the outline
+    (:func:`usdanim.fit.holes.spill_handles`) as extra handles, ``rounds`` times on the
+    last result; ``xy`` unchanged when there are none."""
+    import cv2
+
+    from usdanim.fit.holes import gap_handles, joint_depths, spill_handles
+
+    inside = np.zeros((camera.height, camera.width), np.uint8)
+    cv2.fillPoly(inside, [np.round((c_px - 0.5) * 16).astype(np.int32)], 1, shift=4)
+    # the contour's part only (a cut-out's other parts are not this fit's), less the
+    # picture's own holes when the mask is known
+    mask = inside > 0 if mask is None else (inside > 0) & np.asarray(mask, dtype=bool)
+    dominant = np.take_along_axis(idx, np.argmax(wts, axis=1)[:, None], axis=1)[:, 0]
+    depth = joint_depths(parents)
+    extra_v, extra_t = np.zeros(0, np.int64), np.zeros((0, 2))
+    for _ in range(rounds):
+        v, t = gap_handles(xy, wf, np.r_[loop, extra_v], camera, mask, dominant, depth)
+        if spill:
+            sv, st = spill_handles(xy, np.r_[loop, extra_v, v], camera, mask)
+            v, t = np.r_[v, sv], np.r_[t, st]
+        if not len(v):
+            break
+        extra_v, extra_t = np.r_[extra_v, v], np.r_[extra_t, t]
+        xy = prepare_skin_fit(wp, wf, np.r_[loop, extra_v]).solve(np.r_[targets, extra_t])
+        log.info("fit: %d gap vertices handled", len(v))
+    return xy
+
+
 def keep_helpers(fitted: np.ndarray, before: np.ndarray, parents: np.ndarray) -> np.ndarray:
     """(J, 3) fitted joints with each zero-length helper (a joint on its parent in the
     template, like CMU's ``LowerBack``/``LHipJoint`` at the hips) kept on its parent.
@@ -343,6 +389,7 @@ def fit_template(
     options: FitOptions | None = None,
     camera: PictureCamera | None = None,
     obey: Mapping[str, Sequence[float]] | None = None,
+    mask: np.ndarray | None = None,
 ) -> FitResult:
     """Fit ``template`` (a :class:`usdanim.template.Template`) to a contour loop.
 
@@ -369,6 +416,10 @@ def fit_template(
     obey
         A re-run's given joints ``{name: (x, y) pixels}``: placed exactly after
         step 6 as ``joints2d`` would be (no placement or pose from them).
+    mask
+        The character's (H, W) bool mask: the gaps (``close_gaps``) are looked
+        for in it and inside the contour; without it, in the contour's filled
+        polygon (which also fills the picture's own holes: an arm akimbo).
     """
     opts = options or FitOptions()
     width, height = int(size[0]), int(size[1])
@@ -472,6 +523,9 @@ def fit_template(
     # 5. skin fit (x, y), z kept; then no triangle may flip (edge-on slivers at
     # the silhouette can): a margin of 0.01 px² survives float32 points
     fitted_xy = prepare_skin_fit(wp, wf, loop).solve(targets)
+    if opts.close_gaps:
+        fitted_xy = _close_gaps(fitted_xy, wp, wf, loop, targets, camera, c_px, mask,
+                                parents, idx, wts)  # fmt: skip
     px2 = camera.meters_per_pixel**2
     mpp = camera.meters_per_pixel
     fitted_xy, flipped = keep_orientation(fitted_xy, wp, wf, loop, min_area=0.01 * px2,
