@@ -105,9 +105,9 @@ def test_family_arm_over_the_body_is_covered(k, low):
     the step (measured; the gap between arm and body uncovered), >= 0.98 with it."""
     from fit_family import family_case
 
+    from usdanim.app.fit_run import builtin, fit_contour
     from usdanim.fit.pipeline import FitOptions, fit_template
     from usdanim.fit.quality import joint_residual, mesh_iou
-    from usdanim.app.fit_run import builtin, fit_contour
 
     tpl = builtin()
     case = family_case(k)

@@ -96,9 +96,9 @@ def _row(name, ch, motions, seconds):
 
 
 def _iou_row(name, tpl, mask, joints, options, seconds0):
+    from usdanim.app.fit_run import fit_contour
     from usdanim.fit.pipeline import fit_template
     from usdanim.fit.quality import joint_residual, mesh_iou
-    from usdanim.app.fit_run import fit_contour
 
     loop = fit_contour(mask)
     r = fit_template(tpl, loop.points, (mask.shape[1], mask.shape[0]), joints2d=joints,

@@ -101,7 +101,7 @@ def skeleton_overlay(character) -> np.ndarray:
     """(H, 2W, 3) uint8: the skeleton before (left) and after (right) the fit (Figure 4)."""
     import cv2
 
-    from usdanim.fit.pipeline import template_mask
+    from usdanim.fit.coverage import template_mask
 
     r = character.result
     cam, t = r.camera, r.posed

@@ -37,6 +37,7 @@ import numpy as np
 from usdanim.camera import PictureCamera
 from usdanim.errors import InputError
 from usdanim.fit.correspond import auto_anchors, loop_parameters, spread, user_anchors
+from usdanim.fit.coverage import template_mask
 from usdanim.fit.girth import girth_ratios, scale_girth
 from usdanim.fit.place import similarity_from_points
 from usdanim.fit.polyline import as_loop, points_at, signed_area
@@ -228,20 +229,6 @@ def weld(points: np.ndarray, faces: np.ndarray, *, tolerance: float = 1e-9):
     wf = inverse[np.asarray(faces, dtype=np.int64)]
     ok = (wf[:, 0] != wf[:, 1]) & (wf[:, 1] != wf[:, 2]) & (wf[:, 2] != wf[:, 0])
     return rep, inverse, wf[ok]
-
-
-def template_mask(points: np.ndarray, faces: np.ndarray, camera: PictureCamera) -> np.ndarray:
-    """(H, W) bool: picture pixels whose centre the projected mesh covers.
-
-    The same rule as the sample picture's mask and the raster (pixel centres
-    inside a triangle), so a template's own outline traced from this mask is
-    measured like a picture's contour.
-    """
-    from usdanim.render.raster import EMPTY, zbuffer
-
-    xy = camera.world_to_pixel(np.asarray(points, dtype=np.float64))
-    keys = zbuffer(xy, np.zeros(len(xy)), faces, camera.width, camera.height)
-    return (keys != EMPTY).reshape(camera.height, camera.width)
 
 
 def template_coverage(

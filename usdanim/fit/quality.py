@@ -113,7 +113,7 @@ def fit_distortion(before: np.ndarray, after: np.ndarray, faces: np.ndarray,
 
 def mesh_iou(points: np.ndarray, faces: np.ndarray, camera, mask: np.ndarray) -> float:
     """IoU of the mesh's projection through ``camera`` with ``mask`` (H, W) bool."""
-    from usdanim.fit.pipeline import template_mask
+    from usdanim.fit.coverage import template_mask
 
     seen = template_mask(points, faces, camera)
     m = np.asarray(mask, dtype=bool)
