@@ -45,6 +45,7 @@ __all__ = [
     "project",
     "vertex_normals",
     "zbuffer",
+    "zbuffer_window",
     "decode_zbuffer",
     "rasterize",
 ]
@@ -122,12 +123,14 @@ def vertex_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
 
 
-def _setup(xy, z, w, faces, width, height, cull_back):
+def _setup(xy, z, w, faces, window, cull_back):
     """Per-triangle bounding boxes and signed areas of the drawable triangles.
 
-    Per-corner arrays are (3, F) (one row per corner), which keeps every
-    operation on contiguous rows.
+    ``window`` is the sample rectangle ``(x0, y0, x1, y1)`` (end exclusive) the
+    boxes are clipped to. Per-corner arrays are (3, F) (one row per corner),
+    which keeps every operation on contiguous rows.
     """
+    wx0, wy0, wx1, wy1 = window
     ft = faces.T
     x, y = xy[:, 0][ft], xy[:, 1][ft]  # (3, F)
     area2 = (x[1] - x[0]) * (y[2] - y[0]) - (x[2] - x[0]) * (y[1] - y[0])
@@ -140,10 +143,10 @@ def _setup(xy, z, w, faces, width, height, cull_back):
     )
     keep &= ~(np.asarray(cull_back, bool) & ~front)
     with np.errstate(invalid="ignore"):
-        x0 = np.maximum(np.ceil(np.minimum(np.minimum(x[0], x[1]), x[2]) - 0.5), 0)
-        x1 = np.minimum(np.floor(np.maximum(np.maximum(x[0], x[1]), x[2]) - 0.5), width - 1)
-        y0 = np.maximum(np.ceil(np.minimum(np.minimum(y[0], y[1]), y[2]) - 0.5), 0)
-        y1 = np.minimum(np.floor(np.maximum(np.maximum(y[0], y[1]), y[2]) - 0.5), height - 1)
+        x0 = np.maximum(np.ceil(np.minimum(np.minimum(x[0], x[1]), x[2]) - 0.5), wx0)
+        x1 = np.minimum(np.floor(np.maximum(np.maximum(x[0], x[1]), x[2]) - 0.5), wx1 - 1)
+        y0 = np.maximum(np.ceil(np.minimum(np.minimum(y[0], y[1]), y[2]) - 0.5), wy0)
+        y1 = np.minimum(np.floor(np.maximum(np.maximum(y[0], y[1]), y[2]) - 0.5), wy1 - 1)
         keep &= (x1 >= x0) & (y1 >= y0) & np.isfinite(area2)
     box = [np.nan_to_num(b).astype(np.int64) for b in (x0, x1, y0, y1)]
     return np.flatnonzero(keep), x, y, zt, area2, box, front
@@ -181,16 +184,62 @@ def zbuffer(
     (height · width,) int64
         Per sample (row-major) ``depth_q << 24 | triangle``, or :data:`EMPTY`.
     """
+    keys, _ = zbuffer_window(xy, z, faces, width, height, w=w, cull_back=cull_back, crop=False)
+    return keys
+
+
+def zbuffer_window(
+    xy: np.ndarray,
+    z: np.ndarray,
+    faces: np.ndarray,
+    width: int,
+    height: int,
+    *,
+    w: np.ndarray | None = None,
+    cull_back: bool | np.ndarray = False,
+    crop: bool = True,
+    align: int = 1,
+) -> tuple[np.ndarray, tuple[int, int, int, int]]:
+    """:func:`zbuffer` over just the samples the drawn triangles' boxes can cover.
+
+    Arguments as :func:`zbuffer`; with ``crop`` the keys cover only the
+    rectangle ``window = (x0, y0, x1, y1)`` of samples (end exclusive, the
+    union of the drawable triangles' bounding boxes, grown to multiples of
+    ``align`` and kept inside the grid); every sample outside it is
+    :data:`EMPTY`. The keys inside are the same as :func:`zbuffer`'s.
+
+    Returns
+    -------
+    keys : ((y1 - y0) · (x1 - x0),) int64, row-major over the window
+    window : (x0, y0, x1, y1)
+    """
     xy = np.asarray(xy, dtype=np.float64)
     z = np.asarray(z, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     if len(faces) >= MAX_TRIANGLES:
         raise ValueError(f"at most {MAX_TRIANGLES - 1} triangles per pass")
     w = np.ones(len(z)) if w is None else np.asarray(w, dtype=np.float64)
-    zbuf = np.full(width * height, EMPTY, dtype=np.int64)
-    if len(faces):
-        _fill(zbuf, xy, z, w, faces, width, height, cull_back)
-    return zbuf
+    window = (0, 0, width, height)
+    if not len(faces):
+        if crop:
+            return np.zeros(0, np.int64), (0, 0, 0, 0)
+        return np.full(width * height, EMPTY, dtype=np.int64), window
+    setup = _setup(xy, z, w, faces, window, cull_back)
+    if crop:
+        kept, box = setup[0], setup[5]
+        if not len(kept):
+            return np.zeros(0, np.int64), (0, 0, 0, 0)
+        lo = [int(box[0][kept].min()), int(box[2][kept].min())]
+        hi = [int(box[1][kept].max()) + 1, int(box[3][kept].max()) + 1]
+        window = (
+            lo[0] // align * align,
+            lo[1] // align * align,
+            min(width, -(-hi[0] // align) * align),
+            min(height, -(-hi[1] // align) * align),
+        )
+    zbuf = np.full((window[2] - window[0]) * (window[3] - window[1]), EMPTY, dtype=np.int64)
+    _fill(zbuf, setup, window)
+    return zbuf, window
 
 
 def decode_zbuffer(zbuf: np.ndarray, width: int, height: int) -> Fragments:
@@ -218,10 +267,11 @@ def rasterize(
     return decode_zbuffer(keys, width, height)
 
 
-def _fill(zbuf, xy, z, w, faces, width, height, cull_back) -> None:
-    kept, x, y, zt, area2, (bx0, bx1, by0, by1), _ = _setup(
-        xy, z, w, faces, width, height, cull_back
-    )
+def _fill(zbuf, setup, window) -> None:
+    """Z-test every drawable triangle of ``setup`` (:func:`_setup`) into the window's keys."""
+    kept, x, y, zt, area2, (bx0, bx1, by0, by1), _ = setup
+    wx0, wy0, wx1, wy1 = window
+    height = wy1 - wy0
     if not len(kept):
         return
     x, y, zt, a = x[:, kept], y[:, kept], zt[:, kept], area2[kept]
@@ -241,7 +291,7 @@ def _fill(zbuf, xy, z, w, faces, width, height, cull_back) -> None:
     # Rows are processed as (rows, triangles) arrays, one per row-count class.
     cls = np.searchsorted(_SIZES, by1[kept] - by0 + 1)
     rows = np.minimum(_SIZES[cls], height)
-    oy = np.minimum(by0, height - rows)  # slide inside the image: extra rows are empty
+    oy = np.minimum(by0, wy1 - rows)  # slide inside the window: extra rows are empty
     order = np.argsort(cls, kind="stable")
     bounds = np.flatnonzero(np.diff(cls[order])) + 1
     for members in np.split(order, bounds):
@@ -249,11 +299,13 @@ def _fill(zbuf, xy, z, w, faces, width, height, cull_back) -> None:
         step = max(1, _CHUNK // gh)
         for s in range(0, len(members), step):
             sel = members[s : s + step]
-            _fill_rows(zbuf, sel, gh, oy, bx0, bx1, c0, dx, dy, zc0, zx, zy, kept, width)
+            _fill_rows(zbuf, sel, gh, oy, bx0, bx1, c0, dx, dy, zc0, zx, zy, kept, window)
 
 
-def _fill_rows(zbuf, sel, gh, oy, bx0, bx1, c0, dx, dy, zc0, zx, zy, kept, width) -> None:
+def _fill_rows(zbuf, sel, gh, oy, bx0, bx1, c0, dx, dy, zc0, zx, zy, kept, window) -> None:
     """Scanline spans of the triangles ``sel`` over ``gh`` rows from ``oy``, z-tested."""
+    wx0, wy0, wx1, _ = window
+    width = wx1 - wx0
     Y = oy[sel][None, :] + np.arange(gh)[:, None] + 0.5  # (gh, n) sample-centre y
     lo = np.broadcast_to(bx0[sel].astype(np.float64), Y.shape).copy()  # first column centre
     hi = np.broadcast_to(bx1[sel].astype(np.float64), Y.shape).copy()
@@ -282,7 +334,7 @@ def _fill_rows(zbuf, sel, gh, oy, bx0, bx1, c0, dx, dy, zc0, zx, zy, kept, width
     starts = np.cumsum(length) - length
     total = int(length.sum())
     within = np.arange(total, dtype=np.int64) - np.repeat(starts, length)
-    pix = np.repeat(y_px * width + ix0.astype(np.int64), length) + within
+    pix = np.repeat((y_px - wy0) * width + (ix0.astype(np.int64) - wx0), length) + within
     # Depth at the first sample of each span, then its x slope along the span.
     z_first = zc0[tri] + zx[tri] * (ix0 + 0.5) + zy[tri] * (y_px + 0.5)
     zs = np.repeat(z_first, length) + np.repeat(zx[tri], length) * within

@@ -23,7 +23,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from usdanim.render.raster import EMPTY, Fragments, decode_zbuffer, project, vertex_normals, zbuffer
+from usdanim.render.raster import (
+    EMPTY,
+    Fragments,
+    decode_zbuffer,
+    project,
+    vertex_normals,
+    zbuffer,
+    zbuffer_window,
+)
 
 __all__ = [
     "Light",
@@ -230,18 +238,34 @@ class RenderResult:
         Coverage of the geometry alone, in [0, 1] (antialiased).
     samples : int
         Supersampling factor per axis the frame was rendered with.
-    zbuffer : (samples·H · samples·W,) int64
-        The packed z-buffer (see :func:`usdanim.render.raster.zbuffer`).
     triangle_mesh : (F_total,) int32
         Mesh index of each triangle of the concatenated triangle list that
         the z-buffer indexes (meshes in the order given).
+    keys : (h · w,) int64
+        The packed z-buffer keys (see :func:`usdanim.render.raster.zbuffer`)
+        of the sample rectangle ``window``; every other sample is empty.
+    window : (x0, y0, x1, y1)
+        That rectangle, in samples (end exclusive).
     """
 
     rgba: np.ndarray
     alpha: np.ndarray
     samples: int
-    zbuffer: np.ndarray
     triangle_mesh: np.ndarray
+    keys: np.ndarray
+    window: tuple[int, int, int, int]
+
+    @property
+    def zbuffer(self) -> np.ndarray:
+        """(samples·H · samples·W,) int64: the packed z-buffer of the whole frame."""
+        h, w = self.alpha.shape
+        sw, sh = w * self.samples, h * self.samples
+        x0, y0, x1, y1 = self.window
+        if (x0, y0, x1, y1) == (0, 0, sw, sh):
+            return self.keys
+        full = np.full((sh, sw), EMPTY, dtype=np.int64)
+        full[y0:y1, x0:x1] = self.keys.reshape(y1 - y0, x1 - x0)
+        return full.reshape(-1)
 
     @property
     def fragments(self) -> Fragments:
@@ -261,33 +285,60 @@ def sample_texture(
     import cv2
 
     h, w = texture.shape[:2]
-    coords = []
-    for c, size, mode in ((s, w, wrap[0]), (1.0 - t, h, wrap[1])):
-        c = np.asarray(c, dtype=np.float32) * np.float32(size) - np.float32(0.5)
-        if mode == "repeat":
-            c = np.mod(c + 0.5, size) - 0.5
-        elif mode == "clamp":
-            c = np.clip(c, 0, size - 1)
-        elif mode == "mirror":
-            c = np.mod(c + 0.5, 2 * size)
-            c = np.where(c >= size, 2 * size - c, c) - 0.5
-        coords.append(c)
-    border = getattr(cv2, "BORDER_" + _WRAP_BORDER[wrap[0] if wrap[0] == wrap[1] else "clamp"])
-    n = len(coords[0])
+    n = len(s)
     cols = 4096  # cv2 maps are images; keep them well inside its size limits
     rows = max(1, -(-n // cols))
-    maps = [np.zeros(rows * cols, np.float32) for _ in range(2)]
-    for m, c in zip(maps, coords, strict=True):
-        m[:n] = c
+    maps = [np.empty(rows * cols, np.float32) for _ in range(2)]
+    interior = None  # samples whose 2 x 2 texels are all inside: any border mode reads them
+    for m, c, size, mode in ((maps[0], s, w, wrap[0]), (maps[1], 1.0 - np.asarray(t), h, wrap[1])):
+        v = m[:n]
+        np.multiply(np.asarray(c, dtype=np.float32), np.float32(size), out=v)
+        v -= np.float32(0.5)
+        if mode == "repeat":
+            v += np.float32(0.5)
+            if len(v) and not (v.min() >= 0 and v.max() < size):  # else np.mod is exact identity
+                np.mod(v, size, out=v)
+            v -= np.float32(0.5)
+        elif mode == "clamp":
+            np.clip(v, 0, size - 1, out=v)
+        elif mode == "mirror":
+            v += np.float32(0.5)
+            np.mod(v, 2 * size, out=v)
+            v[:] = np.where(v >= size, 2 * size - v, v)
+            v -= np.float32(0.5)
+        m[n:] = 0
+        inside = (v >= 1) & (v <= size - 2)  # a texel of margin around the 2 x 2 read
+        interior = inside if interior is None else interior & inside
+    border = getattr(cv2, "BORDER_" + _WRAP_BORDER[wrap[0] if wrap[0] == wrap[1] else "clamp"])
+    image = np.ascontiguousarray(texture, dtype=np.float32)
+    slow = border not in (cv2.BORDER_REPLICATE, cv2.BORDER_CONSTANT)
+    if slow and n and interior.all():  # OpenCV's wrap/reflect borders are 4x slower
+        border, slow = cv2.BORDER_REPLICATE, False
     out = cv2.remap(
-        np.ascontiguousarray(texture, dtype=np.float32),
+        image,
         maps[0].reshape(rows, cols),
         maps[1].reshape(rows, cols),
         interpolation=cv2.INTER_LINEAR,
-        borderMode=border,
+        borderMode=cv2.BORDER_REPLICATE if slow else border,
         borderValue=(0, 0, 0, 0),
-    )
-    return out.reshape(rows * cols, -1)[:n]
+    ).reshape(rows * cols, -1)[:n]
+    if slow:  # the samples reading past the texture's edge again, with their border mode
+        edge = np.flatnonzero(~interior)
+        if len(edge):
+            k = len(edge)
+            er = max(1, -(-k // cols))
+            em = [np.zeros(er * cols, np.float32) for _ in range(2)]
+            for e, m in zip(em, maps, strict=True):
+                e[:k] = m[edge]
+            out[edge] = cv2.remap(
+                image,
+                em[0].reshape(er, cols),
+                em[1].reshape(er, cols),
+                interpolation=cv2.INTER_LINEAR,
+                borderMode=border,
+                borderValue=(0, 0, 0, 0),
+            ).reshape(er * cols, -1)[:k]
+    return out
 
 
 def _view_direction(world_to_clip: np.ndarray) -> np.ndarray:
@@ -407,11 +458,15 @@ def render(
     args = (sw, samples, meshes, offsets, xy, w, faces, light, perspective)
     if static is not None and static.indices:
         keys, fg = static.frame(m, z, cull, sh, args)
+        window = (0, 0, sw, sh)
     else:
-        keys = zbuffer(xy, z, faces, sw, sh, w=w, cull_back=cull)
-        fg = _shade(keys, *args)
-    fg = fg.reshape(height, width, 4)
-    alpha = fg[..., 3].copy()
+        # Only the samples the triangles' boxes reach are z-buffered and shaded.
+        keys, window = zbuffer_window(
+            xy, z, faces, sw, sh, w=w, cull_back=cull, crop=True, align=samples
+        )
+        fg = _shade(keys, window, *args)
+    px0, py0, px1, py1 = (v // samples for v in window)
+    fg = fg.reshape(py1 - py0, px1 - px0, 4)
 
     if background is None:
         bg_rgb = np.zeros((height, width, 3), np.float32)
@@ -427,11 +482,19 @@ def render(
         s = shadow_mask(meshes, shadow, light, m, width, height)
         bg_rgb = bg_rgb * (1.0 - s)[..., None]
         bg_a = s + (1.0 - s) * bg_a
+    # Outside the window nothing is drawn: the background as it is.
     rgba = np.empty((height, width, 4), np.float32)
-    rest = 1.0 - alpha
-    rgba[..., :3] = fg[..., :3] + rest[..., None] * bg_rgb
-    rgba[..., 3] = alpha + rest * bg_a
-    return RenderResult(rgba, alpha, samples, keys, tri_mesh)
+    rgba[..., :3] = bg_rgb
+    rgba[..., 3] = bg_a
+    alpha = np.zeros((height, width), np.float32)
+    if fg.size:
+        inside = (slice(py0, py1), slice(px0, px1))
+        a = fg[..., 3]
+        alpha[inside] = a
+        rest = 1.0 - a
+        rgba[inside + (slice(0, 3),)] = fg[..., :3] + rest[..., None] * bg_rgb[inside]
+        rgba[inside + (3,)] = a + rest * bg_a[inside]
+    return RenderResult(rgba, alpha, samples, tri_mesh, keys, window)
 
 
 class StaticLayer:
@@ -524,11 +587,47 @@ def _corner_intensity(mesh: RasterMesh, light: Light | None, front: np.ndarray) 
 _X0, _Y0, _M, _IW, _ST, _LIGHT, _RGB = 0, 1, 2, 6, 9, 15, 18
 
 
-def _shade(keys, sw, samples, meshes, offsets, xy, w, faces, light, perspective) -> np.ndarray:
-    """(H·W, 4) premultiplied linear RGBA: visible samples shaded and box-filtered."""
-    idx = np.flatnonzero(keys != EMPTY)
-    rgb = _sample_colors(keys, idx, sw, samples, meshes, offsets, xy, w, faces, light, perspective)
-    return _box(idx, rgb, sw, samples, len(keys) // sw)
+def _shade(keys, window, sw, samples, meshes, offsets, xy, w, faces, light,
+           perspective) -> np.ndarray:  # fmt: skip
+    """(h·w, 4) premultiplied linear RGBA of the pixels of the sample ``window`` whose
+    ``keys`` are given: visible samples shaded and box-filtered."""
+    x0, y0, x1, y1 = window
+    hit = keys != EMPTY
+    idx = np.flatnonzero(hit)
+    # rows and columns without an integer division: a row's hits are consecutive in idx
+    counts = hit.reshape(y1 - y0, x1 - x0).sum(axis=1)
+    ys = np.repeat(np.arange(y0, y1, dtype=np.int64), counts)
+    xs = idx - (ys - y0) * (x1 - x0) + x0
+    rgb = _sample_colors(keys, idx, (ys, xs), samples, meshes, offsets, xy, w, faces, light,
+                         perspective)  # fmt: skip
+    return _box_window(hit, rgb, x1 - x0, y1 - y0, samples)
+
+
+def _box_window(hit, rgb, ww, wh, samples) -> np.ndarray:
+    """(wh/s · ww/s, 4) pixels of a window of samples: each pixel the mean of its s x s
+    samples (``rgb`` (3, n) of the ``hit`` ones, row-major), summed in float64 in sample
+    order as :func:`_box` does, so both give the same float32 bits."""
+    ph, pw = wh // samples, ww // samples
+    out = np.empty((ph * pw, 4), np.float32)
+    if not ph * pw:
+        return out
+    scale = 1.0 / (samples * samples)
+    dense = np.zeros(wh * ww, np.float32)
+    cover = hit.reshape(ph, samples, pw, samples)
+    count = np.zeros((ph, pw), np.int64)
+    for sy in range(samples):
+        for sx in range(samples):
+            count += cover[:, sy, :, sx]
+    out[:, 3] = (count * scale).reshape(-1)
+    for c in range(3):
+        dense[hit] = rgb[c]
+        cells = dense.reshape(ph, samples, pw, samples)
+        acc = np.zeros((ph, pw), np.float64)
+        for sy in range(samples):
+            for sx in range(samples):
+                acc += cells[:, sy, :, sx]
+        out[:, c] = (acc * scale).reshape(-1)
+    return out
 
 
 def _box(idx, rgb, sw, samples, sh) -> np.ndarray:
@@ -546,16 +645,19 @@ def _box(idx, rgb, sw, samples, sh) -> np.ndarray:
     return out
 
 
-def _sample_colors(keys, idx, sw, samples, meshes, offsets, xy, w, faces, light,
+def _sample_colors(keys, idx, grid, samples, meshes, offsets, xy, w, faces, light,
                    perspective) -> np.ndarray:  # fmt: skip
     """(3, len(idx)) float32 lit linear colour of the visible samples ``idx``; each sample's
-    value depends only on its own triangle and position (the static cache relies on it)."""
+    value depends only on its own triangle and position (the static cache relies on it).
+
+    ``grid`` is the row length of the sample grid ``keys`` and ``idx`` index, or
+    ``(ys, xs)``: the grid rows and columns of the samples ``idx``."""
     rgb = np.empty((3, len(idx)), np.float32)
     if not len(idx):
         return rgb
     t = (keys[idx] & 0xFFFFFF).astype(np.intp)
     # One column per triangle (rows: x0, y0, 4 inverse-edge coefficients, 1/w per corner,
-    # st per corner, light per corner, colour per corner); np.take per row is the fast gather.
+    # st per corner, light per corner, colour per corner); a row gathered per sample.
     p = xy[faces]
     e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
     den = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
@@ -573,33 +675,68 @@ def _sample_colors(keys, idx, sw, samples, meshes, offsets, xy, w, faces, light,
         if untextured:
             table[_RGB : _RGB + 9, cols] = mesh.corner_color().reshape(-1, 9).T
 
-    def g(row: int) -> np.ndarray:
-        return np.take(table[row], t)
-
-    ys, xs = np.divmod(idx, sw)
-    px = xs.astype(np.float32) + np.float32(0.5) - g(_X0)
-    py = ys.astype(np.float32) + np.float32(0.5) - g(_Y0)
-    b1 = g(_M) * px + g(_M + 1) * py
-    b2 = g(_M + 2) * px + g(_M + 3) * py
-    b0 = np.float32(1.0) - b1 - b2
+    if isinstance(grid, tuple):
+        ys, xs = grid
+    else:
+        ys, xs = np.divmod(idx, grid)
+    # The arithmetic below is in float32, in place where that gives the same roundings.
+    half = np.float32(0.5)
+    px = xs.astype(np.float32)
+    px += half
+    px -= table[_X0][t]
+    py = ys.astype(np.float32)
+    py += half
+    py -= table[_Y0][t]
+    b1 = table[_M][t]
+    b1 *= px
+    b1 += table[_M + 1][t] * py
+    b2 = table[_M + 2][t]
+    b2 *= px
+    b2 += table[_M + 3][t] * py
+    del px, py
+    b0 = np.float32(1.0) - b1
+    b0 -= b2
+    bary = (b0, b1, b2)
     if perspective:  # attributes are affine in 3D, weight by 1/w
-        b0, b1, b2 = b0 * g(_IW), b1 * g(_IW + 1), b2 * g(_IW + 2)
-        norm = np.float32(1.0) / (b0 + b1 + b2)
-        b0, b1, b2 = b0 * norm, b1 * norm, b2 * norm
+        for k, b in enumerate(bary):
+            b *= table[_IW + k][t]
+        norm = b0 + b1
+        norm += b2
+        np.divide(np.float32(1.0), norm, out=norm)
+        for b in bary:
+            b *= norm
+        del norm
 
-    def interp(row: int, stride: int) -> np.ndarray:
-        return b0 * g(row) + b1 * g(row + stride) + b2 * g(row + 2 * stride)
+    def interp(row: int, stride: int, sel) -> np.ndarray:
+        """b0·a0 + b1·a1 + b2·a2 of the attribute ``row`` (corners ``stride`` apart)."""
+        tt = t if sel is None else t[sel]
+        out = None
+        for k, b in enumerate(bary):
+            term = table[row + k * stride][tt]
+            term *= b if sel is None else b[sel]
+            if out is None:
+                out = term
+            else:
+                out += term
+        return out
 
     sample_mesh = np.searchsorted(offsets, t, side="right") - 1 if len(meshes) > 1 else None
     for i, mesh in enumerate(meshes):
-        sel = slice(None) if sample_mesh is None else np.flatnonzero(sample_mesh == i)
-        if sample_mesh is not None and not len(sel):
+        sel = None if sample_mesh is None else np.flatnonzero(sample_mesh == i)
+        if sel is not None and not len(sel):
             continue
         if mesh.texture is not None:
-            s_, t_ = interp(_ST, 2)[sel], interp(_ST + 1, 2)[sel]
-            rgb[:, sel] = sample_texture(mesh.texture, s_, t_, mesh.wrap).T
+            s_, t_ = interp(_ST, 2, sel), interp(_ST + 1, 2, sel)
+            texel = sample_texture(mesh.texture, s_, t_, mesh.wrap).T
+            if sel is None:
+                rgb[:] = texel
+            else:
+                rgb[:, sel] = texel
         else:
             for c in range(3):
-                rgb[c, sel] = interp(_RGB + c, 3)[sel]
-    rgb *= interp(_LIGHT, 1)
+                if sel is None:
+                    rgb[c] = interp(_RGB + c, 3, None)
+                else:
+                    rgb[c, sel] = interp(_RGB + c, 3, sel)
+    rgb *= interp(_LIGHT, 1, None)
     return rgb
