@@ -312,14 +312,16 @@ def _fill_rows(zbuf, sel, gh, oy, bx0, bx1, c0, dx, dy, zc0, zx, zy, kept, windo
     lo += 0.5
     hi += 0.5
     for i in range(3):
-        ex = dx[i, sel][None, :]
+        ex = dx[i, sel]
         # b_i(X) = base + ex·X >= -eps: a bound on X where ex != 0, all or nothing where ex == 0.
         base = c0[i, sel][None, :] + dy[i, sel][None, :] * Y + _EDGE_EPS
         with np.errstate(divide="ignore", invalid="ignore"):
-            bound = -base / ex
+            bound = -base / ex[None, :]
         np.maximum(lo, np.where(ex > 0, bound, -np.inf), out=lo)
         np.minimum(hi, np.where(ex < 0, bound, np.inf), out=hi)
-        hi[(ex == 0) & (base < 0)] = -np.inf
+        flat = ex == 0
+        if flat.any():
+            hi[flat[None, :] & (base < 0)] = -np.inf
     ix0 = np.ceil(lo - 0.5)
     length = np.floor(hi - 0.5) - ix0 + 1
     spans = np.flatnonzero(length > 0)  # row-major over (gh, n)
@@ -328,19 +330,34 @@ def _fill_rows(zbuf, sel, gh, oy, bx0, bx1, c0, dx, dy, zc0, zx, zy, kept, windo
     n = len(sel)
     length = length.ravel()[spans].astype(np.int64)
     ix0 = ix0.ravel()[spans]
-    row = spans // n
-    tri = sel[spans % n]
+    row, col = np.divmod(spans, n)
+    tri = sel[col]
     y_px = oy[tri] + row
     starts = np.cumsum(length) - length
     total = int(length.sum())
-    within = np.arange(total, dtype=np.int64) - np.repeat(starts, length)
-    pix = np.repeat((y_px - wy0) * width + (ix0.astype(np.int64) - wx0), length) + within
-    # Depth at the first sample of each span, then its x slope along the span.
-    z_first = zc0[tri] + zx[tri] * (ix0 + 0.5) + zy[tri] * (y_px + 0.5)
-    zs = np.repeat(z_first, length) + np.repeat(zx[tri], length) * within
-    ok = (zs >= -1.0) & (zs <= 1.0)
-    zq = ((zs + 1.0) * (0.5 * 0xFFFFFFFF)).astype(np.int64)
-    key = (zq << 24) | np.repeat(kept[tri], length)
-    if not ok.all():
+    within = np.arange(total, dtype=np.int64)
+    within -= np.repeat(starts, length)
+    pix = np.repeat((y_px - wy0) * width + (ix0.astype(np.int64) - wx0), length)
+    pix += within
+    # Depth at the first sample of each span, then its x slope along the span. It is
+    # monotonic along a span (rounding is), so its ends tell whether any sample leaves [-1, 1].
+    slope = zx[tri]
+    z_first = zc0[tri] + slope * (ix0 + 0.5) + zy[tri] * (y_px + 0.5)
+    z_last = z_first + slope * (length - 1)
+    inside = bool(
+        (z_first >= -1.0).all()
+        and (z_first <= 1.0).all()
+        and (z_last >= -1.0).all()
+        and (z_last <= 1.0).all()
+    )
+    zs = np.repeat(z_first, length)
+    zs += np.repeat(slope, length) * within
+    ok = None if inside else (zs >= -1.0) & (zs <= 1.0)
+    zs += 1.0
+    zs *= 0.5 * 0xFFFFFFFF
+    key = zs.astype(np.int64)
+    key <<= 24
+    key |= np.repeat(kept[tri], length)
+    if ok is not None and not ok.all():
         pix, key = pix[ok], key[ok]
     np.minimum.at(zbuf, pix, key)
