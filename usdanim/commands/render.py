@@ -174,11 +174,13 @@ def run(args: argparse.Namespace) -> int:
     from usdanim.errors import InputError
     from usdanim.fileio import check_not_input
     from usdanim.render import output
+    from usdanim.render.memory import keep_freed_memory
     from usdanim.usd.render_stage import RenderSession
     from usdanim.usd.stage import open_stage
 
     kind = _output_kind(args)
     check_not_input(args.output, [args.stage])
+    keep_freed_memory()  # the frame loop's temporaries are not page-faulted in again
     if args.view and args.camera:
         raise InputError("give --camera or --view, not both")
     stage = open_stage(args.stage)
@@ -210,9 +212,8 @@ def run(args: argparse.Namespace) -> int:
         source=args.stage,
     )
     check_not_input(args.output, session.inputs)  # e.g. the plate or a texture
-    frames = progress.progress(
-        ((t, session.render(t)) for t in times), total=len(times), desc="render"
-    )
+    # frames drawn two at a time on two cores (session.frames); written in order
+    frames = progress.progress(session.frames(times), total=len(times), desc="render")
     w, h = session.size
     if kind == "movie":
         fps = session.fps / (times[1] - times[0] if len(times) > 1 else 1.0)

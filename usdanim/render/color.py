@@ -45,8 +45,10 @@ def linear_to_srgb8(values: np.ndarray) -> np.ndarray:
     if _ENCODE16 is None:
         lin = np.arange(65536, dtype=np.float64) / 65535.0
         _ENCODE16 = np.round(linear_to_srgb(lin).astype(np.float64) * 255.0).astype(np.uint8)
-    q = np.clip(np.asarray(values, dtype=np.float32), 0.0, 1.0) * np.float32(65535.0)
-    return _ENCODE16[(q + np.float32(0.5)).astype(np.uint16)]
+    q = np.clip(np.asarray(values, dtype=np.float32), 0.0, 1.0)
+    q *= np.float32(65535.0)
+    q += np.float32(0.5)
+    return _ENCODE16[q.astype(np.uint16)]
 
 
 def unpremultiply(rgba: np.ndarray) -> np.ndarray:

@@ -65,6 +65,8 @@ def to_srgb8(rgba: np.ndarray, *, matte: Sequence[float] | None = DEFAULT_MATTE)
     rgba = np.asarray(rgba, dtype=np.float32)
     if matte is not None:
         a = rgba[..., 3:4]
+        if (a == 1.0).all():  # opaque: adding 0 · matte changes no value
+            return linear_to_srgb8(rgba[..., :3])
         rgb = rgba[..., :3] + (1.0 - a) * np.asarray(matte, np.float32)
         return linear_to_srgb8(rgb)
     straight = unpremultiply(rgba)
@@ -148,6 +150,7 @@ class MovieWriter:
         self._stack = contextlib.ExitStack()
         self._writer = None
         self._size: tuple[int, int] | None = None
+        self._last: tuple[np.ndarray, np.ndarray] | None = None  # previous frame, its pixels
 
     def __enter__(self) -> MovieWriter:
         self._tmp = self._stack.enter_context(atomic_output(self.path))
@@ -155,7 +158,7 @@ class MovieWriter:
 
     def write(self, rgba: np.ndarray) -> None:
         """Append one premultiplied linear RGBA frame (all frames the same size)."""
-        pixels = to_srgb8(rgba, matte=self.matte)
+        pixels = self._encode(np.asarray(rgba, dtype=np.float32))
         h, w = pixels.shape[:2]
         if self._size is None:
             self._size = (w, h)
@@ -167,6 +170,23 @@ class MovieWriter:
         else:
             self._write_gif_frame(pixels)
         self.count += 1
+
+    def _encode(self, rgba: np.ndarray) -> np.ndarray:
+        """:func:`to_srgb8` of the frame; only the rows and columns that differ from the
+        previous frame are converted again (a character moving over a still plate)."""
+        prev = self._last
+        if prev is None or prev[0].shape != rgba.shape:
+            pixels = to_srgb8(rgba, matte=self.matte)
+        else:
+            changed = rgba != prev[0]
+            rows = np.flatnonzero(changed.any(axis=(1, 2)))
+            pixels = prev[1].copy()
+            if len(rows):
+                cols = np.flatnonzero(changed[rows[0] : rows[-1] + 1].any(axis=(0, 2)))
+                box = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
+                pixels[box] = to_srgb8(rgba[box], matte=self.matte)
+        self._last = (rgba.copy(), pixels)
+        return pixels
 
     def _open(self, w: int, h: int) -> None:
         if self.suffix == ".mp4":

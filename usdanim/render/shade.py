@@ -18,6 +18,7 @@ Texture alpha is ignored (opaque surfaces only).
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -477,15 +478,22 @@ def render(
             raise ValueError(f"background must be ({height}, {width}, 3 or 4), got {bg.shape}")
         bg_rgb = bg[..., :3]
         bg_a = np.ones((height, width), np.float32) if bg.shape[2] == 3 else bg[..., 3]
+    opaque_rgb = background is not None and bg.shape[2] == 3  # bg_rgb is bg, bg_a is 1
     if shadow is not None and light is not None and offsets[-1]:
+        opaque_rgb = False
         # The shadow is a black layer of alpha s laid over the background ("over").
         s = shadow_mask(meshes, shadow, light, m, width, height)
         bg_rgb = bg_rgb * (1.0 - s)[..., None]
         bg_a = s + (1.0 - s) * bg_a
     # Outside the window nothing is drawn: the background as it is.
     rgba = np.empty((height, width, 4), np.float32)
-    rgba[..., :3] = bg_rgb
-    rgba[..., 3] = bg_a
+    if opaque_rgb:
+        import cv2
+
+        cv2.cvtColor(np.ascontiguousarray(bg), cv2.COLOR_RGB2RGBA, dst=rgba)  # one pass; alpha 1
+    else:
+        rgba[..., :3] = bg_rgb
+        rgba[..., 3] = bg_a
     alpha = np.zeros((height, width), np.float32)
     if fg.size:
         inside = (slice(py0, py1), slice(px0, px1))
@@ -514,6 +522,7 @@ class StaticLayer:
     def __init__(self, indices: Sequence[int]) -> None:
         self.indices = tuple(sorted(set(int(i) for i in indices)))
         self._state: tuple | None = None
+        self._lock = threading.Lock()  # frames drawn in several threads share the cache
         self.builds = 0  # how often the static part was drawn (for tests and benchmarks)
 
     def frame(self, m, z, cull, sh, args) -> tuple[np.ndarray, np.ndarray]:
@@ -525,15 +534,17 @@ class StaticLayer:
         tri_static = np.repeat(is_static, counts)
         lamp = None if light is None else (light.direction.tobytes(), light.ambient, light.diffuse)
         state = (m.tobytes(), sw, sh, lamp, tuple(counts), tuple(is_static), perspective)
-        if state != self._state:
-            self._build(m, z, cull, args, tri_static, sh)
-            self._state = state
+        with self._lock:
+            if state != self._state:
+                self._build(m, z, cull, args, tri_static, sh)
+                self._state = state
+            static_keys, static_fg, static_rgb = self._keys, self._fg, self._rgb
         dyn = np.flatnonzero(~tri_static)
         dkeys = zbuffer(xy, z, faces[dyn], sw, sh, w=w, cull_back=cull[dyn])
         covered = np.flatnonzero(dkeys != EMPTY)
-        keys = self._keys.copy()
+        keys = static_keys.copy()
         if not len(covered):
-            return keys, self._fg.copy()
+            return keys, static_fg.copy()
         dk = dkeys[covered]
         dk = (dk & ~np.int64(0xFFFFFF)) | dyn[dk & 0xFFFFFF]  # back to the triangle's index
         keys[covered] = np.minimum(dk, keys[covered])
@@ -549,10 +560,10 @@ class StaticLayer:
         near.sort()
         idx = near[keys[near] != EMPTY]
         moving = ~tri_static[keys[idx] & 0xFFFFFF]
-        rgb = self._rgb[:, idx]
+        rgb = static_rgb[:, idx]
         if moving.any():
             rgb[:, moving] = _sample_colors(keys, idx[moving], *args)
-        fg = self._fg.copy()
+        fg = static_fg.copy()
         fg[touched] = _box(idx, rgb, sw, samples, sh)[touched]
         return keys, fg
 
@@ -612,21 +623,23 @@ def _box_window(hit, rgb, ww, wh, samples) -> np.ndarray:
     if not ph * pw:
         return out
     scale = 1.0 / (samples * samples)
-    dense = np.zeros(wh * ww, np.float32)
     cover = hit.reshape(ph, samples, pw, samples)
-    count = np.zeros((ph, pw), np.int64)
+    count = np.zeros((ph, pw), np.int16)
     for sy in range(samples):
         for sx in range(samples):
             count += cover[:, sy, :, sx]
-    out[:, 3] = (count * scale).reshape(-1)
+    out[:, 3] = (count * np.float32(scale)).reshape(-1)  # small integers / s²: exact
+    idx = np.flatnonzero(hit)
+    dense = np.zeros(wh * ww, np.float32)
+    cells = dense.reshape(ph, samples, pw, samples)
+    acc = np.empty((ph, pw), np.float64)
     for c in range(3):
-        dense[hit] = rgb[c]
-        cells = dense.reshape(ph, samples, pw, samples)
-        acc = np.zeros((ph, pw), np.float64)
-        for sy in range(samples):
-            for sx in range(samples):
-                acc += cells[:, sy, :, sx]
-        out[:, c] = (acc * scale).reshape(-1)
+        dense[idx] = rgb[c]
+        acc[:] = cells[:, 0, :, 0]  # 0 + the first sample, exactly
+        for k in range(1, samples * samples):
+            acc += cells[:, k // samples, :, k % samples]
+        acc *= scale
+        out[:, c] = acc.reshape(-1)
     return out
 
 

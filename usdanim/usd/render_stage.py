@@ -42,8 +42,12 @@ Choices (documented in ``usdanim render --help``):
 
 from __future__ import annotations
 
+import itertools
 import logging
-from collections.abc import Sequence
+import os
+import threading
+from collections import deque
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 from pxr import Usd, UsdGeom
@@ -187,6 +191,7 @@ class RenderSession:
         #: Names (RasterMesh.name) of the still meshes drawn once, when the camera is still too.
         self.still = self._still_meshes(picture)
         self._static_layers: dict[tuple[int, ...], StaticLayer] = {}
+        self._usd_lock = threading.Lock()
 
     # -- set-up -----------------------------------------------------------------
     def _fills_view(self, plate_mesh) -> bool:
@@ -306,15 +311,19 @@ class RenderSession:
         return np.linalg.inv(self.to_y_up) @ m  # points arrive already turned to y up
 
     def render(self, time: float) -> np.ndarray:
-        """(H, W, 4) linear premultiplied RGBA of ``time`` (one of ``times`` for orbits)."""
+        """(H, W, 4) linear premultiplied RGBA of ``time`` (one of ``times`` for orbits).
+
+        Safe to call from several threads at once: the stage is read under a lock."""
         index = self.times.index(time) if time in self.times else 0
-        meshes = self.scene.raster_meshes(time, skip=self.skip)
-        width, height = self.size
-        still = tuple(i for i, m in enumerate(meshes) if m.name in self.still)
-        layer = self._static_layers.setdefault(still, StaticLayer(still)) if still else None
+        with self._usd_lock:  # OpenUSD's skinning and camera reads, one thread at a time
+            meshes = self.scene.raster_meshes(time, skip=self.skip)
+            matrix = self.matrix(index)
+            width, height = self.size
+            still = tuple(i for i, m in enumerate(meshes) if m.name in self.still)
+            layer = self._static_layers.setdefault(still, StaticLayer(still)) if still else None
         result = render(
             meshes,
-            self.matrix(index),
+            matrix,
             width,
             height,
             light=self.light,
@@ -324,6 +333,41 @@ class RenderSession:
             static=layer,
         )
         return result.rgba
+
+    def frames(
+        self, times: Sequence[float] | None = None, *, threads: int | None = None
+    ) -> Iterator[tuple[float, np.ndarray]]:
+        """``(time, rgba)`` of :meth:`render` for each of ``times`` (default: the session's),
+        in order, drawn ``threads`` at a time (default: one per core, at most 2).
+
+        numpy and OpenCV release the GIL while they work, so two frames drawn at once
+        use two cores; every frame is computed alone, so the pixels do not depend on it.
+        """
+        times = list(self.times if times is None else times)
+        if threads is None:
+            threads = min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+                          else (os.cpu_count() or 1))  # fmt: skip
+        if threads < 2 or len(times) < 2:
+            for t in times:
+                yield t, self.render(t)
+            return
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(threads, thread_name_prefix="usdanim-render") as pool:
+            pending: deque = deque()
+            ahead = iter(times)
+            try:
+                for t in itertools.islice(ahead, threads):
+                    pending.append((t, pool.submit(self.render, t)))
+                while pending:
+                    t, job = pending.popleft()
+                    rgba = job.result()
+                    for nxt in itertools.islice(ahead, 1):
+                        pending.append((nxt, pool.submit(self.render, nxt)))
+                    yield t, rgba
+            finally:
+                for _, job in pending:
+                    job.cancel()
 
 
 def _has_mesh(meshes, path: str) -> bool:
