@@ -102,11 +102,22 @@ def define_skel_animation(
     tra_attr = anim.CreateTranslationsAttr()
     # Unit scales at every time: one default value, not a sample per frame.
     anim.CreateScalesAttr(Vt.Vec3hArray.FromNumpy(np.ones((n_joints, 3), dtype=np.float16)))
-    with Sdf.ChangeBlock():
-        for f in range(n_frames):
-            code = Usd.TimeCode(float(t[f]))
-            rot_attr.Set(Vt.QuatfArray.FromNumpy(rotations[f]), code)
-            tra_attr.Set(Vt.Vec3fArray.FromNumpy(translations[f]), code)
+    target = stage.GetEditTarget()
+    if target.GetMapFunction().timeOffset.IsIdentity():  # samples straight into the layer
+        layer = target.GetLayer()
+        rot_spec = target.MapToSpecPath(rot_attr.GetPath())
+        tra_spec = target.MapToSpecPath(tra_attr.GetPath())
+        with Sdf.ChangeBlock():
+            for f in range(n_frames):
+                time = float(t[f])
+                layer.SetTimeSample(rot_spec, time, Vt.QuatfArray.FromNumpy(rotations[f]))
+                layer.SetTimeSample(tra_spec, time, Vt.Vec3fArray.FromNumpy(translations[f]))
+    else:
+        with Sdf.ChangeBlock():
+            for f in range(n_frames):
+                code = Usd.TimeCode(float(t[f]))
+                rot_attr.Set(Vt.QuatfArray.FromNumpy(rotations[f]), code)
+                tra_attr.Set(Vt.Vec3fArray.FromNumpy(translations[f]), code)
     if skeleton is not None:
         bind_skel_animation(skeleton, anim)
     return anim
