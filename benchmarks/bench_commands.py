@@ -18,6 +18,11 @@ Every command is timed three ways in the same run:
 The ``--help`` rows are timed against the bare interpreter (``python -c pass``)
 and their target is absolute (well under 0.5 s).
 
+Each subprocess row's note also gives the CPU seconds (user + system) of the
+process and its children (ffmpeg for the MP4): on a loaded machine the wall time
+mostly says how busy the machine was, the CPU time what the command costs. Each
+label ends with what the row leaves out.
+
 Inputs, made in a temporary folder (nothing downloaded):
 
 - ``bvh2usd``: the procedural walk, 10,000 frames, 31 joints, 6 decimals, to ``.usdc``;
@@ -56,15 +61,26 @@ def _usdanim() -> list[str]:
 
 def _wall(argv: list[str], repeat: int = 1) -> float:
     """Best wall time of ``repeat`` runs of the process ``argv`` (must exit 0)."""
-    fastest = float("inf")
+    return _timed(argv, repeat)[0]
+
+
+def _timed(argv: list[str], repeat: int = 1) -> tuple[float, float]:
+    """(wall, CPU) seconds of the fastest of ``repeat`` runs of ``argv`` (must exit 0); CPU
+    is user + system time of the process and the processes it waited for (ffmpeg)."""
+    import resource
+
+    best = (float("inf"), float("inf"))
     for _ in range(repeat):
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t = time.perf_counter()
         done = subprocess.run(argv, capture_output=True, text=True)
         seconds = time.perf_counter() - t
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
         if done.returncode != 0:
             raise RuntimeError(f"{' '.join(argv)} exited {done.returncode}: {done.stderr[-2000:]}")
-        fastest = min(fastest, seconds)
-    return fastest
+        cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+        best = min(best, (seconds, cpu))
+    return best
 
 
 def _in_process(args: list[str]) -> float:
@@ -100,23 +116,31 @@ def run() -> list[Row]:
         unit()  # warm the file cache and bvhio's imports
         units = [unit()]
 
-        def command(label: str, args: list[str], target: float, repeat: int = 1) -> None:
+        def command(
+            label: str, args: list[str], target: float, leaves_out: str, repeat: int = 1
+        ) -> None:
             """One subprocess row and one in-process row, in units of the bracketing unit."""
-            sub = _wall(exe + args, repeat)
+            sub, cpu = _timed(exe + args, repeat)
             units.append(unit())
             u = (units[-2] + units[-1]) / 2
             rows.append(
                 (
-                    f"{label} (subprocess)",
+                    f"{label} (subprocess; leaves out {leaves_out})",
                     sub,
                     "bvhio.readAsBvh = 1 unit",
                     u,
-                    f"{sub / u:.2f} units, target <= {target:g}",
+                    f"{sub / u:.2f} units, target <= {target:g}; CPU {cpu:.1f} s",
                 )
             )
             inproc = _in_process(args)
             rows.append(
-                (f"{label} (in process, warm)", inproc, None, None, f"{inproc / u:.2f} units")
+                (
+                    f"{label} (in process, warm; also leaves out start-up and imports)",
+                    inproc,
+                    None,
+                    None,
+                    f"{inproc / u:.2f} units",
+                )
             )
 
         # start-up: absolute targets, against the bare interpreter
@@ -137,6 +161,7 @@ def run() -> list[Row]:
             "usdanim bvh2usd 10k frames -> .usdc",
             ["bvh2usd", str(bvh_path), "-o", str(tmp / "walk10k.usdc"), "--units", "cm", "-q"],
             0.5,
+            "writing the BVH file",
             repeat=2,
         )
 
@@ -152,6 +177,7 @@ def run() -> list[Row]:
             ["fit", "--image", str(pic), "--mask", str(mask), "--joints", str(joints)]
             + ["-o", str(tmp / "fit_mask" / "c.usda"), "-q"],
             4.0,
+            "the cut-out (its mask is given) and the joints' detection",
         )
         from usdanim.demo import _sample_rect
 
@@ -161,14 +187,16 @@ def run() -> list[Row]:
             ["fit", "--image", str(pic), "--rect", f"{x},{y},{w},{h}", "--joints", str(joints)]
             + ["-o", str(tmp / "fit_rect" / "c.usda"), "-q"],
             4.0,
+            "the joints' detection (they are given)",
         )
 
-        command("usdanim demo", ["demo", "-o", str(tmp / "demo"), "-q"], 15.0)
+        command("usdanim demo", ["demo", "-o", str(tmp / "demo"), "-q"], 15.0, "nothing")
         walk_usda = tmp / "demo" / "walk.usda"
         command(
             "usdanim render 100 frames 512x768 over the plate -> .mp4",
             ["render", str(walk_usda), "-o", str(tmp / "walk100.mp4"), "--frames", "0:99", "-q"],
             5.0,
+            "the fit and animate that make walk.usda (the demo's)",
         )
     return rows
 
