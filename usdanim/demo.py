@@ -170,7 +170,6 @@ def run_demo(
 
     t0 = time.perf_counter()
     stage = open_stage(path["animated"])
-    session = RenderSession(stage, None, source=str(path["animated"]))
     start, end = int(stage.GetStartTimeCode()), int(stage.GetEndTimeCode())
     times = [float(t) for t in range(start, end + 1)]
     session = RenderSession(stage, times, transparent=False, source=str(path["animated"]))
@@ -184,8 +183,8 @@ def run_demo(
         output.MovieWriter(path["mp4"], session.fps) as mp4,
         output.MovieWriter(path["gif"], session.fps) as gif,
     ):
-        for i, t in enumerate(progress(times, total=len(times), desc="render")):
-            rgba = session.render(t)
+        drawn = session.frames(times)  # two at a time (usdanim.usd.render_stage)
+        for i, (t, rgba) in enumerate(progress(drawn, total=len(times), desc="render")):
             mp4.write(rgba)
             gif.write(cv2.resize(rgba, gif_size, interpolation=cv2.INTER_AREA))
             if i in sheet_pick:

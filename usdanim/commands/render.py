@@ -174,13 +174,11 @@ def run(args: argparse.Namespace) -> int:
     from usdanim.errors import InputError
     from usdanim.fileio import check_not_input
     from usdanim.render import output
-    from usdanim.render.memory import keep_freed_memory
     from usdanim.usd.render_stage import RenderSession
     from usdanim.usd.stage import open_stage
 
     kind = _output_kind(args)
     check_not_input(args.output, [args.stage])
-    keep_freed_memory()  # the frame loop's temporaries are not page-faulted in again
     if args.view and args.camera:
         raise InputError("give --camera or --view, not both")
     stage = open_stage(args.stage)

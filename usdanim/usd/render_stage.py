@@ -342,7 +342,12 @@ class RenderSession:
 
         numpy and OpenCV release the GIL while they work, so two frames drawn at once
         use two cores; every frame is computed alone, so the pixels do not depend on it.
+        Asks glibc to keep freed blocks for the loop's temporaries
+        (:func:`usdanim.render.memory.keep_freed_memory`, process-wide).
         """
+        from usdanim.render.memory import keep_freed_memory
+
+        keep_freed_memory()
         times = list(self.times if times is None else times)
         if threads is None:
             threads = min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
