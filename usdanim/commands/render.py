@@ -210,9 +210,8 @@ def run(args: argparse.Namespace) -> int:
         source=args.stage,
     )
     check_not_input(args.output, session.inputs)  # e.g. the plate or a texture
-    frames = progress.progress(
-        ((t, session.render(t)) for t in times), total=len(times), desc="render"
-    )
+    # frames drawn two at a time on two cores (session.frames); written in order
+    frames = progress.progress(session.frames(times), total=len(times), desc="render")
     w, h = session.size
     if kind == "movie":
         fps = session.fps / (times[1] - times[0] if len(times) > 1 else 1.0)
