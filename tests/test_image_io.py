@@ -156,6 +156,6 @@ def test_write_is_atomic_and_deterministic(tmp_path):
 
 def test_picture_validates_shapes():
     with pytest.raises(ValueError):
-        Picture(rgb=np.zeros((4, 4)))
+        Picture(rgb=np.zeros((4, 4)), original_size=(4, 4))
     with pytest.raises(ValueError):
-        Picture(rgb=np.zeros((4, 4, 3)), alpha=np.zeros((3, 4)))
+        Picture(rgb=np.zeros((4, 4, 3)), alpha=np.zeros((3, 4)), original_size=(4, 4))

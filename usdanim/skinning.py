@@ -123,9 +123,9 @@ def skin_frames(
         raise ValueError("skin_frames needs (T, J, 4, 4) skinning matrices")
     n_frames, n_joints = s.shape[:2]
     q = blend_matrix(points, joint_indices, joint_weights, n_joints, dtype=dtype)
-    out = np.empty((n_frames, len(q), 3), dtype=dtype)
+    out: np.ndarray = np.empty((n_frames, len(q), 3), dtype=dtype)
     for t0 in range(0, n_frames, block):
-        chunk = s[t0 : t0 + block, :, :, :3].astype(dtype, copy=False)  # (b, J, 4, 3)
+        chunk: np.ndarray = s[t0 : t0 + block, :, :, :3].astype(dtype, copy=False)  # (b, J, 4, 3)
         b = len(chunk)
         stacked = chunk.transpose(1, 2, 0, 3).reshape(4 * n_joints, 3 * b)
         out[t0 : t0 + b] = (q @ stacked).reshape(len(q), b, 3).transpose(1, 0, 2)

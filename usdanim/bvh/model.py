@@ -303,8 +303,9 @@ class BvhFile:
         for j in dfs:
             p = int(skel.parents[j])
             name = skel.names[j]
-            order = rotation_order if isinstance(rotation_order, str) else None
-            if order is None:
+            if isinstance(rotation_order, str):
+                order = rotation_order
+            else:
                 order = rotation_order.get(name) or DEFAULT_ROTATION_ORDER
             order = _check_order(order)
             moves = np.abs(tra[:, j] - rest_t[j]).max(initial=0.0) > tolerance
@@ -319,7 +320,9 @@ class BvhFile:
                 tuple(tra[0, c]) if len(tra) else tuple(rest_t[c]) for c in children[j] if c in tips
             )
             joints.append(
-                BvhJoint(name, -1 if p < 0 else new_index[p], tuple(rest_t[j]), channels, ends)
+                BvhJoint(
+                    name, -1 if p < 0 else new_index[p], tuple(rest_t[j]), tuple(channels), ends
+                )
             )
         frames = np.concatenate(columns, axis=1) if columns else np.zeros((motion.n_frames, 0))
         return cls(tuple(joints), frames, motion.frame_time)

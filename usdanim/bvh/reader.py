@@ -333,10 +333,12 @@ class _HeaderParser:
         return i + 2 + count
 
     def _motion(self, lines, motion_line: int):
-        joints = [
-            BvhJoint(b.name, b.parent, b.offset, b.channels or (), tuple(b.end_sites))
-            for b in self.joints
-        ]
+        joints = []
+        for b in self.joints:
+            assert b.offset is not None  # _close refuses a block without an OFFSET
+            joints.append(
+                BvhJoint(b.name, b.parent, b.offset, b.channels or (), tuple(b.end_sites))
+            )
         n_frames = frame_time = None
         for number, text, pos in lines:
             s = text.strip()

@@ -130,9 +130,9 @@ def run(args: argparse.Namespace) -> int:
         end_sites=args.end_sites,
     )
     out = Path(args.output)
-    inputs = [Path(p) for p in args.inputs]
+    inputs: list[str | os.PathLike[str]] = [Path(p) for p in args.inputs]
     wants_folder = out.is_dir() or args.output.endswith(("/", os.sep))
-    single = len(inputs) == 1 and not inputs[0].is_dir() and not wants_folder
+    single = len(inputs) == 1 and not Path(inputs[0]).is_dir() and not wants_folder
     if single:
         bvh_to_usd(inputs[0], out, options)
         written = [out] + _also_usdz([out], args.usdz)

@@ -481,7 +481,7 @@ def _read_coco(path, data: dict, *, size, picture, image_id, person=None, rect=N
         declared = (int(img["width"]), int(img["height"]))
         _check_size(declared, size, path=path, line=None, what=f"COCO image {iid}")
         size = size or declared
-    names = COCO_KEYPOINTS
+    names: tuple[str, ...] = COCO_KEYPOINTS
     for cat in data.get("categories") or []:
         if isinstance(cat, dict) and isinstance(cat.get("keypoints"), list) and cat["keypoints"]:
             names = tuple(str(k) for k in cat["keypoints"])

@@ -98,7 +98,8 @@ def found_joints(
     if rect is not None:
         r = parse_rect(rect) if isinstance(rect, str) else rect
         check_rect(r, orig)
-        main_rect = check_rect(tuple(int(round(v * pic.scale)) for v in r), size)
+        x, y, w, h = (int(round(v * pic.scale)) for v in r)
+        main_rect = check_rect((x, y, w, h), size)
     alpha = pic.alpha if main_mask is None else None
     cut = cut_out(pic.rgb, mask=main_mask, alpha=alpha, rect=main_rect, kind=kind)
     skeleton, ratios = _template_skeleton(template)

@@ -30,6 +30,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -56,6 +57,9 @@ from usdanim.fit.thickness import (
     round_head,
     thickness_ratios,
 )
+
+if TYPE_CHECKING:
+    from usdanim.template.model import Template
 
 __all__ = [
     "FitOptions",
@@ -186,7 +190,7 @@ class FitResult:
 
     camera: PictureCamera
     points: np.ndarray
-    posed: object
+    posed: Template
     joints: np.ndarray
     bind_world: np.ndarray
     silhouette: np.ndarray

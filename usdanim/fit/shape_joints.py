@@ -342,7 +342,7 @@ def shape_joints(mask: np.ndarray, ratios: BodyRatios | None = None) -> ShapeJoi
     alive = _prune(dist, parent, rad, alive)
     # the graph centre of the pruned tree: least farthest distance to a leaf
     kids = _children(parent, alive)
-    leaves = [j for j in np.flatnonzero(alive) if not kids[j] and j != first]
+    leaves = [int(j) for j in np.flatnonzero(alive) if not kids[j] and j != first]
     sub = g[alive][:, alive]
     alive_idx = np.flatnonzero(alive)
     pos = {int(j): k for k, j in enumerate(alive_idx)}

@@ -361,7 +361,7 @@ def hidden_faces(
     *,
     gap: float,
     test: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Which front faces lie behind another part of the mesh in the picture.
 
     ``points`` (V, 3) world metres (the picture camera looks down -z, so a

@@ -277,7 +277,7 @@ def contour_loop(
     if soft:  # the matte itself, restricted to the kept region's neighbourhood
         near = cv2.dilate(crop.astype(np.uint8), np.ones((2 * pad + 1,) * 2, np.uint8)) > 0
         box = (slice(ys.min() - pad, ys.max() + 1 + pad), slice(x0, xs.max() + 1 + pad))
-        field = np.zeros(crop.shape, np.float32)
+        field: np.ndarray = np.zeros(crop.shape, np.float32)
         _paste(field, matte, box)
         field[~near] = 0.0
     else:

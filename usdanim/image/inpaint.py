@@ -173,8 +173,8 @@ def _at_working_size(img: np.ndarray, hole: np.ndarray, method: str, radius: flo
         return _fill(img, hole, method, radius)
     sw, sh = max(1, round(w * scale)), max(1, round(h * scale))
     small = cv2.resize(img, (sw, sh), interpolation=cv2.INTER_AREA)
-    small_hole = cv2.resize(hole.astype(np.uint8), (sw, sh), interpolation=cv2.INTER_NEAREST)
-    small_hole = cv2.dilate(small_hole, np.ones((3, 3), np.uint8)) > 0
+    small_hole8 = cv2.resize(hole.astype(np.uint8), (sw, sh), interpolation=cv2.INTER_NEAREST)
+    small_hole = cv2.dilate(small_hole8, np.ones((3, 3), np.uint8)) > 0
     log.info("inpainted at %dx%d and upsampled", sw, sh)
     return cv2.resize(_fill(small, small_hole, method, radius * scale), (w, h),
                       interpolation=cv2.INTER_LINEAR)  # fmt: skip

@@ -34,7 +34,7 @@ import contextlib
 import logging
 import os
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -75,7 +75,7 @@ class Picture:
     path
         The file it was read from (None for pictures made in memory).
     original_size
-        (width, height) of the file after orientation, before resizing.
+        (width, height) of the file after orientation, before resizing (keyword-only).
     scale
         Working pixels per original pixel (1.0 unless the picture was resized).
     colorspace
@@ -85,7 +85,7 @@ class Picture:
     rgb: np.ndarray
     alpha: np.ndarray | None = None
     path: str | None = None
-    original_size: tuple[int, int] | None = None
+    original_size: tuple[int, int] = field(kw_only=True)
     scale: float = 1.0
     colorspace: str = _SRGB
 
@@ -102,8 +102,6 @@ class Picture:
                 raise ValueError(f"alpha must have shape {rgb.shape[:2]}, got {a.shape}")
             a.flags.writeable = False
             object.__setattr__(self, "alpha", a)
-        if self.original_size is None:
-            object.__setattr__(self, "original_size", (rgb.shape[1], rgb.shape[0]))
         if not self.scale > 0:
             raise ValueError("scale must be > 0")
 
@@ -236,20 +234,6 @@ def _check_header(path: Path, what: str, limit: int = MAX_PICTURE_BYTES) -> bool
     return False
 
 
-def _area_rows(n_in: int, n_out: int, lo: int, hi: int) -> tuple[int, np.ndarray]:
-    """Box-filter weights of input rows ``lo:hi`` onto the output rows they overlap.
-
-    Returns (first output row, (k, hi - lo) weights); output row i averages the input
-    interval [i * n_in / n_out, (i + 1) * n_in / n_out), as cv2.INTER_AREA does.
-    """
-    f = n_in / n_out
-    first, last = int(lo // f), min(n_out - 1, int((hi - 1e-9) // f))
-    starts = np.arange(first, last + 1)[:, None] * f
-    rows = np.arange(lo, hi)[None, :]
-    overlap = np.clip(np.minimum(rows + 1, starts + f) - np.maximum(rows, starts), 0.0, None)
-    return first, overlap / f
-
-
 def _to_linear(rgb: np.ndarray, colorspace: str, path: Path, what: str) -> np.ndarray | None:
     """(H, W, 3) file colour values in linear Rec.709 (None: they are sRGB-encoded)."""
     import OpenImageIO as oiio  # noqa: N813 (the conventional name)
@@ -267,7 +251,19 @@ def _to_linear(rgb: np.ndarray, colorspace: str, path: Path, what: str) -> np.nd
             f"unknown colour space {colorspace!r} in the {what}: " + _first_line(conv.geterror()),
             path=path,
         )
-    return np.maximum(conv.get_pixels(oiio.FLOAT).reshape(h, w, 3), 0)
+    return np.maximum(_float_pixels(conv, path, what), 0)
+
+
+def _float_pixels(buf, path: Path, what: str) -> np.ndarray:
+    """(H, W, C) float32 pixels of an OpenImageIO ImageBuf (which answers None, not an
+    exception, when it cannot produce them)."""
+    import OpenImageIO as oiio  # noqa: N813 (the conventional name)
+
+    px = buf.get_pixels(oiio.FLOAT)
+    if px is None:
+        raise InputError(f"cannot read the {what} ({_first_line(buf.geterror())})", path=path)
+    spec = buf.spec()
+    return np.asarray(px, dtype=np.float32).reshape(spec.height, spec.width, spec.nchannels)
 
 
 def _channels(spec) -> tuple[int, list[int]]:
@@ -335,23 +331,23 @@ def _read_in_strips(path: Path, what: str, max_side: int) -> Picture:
             y1 = min(h, y0 + step)
             fmt = oiio.UINT8 if lut is not None else oiio.FLOAT
             with _native_stderr_silenced():
-                px = inp.read_scanlines(0, 0, spec.y + y0, spec.y + y1, 0, 0, nch, fmt)
+                raw = inp.read_scanlines(0, 0, spec.y + y0, spec.y + y1, 0, 0, nch, fmt)
             err = inp.geterror()
-            if px is None or err:
+            if raw is None or err:
                 raise InputError(
                     f"cannot read the {what} ({_first_line(err)}); is it a complete file?",
                     path=path,
                 )
-            px = np.asarray(px).reshape(y1 - y0, w, nch)
+            px: np.ndarray = np.asarray(raw).reshape(y1 - y0, w, nch)
             if lut is not None:
                 lin = _rgb3(lut[px[..., colour]])
                 px = px.astype(np.float32) / 255 if alpha_index >= 0 else px
             else:
                 rgb = np.nan_to_num(_rgb3(px[..., colour]), nan=0.0, posinf=1.0, neginf=0.0)
-                lin = _to_linear(rgb, colorspace, path, what)
-                lin = srgb_to_linear(np.clip(rgb, 0.0, 1.0)) if lin is None else lin
+                known = _to_linear(rgb, colorspace, path, what)
+                lin = srgb_to_linear(np.clip(rgb, 0.0, 1.0)) if known is None else known
             parts = [lin] if alpha_index < 0 else [lin, px[..., alpha_index : alpha_index + 1]]
-            strip = np.ascontiguousarray(np.concatenate(parts, axis=2), dtype=np.float32)
+            strip: np.ndarray = np.ascontiguousarray(np.concatenate(parts, axis=2), np.float32)
             strip = cv2.resize(strip, (new_w, y1 - y0), interpolation=cv2.INTER_AREA)
             first, weights = _area_rows(h, new_h, y0, y1)
             out[first : first + len(weights)] += weights @ strip.reshape(y1 - y0, -1)
@@ -363,7 +359,7 @@ def _read_in_strips(path: Path, what: str, max_side: int) -> Picture:
         buf.set_pixels(oiio.ROI(), small)
         buf.specmod().attribute("Orientation", orientation)
         buf = oiio.ImageBufAlgo.reorient(buf)
-        small = buf.get_pixels(oiio.FLOAT).reshape(buf.spec().height, buf.spec().width, planes)
+        small = _float_pixels(buf, path, what)
         if orientation >= 5:
             w, h = h, w
     log.info("%s: %dx%d read in strips at the working resolution %dx%d", path, w, h,
@@ -416,42 +412,16 @@ def read_picture(
         return _read_in_strips(p, what, max_side)
     buf, colorspace = _read_buf(p, what, checked=True)
     spec = buf.spec()
-    nch = spec.nchannels
-    alpha_index = spec.alpha_channel
-    if alpha_index < 0 and nch in (2, 4):
-        alpha_index = nch - 1
-    colour = [c for c in range(nch) if c != alpha_index][:3]
-
-    pixels = np.asarray(buf.get_pixels(oiio.FLOAT), dtype=np.float32).reshape(
-        spec.height, spec.width, nch
-    )
-    rgb = pixels[..., colour]
-    if rgb.shape[2] == 1:
-        rgb = np.repeat(rgb, 3, axis=2)
-    elif rgb.shape[2] == 2:  # unusual two-colour-channel file: treat as grey
-        rgb = np.repeat(rgb[..., :1], 3, axis=2)
+    alpha_index, colour = _channels(spec)
+    pixels = _float_pixels(buf, p, what)
+    rgb = _rgb3(pixels[..., colour])
     alpha = np.clip(pixels[..., alpha_index], 0.0, 1.0) if alpha_index >= 0 else None
     if not np.all(np.isfinite(rgb)):
         rgb = np.nan_to_num(rgb, nan=0.0, posinf=1.0, neginf=0.0)
         log.warning("%s: non-finite pixel values replaced", p)
 
     # Into linear light (for the resize), then to the sRGB working space.
-    same = oiio.ColorConfig().equivalent(colorspace, _SRGB)
-    if same:
-        linear = None
-    elif oiio.ColorConfig().equivalent(colorspace, _LINEAR):
-        linear = np.maximum(rgb, 0.0)
-    else:
-        conv = oiio.ImageBuf(oiio.ImageSpec(spec.width, spec.height, 3, oiio.FLOAT))
-        conv.set_pixels(oiio.ROI(), np.ascontiguousarray(rgb))
-        conv = oiio.ImageBufAlgo.colorconvert(conv, colorspace, _LINEAR)
-        if conv.has_error:
-            raise InputError(
-                f"unknown colour space {colorspace!r} in the {what}: "
-                + _first_line(conv.geterror()),
-                path=p,
-            )
-        linear = np.maximum(conv.get_pixels(oiio.FLOAT).reshape(spec.height, spec.width, 3), 0)
+    linear = _to_linear(rgb, colorspace, p, what)
 
     width, height = spec.width, spec.height
     scale = 1.0
@@ -464,7 +434,7 @@ def read_picture(
         src = oiio.ImageBuf(oiio.ImageSpec(width, height, stacked.shape[2], oiio.FLOAT))
         src.set_pixels(oiio.ROI(), stacked)
         dst = oiio.ImageBufAlgo.resize(src, roi=oiio.ROI(0, new_w, 0, new_h, 0, 1, 0, 4))
-        out = dst.get_pixels(oiio.FLOAT).reshape(new_h, new_w, stacked.shape[2])
+        out = _float_pixels(dst, p, what)
         linear = out[..., :3]
         alpha = None if alpha is None else np.clip(out[..., 3], 0.0, 1.0)
         log.info(
@@ -546,6 +516,7 @@ def write_image(path: str | os.PathLike[str], image: np.ndarray) -> Path:
     if arr.ndim != 3 or arr.shape[2] not in (1, 3, 4):
         raise ValueError(f"image must be (H, W[, 1|3|4]), got {np.shape(image)}")
     suffix = target.suffix.lower()
+    data: np.ndarray
     if suffix == ".exr":
         data = np.ascontiguousarray(arr, dtype=np.float32)
         fmt = oiio.HALF

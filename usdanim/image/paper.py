@@ -81,9 +81,9 @@ def find_sheet(rgb8: np.ndarray, *, whole: bool = False) -> np.ndarray | None:
     import cv2
 
     hsv = cv2.cvtColor(rgb8, cv2.COLOR_RGB2HSV)
-    paper = (hsv[..., 1] < 0.2 * 255) & (hsv[..., 2] > 0.3 * 255)
+    light = (hsv[..., 1] < 0.2 * 255) & (hsv[..., 2] > 0.3 * 255)
     size = max(rgb8.shape[:2])
-    paper = cv2.morphologyEx(paper.astype(np.uint8), cv2.MORPH_OPEN, _disc(size // 300))
+    paper = cv2.morphologyEx(light.astype(np.uint8), cv2.MORPH_OPEN, _disc(size // 300))
     n, labels, stats, _ = cv2.connectedComponentsWithStats(paper, connectivity=4)
     if n < 2:
         return None
@@ -156,7 +156,9 @@ def paper_cutout(rgb: np.ndarray, *, whole_sheet: bool = False) -> PaperCut | No
         near = cv2.dilate(core.astype(np.uint8), _disc(k)) > 0
         region = _fill_holes(core | (ink & near))
         region = cv2.morphologyEx(region.astype(np.uint8), cv2.MORPH_OPEN, _disc(1)) > 0
-        n, labels, stats, _ = cv2.connectedComponentsWithStats(region.astype(np.uint8), 8)
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(
+            region.astype(np.uint8), connectivity=8
+        )
         edge = ~inner
         best, best_area = 0, 0
         for c in range(1, n):

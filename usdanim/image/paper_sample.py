@@ -41,7 +41,7 @@ def paper_photo(
     v = -(xx - cx) * np.sin(ang) + (yy - cy) * np.cos(ang)
     out = np.maximum(np.abs(u) - sw / 2, np.abs(v) - sh / 2)  # > 0 outside the sheet
     img *= (1 - 0.35 * np.exp(-np.maximum(out, 0) / (0.01 * width)) * (out > 0))[..., None]
-    fibre = rng.normal(0, 1, (height // 8 + 1, width // 8 + 1)).astype(np.float32)
+    fibre: np.ndarray = rng.normal(0, 1, (height // 8 + 1, width // 8 + 1)).astype(np.float32)
     import cv2
 
     fibre = cv2.resize(cv2.GaussianBlur(fibre, (0, 0), 1.0), (width, height))
@@ -88,6 +88,8 @@ def write_rotated_jpeg(path: str | os.PathLike[str], upright: np.ndarray) -> Non
     spec.attribute("Orientation", 6)
     spec.attribute("Compression", "jpeg:92")
     out = oiio.ImageOutput.create(str(path))
+    if out is None:
+        raise OSError(f"{path}: {oiio.geterror()}")
     out.open(str(path), spec)
     out.write_image(np.round(stored * 255).astype(np.uint8))
     out.close()

@@ -297,13 +297,14 @@ def map_joints(
         pairs.update(_spread(_chain(t_roles, kind), _chain(s_roles, kind), single))
     overridden = []
     for t, s in (overrides or {}).items():
-        for name, names, what in ((t, target.names, "target"), (s, source.names, "source")):
-            if name is not None and name not in names:
+        named: str | None
+        for named, names, what in ((t, target.names, "target"), (s, source.names, "source")):
+            if named is not None and named not in names:
                 raise InputError(
-                    f"the joint map names {name!r}, which is not a {what} joint; "
+                    f"the joint map names {named!r}, which is not a {what} joint; "
                     f"{what} joints: {', '.join(names)}",
                     path=overrides_label,
-                    element=name,
+                    element=named,
                 )
         if s is None:
             pairs.pop(t, None)

@@ -330,6 +330,7 @@ class _Solver:
         world = None
         for a in reversed(chain):
             parent, world = world, self.joint_world(a, ref, world)
+        assert world is not None  # the chain holds j itself
         return world, parent
 
     def reference_pose(self, c_quat, swings, pelvis_source, roll_from) -> tuple:
@@ -481,10 +482,10 @@ def retarget(
     swings: dict[int, tuple] = {}
     bones: dict[str, tuple[str, str, str]] = {}
     for j in range(target.n_joints):
-        s, c = int(drive[j]), int(ends[j])
-        if s >= 0 and c >= 0 and s not in swings:
-            swings[s] = (j, int(drive[c]), X0[c] - X0[j], None)
-            bones[t_names[j]] = (t_names[c], s_names[s], s_names[int(drive[c])])
+        sj, c = int(drive[j]), int(ends[j])
+        if sj >= 0 and c >= 0 and sj not in swings:
+            swings[sj] = (j, int(drive[c]), X0[c] - X0[j], None)
+            bones[t_names[j]] = (t_names[c], s_names[sj], s_names[int(drive[c])])
     legs = ("thigh.L", "thigh.R")
     if pelvis[1] in swings and all(k in t_role and k in s_role for k in legs):
         sl, sr = s_role[legs[0]], s_role[legs[1]]

@@ -116,7 +116,7 @@ def read_accessor(gltf, index: int, blob: bytes) -> np.ndarray:
             raise InputError("sparse indices out of range", element=where)
         out[idx] = vals
     if acc.normalized and dtype.kind in "iu":
-        scale = float(np.iinfo(dtype).max)
+        scale = float(np.iinfo(dtype.type).max)
         return np.maximum(out.astype(np.float64) / scale, -1.0)
     return out
 

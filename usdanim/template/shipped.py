@@ -22,6 +22,7 @@ import functools
 import hashlib
 import logging
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -97,7 +98,7 @@ def write_data(template: Template, path: str | Path = DATA_FILE) -> Path:
     """Write ``template``'s arrays and the builder's fingerprint to ``path`` (same bytes
     for the same template: numpy's zip entries carry a fixed date)."""
     path = Path(path)
-    arrays = {k: np.ascontiguousarray(getattr(template, k)) for k in _ARRAYS}
+    arrays: dict[str, Any] = {k: np.ascontiguousarray(getattr(template, k)) for k in _ARRAYS}
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "wb") as handle:
         np.savez_compressed(handle, fingerprint=np.array(fingerprint()), **arrays)

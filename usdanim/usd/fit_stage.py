@@ -404,7 +404,8 @@ def _read_material(stage: Usd.Stage, mesh: Usd.Prim) -> Material:
             shader = UsdShade.Shader(child)
             diffuse = shader.GetInput("diffuseColor") if shader else None
             if diffuse and not diffuse.HasConnectedSource() and diffuse.Get() is not None:
-                colour = tuple(float(c) for c in diffuse.Get())
+                r, g, b = (float(c) for c in diffuse.Get())
+                colour = (r, g, b)
     return Material(name=name, diffuse_color=colour)
 
 

@@ -124,8 +124,8 @@ def _triangles(counts: np.ndarray, indices: np.ndarray) -> tuple[np.ndarray, np.
 
 def _influences(skinning: UsdSkel.SkinningQuery, n_points: int, where: str):
     """(V, 4) joint indices (skeleton order) and (V, 4) weights summing to 1."""
-    ok, indices, weights = (True, *skinning.ComputeJointInfluences())
-    if not ok or indices is None:
+    indices, weights = skinning.ComputeJointInfluences()
+    if indices is None:
         raise InputError("the mesh's joint influences cannot be read", path=where)
     k = skinning.GetNumInfluencesPerComponent()
     idx = np.asarray(indices, dtype=np.int64).reshape(-1, k)
@@ -326,7 +326,8 @@ def export_gltf(stage_path: str | os.PathLike[str], output: str | os.PathLike[st
     # Per-corner attributes decide the glTF vertices: (point, uv index, normal index).
     keys = [point_of_corner]
     st = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st")
-    uv_values = uv_of_corner = None
+    uv_values = np.zeros((0, 2))
+    uv_of_corner = None
     if st and st.HasValue():
         uv_values = np.array(st.Get(), dtype=np.float64).reshape(-1, 2)
         interp = st.GetInterpolation()
@@ -409,7 +410,7 @@ def export_gltf(stage_path: str | os.PathLike[str], output: str | os.PathLike[st
         nodes[0]["matrix"] = [float(v) for v in root_matrix.reshape(-1)]
     t_rest, r_rest, s_rest = _decompose(rest)
     for j, label in enumerate(labels):
-        node = {"name": label}
+        node: dict[str, object] = {"name": label}
         if not np.allclose(t_rest[j], 0):
             node["translation"] = [float(v) for v in t_rest[j]]
         if not np.allclose(r_rest[j], (0, 0, 0, 1)):
@@ -458,9 +459,9 @@ def export_gltf(stage_path: str | os.PathLike[str], output: str | os.PathLike[st
     )
     if animations:
         gltf["animations"] = animations
-    for key in ("images", "samplers", "textures", "materials"):
-        if not gltf[key]:
-            del gltf[key]
+    for name in ("images", "samplers", "textures", "materials"):
+        if not gltf[name]:
+            del gltf[name]
     while len(builder.blob) % 4:
         builder.blob.append(0)
     blob = bytes(builder.blob)

@@ -221,6 +221,7 @@ def write_picture_record(
     ):
         if value:
             _attr(prim, name, t.Asset, Sdf.AssetPath(value))
+    assert record.original_size is not None  # PictureRecord.__post_init__ fills it in
     _attr(prim, names.ATTR_PICTURE_SIZE, t.Int2, Gf.Vec2i(*record.original_size))
     _attr(prim, names.ATTR_PICTURE_WORKING_SIZE, t.Int2, Gf.Vec2i(cam.width, cam.height))
     _attr(prim, names.ATTR_PICTURE_WORKING_SCALE, t.Double, float(record.working_scale))
@@ -334,7 +335,7 @@ def read_picture_record(stage: Usd.Stage, path: str | None = None) -> PictureRec
             ),
             kind=str(_get(prim, names.ATTR_PICTURE_KIND, required=False) or "photo"),
             method=str(_get(prim, names.ATTR_PICTURE_CUTOUT_METHOD, required=False) or "mask"),
-            rect=None if rect is None else tuple(int(v) for v in rect),
+            rect=None if rect is None else (int(rect[0]), int(rect[1]), int(rect[2]), int(rect[3])),
         )
     except ValueError as exc:
         raise InputError(f"bad picture record: {exc}", path=where, element=elem) from None

@@ -293,15 +293,15 @@ def write_template_stage(template: Template, path: str | os.PathLike[str]) -> Pa
             src = material.texture
             suffix = Path(src.rstrip("]").replace("[", "/")).suffix.lower() or ".png"
             dst = target.parent / f"{target.stem}.{names[i]}{suffix}"
-            copies.append((material.texture_data or src, dst))
+            copies.append((material.texture_data or material.texture, dst))
             assets[i] = dst.name
     author_template(stage, template, texture_assets=assets)
     set_computed_extent(stage.GetPrimAtPath(CHARACTER_PATH))
-    for src, dst in copies:
-        if isinstance(src, bytes):
-            dst.write_bytes(src)
+    for data, dst in copies:
+        if isinstance(data, bytes):
+            dst.write_bytes(data)
         else:
-            _copy_asset(src, dst)
+            _copy_asset(data, dst)
     try:
         return save_stage(stage, target)
     finally:

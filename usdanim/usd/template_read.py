@@ -111,7 +111,8 @@ def _topological_order(parents: np.ndarray) -> np.ndarray:
     """A joint order in which every parent precedes its children (the given one if it does)."""
     if np.all(parents < np.arange(len(parents))):
         return np.arange(len(parents))
-    order, placed = [], np.zeros(len(parents), dtype=bool)
+    order: list[int] = []
+    placed = np.zeros(len(parents), dtype=bool)
     while len(order) < len(parents):
         ready = [
             j
@@ -297,9 +298,9 @@ def read_raw_template(stage: Usd.Stage, *, source: str = ""):
                         element=element,
                     )
                 lookup.append(token_index[str(token)])
-            lookup = np.array(lookup)
-            inside = (idx >= 0) & (idx < len(lookup))
-            idx = np.where(inside, lookup[np.clip(idx, 0, len(lookup) - 1)], -1 - idx)
+            table = np.array(lookup)
+            inside = (idx >= 0) & (idx < len(table))
+            idx = np.where(inside, table[np.clip(idx, 0, len(table) - 1)], -1 - idx)
         else:
             # Skeleton order -> our (topologically sorted) order.
             perm = np.array([token_index[t] for t in token_index])
@@ -368,7 +369,8 @@ def _face_materials(mesh, n_faces, tri_face, materials, keys) -> np.ndarray:
             color = (0.8, 0.8, 0.8)
             dc = mesh.GetDisplayColorPrimvar()
             if dc and dc.HasValue() and len(dc.Get()) >= 1:
-                color = tuple(float(x) for x in dc.Get()[0])
+                r, g, b = (float(x) for x in dc.Get()[0])
+                color = (r, g, b)
             keys[key] = len(materials)
             materials.append(_material_of(mat, color))
         return keys[key]

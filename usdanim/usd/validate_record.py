@@ -294,7 +294,7 @@ def _check_record(prim, applied, props, definitions) -> list[Finding]:
 
 
 def _check_allowed_tokens(record: _Record, definition) -> list[Finding]:
-    out = []
+    out: list[Finding] = []
     if not definition:
         return out
     for name in definition.GetPropertyNames():
@@ -454,9 +454,9 @@ def _subset(record: _Record, rule: Rule) -> str | None:
 
 def _joint_names(record: _Record, rule: Rule) -> str | None:
     tokens = record.joint_tokens()
-    if tokens is None:
-        return None
     skel = record.target(n.REL_FIT_SKELETON)
+    if tokens is None or skel is None:  # joint_tokens is None without a skeleton
+        return None
     known = set(tokens) | {t.rsplit("/", 1)[-1] for t in tokens}
     for extra in (
         UsdSkel.Skeleton(skel).GetJointNamesAttr(),
