@@ -1,4 +1,5 @@
-"""Names in one place: prim paths, attribute names, and the reversible name sanitiser.
+"""Names in one place: prim paths, attribute names, USD file suffixes, and the reversible
+name sanitiser.
 
 USD prim names (and so UsdSkel joint path elements) must be identifiers:
 ``[A-Za-z_][A-Za-z0-9_]*``. Names from BVH files and rigs often are not
@@ -85,9 +86,14 @@ __all__ = [
     "sanitize_name",
     "unsanitize_name",
     "sanitize_names",
+    "unique_name",
+    "USD_SUFFIXES",
 ]
 
-# Prim layout (see DESIGN.md, "USD output"): one root, the default prim, so a shot that
+#: The file suffixes OpenUSD reads and writes (text, crate, either, package).
+USD_SUFFIXES = (".usda", ".usdc", ".usd", ".usdz")
+
+# Prim layout (see docs/DESIGN.md, "USD layout"): one root, the default prim, so a shot that
 # references the file gets the character with its picture camera, plate and fit record.
 CHARACTER_PATH = "/Character"
 SKELETON_NAME = "Skeleton"
@@ -193,13 +199,18 @@ def unsanitize_name(token: str) -> str:
     return _ESCAPE.sub(lambda m: chr(int(m.group(1), 16)), token)
 
 
+def unique_name(base: str, taken: set[str], sep: str = "_") -> str:
+    """``base``, else the first of ``base{sep}2``, ``base{sep}3`` … not in ``taken``;
+    the name returned is added to ``taken``."""
+    name, k = base, 1
+    while name in taken:
+        k += 1
+        name = f"{base}{sep}{k}"
+    taken.add(name)
+    return name
+
+
 def sanitize_names(names: Sequence[str]) -> list[str]:
     """Sanitise a list of sibling names; later duplicates get ``__2``, ``__3`` … suffixes."""
-    seen: dict[str, int] = {}
-    out = []
-    for name in names:
-        token = sanitize_name(name)
-        count = seen.get(token, 0) + 1
-        seen[token] = count
-        out.append(token if count == 1 else f"{token}__{count}")
-    return out
+    taken: set[str] = set()
+    return [unique_name(sanitize_name(name), taken, "__") for name in names]

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from usdanim.names import unique_name
 from usdanim.skeleton import Motion, Skeleton, compose
 
 __all__ = [
@@ -335,12 +336,7 @@ def _tip_names(joints: Sequence[BvhJoint]) -> list[str]:
     for j in joints:
         for k in range(len(j.end_sites)):
             base = f"{j.name}{END_SITE_SUFFIX}{'' if k == 0 else k + 1}"
-            name, n = base, 1
-            while name in taken:
-                n += 1
-                name = f"{base}_{n}"
-            taken.add(name)
-            out.append(name)
+            out.append(unique_name(base, taken))
     return out
 
 

@@ -16,6 +16,7 @@ from usdanim.commands._types import (
     frame_number,
     positive_float,
 )
+from usdanim.names import USD_SUFFIXES
 
 NAME = "bvh2usd"
 HELP = "convert BVH motion capture to a UsdSkel Skeleton and SkelAnimation"
@@ -145,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
                 print(f"wrote {path}")
         return 0
 
-    if out.suffix.lower() in (".usda", ".usdc", ".usd", ".usdz") or out.is_file():
+    if out.suffix.lower() in USD_SUFFIXES or out.is_file():
         raise InputError("with several inputs or a folder, -o must be a folder", path=out)
     pairs = plan_batch(inputs, out, "." + args.format)
     out.mkdir(parents=True, exist_ok=True)

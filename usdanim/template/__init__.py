@@ -14,6 +14,7 @@ import os
 from pathlib import Path
 
 from usdanim.errors import InputError
+from usdanim.names import USD_SUFFIXES
 from usdanim.template.model import Bones, Conversion, Material, Template, bones
 
 __all__ = [
@@ -28,7 +29,6 @@ __all__ = [
     "USD_SUFFIXES",
 ]
 
-USD_SUFFIXES = (".usda", ".usdc", ".usd", ".usdz")
 GLTF_SUFFIXES = (".gltf", ".glb")
 MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off")
 

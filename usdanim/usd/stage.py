@@ -18,6 +18,7 @@ from pxr import Sdf, Tf, Usd, UsdGeom, UsdUtils
 from usdanim import fileio
 from usdanim.errors import InputError, OutputError, os_reason
 from usdanim.fileio import atomic_output, check_readable, scratch_folder
+from usdanim.names import USD_SUFFIXES
 from usdanim.usd import schema
 
 __all__ = [
@@ -28,8 +29,6 @@ __all__ = [
     "package_usdz",
     "check_usd_suffix",
 ]
-
-USD_SUFFIXES = (".usda", ".usdc", ".usd", ".usdz")
 
 log = logging.getLogger(__name__)
 # The packager (usd-core 26.11) re-reads the layer it has just remapped and warns that
