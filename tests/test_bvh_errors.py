@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -49,19 +50,26 @@ def test_too_large_for_memory_is_refused_before_reading(tmp_path, monkeypatch):
     size = path.stat().st_size
     read = []
     monkeypatch.setattr(type(path), "read_bytes", lambda self: read.append(self) or b"")
-    monkeypatch.setattr(bvh_reader, "_available_memory", lambda: size * 2)
+    monkeypatch.setattr(bvh_reader, "_physical_memory", lambda: size * 2)
     with pytest.raises(InputError, match="too large") as info:
         read_bvh(path)
     assert str(info.value).startswith(f"{path}: ") and "MiB" in str(info.value)
     assert read == []  # refused without reading the file
-    monkeypatch.setattr(bvh_reader, "_available_memory", lambda: size * bvh_reader.MEMORY_FACTOR)
+    monkeypatch.setattr(bvh_reader, "_physical_memory", lambda: size * bvh_reader.MEMORY_FACTOR)
     monkeypatch.undo()
     assert read_bvh(path).n_frames == 200
 
 
-def test_available_memory_is_measured():
-    available = bvh_reader._available_memory()
-    assert available is None or available > 1 << 20
+def test_physical_memory_is_measured():
+    memory = bvh_reader._physical_memory()
+    meminfo = Path("/proc/meminfo")
+    if not meminfo.exists():  # not Linux: os.sysconf may not know (None)
+        assert memory is None or memory > 1 << 20
+        return
+    # Linux's own count, independently (MemTotal, kB): sysconf reports the same pages
+    total = next(int(line.split()[1]) for line in meminfo.read_text().splitlines()
+                 if line.startswith("MemTotal:")) * 1024  # fmt: skip
+    assert memory == pytest.approx(total, rel=0.01)
 
 
 def test_extra_rows_are_ignored_with_a_warning(tmp_path, caplog):

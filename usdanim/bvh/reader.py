@@ -52,17 +52,11 @@ _WHITESPACE = np.zeros(256, dtype=bool)
 _WHITESPACE[[9, 10, 11, 12, 13, 32]] = True
 
 
-def _available_memory() -> int | None:
-    """Bytes of memory available to this process now (None if unknown)."""
+def _physical_memory() -> int | None:
+    """Bytes of physical memory of the machine (None where the platform does not say:
+    os.sysconf is POSIX-only)."""
     try:
-        with open("/proc/meminfo", encoding="ascii") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
     except (ValueError, OSError, AttributeError):
         return None
 
@@ -74,17 +68,17 @@ def read_bvh(path: str | os.PathLike[str]) -> BvhFile:
     ------
     InputError
         For anything malformed, naming the file and the 1-based line; also
-        when the file is too big for the memory available (checked before
+        when the file is too big for the machine's memory (checked before
         reading: the file must fit :data:`MEMORY_FACTOR` times).
     """
     p = check_readable(path, "BVH file")
     size = p.stat().st_size
-    available = _available_memory()
-    if available is not None and size * MEMORY_FACTOR > available:
+    memory = _physical_memory()
+    if memory is not None and size * MEMORY_FACTOR > memory:
         raise InputError(
             f"file is too large to read: {size / 2**20:.1f} MiB needs about "
-            f"{size * MEMORY_FACTOR / 2**20:.0f} MiB of memory but only "
-            f"{available / 2**20:.0f} MiB is available; split it into shorter takes",
+            f"{size * MEMORY_FACTOR / 2**20:.0f} MiB of memory but this machine has "
+            f"{memory / 2**20:.0f} MiB; split it into shorter takes",
             path=p,
         )
     try:
