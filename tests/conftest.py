@@ -78,7 +78,7 @@ def builtin_small():
 def pytest_configure(config):
     """Register usdanim's schema plugin before any test touches OpenUSD: the schema
     registry is built on the first stage or schema query, and a plugin registered
-    after that is never seen (DESIGN.md pitfalls), so test order must not matter."""
+    after that is never seen (docs/DESIGN.md, "Pitfalls"), so test order must not matter."""
     from usdanim.usd import schema
 
     schema.register()

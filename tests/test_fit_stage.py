@@ -1,8 +1,8 @@
 """The fitted stage (usdanim.usd.fit_stage) read back through OpenUSD.
 
 One fit of the built-in sample picture (exact mask, 2D joints) with the
-built-in template, written once; each test checks one promise of DESIGN.md's
-"USD output" against OpenUSD's own evaluation (UsdSkel queries and skinning,
+built-in template, written once; each test checks one promise of docs/DESIGN.md's
+"USD layout" against OpenUSD's own evaluation (UsdSkel queries and skinning,
 GfCamera, pxr.UsdValidation) or the picture itself.
 """
 

@@ -1,6 +1,6 @@
 """Retargeting (usdanim.motion.retarget) against first principles.
 
-Oracles: scipy's Rotation (quaternion algebra, DESIGN's formula evaluated
+Oracles: scipy's Rotation (quaternion algebra, docs/DESIGN.md's formula evaluated
 independently), usdanim.skeleton's row-vector FK (tested against UsdSkel in
 test_skeleton), tests/bvh_reference.py (an independent BVH reader + FK), and
 analytic constructions: the same motion re-expressed with other rest frames,

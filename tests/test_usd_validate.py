@@ -121,7 +121,7 @@ def test_check_skeletons_finds_problems(kwargs, check, severity):
 
 
 def test_topology_accepts_names_our_check_rejects():
-    """The pitfall DESIGN.md names: UsdSkel.Topology alone lets 'mixamorig:Hips' through."""
+    """The pitfall docs/DESIGN.md names: UsdSkel.Topology alone lets 'mixamorig:Hips' through."""
     assert UsdSkel.Topology(["mixamorig:Hips", "mixamorig:Hips/End Site"]).Validate()[0]
     stage = _skel_stage(["mixamorig:Hips", "mixamorig:Hips/End Site"])
     assert any(f.check == "usdanim:SkeletonJoints" for f in check_skeletons(stage))

@@ -1,6 +1,6 @@
 """usdanim: bring characters in pictures to life, in USD.
 
-Conventions used throughout (see DESIGN.md):
+Conventions used throughout (see docs/DESIGN.md):
 
 - World: metres, y up, right-handed, characters face +z.
 - 4×4 matrices follow USD: row vectors, ``p_world = p_local @ M``, translation

@@ -1,6 +1,6 @@
 """The picture camera: an orthographic front view whose image plane is the picture.
 
-Conventions (DESIGN.md, "Frames, scales and poses"):
+Conventions (docs/DESIGN.md, "Frames and units"):
 
 - Picture pixels: x right, y down, origin at the picture's top-left *corner*;
   the centre of pixel (column i, row j) is at (i + 0.5, j + 0.5).

@@ -17,7 +17,7 @@ template itself. Without a clear difference nothing changes, bit for bit.
 
 Frames: the template keeps its metric size and stays where it is in the
 world; the :class:`~usdanim.camera.PictureCamera` absorbs the picture's scale
-(DESIGN.md). Contour and correspondence positions are picture pixels (x
+(docs/DESIGN.md). Contour and correspondence positions are picture pixels (x
 right, y down, pixel centres at +0.5) and are converted through the camera.
 
 The fitting works on the template's *welded* mesh (vertices at the same

@@ -5,7 +5,7 @@ template's projected world ``(x, y)`` (metres, y up) and the picture's pixels
 flipped to y up, ``(u, -v)``. The similarity maps the first onto the second:
 ``dst ≈ scale · R(angle) · src + translation``. Whoever owns the camera turns it
 into camera parameters (the template keeps its metric size; the camera absorbs
-the scale, see DESIGN.md).
+the scale, see docs/DESIGN.md).
 
 - :func:`similarity_from_bounds`: no rotation; the scale is the ratio of
   heights (``fit="height"``, the most reliable extent of a standing figure),

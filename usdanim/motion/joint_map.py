@@ -3,7 +3,7 @@
 Every joint of both skeletons gets a *role* (``hips``, ``spine.0`` …,
 ``chest``, ``neck.0`` …, ``head``, and per side ``clavicle``, ``upper_arm``,
 ``forearm``, ``hand``, ``hip_joint``, ``thigh``, ``shin``, ``foot``, ``toe``),
-then joints with the same role are paired (DESIGN.md, "Retargeting").
+then joints with the same role are paired (docs/DESIGN.md, "Retargeting").
 
 Names are read through :func:`split_name`: namespace and rig prefixes go
 (``mixamorig:``, ``joint_``, ``Bip01``, ``DEF-`` …), the side comes from

@@ -2,7 +2,7 @@
 
 Directions are named by :data:`AXES` keys. ``C`` is a column-vector rotation
 (scipy's convention) taking the capture's up axis to +y and its facing to +z,
-our world frame (DESIGN.md, "Frames"): a single rotation applied to the whole
+our world frame (docs/DESIGN.md, "Frames and units"): a single rotation applied to the whole
 source before retargeting.
 """
 

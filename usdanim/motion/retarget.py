@@ -2,7 +2,7 @@
 
 World rotations below are in the column-vector convention (``G_j = G_parent ·
 L_j``, scipy's order; :mod:`usdanim.skeleton`'s row-vector matrices are their
-transposes, ``W_j = L_j @ W_parent``). DESIGN.md's formula, for a target joint
+transposes, ``W_j = L_j @ W_parent``). docs/DESIGN.md's formula, for a target joint
 ``j`` driven by source joint ``s``::
 
     T_t(j) = S_t(s) · S_0(s)⁻¹ · Q(j) · T_0(j)
@@ -15,7 +15,7 @@ is the *reference pose*: the source posed into the target's rest shape, built
 top-down. Each source joint starts from its parent's reference rotation (with
 its own rest local rotation), then turns by the smallest rotation taking its
 bone onto the target's rest bone: ``Q`` is then the smallest rotation relative
-to the parent, which is DESIGN's world-space one when the parent's rest
+to the parent, which is the design's world-space one when the parent's rest
 matches. The pelvis also turns about its bone so that the thighs' left-right
 line matches the target's. A source whose rest is not a standing figure (the
 median angle of its bones, turned rigidly with the reference pelvis, from the

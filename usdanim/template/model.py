@@ -1,6 +1,6 @@
 """The in-memory template character: a skinned triangle mesh bound to a skeleton.
 
-Conventions (see DESIGN.md, "Frames, scales and poses"):
+Conventions (see docs/DESIGN.md, "Frames and units"):
 
 - World frame: metres, y up, right-handed, the character facing +z (its left
   hand towards +x). Importers convert to it and record what they did in

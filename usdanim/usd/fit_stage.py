@@ -1,6 +1,6 @@
 """The fitted stage: the character on its picture, and the complete fitting record.
 
-Layout (DESIGN.md, "USD output")::
+Layout (docs/DESIGN.md, "USD layout")::
 
     /Character              SkelRoot (kind component), the default prim; everything below
       Skeleton              joints in the template's order and names;
@@ -31,7 +31,7 @@ documents each attribute). What is not obvious from the schema:
 - ``usdanim:fit:placement`` is the world -> picture-pixel map of the fit, a
   row-vector matrix ``M`` with ``[x, y, z, 1] @ M = [u, v, z, 1]`` (u right,
   v down, working pixels): the template kept its metric size and place, the
-  camera absorbed the picture's scale (DESIGN.md), so the placement is the
+  camera absorbed the picture's scale (docs/DESIGN.md), so the placement is the
   camera's.
 - ``usdanim:fit:templateRestTransforms``: local transforms of the fitted
   character in the template's rest pose (template rest rotations, fitted bone

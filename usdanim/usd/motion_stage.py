@@ -1,6 +1,6 @@
 """A stage that plays one motion: SkelRoot → Skeleton → SkelAnimation (bvh2usd's output).
 
-Layout (DESIGN.md, "USD output")::
+Layout (docs/DESIGN.md, "USD layout")::
 
     /Character              SkelRoot, kind component, defaultPrim, extent over the motion
         Skeleton            joints (sanitised paths), restTransforms (local),

@@ -1,6 +1,6 @@
 """Writing and reading the picture side of a stage: camera, plate card, contour record.
 
-Layout (DESIGN.md, "USD output"), under the one root ``/Character`` (the default prim;
+Layout (docs/DESIGN.md, "USD layout"), under the one root ``/Character`` (the default prim;
 the SkelRoot of a fitted stage, an Xform in a cut-out stage)::
 
     /Character
