@@ -177,9 +177,3 @@ class PictureCamera:
         """Near/far distances that see from just in front of the camera to
         ``depth_behind`` metres behind the picture plane."""
         return (min(0.01, self.distance / 10), self.distance + depth_behind)
-
-    def transform(self) -> np.ndarray:
-        """(4, 4) camera-to-world matrix, USD row-vector style (a pure translation)."""
-        m = np.eye(4)
-        m[3, :3] = self.position
-        return m

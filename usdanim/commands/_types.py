@@ -8,7 +8,6 @@ from collections.abc import Callable
 
 __all__ = [
     "positive_float",
-    "finite_float",
     "bounded_float",
     "frame_number",
     "whole_number",
@@ -30,14 +29,6 @@ def positive_float(text: str) -> float:
     value = _float(text)
     if not (value > 0 and math.isfinite(value)):
         raise argparse.ArgumentTypeError(f"must be a positive number: {text!r}")
-    return value
-
-
-def finite_float(text: str) -> float:
-    """Any finite number."""
-    value = _float(text)
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be a finite number: {text!r}")
     return value
 
 

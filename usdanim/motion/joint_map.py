@@ -206,9 +206,6 @@ class JointMap:
     def as_dict(self) -> dict[str, str]:
         return dict(self.pairs)
 
-    def source_of(self, target: str) -> str | None:
-        return self.as_dict().get(target)
-
     @property
     def unmapped_targets(self) -> tuple[str, ...]:
         mapped = self.as_dict()

@@ -233,13 +233,6 @@ class Template:
         """The first material's texture path, if any."""
         return next((m.texture for m in self.materials if m.texture), None)
 
-    def dense_weights(self) -> np.ndarray:
-        """(V, J) float64 weight matrix (zeros where a joint has no influence)."""
-        dense = np.zeros((self.n_points, self.n_joints))
-        rows = np.repeat(np.arange(self.n_points), self.joint_indices.shape[1])
-        np.add.at(dense, (rows, self.joint_indices.ravel()), self.joint_weights.ravel())
-        return dense
-
     def joint_positions(self) -> np.ndarray:
         """(J, 3) world joint positions in the bind pose."""
         return np.array(self.bind_world[:, 3, :3])

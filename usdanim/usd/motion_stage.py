@@ -15,7 +15,7 @@ start and end time codes, defaultPrim.
 from __future__ import annotations
 
 import numpy as np
-from pxr import Usd, UsdSkel, Vt
+from pxr import Usd, Vt
 
 from usdanim.names import ANIMATION_NAME, CHARACTER_PATH, SKELETON_NAME
 from usdanim.skeleton import Motion
@@ -88,8 +88,3 @@ def build_motion_stage(
     if comment:
         stage.GetRootLayer().comment = comment
     return stage
-
-
-def skeleton_of(stage: Usd.Stage) -> UsdSkel.Skeleton:
-    """The Skeleton prim of a stage made by :func:`build_motion_stage`."""
-    return UsdSkel.Skeleton(stage.GetPrimAtPath(SKELETON_PATH))
