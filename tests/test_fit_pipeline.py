@@ -148,8 +148,9 @@ def test_fit_to_a_reproportioned_copy(template, girth, legs):
 def test_bad_inputs_are_one_clear_error(template):
     camera = _camera(template.points)
     contour = _traced(template.points, template.faces, camera)
-    with pytest.raises(InputError, match="too small to fit"):
-        fit_template(template, contour * 0.01, (W, H))
+    with pytest.raises(InputError, match="too small to fit") as err:
+        fit_template(template, contour * 0.01, (W, H), contour_source="tiny_mask.png")
+    assert str(err.value).startswith("tiny_mask.png: contour: ") and "--rect" in str(err.value)
     loop = outer_silhouette_loop(template.points, template.faces)
     off = int(np.setdiff1d(np.arange(template.n_points), loop)[0])
     top = contour[np.argmin(contour[:, 1])]

@@ -26,6 +26,7 @@ from render_stages import (
 )
 
 from usdanim import names
+from usdanim.errors import InputError
 from usdanim.render import render
 from usdanim.render.color import srgb8_to_linear
 from usdanim.usd.evaluate import StageScene, read_camera, time_range, triangulate
@@ -83,6 +84,9 @@ def test_triangulation_fans_holes_and_orientation():
     np.testing.assert_array_equal(polygon, [0, 1, 1, 2, 2, 2])
     left, _, _ = triangulate(counts, indices, left_handed=True)
     np.testing.assert_array_equal(left[0], [0, 2, 1])
+    with pytest.raises(InputError, match="faceVertexCounts add up to 16") as err:
+        triangulate([4, 4, 5, 4], indices, path="/Body", source="shot.usda")
+    assert str(err.value).startswith("shot.usda: /Body: ")
 
 
 def test_static_mesh_time_samples_and_transform():

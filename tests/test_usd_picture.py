@@ -120,6 +120,11 @@ def test_broken_records_are_input_errors(tmp_path):
         read_picture_record(stage)
     with pytest.raises(InputError, match="no /Nope prim"):
         read_picture_record(stage, "/Nope")
+    # a missing attribute names the file and the prim
+    stage.GetPrimAtPath(names.FIT_PATH).RemoveProperty(names.ATTR_CONTOUR_POINTS)
+    with pytest.raises(InputError, match="missing") as err:
+        read_picture_record(stage)
+    assert str(err.value).startswith(f"{stage.GetRootLayer().identifier}: {names.FIT_PATH}: ")
 
 
 def test_records_validate():

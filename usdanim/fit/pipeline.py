@@ -347,6 +347,7 @@ def fit_template(
     options: FitOptions | None = None,
     camera: PictureCamera | None = None,
     obey: Mapping[str, Sequence[float]] | None = None,
+    contour_source: str | None = None,
 ) -> FitResult:
     """Fit ``template`` (a :class:`usdanim.template.Template`) to a contour loop.
 
@@ -373,6 +374,9 @@ def fit_template(
     obey
         A re-run's given joints ``{name: (x, y) pixels}``: placed exactly after
         step 6 as ``joints2d`` would be (no placement or pose from them).
+    contour_source
+        The file the contour was traced from (the mask or the picture), named by
+        the InputError for a contour too small to fit.
     """
     opts = options or FitOptions()
     width, height = int(size[0]), int(size[1])
@@ -387,8 +391,12 @@ def fit_template(
     extent = np.ptp(c_px, axis=0)
     if min(extent) < 8:
         raise InputError(
-            f"the contour is too small to fit ({extent[0]:.0f} x {extent[1]:.0f} pixels); "
-            "use a bigger picture or a tighter cut-out", element="contour")  # fmt: skip
+            f"the character's contour is too small to fit ({extent[0]:.0f} x {extent[1]:.0f} "
+            "pixels, at least 8 x 8 needed); use a bigger picture, or a mask or --rect that "
+            "covers the whole character",
+            path=contour_source,
+            element="contour",
+        )
 
     # 1. placement: the camera under which the template covers the contour
     # 2. with 2D joints: placed on them, posed to them (twice: the pose changes

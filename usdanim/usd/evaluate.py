@@ -154,7 +154,9 @@ def time_range(stage: Usd.Stage) -> tuple[float, float, float]:
     return float(stage.GetStartTimeCode()), float(stage.GetEndTimeCode()), tcps
 
 
-def triangulate(counts, indices, holes=(), *, left_handed: bool = False, path: str = ""):
+def triangulate(
+    counts, indices, holes=(), *, left_handed: bool = False, path: str = "", source: str = ""
+):
     """Fan-triangulate polygons.
 
     Parameters
@@ -167,6 +169,9 @@ def triangulate(counts, indices, holes=(), *, left_handed: bool = False, path: s
         holeIndices (faces to drop).
     left_handed
         Flip the winding to counter-clockwise.
+    path, source
+        The mesh's prim path and the file it is in, named by the InputError on
+        inconsistent counts.
 
     Returns
     -------
@@ -180,6 +185,7 @@ def triangulate(counts, indices, holes=(), *, left_handed: bool = False, path: s
         raise InputError(
             f"faceVertexCounts add up to {int(counts.sum())} but there are {len(indices)} "
             "faceVertexIndices; fix the mesh topology",
+            path=source or None,
             element=path or None,
         )
     start = np.cumsum(counts) - counts
@@ -345,7 +351,9 @@ class StageScene:
             return []
         holes = mesh.GetHoleIndicesAttr().Get() or []
         left = mesh.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded
-        faces, corners, polygon = triangulate(counts, indices, holes, left_handed=left, path=path)
+        faces, corners, polygon = triangulate(
+            counts, indices, holes, left_handed=left, path=path, source=_name(self.stage)
+        )
         if len(faces) and (faces.min() < 0 or faces.max() >= len(points)):
             raise InputError(
                 f"a faceVertexIndex is out of range for {len(points)} points",

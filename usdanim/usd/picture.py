@@ -204,9 +204,8 @@ def write_picture_record(
     """Author ``record`` on ``path`` (a Scope) with UsdanimPictureAPI applied, and
     draw its loops as guide BasisCurves under ``path/Contours``."""
     parts_tokens = [loop.part for loop in record.loops]
+    # unique prim names: the parts are unique (PictureRecord) and sanitize_name is reversible
     curve_names = {loop.part: names.sanitize_name(loop.part) for loop in record.loops}
-    if len(set(curve_names.values())) != len(curve_names):
-        raise InputError(f"part names {parts_tokens} collide as prim names; rename a part")
     mpu = _mpu(stage)
     cam = record.camera
     prim = stage.GetPrimAtPath(path)
@@ -266,7 +265,10 @@ def _get(prim: Usd.Prim, name: str, *, required: bool = True):
     value = attr.Get() if attr else None
     if value is None and required:
         raise InputError(
-            f"missing {name}; was this stage written by usdanim?", element=str(prim.GetPath())
+            f"missing {name}; was this stage written by usdanim? (re-run 'usdanim fit' "
+            "to write a complete picture record)",
+            path=prim.GetStage().GetRootLayer().identifier,
+            element=str(prim.GetPath()),
         )
     return value
 
