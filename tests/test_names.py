@@ -34,6 +34,8 @@ def test_valid_identifiers_unchanged():
 
 def test_duplicates_get_suffixes():
     assert sanitize_names(["a", "b", "a", "a"]) == ["a", "b", "a__2", "a__3"]
+    # a later duplicate skips a suffix an earlier name already has: siblings stay unique
+    assert sanitize_names(["a", "a__2", "a"]) == ["a", "a__2", "a__3"]
 
 
 def test_empty_name_rejected():

@@ -84,7 +84,7 @@ def test_triangulation_fans_holes_and_orientation():
     np.testing.assert_array_equal(polygon, [0, 1, 1, 2, 2, 2])
     left, _, _ = triangulate(counts, indices, left_handed=True)
     np.testing.assert_array_equal(left[0], [0, 2, 1])
-    with pytest.raises(InputError, match="faceVertexCounts add up to 16") as err:
+    with pytest.raises(InputError, match="faceVertexCounts add up to 17 but there are 16") as err:
         triangulate([4, 4, 5, 4], indices, path="/Body", source="shot.usda")
     assert str(err.value).startswith("shot.usda: /Body: ")
 
