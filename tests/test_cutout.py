@@ -18,7 +18,9 @@ from usdanim.image.cutout import (
 from usdanim.image.io import read_mask, read_picture
 from usdanim.image.sample import SampleParams, render_sample
 
-DRAWINGS = ("ad_char1", "ad_char2", "ad_char5")
+# Regression bars a few points below the IoU measured (in the comment) with
+# `pytest -s tests/test_cutout.py`; a change to the cut-out that moves them re-measures.
+DRAWING_BARS = {"ad_char1": 0.94, "ad_char2": 0.945, "ad_char5": 0.945}  # 0.9586 0.9649 0.9659
 
 
 def _iou(a, b):
@@ -33,9 +35,10 @@ def _bbox(mask):
 @pytest.mark.parametrize(
     "params",
     [
-        SampleParams(),
-        SampleParams(noise=0.03, seed=2, arm_angle=(30.0, 55.0)),
+        SampleParams(),  # IoU 0.9967
+        SampleParams(noise=0.03, seed=2, arm_angle=(30.0, 55.0)),  # 0.9971
         SampleParams(width=400, height=600, girth=1.2, figure_height=0.75, knee_bend=(10.0, 0.0)),
+        # 0.9961
     ],
     ids=["default", "noisy", "stout"],
 )
@@ -50,10 +53,10 @@ def test_grabcut_from_a_rectangle_matches_the_exact_mask(params):
         f"GrabCut from {rect}: IoU {iou:.4f}"
     )
     assert cut.method == "grabcut" and cut.kind == "photo"
-    assert iou >= 0.98
+    assert iou >= 0.99
 
 
-@pytest.mark.parametrize("name", DRAWINGS)
+@pytest.mark.parametrize("name", sorted(DRAWING_BARS))
 def test_real_drawings_from_their_grown_bounding_rectangle(shared_data, name):
     folder = shared_data / "pictures" / name
     pic = read_picture(folder / "texture.png")
@@ -63,7 +66,7 @@ def test_real_drawings_from_their_grown_bounding_rectangle(shared_data, name):
     iou = _iou(cut.mask, truth)
     print(f"{name}: kind {cut.kind}, method {cut.method}, rect {rect}: IoU {iou:.4f}")
     assert cut.kind == "drawing" and cut.method == "drawing"
-    assert iou >= 0.90
+    assert iou >= DRAWING_BARS[name]
 
 
 def test_coco_photo_is_reported(shared_data):
@@ -79,7 +82,9 @@ def test_coco_photo_is_reported(shared_data):
     iou = _iou(cut.mask, truth)
     auto_kind = classify_kind(pic.rgb)
     print(f"COCO 785 (photo path, GrabCut) from rect {rect}: IoU {iou:.4f}; auto kind {auto_kind}")
-    assert iou > 0.6  # a sanity floor; the issue sets no threshold for the photo
+    assert cut.kind == "photo" and cut.method == "grabcut"
+    assert auto_kind == "photo"  # the automatic choice agrees: a photograph
+    assert iou >= 0.80  # measured 0.8256 (a person on skis against snow, from a rectangle)
 
 
 def test_kind_classification():
@@ -104,7 +109,7 @@ def test_automatic_guess_is_reported_as_a_guess():
     cut = cut_out(s.image)
     print(f"guessed cut-out of the sample: IoU {_iou(cut.mask, s.mask):.4f}, rect {cut.rect}")
     assert cut.guessed and cut.method == "guess"
-    assert _iou(cut.mask, s.mask) > 0.95
+    assert _iou(cut.mask, s.mask) >= 0.98  # measured 0.9931
 
 
 def test_mask_and_alpha_sources():

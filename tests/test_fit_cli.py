@@ -73,9 +73,13 @@ def test_overlays_draw_the_loops_in_their_colours(fitted):
     fig2 = np.round(read_picture(fitted.with_name("character_fit.png")).rgb * 255)
     contour = np.floor(stored.picture.loops[0].points).astype(int)
     near = lambda c, px: np.all(np.abs(fig2[px[:, 1], px[:, 0]] - c) < 60, axis=1)  # noqa: E731
-    assert near(YELLOW, contour).mean() > 0.5
     anchors = np.floor(stored.anchor_points).astype(int)
-    assert near(RED, anchors).mean() > 0.9
+    print(
+        f"figure 2: {near(YELLOW, contour).mean():.3f} of the contour pixels yellow, "
+        f"{near(RED, anchors).mean():.3f} of the anchors red"
+    )
+    assert near(YELLOW, contour).mean() >= 0.65  # measured 0.698 (dots hide the rest)
+    assert near(RED, anchors).mean() >= 0.99  # measured 1.000
     fig4 = read_picture(fitted.with_name("character_skeleton.png"))
     assert fig4.size == (2 * stored.picture.camera.width, stored.picture.camera.height)
 

@@ -18,6 +18,11 @@ from usdanim.fit.joints2d import joints_to_template, read_joints
 from usdanim.fit.pipeline import fit_template, template_mask
 from usdanim.image.contour import contour_loop
 
+# Regression bars about two points below the IoU measured (comment) with `pytest -s`;
+# the given joints are obeyed exactly (mean error measured 0.00 % of the height).
+IOU_BARS = {"ad_char1": 0.975, "ad_char2": 0.93, "coco_785": 0.945}  # 0.9945 0.9476 0.9651
+JOINT_ERROR_BAR = 0.001
+
 pytestmark = pytest.mark.slow  # whole commands end to end (pyproject markers)
 
 
@@ -61,15 +66,8 @@ def _fit_ad(template, folder):
 def test_animated_drawings_characters(template, shared_data, name):
     iou, err = _fit_ad(template, shared_data / "pictures" / name)
     print(f"{name}: IoU {iou:.4f}, mean joint error {err:.2%} of the height")
-    assert iou >= 0.93
-    assert err <= 0.05
-
-
-def test_six_armed_character_is_not_a_humanoid(shared_data):
-    kind, roles = read_joints(shared_data / "pictures" / "ad_char5" / "char_cfg.yaml")
-    # read for the record: it maps (its first arm pair has the usual names), but
-    # the drawing has three pairs of arms a two-armed template cannot fit
-    pytest.skip(f"ad_char5 is a six-armed bug (28 joints); {len(roles)} roles map to a humanoid")
+    assert iou >= IOU_BARS[name]
+    assert err <= JOINT_ERROR_BAR
 
 
 def test_coco_skier(template, shared_data):
@@ -79,5 +77,5 @@ def test_coco_skier(template, shared_data):
     result = fit_template(template, _contour(mask), (w, h), joints2d=joints)
     iou, err = _score(template, mask, joints, result)
     print(f"coco 785: IoU {iou:.4f}, mean joint error {err:.2%} of the height")
-    assert iou >= 0.93
-    assert err <= 0.05
+    assert iou >= IOU_BARS["coco_785"]
+    assert err <= JOINT_ERROR_BAR

@@ -24,6 +24,11 @@ from fit_cases import (
 
 from usdanim.fit.joints2d import joints_to_template, read_joints
 
+# Regression bars about two points below the IoU measured (comment) with `pytest -s`;
+# the given joints are obeyed exactly (mean error measured 0.00 % of the height).
+IOU_BARS = {"ad_char1": 0.975, "ad_char2": 0.93, "coco_785": 0.945}  # 0.9945 0.9476 0.9651
+JOINT_ERROR_BAR = 0.001
+
 pytestmark = pytest.mark.slow  # whole commands end to end (pyproject markers)
 
 
@@ -67,16 +72,8 @@ def test_animated_drawings_characters(run_cli, tmp_path, shared_data, skeleton, 
                                 (cfg["width"], cfg["height"]))  # fmt: skip
     print(f"\n{name}: IoU {score:.4f} through the stage's camera, mean joint error "
           f"{err:.2%} of the height")  # fmt: skip
-    assert score >= 0.93
-    assert err <= 0.05
-
-
-def test_six_armed_character_is_skipped(shared_data):
-    kind, roles = read_joints(shared_data / "pictures" / "ad_char5" / "char_cfg.yaml")
-    pytest.skip(
-        f"ad_char5 is a six-armed bug (28 joints, {len(roles)} of them map to humanoid roles): "
-        "a two-armed humanoid template cannot fit three pairs of arms"
-    )
+    assert score >= IOU_BARS[name]
+    assert err <= JOINT_ERROR_BAR
 
 
 def test_coco_skier(run_cli, tmp_path, shared_data, skeleton):
@@ -89,5 +86,5 @@ def test_coco_skier(run_cli, tmp_path, shared_data, skeleton):
                                 (w, h), picture_name="000000000785.jpg")  # fmt: skip
     print(f"\ncoco 785: IoU {score:.4f} through the stage's camera, mean joint error "
           f"{err:.2%} of the height")  # fmt: skip
-    assert score >= 0.93
-    assert err <= 0.05
+    assert score >= IOU_BARS["coco_785"]
+    assert err <= JOINT_ERROR_BAR
