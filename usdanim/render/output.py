@@ -394,6 +394,23 @@ class FrameFolderWriter:
         self._stack.__exit__(exc_type, exc, tb)  # the files go in with the transaction
 
 
+def _labelled(tile: np.ndarray, label: str) -> np.ndarray:
+    """(h, w, 3) uint8 ``tile`` with ``label`` in white, outlined in black, bottom left.
+
+    One text mask, the outline its dilation: text drawn twice at two thicknesses does
+    not line up (Hershey glyphs advance by the stroke thickness)."""
+    import cv2
+
+    th = tile.shape[0]
+    text = np.zeros(tile.shape[:2], np.uint8)
+    cv2.putText(text, label, (5, th - 7), cv2.FONT_HERSHEY_SIMPLEX, max(0.35, th / 400), 255, 1,
+                cv2.LINE_AA)  # fmt: skip
+    halo = cv2.dilate(text, np.ones((3, 3), np.uint8), iterations=2)
+    out = tile.astype(np.float32) * (1 - halo[..., None] / 255.0)
+    a = text[..., None] / 255.0
+    return np.round(out * (1 - a) + 255 * a).astype(np.uint8)
+
+
 def contact_sheet(
     path: str | os.PathLike[str],
     frames: Sequence[np.ndarray],
@@ -426,11 +443,7 @@ def contact_sheet(
             tile = cv2.resize(tile, (tw, th), interpolation=cv2.INTER_AREA)
         r, c = divmod(i, cols)
         y0, x0 = gap + r * (th + gap), gap + c * (tw + gap)
-        tile = np.ascontiguousarray(tile)
-        font = max(0.35, th / 400)
-        cv2.putText(tile, label, (4, th - 6), cv2.FONT_HERSHEY_SIMPLEX, font, (0, 0, 0), 3)
-        cv2.putText(tile, label, (4, th - 6), cv2.FONT_HERSHEY_SIMPLEX, font, (255, 255, 255), 1)
-        sheet[y0 : y0 + th, x0 : x0 + tw] = tile
+        sheet[y0 : y0 + th, x0 : x0 + tw] = _labelled(tile, label)
     target = Path(path)
     if target.suffix.lower() != ".png":
         raise InputError("a contact sheet is written as .png", path=target)
