@@ -540,7 +540,7 @@ def user_anchors(
     c = as_loop(contour, "contour")
     dist, arc = project_onto(pts, c)
     if tolerance is not None:
-        for k in np.flatnonzero(dist > tolerance):
+        for k in map(int, np.flatnonzero(dist > tolerance)):
             raise InputError(
                 f"point {tuple(float(x) for x in pts[k])} is {dist[k]:.3g} from the contour "
                 f"(more than {tolerance:.3g}); place it on the character's outline",

@@ -72,8 +72,13 @@ real 2n x 2n system (``benchmarks/bench_fit.py``).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from scipy.sparse import csc_matrix
+    from scipy.sparse.linalg import SuperLU
 
 __all__ = [
     "conformal_matrix",
@@ -170,9 +175,9 @@ class SkinFit:
     free: np.ndarray
     kept: np.ndarray
     mu: float
-    _lu: object = field(repr=False)
-    _m_fc: object = field(repr=False)
-    _m_ff: object = field(repr=False)
+    _lu: SuperLU = field(repr=False)
+    _m_fc: csc_matrix = field(repr=False)
+    _m_ff: csc_matrix = field(repr=False)
 
     def solve(self, targets: np.ndarray) -> np.ndarray:
         """(V, 2) fitted positions with ``handles`` exactly at ``targets`` (H, 2)."""
