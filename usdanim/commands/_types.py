@@ -85,12 +85,12 @@ def whole_number(
     return check
 
 
-def add_jobs(parser, help: str) -> None:
+def add_jobs(parser: argparse.ArgumentParser, help: str) -> None:
     """The batch commands' ``-j/--jobs N`` option (worker processes, default 1)."""
     parser.add_argument("-j", "--jobs", type=whole_number(1), default=1, metavar="N", help=help)
 
 
-def add_arkit(parser) -> None:
+def add_arkit(parser: argparse.ArgumentParser) -> None:
     """The ``--arkit`` option of every command that writes a ``.usdz`` (usdanim.usd.arkit)."""
     parser.add_argument(
         "--arkit",

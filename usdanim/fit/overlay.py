@@ -68,7 +68,11 @@ def fit_overlay(character) -> np.ndarray:
 
 
 def draw_skeleton(
-    image: np.ndarray, pixels: np.ndarray, parents: np.ndarray, colour, thickness: int
+    image: np.ndarray,
+    pixels: np.ndarray,
+    parents: np.ndarray,
+    colour: tuple[int, int, int],
+    thickness: int,
 ) -> None:
     """Draw bones (parent -> joint lines) and joints (dots) of (J, 2) pixels in place."""
     import cv2

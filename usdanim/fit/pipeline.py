@@ -203,7 +203,9 @@ class FitResult:
     welded_faces: np.ndarray
 
 
-def weld(points: np.ndarray, faces: np.ndarray, *, tolerance: float = 1e-9):
+def weld(
+    points: np.ndarray, faces: np.ndarray, *, tolerance: float = 1e-9
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Merge vertices closer than ``tolerance`` times the mesh size (on a grid).
 
     Returns ``(rep, inverse, faces)``: representative original index of each
@@ -336,7 +338,7 @@ def keep_helpers(fitted: np.ndarray, before: np.ndarray, parents: np.ndarray) ->
 
 
 def fit_template(
-    template,
+    template: Template,
     contour: np.ndarray,
     size: tuple[int, int],
     *,

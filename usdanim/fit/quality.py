@@ -30,8 +30,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from usdanim.camera import PictureCamera
+    from usdanim.skeleton import Motion
+    from usdanim.template.model import Template
 
 __all__ = [
     "FitQuality",
@@ -111,7 +117,9 @@ def fit_distortion(before: np.ndarray, after: np.ndarray, faces: np.ndarray,
     return float(np.mean(ratio > limit)) if len(ratio) else 0.0
 
 
-def mesh_iou(points: np.ndarray, faces: np.ndarray, camera, mask: np.ndarray) -> float:
+def mesh_iou(
+    points: np.ndarray, faces: np.ndarray, camera: PictureCamera, mask: np.ndarray
+) -> float:
     """IoU of the mesh's projection through ``camera`` with ``mask`` (H, W) bool."""
     from usdanim.fit.pipeline import template_mask
 
@@ -121,7 +129,7 @@ def mesh_iou(points: np.ndarray, faces: np.ndarray, camera, mask: np.ndarray) ->
     return float(np.count_nonzero(seen & m) / union) if union else 0.0
 
 
-def joint_residual(joints: np.ndarray, names: Sequence[str], camera,
+def joint_residual(joints: np.ndarray, names: Sequence[str], camera: PictureCamera,
                    given: Mapping[str, Sequence[float]] | None) -> float:  # fmt: skip
     """Largest pixel distance between given 2D joints and the joints (J, 3) seen by ``camera``."""
     if not given:
@@ -132,7 +140,7 @@ def joint_residual(joints: np.ndarray, names: Sequence[str], camera,
     return float(np.max(np.linalg.norm(px[idx] - want, axis=1)))
 
 
-def fitted_template(character, *, weights: tuple[np.ndarray, np.ndarray] | None = None):
+def fitted_template(character, *, weights: tuple[np.ndarray, np.ndarray] | None = None) -> Template:
     """The fitted character as a :class:`~usdanim.template.Template` (bind = picture pose).
 
     ``weights`` ``(joint_indices, joint_weights)`` replace the posed template's.
@@ -146,8 +154,8 @@ def fitted_template(character, *, weights: tuple[np.ndarray, np.ndarray] | None 
                    joint_indices=idx, joint_weights=wts, bone_tails=None)  # fmt: skip
 
 
-def motion_stretch(fitted, rest_transforms: np.ndarray, source, edges: np.ndarray | None = None,
-                   *, every: int = 1) -> np.ndarray:  # fmt: skip
+def motion_stretch(fitted: Template, rest_transforms: np.ndarray, source: Motion,
+                   edges: np.ndarray | None = None, *, every: int = 1) -> np.ndarray:  # fmt: skip
     """(T,) share of torn edges per frame of ``source`` (a Motion) retargeted onto ``fitted``.
 
     ``fitted`` is :func:`fitted_template`'s result, ``rest_transforms`` the fitted
@@ -172,7 +180,9 @@ def motion_stretch(fitted, rest_transforms: np.ndarray, source, edges: np.ndarra
     return np.concatenate(out)
 
 
-def walk_stretch(fitted, rest_transforms: np.ndarray, edges: np.ndarray | None = None) -> float:
+def walk_stretch(
+    fitted: Template, rest_transforms: np.ndarray, edges: np.ndarray | None = None
+) -> float:
     """Worst-frame share of torn edges under the built-in walk (every other frame)."""
     from usdanim.motion.walk import walk
 

@@ -41,8 +41,13 @@ viewer, so its left (``.L``) is on the picture's right.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from usdanim.skeleton import Skeleton
+    from usdanim.template.model import Template
 
 __all__ = [
     "WORK_HEIGHT",
@@ -98,7 +103,7 @@ class ShapeJoints:
     how: dict
 
 
-def ratios_from_template(template) -> BodyRatios:
+def ratios_from_template(template: Template) -> BodyRatios:
     """The :class:`BodyRatios` of a template (its bind pose; roles by joint_map)."""
     from usdanim.motion.joint_map import joint_roles
 
@@ -132,7 +137,7 @@ def ratios_from_template(template) -> BodyRatios:
     )
 
 
-def roles_to_names(joints: dict, skeleton) -> dict:
+def roles_to_names(joints: dict, skeleton: Skeleton) -> dict:
     """``{role: v}`` -> ``{template joint name: v}`` for the roles the skeleton has."""
     from usdanim.motion.joint_map import joint_roles
 

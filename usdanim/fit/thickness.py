@@ -52,8 +52,12 @@ clamped to ``clamp`` so one bad correspondence cannot blow a limb up.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from usdanim.skeleton import Skeleton
 
 __all__ = [
     "Thickness",
@@ -281,7 +285,7 @@ def vertex_ratios(
 
 
 def head_weights(
-    skeleton, joint_indices: np.ndarray, joint_weights: np.ndarray
+    skeleton: Skeleton, joint_indices: np.ndarray, joint_weights: np.ndarray
 ) -> np.ndarray | None:
     """(V,) each vertex's skin weight on the head joint (its ``head`` role) and its descendants.
 

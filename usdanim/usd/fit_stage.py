@@ -59,6 +59,7 @@ import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
 
 from usdanim import names
+from usdanim.camera import PictureCamera
 from usdanim.errors import InputError
 from usdanim.skeleton import Skeleton
 from usdanim.template.model import Material, Template
@@ -81,7 +82,7 @@ _BLUE = (0.15, 0.45, 1.0)
 _RED = (1.0, 0.1, 0.05)
 
 
-def placement_matrix(camera) -> np.ndarray:
+def placement_matrix(camera: PictureCamera) -> np.ndarray:
     """(4, 4) row-vector world -> working-pixel map of a :class:`PictureCamera` (z kept)."""
     s = camera.meters_per_pixel
     m = np.eye(4)

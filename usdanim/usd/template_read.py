@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import logging
 import os
+from typing import TYPE_CHECKING
 
 import numpy as np
 from pxr import Sdf, Usd, UsdGeom, UsdShade, UsdSkel
@@ -23,6 +24,9 @@ from pxr import Sdf, Usd, UsdGeom, UsdShade, UsdSkel
 from usdanim.errors import InputError
 from usdanim.template.model import Material, Template
 from usdanim.usd.template_io import ATTR_BONE_TAIL_JOINTS, ATTR_BONE_TAILS
+
+if TYPE_CHECKING:
+    from usdanim.template.repair import RawTemplate
 
 __all__ = ["read_template", "read_raw_template"]
 
@@ -222,7 +226,7 @@ def _uv_primvar(mesh: UsdGeom.Mesh):
     return texcoords[0] if texcoords else None
 
 
-def read_raw_template(stage: Usd.Stage, *, source: str = ""):
+def read_raw_template(stage: Usd.Stage, *, source: str = "") -> RawTemplate:
     """Read the skinned body of ``stage`` as a RawTemplate (unchecked; see ``finish``)."""
     from usdanim.template.repair import RawTemplate
 
