@@ -336,6 +336,7 @@ def spread(
     c = as_loop(contour, "contour")
     _, total = cumulative_length(c)
     pos, arc = check_anchors(n, positions, arcs, total)
+    s_par, s_total = np.zeros(n), 0.0  # the silhouette's parameters (spacing="length")
     if spacing == "length":
         if parameters is None:
             raise ValueError('spacing="length" needs the silhouette parameters')

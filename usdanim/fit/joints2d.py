@@ -388,6 +388,7 @@ def _pick_image(path, data, *, picture, image_id) -> dict:
         wanted = f"image with id {image_id}"
     elif len(images) == 1:
         found = images
+        wanted = "image"
         name = os.path.basename(str(images[0].get("file_name", "")))
         if picture is not None and name != os.path.basename(str(picture)):
             log.warning("%s: its only image is %s, not %s; using it", path, name, picture)

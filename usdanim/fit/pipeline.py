@@ -406,8 +406,6 @@ def fit_template(
     if camera is not None and (camera.width, camera.height) != (width, height):
         raise ValueError(f"camera is {camera.width}x{camera.height}, the picture {width}x{height}")
     if joints2d:
-        from usdanim.fit.pose2d import pose_template
-
         for name, (u, v) in joints2d.items():
             if not (0 <= float(u) <= width and 0 <= float(v) <= height):
                 raise InputError(f"joint at ({float(u):g}, {float(v):g}) is outside the "
@@ -416,6 +414,8 @@ def fit_template(
         if joints2d:
             raise ValueError("give joints2d (placement and pose) or camera (a re-run), not both")
     elif joints2d:
+        from usdanim.fit.pose2d import pose_template
+
         camera = _camera_from_joints(template, joints2d, width, height, plane_z)
         for _ in range(2):
             goal = {n: camera.pixel_to_world(np.array([xy], dtype=float))[0]

@@ -260,6 +260,7 @@ def contour_loop(
     if count < 3:
         raise ValueError("count must be >= 3")
     soft = is_soft_matte(mask)
+    matte = None
     if soft:
         matte = np.clip(np.asarray(mask, dtype=np.float32), 0.0, 1.0)
         if not np.all(np.isfinite(matte)):
@@ -274,7 +275,7 @@ def contour_loop(
     x0, y0 = xs.min() - pad, ys.min() - pad
     crop = np.zeros((ys.max() - ys.min() + 1 + 2 * pad, xs.max() - xs.min() + 1 + 2 * pad), bool)
     crop[pad:-pad, pad:-pad] = region[ys.min() : ys.max() + 1, xs.min() : xs.max() + 1]
-    if soft:  # the matte itself, restricted to the kept region's neighbourhood
+    if matte is not None:  # the matte itself, restricted to the kept region's neighbourhood
         near = cv2.dilate(crop.astype(np.uint8), np.ones((2 * pad + 1,) * 2, np.uint8)) > 0
         box = (slice(ys.min() - pad, ys.max() + 1 + pad), slice(x0, xs.max() + 1 + pad))
         field: np.ndarray = np.zeros(crop.shape, np.float32)

@@ -345,6 +345,7 @@ def _read_gltf_template(p: Path) -> Template:
                 )
                 continue
             rigid_joint = joint_index[a]
+            remap, ibm = np.zeros(0, np.int64), np.zeros((0, 4, 4))  # no skin: rigid
         for prim_i, prim in enumerate(gltf.meshes[node.mesh].primitives):
             attrs = prim.attributes
             if attrs.POSITION is None:

@@ -109,10 +109,9 @@ def define_character_mesh(
         raise ValueError("joint_indices and joint_weights must both be (V, K)")
     if len(tri) and (tri.min() < 0 or tri.max() >= n):
         raise ValueError("faces index points that do not exist")
-    if uv is not None:
-        uv_arr = np.ascontiguousarray(uv, dtype=np.float32)
-        if uv_indices is None and uv_arr.shape != (n, 2):
-            raise ValueError("per-vertex uv must be (V, 2)")
+    uv_arr = None if uv is None else np.ascontiguousarray(uv, dtype=np.float32)
+    if uv_arr is not None and uv_indices is None and uv_arr.shape != (n, 2):
+        raise ValueError("per-vertex uv must be (V, 2)")
 
     mesh = UsdGeom.Mesh.Define(stage, Sdf.Path(path))
     mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts))
@@ -126,7 +125,7 @@ def define_character_mesh(
     mesh.CreateNormalsAttr(Vt.Vec3fArray.FromNumpy(np.asarray(normals, np.float32)))
     mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
     api = UsdGeom.PrimvarsAPI(mesh)
-    if uv is not None:
+    if uv_arr is not None:
         interp = UsdGeom.Tokens.vertex if uv_indices is None else UsdGeom.Tokens.faceVarying
         st = api.CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, interp)
         values = np.asarray(uv_arr, np.float32)
