@@ -24,12 +24,16 @@ from __future__ import annotations
 import logging
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from usdanim.errors import InputError
 from usdanim.skeleton import Skeleton, quat_to_matrix
 from usdanim.template.model import Material, Template
+
+if TYPE_CHECKING:
+    from pygltflib import GLTF2, Node
 
 __all__ = ["read_gltf_template", "read_accessor", "node_local_matrix"]
 
@@ -63,7 +67,7 @@ def _load(path: Path):
     return gltf
 
 
-def read_accessor(gltf, index: int, blob: bytes) -> np.ndarray:
+def read_accessor(gltf: GLTF2, index: int, blob: bytes) -> np.ndarray:
     """An accessor's elements as an (count, width) array (normalised ints -> floats).
 
     InputError (naming the accessor) if an index or a byte range points outside
@@ -121,7 +125,7 @@ def read_accessor(gltf, index: int, blob: bytes) -> np.ndarray:
     return out
 
 
-def node_local_matrix(node) -> np.ndarray:
+def node_local_matrix(node: Node) -> np.ndarray:
     """(4, 4) row-vector local transform of a glTF node (matrix, or T * R * S)."""
     if node.matrix is not None and len(node.matrix) == 16:
         return np.array(node.matrix, dtype=np.float64).reshape(4, 4)

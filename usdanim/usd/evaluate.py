@@ -38,6 +38,7 @@ Textures are decoded to linear light here (sRGB unless the shader says
 from __future__ import annotations
 
 import logging
+from collections.abc import Collection, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -155,8 +156,14 @@ def time_range(stage: Usd.Stage) -> tuple[float, float, float]:
 
 
 def triangulate(
-    counts, indices, holes=(), *, left_handed: bool = False, path: str = "", source: str = ""
-):
+    counts: Sequence[int] | np.ndarray,
+    indices: Sequence[int] | np.ndarray,
+    holes: Sequence[int] | np.ndarray = (),
+    *,
+    left_handed: bool = False,
+    path: str = "",
+    source: str = "",
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Fan-triangulate polygons.
 
     Parameters
@@ -481,7 +488,7 @@ class StageScene:
         return self._textures[key]
 
     # -- posing -------------------------------------------------------------------
-    def points(self, time: float, *, skip=()) -> list[np.ndarray | None]:
+    def points(self, time: float, *, skip: Collection[str] = ()) -> list[np.ndarray | None]:
         """World points (V, 3) float64 of every mesh at ``time``.
 
         None for meshes invisible at that time and for paths in ``skip``.
@@ -535,7 +542,7 @@ class StageScene:
             out.append(done[source.path])
         return out
 
-    def raster_meshes(self, time: float, *, skip=()) -> list[RasterMesh]:
+    def raster_meshes(self, time: float, *, skip: Collection[str] = ()) -> list[RasterMesh]:
         """:class:`~usdanim.render.shade.RasterMesh` list at ``time``.
 
         Invisible meshes and those whose path is in ``skip`` are left out.
