@@ -1,6 +1,6 @@
 """The picture camera: an orthographic front view whose image plane is the picture.
 
-Conventions (DESIGN.md, "Frames, scales and poses"):
+Conventions (docs/DESIGN.md, "Frames and units"):
 
 - Picture pixels: x right, y down, origin at the picture's top-left *corner*;
   the centre of pixel (column i, row j) is at (i + 0.5, j + 0.5).
@@ -177,9 +177,3 @@ class PictureCamera:
         """Near/far distances that see from just in front of the camera to
         ``depth_behind`` metres behind the picture plane."""
         return (min(0.01, self.distance / 10), self.distance + depth_behind)
-
-    def transform(self) -> np.ndarray:
-        """(4, 4) camera-to-world matrix, USD row-vector style (a pure translation)."""
-        m = np.eye(4)
-        m[3, :3] = self.position
-        return m

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from usdanim.names import unique_name
 from usdanim.skeleton import Motion, Skeleton, compose
 
 __all__ = [
@@ -303,8 +304,9 @@ class BvhFile:
         for j in dfs:
             p = int(skel.parents[j])
             name = skel.names[j]
-            order = rotation_order if isinstance(rotation_order, str) else None
-            if order is None:
+            if isinstance(rotation_order, str):
+                order = rotation_order
+            else:
                 order = rotation_order.get(name) or DEFAULT_ROTATION_ORDER
             order = _check_order(order)
             moves = np.abs(tra[:, j] - rest_t[j]).max(initial=0.0) > tolerance
@@ -319,7 +321,9 @@ class BvhFile:
                 tuple(tra[0, c]) if len(tra) else tuple(rest_t[c]) for c in children[j] if c in tips
             )
             joints.append(
-                BvhJoint(name, -1 if p < 0 else new_index[p], tuple(rest_t[j]), channels, ends)
+                BvhJoint(
+                    name, -1 if p < 0 else new_index[p], tuple(rest_t[j]), tuple(channels), ends
+                )
             )
         frames = np.concatenate(columns, axis=1) if columns else np.zeros((motion.n_frames, 0))
         return cls(tuple(joints), frames, motion.frame_time)
@@ -332,12 +336,7 @@ def _tip_names(joints: Sequence[BvhJoint]) -> list[str]:
     for j in joints:
         for k in range(len(j.end_sites)):
             base = f"{j.name}{END_SITE_SUFFIX}{'' if k == 0 else k + 1}"
-            name, n = base, 1
-            while name in taken:
-                n += 1
-                name = f"{base}_{n}"
-            taken.add(name)
-            out.append(name)
+            out.append(unique_name(base, taken))
     return out
 
 

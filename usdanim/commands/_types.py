@@ -8,7 +8,6 @@ from collections.abc import Callable
 
 __all__ = [
     "positive_float",
-    "finite_float",
     "bounded_float",
     "frame_number",
     "whole_number",
@@ -30,14 +29,6 @@ def positive_float(text: str) -> float:
     value = _float(text)
     if not (value > 0 and math.isfinite(value)):
         raise argparse.ArgumentTypeError(f"must be a positive number: {text!r}")
-    return value
-
-
-def finite_float(text: str) -> float:
-    """Any finite number."""
-    value = _float(text)
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be a finite number: {text!r}")
     return value
 
 
@@ -94,12 +85,12 @@ def whole_number(
     return check
 
 
-def add_jobs(parser, help: str) -> None:
+def add_jobs(parser: argparse.ArgumentParser, help: str) -> None:
     """The batch commands' ``-j/--jobs N`` option (worker processes, default 1)."""
     parser.add_argument("-j", "--jobs", type=whole_number(1), default=1, metavar="N", help=help)
 
 
-def add_arkit(parser) -> None:
+def add_arkit(parser: argparse.ArgumentParser) -> None:
     """The ``--arkit`` option of every command that writes a ``.usdz`` (usdanim.usd.arkit)."""
     parser.add_argument(
         "--arkit",

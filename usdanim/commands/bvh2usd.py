@@ -15,6 +15,7 @@ from usdanim.commands._types import (
     frame_number,
     positive_float,
 )
+from usdanim.names import USD_SUFFIXES
 
 NAME = "bvh2usd"
 HELP = "convert BVH motion capture to a UsdSkel Skeleton and SkelAnimation"
@@ -129,9 +130,9 @@ def run(args: argparse.Namespace) -> int:
         end_sites=args.end_sites,
     )
     out = Path(args.output)
-    inputs = [Path(p) for p in args.inputs]
+    inputs: list[str | os.PathLike[str]] = [Path(p) for p in args.inputs]
     wants_folder = out.is_dir() or args.output.endswith(("/", os.sep))
-    single = len(inputs) == 1 and not inputs[0].is_dir() and not wants_folder
+    single = len(inputs) == 1 and not Path(inputs[0]).is_dir() and not wants_folder
     if single:
         bvh_to_usd(inputs[0], out, options)
         written = [out] + _also_usdz([out], args.usdz)
@@ -144,7 +145,7 @@ def run(args: argparse.Namespace) -> int:
                 print(f"wrote {path}")
         return 0
 
-    if out.suffix.lower() in (".usda", ".usdc", ".usd", ".usdz") or out.is_file():
+    if out.suffix.lower() in USD_SUFFIXES or out.is_file():
         raise InputError("with several inputs or a folder, -o must be a folder", path=out)
     pairs = plan_batch(inputs, out, "." + args.format)
     out.mkdir(parents=True, exist_ok=True)

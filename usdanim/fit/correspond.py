@@ -336,6 +336,7 @@ def spread(
     c = as_loop(contour, "contour")
     _, total = cumulative_length(c)
     pos, arc = check_anchors(n, positions, arcs, total)
+    s_par, s_total = np.zeros(n), 0.0  # the silhouette's parameters (spacing="length")
     if spacing == "length":
         if parameters is None:
             raise ValueError('spacing="length" needs the silhouette parameters')
@@ -540,7 +541,7 @@ def user_anchors(
     c = as_loop(contour, "contour")
     dist, arc = project_onto(pts, c)
     if tolerance is not None:
-        for k in np.flatnonzero(dist > tolerance):
+        for k in map(int, np.flatnonzero(dist > tolerance)):
             raise InputError(
                 f"point {tuple(float(x) for x in pts[k])} is {dist[k]:.3g} from the contour "
                 f"(more than {tolerance:.3g}); place it on the character's outline",

@@ -388,6 +388,7 @@ def _pick_image(path, data, *, picture, image_id) -> dict:
         wanted = f"image with id {image_id}"
     elif len(images) == 1:
         found = images
+        wanted = "image"
         name = os.path.basename(str(images[0].get("file_name", "")))
         if picture is not None and name != os.path.basename(str(picture)):
             log.warning("%s: its only image is %s, not %s; using it", path, name, picture)
@@ -481,7 +482,7 @@ def _read_coco(path, data: dict, *, size, picture, image_id, person=None, rect=N
         declared = (int(img["width"]), int(img["height"]))
         _check_size(declared, size, path=path, line=None, what=f"COCO image {iid}")
         size = size or declared
-    names = COCO_KEYPOINTS
+    names: tuple[str, ...] = COCO_KEYPOINTS
     for cat in data.get("categories") or []:
         if isinstance(cat, dict) and isinstance(cat.get("keypoints"), list) and cat["keypoints"]:
             names = tuple(str(k) for k in cat["keypoints"])

@@ -18,7 +18,7 @@ template itself. Without a clear difference nothing changes, bit for bit.
 
 Frames: the template keeps its metric size and stays where it is in the
 world; the :class:`~usdanim.camera.PictureCamera` absorbs the picture's scale
-(DESIGN.md). Contour and correspondence positions are picture pixels (x
+(docs/DESIGN.md). Contour and correspondence positions are picture pixels (x
 right, y down, pixel centres at +0.5) and are converted through the camera.
 
 The fitting works on the template's *welded* mesh (vertices at the same
@@ -31,6 +31,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -58,6 +59,9 @@ from usdanim.fit.thickness import (
     round_head,
     thickness_ratios,
 )
+
+if TYPE_CHECKING:
+    from usdanim.template.model import Template
 
 __all__ = [
     "FitOptions",
@@ -201,7 +205,7 @@ class FitResult:
 
     camera: PictureCamera
     points: np.ndarray
-    posed: object
+    posed: Template
     joints: np.ndarray
     bind_world: np.ndarray
     silhouette: np.ndarray
@@ -214,7 +218,9 @@ class FitResult:
     welded_faces: np.ndarray
 
 
-def weld(points: np.ndarray, faces: np.ndarray, *, tolerance: float = 1e-9):
+def weld(
+    points: np.ndarray, faces: np.ndarray, *, tolerance: float = 1e-9
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Merge vertices closer than ``tolerance`` times the mesh size (on a grid).
 
     Returns ``(rep, inverse, faces)``: representative original index of each
@@ -365,7 +371,7 @@ def keep_helpers(fitted: np.ndarray, before: np.ndarray, parents: np.ndarray) ->
 
 
 def fit_template(
-    template,
+    template: Template,
     contour: np.ndarray,
     size: tuple[int, int],
     *,
@@ -377,6 +383,7 @@ def fit_template(
     camera: PictureCamera | None = None,
     obey: Mapping[str, Sequence[float]] | None = None,
     mask: np.ndarray | None = None,
+    contour_source: str | None = None,
 ) -> FitResult:
     """Fit ``template`` (a :class:`usdanim.template.Template`) to a contour loop.
 
@@ -407,6 +414,9 @@ def fit_template(
         The character's (H, W) bool mask: the gaps (``close_gaps``) are looked
         for in it and inside the contour; without it, in the contour's filled
         polygon (which also fills the picture's own holes: an arm akimbo).
+    contour_source
+        The file the contour was traced from (the mask or the picture), named by
+        the InputError for a contour too small to fit.
     """
     opts = options or FitOptions()
     width, height = int(size[0]), int(size[1])
@@ -421,8 +431,12 @@ def fit_template(
     extent = np.ptp(c_px, axis=0)
     if min(extent) < 8:
         raise InputError(
-            f"the contour is too small to fit ({extent[0]:.0f} x {extent[1]:.0f} pixels); "
-            "use a bigger picture or a tighter cut-out", element="contour")  # fmt: skip
+            f"the character's contour is too small to fit ({extent[0]:.0f} x {extent[1]:.0f} "
+            "pixels, at least 8 x 8 needed); use a bigger picture, or a mask or --rect that "
+            "covers the whole character",
+            path=contour_source,
+            element="contour",
+        )
 
     # 1. placement: the camera under which the template covers the contour
     # 2. with 2D joints: placed on them, posed to them (twice: the pose changes
@@ -430,8 +444,6 @@ def fit_template(
     if camera is not None and (camera.width, camera.height) != (width, height):
         raise ValueError(f"camera is {camera.width}x{camera.height}, the picture {width}x{height}")
     if joints2d:
-        from usdanim.fit.pose2d import pose_template
-
         for name, (u, v) in joints2d.items():
             if not (0 <= float(u) <= width and 0 <= float(v) <= height):
                 raise InputError(f"joint at ({float(u):g}, {float(v):g}) is outside the "
@@ -440,6 +452,8 @@ def fit_template(
         if joints2d:
             raise ValueError("give joints2d (placement and pose) or camera (a re-run), not both")
     elif joints2d:
+        from usdanim.fit.pose2d import pose_template
+
         camera = _camera_from_joints(template, joints2d, width, height, plane_z)
         for _ in range(2):
             goal = {n: camera.pixel_to_world(np.array([xy], dtype=float))[0]

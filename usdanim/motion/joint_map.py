@@ -3,7 +3,7 @@
 Every joint of both skeletons gets a *role* (``hips``, ``spine.0`` …,
 ``chest``, ``neck.0`` …, ``head``, and per side ``clavicle``, ``upper_arm``,
 ``forearm``, ``hand``, ``hip_joint``, ``thigh``, ``shin``, ``foot``, ``toe``),
-then joints with the same role are paired (DESIGN.md, "Retargeting").
+then joints with the same role are paired (docs/DESIGN.md, "Retargeting").
 
 Names are read through :func:`split_name`: namespace and rig prefixes go
 (``mixamorig:``, ``joint_``, ``Bip01``, ``DEF-`` …), the side comes from
@@ -206,9 +206,6 @@ class JointMap:
     def as_dict(self) -> dict[str, str]:
         return dict(self.pairs)
 
-    def source_of(self, target: str) -> str | None:
-        return self.as_dict().get(target)
-
     @property
     def unmapped_targets(self) -> tuple[str, ...]:
         mapped = self.as_dict()
@@ -297,13 +294,14 @@ def map_joints(
         pairs.update(_spread(_chain(t_roles, kind), _chain(s_roles, kind), single))
     overridden = []
     for t, s in (overrides or {}).items():
-        for name, names, what in ((t, target.names, "target"), (s, source.names, "source")):
-            if name is not None and name not in names:
+        named: str | None
+        for named, names, what in ((t, target.names, "target"), (s, source.names, "source")):
+            if named is not None and named not in names:
                 raise InputError(
-                    f"the joint map names {name!r}, which is not a {what} joint; "
+                    f"the joint map names {named!r}, which is not a {what} joint; "
                     f"{what} joints: {', '.join(names)}",
                     path=overrides_label,
-                    element=name,
+                    element=named,
                 )
         if s is None:
             pairs.pop(t, None)

@@ -8,6 +8,7 @@ USD (:data:`USD_SUFFIXES`, read by :mod:`usdanim.usd.template_io`), glTF
 
 from __future__ import annotations
 
+from usdanim.names import USD_SUFFIXES
 from usdanim.template.model import Bones, Conversion, Material, Template, bones
 
 __all__ = [
@@ -21,6 +22,5 @@ __all__ = [
     "USD_SUFFIXES",
 ]
 
-USD_SUFFIXES = (".usda", ".usdc", ".usd", ".usdz")
 GLTF_SUFFIXES = (".gltf", ".glb")
 MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off")

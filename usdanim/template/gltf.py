@@ -24,12 +24,16 @@ from __future__ import annotations
 import logging
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from usdanim.errors import InputError
 from usdanim.skeleton import Skeleton, quat_to_matrix
 from usdanim.template.model import Material, Template
+
+if TYPE_CHECKING:
+    from pygltflib import GLTF2, Node
 
 __all__ = ["read_gltf_template", "read_accessor", "node_local_matrix"]
 
@@ -63,7 +67,7 @@ def _load(path: Path):
     return gltf
 
 
-def read_accessor(gltf, index: int, blob: bytes) -> np.ndarray:
+def read_accessor(gltf: GLTF2, index: int, blob: bytes) -> np.ndarray:
     """An accessor's elements as an (count, width) array (normalised ints -> floats).
 
     InputError (naming the accessor) if an index or a byte range points outside
@@ -116,12 +120,12 @@ def read_accessor(gltf, index: int, blob: bytes) -> np.ndarray:
             raise InputError("sparse indices out of range", element=where)
         out[idx] = vals
     if acc.normalized and dtype.kind in "iu":
-        scale = float(np.iinfo(dtype).max)
+        scale = float(np.iinfo(dtype.type).max)
         return np.maximum(out.astype(np.float64) / scale, -1.0)
     return out
 
 
-def node_local_matrix(node) -> np.ndarray:
+def node_local_matrix(node: Node) -> np.ndarray:
     """(4, 4) row-vector local transform of a glTF node (matrix, or T * R * S)."""
     if node.matrix is not None and len(node.matrix) == 16:
         return np.array(node.matrix, dtype=np.float64).reshape(4, 4)
@@ -345,6 +349,7 @@ def _read_gltf_template(p: Path) -> Template:
                 )
                 continue
             rigid_joint = joint_index[a]
+            remap, ibm = np.zeros(0, np.int64), np.zeros((0, 4, 4))  # no skin: rigid
         for prim_i, prim in enumerate(gltf.meshes[node.mesh].primitives):
             attrs = prim.attributes
             if attrs.POSITION is None:

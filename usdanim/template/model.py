@@ -1,6 +1,6 @@
 """The in-memory template character: a skinned triangle mesh bound to a skeleton.
 
-Conventions (see DESIGN.md, "Frames, scales and poses"):
+Conventions (see docs/DESIGN.md, "Frames and units"):
 
 - World frame: metres, y up, right-handed, the character facing +z (its left
   hand towards +x). Importers convert to it and record what they did in
@@ -232,13 +232,6 @@ class Template:
     def texture(self) -> str | None:
         """The first material's texture path, if any."""
         return next((m.texture for m in self.materials if m.texture), None)
-
-    def dense_weights(self) -> np.ndarray:
-        """(V, J) float64 weight matrix (zeros where a joint has no influence)."""
-        dense = np.zeros((self.n_points, self.n_joints))
-        rows = np.repeat(np.arange(self.n_points), self.joint_indices.shape[1])
-        np.add.at(dense, (rows, self.joint_indices.ravel()), self.joint_weights.ravel())
-        return dense
 
     def joint_positions(self) -> np.ndarray:
         """(J, 3) world joint positions in the bind pose."""

@@ -38,6 +38,7 @@ Textures are decoded to linear light here (sRGB unless the shader says
 from __future__ import annotations
 
 import logging
+from collections.abc import Collection, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -154,7 +155,15 @@ def time_range(stage: Usd.Stage) -> tuple[float, float, float]:
     return float(stage.GetStartTimeCode()), float(stage.GetEndTimeCode()), tcps
 
 
-def triangulate(counts, indices, holes=(), *, left_handed: bool = False, path: str = ""):
+def triangulate(
+    counts: Sequence[int] | np.ndarray,
+    indices: Sequence[int] | np.ndarray,
+    holes: Sequence[int] | np.ndarray = (),
+    *,
+    left_handed: bool = False,
+    path: str = "",
+    source: str = "",
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Fan-triangulate polygons.
 
     Parameters
@@ -167,6 +176,9 @@ def triangulate(counts, indices, holes=(), *, left_handed: bool = False, path: s
         holeIndices (faces to drop).
     left_handed
         Flip the winding to counter-clockwise.
+    path, source
+        The mesh's prim path and the file it is in, named by the InputError on
+        inconsistent counts.
 
     Returns
     -------
@@ -180,6 +192,7 @@ def triangulate(counts, indices, holes=(), *, left_handed: bool = False, path: s
         raise InputError(
             f"faceVertexCounts add up to {int(counts.sum())} but there are {len(indices)} "
             "faceVertexIndices; fix the mesh topology",
+            path=source or None,
             element=path or None,
         )
     start = np.cumsum(counts) - counts
@@ -345,7 +358,9 @@ class StageScene:
             return []
         holes = mesh.GetHoleIndicesAttr().Get() or []
         left = mesh.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded
-        faces, corners, polygon = triangulate(counts, indices, holes, left_handed=left, path=path)
+        faces, corners, polygon = triangulate(
+            counts, indices, holes, left_handed=left, path=path, source=_name(self.stage)
+        )
         if len(faces) and (faces.min() < 0 or faces.max() >= len(points)):
             raise InputError(
                 f"a faceVertexIndex is out of range for {len(points)} points",
@@ -473,7 +488,7 @@ class StageScene:
         return self._textures[key]
 
     # -- posing -------------------------------------------------------------------
-    def points(self, time: float, *, skip=()) -> list[np.ndarray | None]:
+    def points(self, time: float, *, skip: Collection[str] = ()) -> list[np.ndarray | None]:
         """World points (V, 3) float64 of every mesh at ``time``.
 
         None for meshes invisible at that time and for paths in ``skip``.
@@ -527,7 +542,7 @@ class StageScene:
             out.append(done[source.path])
         return out
 
-    def raster_meshes(self, time: float, *, skip=()) -> list[RasterMesh]:
+    def raster_meshes(self, time: float, *, skip: Collection[str] = ()) -> list[RasterMesh]:
         """:class:`~usdanim.render.shade.RasterMesh` list at ``time``.
 
         Invisible meshes and those whose path is in ``skip`` are left out.

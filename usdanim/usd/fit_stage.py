@@ -1,6 +1,6 @@
 """The fitted stage: the character on its picture, and the complete fitting record.
 
-Layout (DESIGN.md, "USD output")::
+Layout (docs/DESIGN.md, "USD layout")::
 
     /Character              SkelRoot (kind component), the default prim; everything below
       Skeleton              joints in the template's order and names;
@@ -31,7 +31,7 @@ documents each attribute). What is not obvious from the schema:
 - ``usdanim:fit:placement`` is the world -> picture-pixel map of the fit, a
   row-vector matrix ``M`` with ``[x, y, z, 1] @ M = [u, v, z, 1]`` (u right,
   v down, working pixels): the template kept its metric size and place, the
-  camera absorbed the picture's scale (DESIGN.md), so the placement is the
+  camera absorbed the picture's scale (docs/DESIGN.md), so the placement is the
   camera's.
 - ``usdanim:fit:templateRestTransforms``: local transforms of the fitted
   character in the template's rest pose (template rest rotations, fitted bone
@@ -59,6 +59,7 @@ import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
 
 from usdanim import names
+from usdanim.camera import PictureCamera
 from usdanim.errors import InputError
 from usdanim.skeleton import Skeleton
 from usdanim.template.model import Material, Template
@@ -81,7 +82,7 @@ _BLUE = (0.15, 0.45, 1.0)
 _RED = (1.0, 0.1, 0.05)
 
 
-def placement_matrix(camera) -> np.ndarray:
+def placement_matrix(camera: PictureCamera) -> np.ndarray:
     """(4, 4) row-vector world -> working-pixel map of a :class:`PictureCamera` (z kept)."""
     s = camera.meters_per_pixel
     m = np.eye(4)
@@ -404,7 +405,8 @@ def _read_material(stage: Usd.Stage, mesh: Usd.Prim) -> Material:
             shader = UsdShade.Shader(child)
             diffuse = shader.GetInput("diffuseColor") if shader else None
             if diffuse and not diffuse.HasConnectedSource() and diffuse.Get() is not None:
-                colour = tuple(float(c) for c in diffuse.Get())
+                r, g, b = (float(c) for c in diffuse.Get())
+                colour = (r, g, b)
     return Material(name=name, diffuse_color=colour)
 
 

@@ -1,6 +1,6 @@
 """Writing and reading the picture side of a stage: camera, plate card, contour record.
 
-Layout (DESIGN.md, "USD output"), under the one root ``/Character`` (the default prim;
+Layout (docs/DESIGN.md, "USD layout"), under the one root ``/Character`` (the default prim;
 the SkelRoot of a fitted stage, an Xform in a cut-out stage)::
 
     /Character
@@ -204,9 +204,8 @@ def write_picture_record(
     """Author ``record`` on ``path`` (a Scope) with UsdanimPictureAPI applied, and
     draw its loops as guide BasisCurves under ``path/Contours``."""
     parts_tokens = [loop.part for loop in record.loops]
+    # unique prim names: the parts are unique (PictureRecord) and sanitize_name is reversible
     curve_names = {loop.part: names.sanitize_name(loop.part) for loop in record.loops}
-    if len(set(curve_names.values())) != len(curve_names):
-        raise InputError(f"part names {parts_tokens} collide as prim names; rename a part")
     mpu = _mpu(stage)
     cam = record.camera
     prim = stage.GetPrimAtPath(path)
@@ -221,6 +220,7 @@ def write_picture_record(
     ):
         if value:
             _attr(prim, name, t.Asset, Sdf.AssetPath(value))
+    assert record.original_size is not None  # PictureRecord.__post_init__ fills it in
     _attr(prim, names.ATTR_PICTURE_SIZE, t.Int2, Gf.Vec2i(*record.original_size))
     _attr(prim, names.ATTR_PICTURE_WORKING_SIZE, t.Int2, Gf.Vec2i(cam.width, cam.height))
     _attr(prim, names.ATTR_PICTURE_WORKING_SCALE, t.Double, float(record.working_scale))
@@ -265,7 +265,10 @@ def _get(prim: Usd.Prim, name: str, *, required: bool = True):
     value = attr.Get() if attr else None
     if value is None and required:
         raise InputError(
-            f"missing {name}; was this stage written by usdanim?", element=str(prim.GetPath())
+            f"missing {name}; was this stage written by usdanim? (re-run 'usdanim fit' "
+            "to write a complete picture record)",
+            path=prim.GetStage().GetRootLayer().identifier,
+            element=str(prim.GetPath()),
         )
     return value
 
@@ -334,7 +337,7 @@ def read_picture_record(stage: Usd.Stage, path: str | None = None) -> PictureRec
             ),
             kind=str(_get(prim, names.ATTR_PICTURE_KIND, required=False) or "photo"),
             method=str(_get(prim, names.ATTR_PICTURE_CUTOUT_METHOD, required=False) or "mask"),
-            rect=None if rect is None else tuple(int(v) for v in rect),
+            rect=None if rect is None else (int(rect[0]), int(rect[1]), int(rect[2]), int(rect[3])),
         )
     except ValueError as exc:
         raise InputError(f"bad picture record: {exc}", path=where, element=elem) from None

@@ -115,10 +115,9 @@ def define_character_mesh(
         raise ValueError("joint_indices and joint_weights must both be (V, K)")
     if len(tri) and (tri.min() < 0 or tri.max() >= n):
         raise ValueError("faces index points that do not exist")
-    if uv is not None:
-        uv_arr = np.ascontiguousarray(uv, dtype=np.float32)
-        if uv_indices is None and uv_arr.shape != (n, 2):
-            raise ValueError("per-vertex uv must be (V, 2)")
+    uv_arr = None if uv is None else np.ascontiguousarray(uv, dtype=np.float32)
+    if uv_arr is not None and uv_indices is None and uv_arr.shape != (n, 2):
+        raise ValueError("per-vertex uv must be (V, 2)")
 
     mesh = UsdGeom.Mesh.Define(stage, Sdf.Path(path))
     mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts))
@@ -132,7 +131,7 @@ def define_character_mesh(
     mesh.CreateNormalsAttr(Vt.Vec3fArray.FromNumpy(np.asarray(normals, np.float32)))
     mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
     api = UsdGeom.PrimvarsAPI(mesh)
-    if uv is not None:
+    if uv_arr is not None:
         interp = UsdGeom.Tokens.vertex if uv_indices is None else UsdGeom.Tokens.faceVarying
         st = api.CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, interp)
         values = np.asarray(uv_arr, np.float32)
@@ -299,15 +298,15 @@ def write_template_stage(template: Template, path: str | os.PathLike[str]) -> Pa
             src = material.texture
             suffix = Path(src.rstrip("]").replace("[", "/")).suffix.lower() or ".png"
             dst = target.parent / f"{target.stem}.{names[i]}{suffix}"
-            copies.append((material.texture_data or src, dst))
+            copies.append((material.texture_data or material.texture, dst))
             assets[i] = dst.name
     author_template(stage, template, texture_assets=assets)
     set_computed_extent(stage.GetPrimAtPath(CHARACTER_PATH))
-    for src, dst in copies:
-        if isinstance(src, bytes):
-            dst.write_bytes(src)
+    for data, dst in copies:
+        if isinstance(data, bytes):
+            dst.write_bytes(data)
         else:
-            _copy_asset(src, dst)
+            _copy_asset(data, dst)
     try:
         return save_stage(stage, target)
     finally:
