@@ -46,6 +46,7 @@ from usdanim.fit.skeleton_fit import (
     apply_binding,
     bind_joints,
     obey_joints,
+    settle_free_joints,
 )
 from usdanim.fit.skin import keep_orientation, prepare_skin_fit
 from usdanim.fit.thickness import (
@@ -502,7 +503,13 @@ def fit_template(
         new_wp = round_head(new_wp, head_w, wp)
 
     bind = np.array(template.bind_world, dtype=np.float64)
-    if opts.align_frames:
+    if exact and opts.obey_joints and opts.align_frames:  # no pose where none was drawn
+        names = list(template.skeleton.names)
+        drawn = {names.index(n) for n in exact if n in names}
+        new_joints, bind[:, :3, :3] = settle_free_joints(
+            bind, joints, new_joints, parents, template.skeleton.rest_local, drawn
+        )
+    elif opts.align_frames:
         bind[:, :3, :3] = align_frames(bind, joints, new_joints, parents)
     bind[:, 3, :3] = new_joints
     anchor_px = camera.world_to_pixel(points_at(c_world, arcs))

@@ -51,6 +51,7 @@ __all__ = [
     "apply_binding",
     "obey_joints",
     "align_frames",
+    "settle_free_joints",
 ]
 
 
@@ -328,3 +329,176 @@ def align_frames(
         if not done[j] and par[j] >= 0:
             turn[j] = turn[par[j]]
     return w[:, :3, :3] @ turn
+
+
+def _parents_first(parents: np.ndarray) -> list[int]:
+    order: list[int] = []
+    seen = np.zeros(len(parents), dtype=bool)
+    for j in range(len(parents)):
+        chain = []
+        while j >= 0 and not seen[j]:
+            chain.append(j)
+            j = int(parents[j])
+        for k in reversed(chain):
+            seen[k] = True
+            order.append(k)
+    return order
+
+
+def settle_free_joints(
+    bind_world: np.ndarray,
+    before: np.ndarray,
+    after: np.ndarray,
+    parents: np.ndarray,
+    rest_local: np.ndarray,
+    given: set[int],
+    *,
+    collapse: float = 0.25,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Joints and bind rotations of a fit to given 2D joints, with no pose where none was drawn.
+
+    ``bind_world`` (J, 4, 4) holds the posed template's transforms (step 2),
+    ``before``/``after`` (J, 3) the joints before and after steps 5-7,
+    ``rest_local`` the template's rest local transforms, ``given`` the indices
+    of the given joints. Returns the (J, 3) joints and the (J, 3, 3) bind
+    rotations (row-vector convention) replacing :func:`align_frames`'.
+
+    Retargeting aims each fitted bone like the source's and skinning turns a
+    joint's vertices by ``inverse(bind) @ pose``, so any turn the fit gives a
+    joint in the bind pose is played back, against its neighbours, in every
+    frame. For the given joints that turn is the drawing's pose. For the others
+    the barycentric transfer (4.3) and the per-bone depth ratios (4.4) made
+    turns nobody drew: a clavicle aimed from the base of the neck down to an
+    arm drawn half-way down a cone-shaped body (72 degrees), a neck whose drawn
+    length is zero pointing along the view axis (84 degrees), a foot turned by
+    wherever its toe landed (18 degrees). Here:
+
+    - **No drawn bone, no pose**: a joint whose bones lead to no given joint
+      (toes, fingers; the hand, foot and head then have no bone to aim)
+      keeps its template rest rotation relative to its parent, and the joints
+      below the last given one are carried rigidly by it, their offsets
+      scaled by that given joint's bone stretch (clipped to 0.5-2).
+    - **Side branches translate**: a joint that is not given and branches
+      off its parent's chain (a clavicle off the spine, whose chain goes on
+      to the neck) keeps its rest rotation; it moves along its template bone
+      direction, through its given child, to the distance its fitted bone
+      has along that direction (clipped to 0.25-2 template lengths).
+    - **Collapsed chains collapse**: joints between two given joints whose
+      drawn distance is under ``collapse`` of the template's (a neckless
+      figure's ``Neck1`` between ``Neck`` and ``Head``) sit on the upper given
+      joint, the lower takes its depth: zero-length bones, which retargeting
+      looks through.
+    - **No bone leans out of the picture more than the template's**: a bone's
+      depth difference is at most its template slope times its drawn length.
+
+    Zero-length helpers (``LHipJoint`` on ``Hips``) stay on their parents.
+    Measured on the evaluation family (tools/eval_fit.py; BENCHMARKS.md).
+    """
+    par = np.asarray(parents, dtype=np.int64)
+    n = len(par)
+    pose = np.asarray(bind_world, dtype=np.float64)
+    b = np.asarray(before, dtype=np.float64)
+    p_out = np.array(after, dtype=np.float64)
+    rl = np.asarray(rest_local, dtype=np.float64)
+    off = rl[:, 3, :3]
+    from usdanim.skeleton import local_to_world
+
+    tpos = local_to_world(rl, par)[:, 3, :3]
+    size = float(np.ptp(tpos, axis=0).max()) or 1.0
+    tiny = 1e-6 * size
+    order = _parents_first(par)
+    kids = [[int(c) for c in np.flatnonzero(par == j)] for j in range(n)]
+    helper = np.array([par[j] >= 0 and np.linalg.norm(off[j]) <= tiny for j in range(n)])
+    below_given = np.zeros(n, dtype=bool)
+    for j in reversed(order):
+        if par[j] >= 0 and (below_given[j] or j in given):
+            below_given[par[j]] = True
+    # the child continuing each branching joint's chain (as retargeting picks a bone)
+    cont = np.full(n, -1)
+    for j in range(n):
+        ks = [c for c in kids[j] if np.linalg.norm(off[c]) > tiny]
+        if len(ks) >= 2 and par[j] >= 0 and np.linalg.norm(off[j]) > tiny:
+            inc = off[j] / np.linalg.norm(off[j])
+            cont[j] = max(ks, key=lambda c: float(np.dot(off[c], inc) / np.linalg.norm(off[c])))
+    mode = np.zeros(n, dtype=np.int8)  # 0 drawn/determined, 1 free subtree, 2 side branch
+    for j in range(n):
+        if par[j] < 0 or helper[j] or j in given:
+            continue
+        if not below_given[j]:
+            mode[j] = 1
+        elif cont[par[j]] >= 0 and cont[par[j]] != j and len(kids[j]) == 1:
+            mode[j] = 2
+
+    for g in sorted(given):  # collapsed chains between two given joints
+        chain, a = [], int(par[g])
+        while a >= 0 and a not in given and len(kids[a]) == 1 and not helper[a]:
+            chain.append(a)
+            a = int(par[a])
+        if a < 0 or a not in given or not chain:
+            continue
+        drawn = np.linalg.norm(p_out[g, :2] - p_out[a, :2])
+        if drawn < collapse * np.linalg.norm(b[g, :2] - b[a, :2]):
+            p_out[chain] = p_out[a]
+            p_out[g, 2] = p_out[a, 2]
+    for c in order:  # slopes out of the picture plane
+        j = int(par[c])
+        if j < 0 or mode[c]:
+            continue
+        t = b[c] - b[j]
+        lt = float(np.linalg.norm(t[:2]))
+        if lt < max(0.5 * float(np.linalg.norm(t)), tiny):
+            continue
+        lim = abs(t[2]) / lt * float(np.linalg.norm(p_out[c, :2] - p_out[j, :2]))
+        dz = p_out[c, 2] - p_out[j, 2]
+        if abs(dz) > lim:
+            p_out[c, 2] = p_out[j, 2] + np.sign(dz) * lim
+
+    def stretch(g: int) -> float:
+        while par[g] >= 0 and helper[g]:
+            g = int(par[g])
+        p = int(par[g])
+        if p < 0 or np.linalg.norm(off[g]) <= tiny:
+            return 1.0
+        return float(np.clip(np.linalg.norm(p_out[g] - p_out[p]) / np.linalg.norm(off[g]), 0.5, 2))
+
+    rot = np.tile(np.eye(3), (n, 1, 1))
+    scale = np.ones(n)
+    for j in order:
+        p = int(par[j])
+        rest_turn = rl[j, :3, :3] @ rot[p] if p >= 0 else pose[j, :3, :3]
+        drawn = [
+            c
+            for c in kids[j]
+            if mode[c] == 0
+            and np.linalg.norm(b[c] - b[j]) > tiny
+            and np.linalg.norm(p_out[c] - p_out[j]) > tiny
+        ]
+        if mode[j]:
+            rot[j] = rest_turn
+        elif len(drawn) == 1:
+            c = drawn[0]
+            rot[j] = pose[j, :3, :3] @ _rotation_between(b[c] - b[j], p_out[c] - p_out[j])
+        elif len(drawn) > 1:
+            u, v = b[drawn] - b[j], p_out[drawn] - p_out[j]
+            h = u.T @ (v / np.linalg.norm(v, axis=1)[:, None])
+            uu, _, vt = np.linalg.svd(h)
+            d = np.sign(np.linalg.det(uu @ vt))
+            rot[j] = pose[j, :3, :3] @ (uu @ np.diag([1.0, 1.0, d]) @ vt)
+        elif p >= 0 and (not kids[j] or any(mode[c] == 1 for c in kids[j])):
+            rot[j] = rest_turn  # no drawn bone (a hand, a foot, the head): no pose
+        elif p >= 0:  # children on it: turn with the parent, as align_frames does
+            rot[j] = pose[j, :3, :3] @ np.linalg.inv(pose[p, :3, :3]) @ rot[p]
+        else:
+            rot[j] = pose[j, :3, :3]
+        for c in kids[j]:
+            if mode[c] == 1:
+                scale[c] = scale[j] if mode[j] == 1 else stretch(j)
+                p_out[c] = p_out[j] + (off[c] @ rot[j]) * scale[c]
+            elif mode[c] == 2:
+                g = kids[c][0]
+                d = off[g] @ (rl[c, :3, :3] @ rot[j])
+                length = float(np.linalg.norm(d))
+                d = d / length
+                along = float(np.clip(np.dot(p_out[g] - p_out[c], d), 0.25 * length, 2 * length))
+                p_out[c] = p_out[g] - d * along
+    return p_out, rot
