@@ -16,7 +16,7 @@ from fit_family import family_case, quadruped_case
 
 from usdanim.fit.pose2d import stretch_bones
 from usdanim.fit.quality import count_legs, edge_stretch, fit_distortion, gate, mesh_edges
-from usdanim.fit.skeleton_fit import obey_joints
+from usdanim.fit.skeleton_fit import obey_joints, settle_free_joints
 
 # -- measures on analytic cases ------------------------------------------------------------
 
@@ -50,6 +50,30 @@ def test_obey_joints_places_given_joints_and_interpolates_along_the_chain():
     assert np.allclose(out[0], [0, 1]) and np.allclose(out[2], [2, 3])
     assert np.allclose(out[1], [1, 2])  # halfway between corrections (0, 1) and (0, 3)
     assert np.allclose(out[3], [3, 3]) and np.allclose(out[4], [3, 2])  # follow joint 2
+
+
+def test_settle_free_joints_poses_no_joint_the_drawing_did_not():
+    # hips 0 -> chest 1 -> neck 2 -> neck1 6 -> head 7; chest -> clavicle 3 -> arm 4 -> hand 5
+    parents = np.array([-1, 0, 1, 1, 3, 4, 2, 6])
+    rest = np.array([[0, 0, 0], [0, 1, 0], [0, 2, 0], [0.1, 1.9, 0], [0.4, 1.9, 0],
+                     [0.7, 1.9, 0], [0, 2.1, 0], [0, 2.2, 0]], float)  # fmt: skip
+    local = np.tile(np.eye(4), (8, 1, 1))
+    local[:, 3, :3] = rest - np.where(parents[:, None] >= 0, rest[parents], 0)
+    world = np.tile(np.eye(4), (8, 1, 1))
+    world[:, 3, :3] = rest
+    after = rest.copy()
+    after[1] = [0.0, 1.0, 0.1]  # the chest leans out of the picture: its bone had no slope
+    after[4] = [0.4, 1.2, 0]  # the arm drawn 0.7 lower; the clavicle stayed at the neck
+    after[5] = [0.6, 1.0, 0.05]  # wherever the hand's barycentric transfer put it
+    after[6], after[7] = [0.001, 2.0, 0.03], [0, 2.0, 0.05]  # no neck drawn: head on neck
+    given = {0, 2, 4, 7}
+    joints, rot = settle_free_joints(world, rest, after, parents, local, given)
+    assert np.allclose(joints[list(given), :2], after[list(given), :2])  # given x, y kept
+    assert np.isclose(joints[1, 2], 0.0)  # no slope out of the picture plane
+    assert np.allclose(joints[3], [0.1, 1.2, 0])  # the clavicle moved down, not turned
+    assert np.allclose(rot[3], np.eye(3)) and np.allclose(rot[4], np.eye(3))
+    assert np.allclose(joints[5], [0.7, 1.2, 0])  # the hand carried rigidly by the arm
+    assert np.allclose(joints[6], joints[2]) and np.allclose(joints[7], [0, 2.0, 0])
 
 
 def test_stretch_bones_puts_the_child_on_its_target():
@@ -223,3 +247,59 @@ def test_family_subset_meets_the_iou_and_joint_bars():
     good = [i >= 0.95 and j <= 1.0 for _, i, j, _ in rows]
     assert sum(good) >= 5
     assert all(r is None for *_, r in rows)  # no humanoid is refused
+
+
+# -- stretch under the three captures of the stretch bar ---------------------------------------
+
+_CAPTURES = ("cmu_12_01_walk.bvh", "ad_fair1_dab.bvh", "bandai1_bow_masculinity_001.bvh")
+
+
+def _captures(shared_data, every: int = 10):
+    from usdanim.bvh import read_bvh
+    from usdanim.skeleton import Motion
+
+    out = []
+    for name in _CAPTURES:
+        m = read_bvh(shared_data / "bvh" / name).to_motion()
+        out.append(Motion(m.skeleton, m.rotations[::every], m.translations[::every],
+                          m.frame_time * every))  # fmt: skip
+    return out
+
+
+def test_builtin_template_itself_tears_little_under_the_captures(shared_data):
+    """The unfitted built-in template (bind = rest) under the three captures, every 10th
+    frame: 0.48 %, 0.50 %, 0.24 % of its edges torn in the worst frame - the floor every
+    fit starts from (its pelvis belongs to the three helpers on Hips, which the walk turns
+    21 degrees apart; weighing them for Hips gives 0.36 %, 0.44 %, 0.21 % but moves the
+    pose step's hips and costs two family cases their IoU: BENCHMARKS.md)."""
+    from usdanim.fit.quality import motion_stretch
+    from usdanim.fit.run import builtin
+
+    tpl = builtin()
+    edges = mesh_edges(tpl.faces)
+    worst = [float(motion_stretch(tpl, tpl.skeleton.rest_local, m, edges).max())
+             for m in _captures(shared_data)]  # fmt: skip
+    print("\nbuilt-in template, worst frame: " + ", ".join(f"{w:.3%}" for w in worst))
+    assert worst[0] <= 0.0052 and worst[1] <= 0.0054 and worst[2] <= 0.0026
+
+
+@pytest.mark.parametrize(("k", "bar"), [(4, 0.0080), (19, 0.0082)])
+def test_family_fit_tears_little_under_the_captures(shared_data, k, bar):
+    """Worst-frame torn-edge share over the three captures (every 10th frame) of two family
+    fits with their given joints: family004 (a neckless cone, arms out of its middle)
+    0.73 % (2.60 % before settle_free_joints: the clavicles aimed down the cone and the
+    zero-length neck along the view axis turned 72-90 degrees in every frame), family019
+    (a box) 0.75 %. The issue's bar is 0.6 %: not met (BENCHMARKS.md)."""
+    from fit_family import fit_case
+
+    from usdanim.fit.quality import fitted_template, motion_stretch
+    from usdanim.fit.run import builtin
+
+    case = family_case(k)
+    ch = fit_case(builtin(), case.mask, case.joints, "template")
+    fitted = fitted_template(ch, weights=ch.weights)
+    edges = mesh_edges(fitted.faces)
+    worst = [float(motion_stretch(fitted, ch.rest_transforms, m, edges).max())
+             for m in _captures(shared_data)]  # fmt: skip
+    print(f"\n{case.name} {case.params}: worst frame " + ", ".join(f"{w:.3%}" for w in worst))
+    assert max(worst) <= bar

@@ -96,13 +96,7 @@ def test_every_vertex_weighted_and_nearest_bone_dominates(template):
     p = template.points[:, None]
     t = np.clip(((p - a) * ab).sum(-1) / (ab * ab).sum(-1), 0, 1)
     dist = np.linalg.norm(p - (a + t[..., None] * ab), axis=-1)
-    # the bones of the helpers sitting on Hips (LHipJoint, RHipJoint, LowerBack) weigh for Hips
-    owner = np.arange(template.skeleton.n_joints)
-    pos = template.joint_positions()
-    for j, par in enumerate(template.skeleton.parents):
-        if par >= 0 and np.allclose(pos[j], pos[par]):
-            owner[j] = owner[par]
-    nearest = owner[b.joint[np.argmin(dist, axis=1)]]
+    nearest = b.joint[np.argmin(dist, axis=1)]
     agreement = float(np.mean(nearest == template.joint_indices[:, 0]))
     print(f"strongest bone == nearest bone for {100 * agreement:.1f} % of vertices")
     assert agreement >= 0.95

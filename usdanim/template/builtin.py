@@ -4,8 +4,7 @@ No downloaded asset: the skin is the zero level set of a smooth union of
 capsules, cones, ellipsoids and rounded boxes placed around the bones,
 triangulated by marching tetrahedra, cleaned up and resampled with pymeshlab
 to the requested vertex count, then skinned with bone-heat weights
-(:mod:`usdanim.template.weights`; the bones of the helpers on ``Hips`` weigh
-for ``Hips``).
+(:mod:`usdanim.template.weights`).
 
 Rest pose (documented, and equal to the bind pose): a **T pose**. Metres,
 y up, facing +z, the character's left on +x; the soles touch y = 0, the top
@@ -25,7 +24,6 @@ other joint has a bone.
 from __future__ import annotations
 
 import logging
-from dataclasses import replace
 
 import numpy as np
 
@@ -294,30 +292,8 @@ def builtin_template(vertices: int = DEFAULT_VERTICES) -> Template:
         joint_weights=np.ones((len(points), 1)),
         bone_tails=tips,
     )
-    segs = bones(bare)
-    segs = replace(segs, joint=_helper_owner(skeleton)[segs.joint])
-    idx, wts = heat_weights(points, faces, segs, n_joints=skeleton.n_joints)
+    idx, wts = heat_weights(points, faces, bones(bare), n_joints=skeleton.n_joints)
     return assemble_builtin(points, faces, idx, wts)
-
-
-def _helper_owner(skeleton: Skeleton) -> np.ndarray:
-    """(J,) each joint, or for a helper sitting on its parent (``LHipJoint``, ``RHipJoint``,
-    ``LowerBack`` on ``Hips``) the first ancestor it does not sit on.
-
-    The helpers' bones (hips -> thigh tops, hips -> spine) are weighted to ``Hips``:
-    ``Hips`` itself has no bone (all its children sit on it), so bone heat gave
-    the pelvis to three helpers that motions turn apart (a CMU walk turns
-    ``LHipJoint`` and ``RHipJoint`` 21 degrees each way from ``Hips``, a dab
-    ``LowerBack`` up to 21 degrees) and the pelvis tore between them. Unfitted
-    under the three captures of the stretch bar: 0.48 / 0.50 / 0.24 % of the
-    edges torn in the worst frame before, 0.36 / 0.44 / 0.21 % after.
-    """
-    pos = skeleton.rest_world()[:, 3, :3]
-    out = np.arange(skeleton.n_joints)
-    for j, p in enumerate(skeleton.parents):
-        if p >= 0 and np.linalg.norm(pos[j] - pos[p]) <= 1e-9:
-            out[j] = out[p]
-    return out
 
 
 def assemble_builtin(
