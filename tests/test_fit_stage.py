@@ -99,7 +99,9 @@ def test_openusd_skins_the_body_to_the_fitted_points(case, stage):
     skinned = np.array(points, dtype=np.float64)
     np.testing.assert_allclose(skinned, character.result.points, atol=1e-5)
     idx = np.array(skinning.GetJointIndicesPrimvar().Get()).reshape(character.template.n_points, -1)
-    np.testing.assert_array_equal(idx, character.template.joint_indices)
+    # the template's weights, helpers' merged onto the joint they sit on (fit.rebind.merge_helpers)
+    want = character.template.joint_indices if character.weights is None else character.weights[0]
+    np.testing.assert_array_equal(idx, want)
 
 
 def test_the_camera_sees_the_character_on_its_picture_pixel_for_pixel(case, stage):

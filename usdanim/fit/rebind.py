@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["WEIGHTS", "fitted_tails", "fitted_weights", "helper_owner"]
+__all__ = ["WEIGHTS", "fitted_tails", "fitted_weights", "helper_owner", "merge_helpers"]
 
 #: The ``--weights`` choices of ``usdanim fit``.
 WEIGHTS = ("fitted", "template")
@@ -99,3 +99,30 @@ def helper_owner(joints: np.ndarray, parents: np.ndarray) -> np.ndarray:
         if p >= 0 and np.linalg.norm(j3[j] - j3[p]) <= 1e-6 * size:
             out[j] = out[p]
     return out
+
+
+def merge_helpers(character) -> tuple[np.ndarray, np.ndarray] | None:
+    """The template's weights with each zero-length helper's weight moved to the joint it
+    sits on (:func:`helper_owner`), or None when the template has no weighted helper.
+
+    The built-in template's ``Hips`` has no bone of its own (``LHipJoint``,
+    ``RHipJoint`` and ``LowerBack`` sit on it), so bone heat gave the pelvis to
+    the helpers, which retargeting turns apart (21 degrees each way under
+    the CMU walk): the pelvis tore. Merged after the fit (so the pose step, which
+    turns the helpers to the drawn thigh tops, still carries the pelvis with
+    them), the pelvis is rigid with ``Hips``. Measured on the family with
+    tools/eval_fit.py (BENCHMARKS.md).
+    """
+    from usdanim.template.weights import limit_influences
+
+    r = character.result
+    t = character.template
+    idx = np.asarray(t.joint_indices, dtype=np.int64)
+    w = np.asarray(t.joint_weights, dtype=np.float64)
+    owner = helper_owner(r.joints, t.skeleton.parents)
+    moved = owner[idx] != idx
+    if not np.any(moved & (w > 0)):
+        return None
+    dense = np.zeros((len(idx), t.skeleton.n_joints))
+    np.add.at(dense, (np.repeat(np.arange(len(idx)), idx.shape[1]), owner[idx].ravel()), w.ravel())
+    return limit_influences(dense, idx.shape[1])

@@ -522,7 +522,7 @@ def finish_fit(character: FittedCharacter, template: Template, joints2d=None, *,
     from dataclasses import replace
 
     from usdanim.fit.quality import count_legs, gate, measure_quality
-    from usdanim.fit.rebind import WEIGHTS, fitted_weights
+    from usdanim.fit.rebind import WEIGHTS, fitted_weights, merge_helpers
 
     if weights not in WEIGHTS:
         raise ValueError(f"weights must be one of {WEIGHTS}, got {weights!r}")
@@ -531,6 +531,8 @@ def finish_fit(character: FittedCharacter, template: Template, joints2d=None, *,
                             weights_source="fitted")  # fmt: skip
         if clock is not None:
             clock.lap("weights on the fitted shape")
+    else:  # h11a: the template's, the helpers' weight on the joint they sit on
+        character = replace(character, weights=merge_helpers(character))
     if quality:
         q = measure_quality(character, character.mask, joints2d)
         reason = gate(q, n_legs=count_legs(character.mask))
