@@ -283,13 +283,13 @@ def test_builtin_template_itself_tears_little_under_the_captures(shared_data):
     assert worst[0] <= 0.0052 and worst[1] <= 0.0054 and worst[2] <= 0.0026
 
 
-@pytest.mark.parametrize(("k", "bar"), [(4, 0.0080), (19, 0.0082)])
+@pytest.mark.parametrize(("k", "bar"), [(4, 0.0076), (19, 0.0080)])
 def test_family_fit_tears_little_under_the_captures(shared_data, k, bar):
     """Worst-frame torn-edge share over the three captures (every 10th frame) of two family
     fits with their given joints: family004 (a neckless cone, arms out of its middle)
-    0.73 % (2.60 % before settle_free_joints: the clavicles aimed down the cone and the
+    0.69 % (2.60 % before settle_free_joints: the clavicles aimed down the cone and the
     zero-length neck along the view axis turned 72-90 degrees in every frame), family019
-    (a box) 0.75 %. The issue's bar is 0.6 %: not met (BENCHMARKS.md)."""
+    (a box) 0.73 %. The issue's bar is 0.6 %: not met (BENCHMARKS.md)."""
     from fit_family import fit_case
 
     from usdanim.fit.quality import fitted_template, motion_stretch
