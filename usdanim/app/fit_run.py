@@ -399,7 +399,7 @@ def finish_fit(character: FittedCharacter, template: Template, joints2d=None, *,
     """
     from dataclasses import replace
 
-    from usdanim.fit.rebind import WEIGHTS, fitted_weights
+    from usdanim.fit.rebind import WEIGHTS, fitted_weights, merge_helpers
 
     if weights not in WEIGHTS:
         raise ValueError(f"weights must be one of {WEIGHTS}, got {weights!r}")
@@ -408,6 +408,8 @@ def finish_fit(character: FittedCharacter, template: Template, joints2d=None, *,
                             weights_source="fitted")  # fmt: skip
         if clock is not None:
             clock.lap("weights on the fitted shape")
+    else:  # the template's, with the helpers' weight on the joint they sit on
+        character = replace(character, weights=merge_helpers(character))
     if quality:
         character = judge(character, joints2d)
         if clock is not None:
