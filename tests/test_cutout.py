@@ -12,6 +12,7 @@ from usdanim.image.cutout import (
     check_rect,
     classify_kind,
     cut_out,
+    grabcut,
     grow_rect,
     parse_rect,
 )
@@ -102,6 +103,40 @@ def test_scribbles_steer_grabcut():
     fg = np.zeros_like(s.mask)
     fg[5:15, 5:15] = True  # a piece of the sky said to be foreground stays foreground
     assert cut_out(s.image, rect=rect, fg=fg).mask[5:15, 5:15].all()
+
+
+@pytest.mark.parametrize(
+    "params",
+    [
+        SampleParams(width=640, height=960),  # IoU full size 0.9972, working size 0.9972
+        SampleParams(
+            width=640,
+            height=960,
+            noise=0.04,
+            seed=3,
+            arm_angle=(-20.0, 60.0),
+            elbow_bend=(50.0, 10.0),
+            girth=1.4,
+        ),  # IoU full size 0.9977, working size 0.9980
+    ],
+    ids=["default", "noisy-stout"],
+)
+def test_grabcut_working_size_keeps_the_full_size_cut(params):
+    """A 0.6 MP photo is cut at the 0.25 MP working size (GRABCUT_WORK_PIXELS) and
+    re-decided along the edge at full size: against the exact mask, within 0.01 of
+    GrabCut at full size, and the scribbles still hold at full resolution."""
+    s = render_sample(params)
+    size = (params.width, params.height)
+    rect = check_rect(grow_rect(_bbox(s.mask), 0.05, size), size)
+    full = grabcut(s.image, rect, work_pixels=None)
+    bg = np.zeros_like(s.mask)
+    bg[: int(s.joints["Neck"][1])] = True
+    working = grabcut(s.image, rect)
+    steered = grabcut(s.image, rect, bg=bg)
+    iou_full, iou_working = _iou(full, s.mask), _iou(working, s.mask)
+    print(f"{params.seed}: full size IoU {iou_full:.4f}, working size {iou_working:.4f}")
+    assert iou_working >= 0.99 and iou_working >= iou_full - 0.01
+    assert not steered[bg].any()  # a full-resolution scribble is obeyed pixel for pixel
 
 
 def test_automatic_guess_is_reported_as_a_guess():

@@ -59,6 +59,13 @@ log = logging.getLogger(__name__)
 
 KINDS = ("auto", "drawing", "photo")
 _GRABCUT_ITERATIONS = 5
+#: Pixels above which GrabCut runs at a working size (see :func:`grabcut`). Chosen on 12
+#: generated 816x1224 photos with exact masks (random pose, girth, head size, background
+#: colours and grain; load average ~8): at full size GrabCut reached IoU >= 0.98 on 6 of 12
+#: (median 0.63: where figure and ground colours overlap it takes the ground), at 0.25 MP
+#: on 9 of 12 (median 0.994); where both succeed, 0.25 MP loses 0.001-0.007 of IoU; the
+#: median time fell from 31 s to 2.6 s. The test keeps two such cases within 0.01.
+GRABCUT_WORK_PIXELS: float | None = 0.25e6
 _INK_BLOCK = 0.05  # adaptive-threshold window, fraction of the longer side
 _INK_OFFSET = 8  # grey levels darker than the local mean that count as ink
 _CLOSE = 0.03  # gap closing between strokes, fraction of the longer side
@@ -257,19 +264,22 @@ def drawing_mask(
     return region
 
 
-def refine_edges(rgb: np.ndarray, mask: np.ndarray, *, radius: int = 3) -> np.ndarray:
+def refine_edges(
+    rgb: np.ndarray, mask: np.ndarray, *, radius: int = 3, width: int = 1
+) -> np.ndarray:
     """Re-decide the pixels along the mask's boundary by colour.
 
-    For each boundary pixel, F and B are the mean colours of the confident
-    foreground and background pixels (one pixel away from the boundary)
-    within ``radius``; the pixel is foreground when its colour's projection on
-    the segment B -> F is past the middle (an alpha of at least 0.5).
+    For each pixel within ``width`` pixels of the boundary, F and B are the
+    mean colours of the confident foreground and background pixels (``width``
+    pixels away from the boundary) within ``radius``; the pixel is foreground
+    when its colour's projection on the segment B -> F is past the middle (an
+    alpha of at least 0.5).
     """
     import cv2
 
     img = np.asarray(rgb, dtype=np.float32)
     m = mask.astype(np.uint8)
-    k = np.ones((3, 3), np.uint8)
+    k = np.ones((2 * width + 1, 2 * width + 1), np.uint8)
     fg_core = cv2.erode(m, k) > 0
     bg_core = cv2.erode(1 - m, k) > 0
     band = (cv2.dilate(m, k) > 0) & ~fg_core
@@ -298,6 +308,7 @@ def grabcut(
     fg: np.ndarray | None = None,
     bg: np.ndarray | None = None,
     iterations: int = _GRABCUT_ITERATIONS,
+    work_pixels: float | None = GRABCUT_WORK_PIXELS,
 ) -> np.ndarray:
     """OpenCV GrabCut from a rectangle (and optional scribbles), edges refined.
 
@@ -306,10 +317,19 @@ def grabcut(
     picture's borders, the picture is padded by replicating its border, so
     GrabCut always has background to learn from. Seeded (cv2.setRNGSeed) for
     deterministic output.
+
+    A picture of more than ``work_pixels`` pixels (None: never) is cut at that
+    working size (OpenCV's graph cut costs seconds per megapixel and iteration)
+    and the result is brought back to full size, where the band the scale-down
+    left uncertain (one working pixel either side of the edge) is re-decided by
+    colour (:func:`refine_edges`).
     """
     import cv2
 
     h, w = rgb.shape[:2]
+    scale = 1.0 if work_pixels is None else min(1.0, float(np.sqrt(work_pixels / (h * w))))
+    if scale < 1.0:
+        return _grabcut_scaled(rgb, rect, fg, bg, iterations, scale)
     x, y, rw, rh = rect
     touches = x <= 0 or y <= 0 or x + rw >= w or y + rh >= h
     pad = max(4, int(0.02 * max(h, w))) if touches else 0
@@ -332,6 +352,40 @@ def grabcut(
         raise InputError(f"GrabCut failed ({str(exc).strip().splitlines()[-1]})") from None
     cut = np.isin(labels, (cv2.GC_FGD, cv2.GC_PR_FGD))[pad : pad + h, pad : pad + w]
     refined = refine_edges(rgb, cut)
+    if fg is not None:
+        refined |= fg
+    if bg is not None:
+        refined &= ~bg
+    return refined
+
+
+def _grabcut_scaled(rgb, rect, fg, bg, iterations, scale) -> np.ndarray:
+    """:func:`grabcut` at ``scale`` (< 1) of the picture, then back to full size."""
+    import cv2
+
+    h, w = rgb.shape[:2]
+    sw, sh = max(1, round(w * scale)), max(1, round(h * scale))
+    sx, sy = sw / w, sh / h
+    small = cv2.resize(np.asarray(rgb, dtype=np.float32), (sw, sh), interpolation=cv2.INTER_AREA)
+    x, y, rw, rh = rect
+    x0, y0 = int(np.floor(x * sx)), int(np.floor(y * sy))
+    x1, y1 = min(sw, int(np.ceil((x + rw) * sx))), min(sh, int(np.ceil((y + rh) * sy)))
+    small_rect = (x0, y0, max(1, x1 - x0), max(1, y1 - y0))
+
+    def shrink(marks):  # a scribble pixel of the picture marks its working pixel
+        if marks is None:
+            return None
+        return cv2.resize(marks.astype(np.uint8), (sw, sh), interpolation=cv2.INTER_AREA) > 0
+
+    cut = grabcut(small, small_rect, fg=shrink(fg), bg=shrink(bg), iterations=iterations,
+                  work_pixels=None)  # fmt: skip
+    up = cv2.resize(cut.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR) >= 0.5
+    up[:y, :] = False  # outside the rectangle is background, as at full size
+    up[y + rh :, :] = False
+    up[:, :x] = False
+    up[:, x + rw :] = False
+    reach = int(np.ceil(1.0 / scale))
+    refined = refine_edges(rgb, up, radius=2 * reach + 1, width=reach)
     if fg is not None:
         refined |= fg
     if bg is not None:
