@@ -314,7 +314,7 @@ def keep_orientation(
     counts 10 times a free vertex's: a sliver whose free vertex sits on a
     handle is repaired by a 1e-3 px move of the handle, not a 7 px move of the
     free vertex); the first whose nearest position keeping *all* its triangles
-    at their goals (a 2D convex problem, :func:`_nearest_keeping`) is within
+    at their goals (a 2D convex problem, :func:`_nearest_keeping_many`) is within
     ``max_step`` (``handle_step`` for a handle) moves there. Only triangles
     within one ring of a handle are repaired (farther ones are folds of a hard
     fit, not slivers; trying them cost 0.5 s at 20k vertices for nothing), a
@@ -356,14 +356,14 @@ def keep_orientation(
     is_handle[np.asarray(handles, dtype=np.int64)] = True
     active = sign != 0
     tries = np.zeros(len(f), dtype=np.int64)
-    order = np.argsort(f.ravel(), kind="stable")  # vertex -> its triangles (CSR)
-    start = np.searchsorted(f.ravel()[order], np.arange(len(xy) + 1))
+    rings = _vertex_rings(f, len(xy))
     # The solve's flips are edge-on slivers at the silhouette; triangles one ring or more
     # away from it that are low are folds of a hard fit, which no local move repairs.
     near_handle = np.zeros(len(f), dtype=bool)
     ring = np.zeros(len(xy), dtype=bool)
     ring[f[is_handle[f].any(axis=1)]] = True
     near_handle[ring[f].any(axis=1)] = True
+    limit_of = np.where(is_handle, handle_step, max_step)
     touched = np.ones(len(xy), dtype=bool)  # vertices near a move of the last round
     for _ in range(rounds):
         low = np.flatnonzero(active & (sign * _signed_areas_2d(xy, f) < 0.5 * goal))
@@ -375,33 +375,7 @@ def keep_orientation(
         low = low[(tries[low] == 0) | touched[f[low]].any(axis=1)]
         tries[low] += 1
         before = xy.copy()
-        for t in low:  # few triangles: a plain loop, each sees the previous moves
-            tri = f[t]
-            p = xy[tri]
-            edges = p[[2, 0, 1]] - p[[1, 2, 0]]  # edge opposite vertex k: p[k+1] -> p[k+2]
-            length2 = np.sum(edges**2, axis=1)
-            if not np.any(length2 > 0):
-                continue
-            # a move of vertex k alone is 2 deficit / |e_k|; a handle's counts more.
-            # The cheapest vertex whose nearest good position is within its step moves.
-            cost = np.where(is_handle[tri], _HANDLE_COST, 1.0) / np.sqrt(length2 + 1e-300)
-            # Moving vertex k alone by less than 2 deficit / |e_k| cannot reach the goal,
-            # so vertices whose step limit is shorter are skipped without solving.
-            u, w = p[1] - p[0], p[2] - p[0]
-            area = 0.5 * float(u[0] * w[1] - u[1] * w[0])
-            deficit = goal[t] - sign[t] * area
-            limits = np.where(is_handle[tri], handle_step, max_step)
-            reachable = 2.0 * deficit / np.sqrt(length2 + 1e-300) <= limits
-            for k in np.argsort(cost, kind="stable"):
-                if not reachable[k]:
-                    continue
-                v = int(tri[k])
-                new = _nearest_keeping(xy, f, v, order[start[v] : start[v + 1]] // 3, sign,
-                                       goal, active)  # fmt: skip
-                limit = handle_step if is_handle[v] else max_step
-                if new is not None and np.linalg.norm(new - xy[v]) <= limit:
-                    xy[v] = new
-                    break
+        _repair_round(xy, f, low, sign, goal, active, is_handle, limit_of, rings)
         moved = np.any(xy != before, axis=1)
         if not moved.any():  # a round that moved nothing: the rest cannot be
             break
@@ -411,41 +385,114 @@ def keep_orientation(
     return xy, remaining
 
 
-def _nearest_keeping(xy, f, v, ring, sign, goal, active) -> np.ndarray | None:
-    """The position nearest to ``xy[v]`` at which each active triangle of ``ring`` (those
-    around ``v``) has ``sign * area >= min(goal, its current value)`` and the ones
-    below ``goal / 2`` reach ``goal``: a 2D convex problem (half-planes), solved by
-    enumerating the vertex's position, its projections on the lines and their
-    pairwise intersections (vectorised). None when no position satisfies all."""
-    x0 = xy[v]
-    ring = ring[active[ring]]
-    if not len(ring):
-        return x0.copy()
-    tri = f[ring]
-    j = np.argmax(tri == v, axis=1)
-    idx = np.arange(len(ring))
-    p, q = xy[tri[idx, (j + 1) % 3]], xy[tri[idx, (j + 2) % 3]]
+def _vertex_rings(f: np.ndarray, n: int) -> np.ndarray:
+    """(V, R) int: each vertex's triangles, padded with -1 (R: the largest valence)."""
+    flat = f.ravel()
+    order = np.argsort(flat, kind="stable")
+    count = np.bincount(flat, minlength=n)
+    start = np.concatenate([[0], np.cumsum(count)[:-1]])
+    rings = np.full((n, max(int(count.max(initial=0)), 1)), -1, dtype=np.int64)
+    slot = np.arange(len(flat)) - np.repeat(start, count)
+    rings[flat[order], slot] = order // 3
+    return rings
+
+
+def _repair_round(xy, f, low, sign, goal, active, is_handle, limit_of, rings) -> None:
+    """One round of :func:`keep_orientation` over the triangles ``low``, in place.
+
+    Each triangle tries its vertices by the cost of the single-vertex move, cheapest
+    first, until one moves. Tries run together on vertices no two of which share a
+    triangle; of two that do, the one of the earlier triangle in ``low`` runs first
+    and the other waits, so every move sees the moves before it that it depends on, as
+    a one-at-a-time loop would (vectorised: 0.4-1.9 s of Python per fit before).
+    """
+    n_low = len(low)
+    choice = np.zeros((n_low, 3), dtype=np.int64)  # vertex slots, cheapest first
+    reachable = np.zeros((n_low, 3), dtype=bool)
+    stage = np.full(n_low, -1, dtype=np.int64)  # -1: not tried yet; k: its k-th vertex next
+    pending = np.ones(n_low, dtype=bool)
+    while True:
+        fresh = np.flatnonzero(pending & (stage < 0))
+        if len(fresh):  # a triangle's costs are taken when its turn first comes
+            tri = f[low[fresh]]
+            p = xy[tri]
+            edges = p[:, [2, 0, 1]] - p[:, [1, 2, 0]]  # edge opposite vertex k
+            length2 = np.sum(edges**2, axis=2)
+            length = np.sqrt(length2 + 1e-300)
+            cost = np.where(is_handle[tri], _HANDLE_COST, 1.0) / length
+            u, w = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+            area = 0.5 * (u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0])
+            deficit = goal[low[fresh]] - sign[low[fresh]] * area
+            # moving vertex k alone by less than 2 deficit / |e_k| cannot reach the goal
+            reach = 2.0 * deficit[:, None] / length <= limit_of[tri]
+            reachable[fresh] = reach & (length2 > 0).any(axis=1)[:, None]
+            choice[fresh] = np.argsort(cost, axis=1, kind="stable")
+            stage[fresh] = 0
+        while True:  # skip the vertices the single-triangle bound rules out
+            open_ = pending & (stage < 3)
+            idx = np.flatnonzero(open_)
+            skip = idx[~reachable[idx, choice[idx, stage[idx]]]]
+            if not len(skip):
+                break
+            stage[skip] += 1
+        pending &= stage < 3
+        todo = np.flatnonzero(pending)
+        if not len(todo):
+            return
+        verts = f[low[todo], choice[todo, stage[todo]]]
+        around = rings[verts]  # (n, R) the triangles each try's constraints involve
+        used = around >= 0
+        first = np.full(len(f), n_low, dtype=np.int64)
+        np.minimum.at(first, around[used], np.broadcast_to(todo[:, None], around.shape)[used])
+        earliest = np.where(used, first[np.where(used, around, 0)], n_low).min(axis=1)
+        run = earliest == todo  # no earlier try shares a triangle with it
+        t_run, v_run = todo[run], verts[run]
+        new, found = _nearest_keeping_many(xy, f, v_run, around[run], sign, goal, active)
+        accept = found & (np.linalg.norm(new - xy[v_run], axis=1) <= limit_of[v_run])
+        xy[v_run[accept]] = new[accept]
+        pending[t_run[accept]] = False
+        stage[t_run[~accept]] += 1
+
+
+def _nearest_keeping_many(xy, f, verts, rings, sign, goal, active):
+    """For each vertex ``verts[i]`` (its triangles ``rings[i]``, padded with -1), the
+    position nearest to it at which each active triangle around it has ``sign * area >=
+    min(goal, its current value)`` and those below ``goal / 2`` reach ``goal``: a 2D
+    convex problem (half-planes), solved by enumerating the vertex's position, its
+    projections on the lines and their pairwise intersections. Returns ``(positions
+    (n, 2), found (n,) bool)``; where nothing satisfies all, ``found`` is False."""
+    n, r = rings.shape
+    x0 = xy[verts]
+    valid = rings >= 0
+    ring = np.where(valid, rings, 0)
+    valid &= active[ring]
+    tri = f[ring]  # (n, R, 3)
+    j = np.argmax(tri == verts[:, None, None], axis=2)
+    p = xy[np.take_along_axis(tri, ((j + 1) % 3)[..., None], axis=2)[..., 0]]
+    q = xy[np.take_along_axis(tri, ((j + 2) % 3)[..., None], axis=2)[..., 0]]
     e = q - p
-    nn = (sign[ring] * 0.5)[:, None] * np.stack([-e[:, 1], e[:, 0]], axis=1)
-    now = np.sum(nn * (x0 - p), axis=1)  # sign * area = n . (x - p)
+    nn = (sign[ring] * 0.5 * valid)[..., None] * np.stack([-e[..., 1], e[..., 0]], axis=-1)
+    now = np.sum(nn * (x0[:, None] - p), axis=-1)  # sign * area = n . (x - p)
     g = goal[ring]
     need = np.where(now < 0.5 * g, g, np.minimum(g, now))
-    b = need + np.sum(nn * p, axis=1)  # n . x >= b
-    tol = 1e-12 * max(float(np.abs(b).max()), 1e-300)
-    if np.all(nn @ x0 >= b - tol):
-        return x0.copy()
-    n2 = np.sum(nn**2, axis=1)
+    b = np.where(valid, need + np.sum(nn * p, axis=-1), 0.0)  # n . x >= b (0 >= 0 if unused)
+    tol = 1e-12 * np.maximum(np.abs(b).max(axis=1), 1e-300)
+    n2 = np.sum(nn**2, axis=-1)
     ok = n2 > 0
-    cands = [x0 + (np.maximum(b[ok] - nn[ok] @ x0, 0.0) / n2[ok])[:, None] * nn[ok]]
-    i, k = np.triu_indices(len(nn), 1)
-    det = nn[i, 0] * nn[k, 1] - nn[i, 1] * nn[k, 0]
-    good = np.abs(det) > 1e-12 * np.sqrt(n2[i] * n2[k])
-    i, k, det = i[good], k[good], det[good]
-    cands.append(np.stack([(b[i] * nn[k, 1] - b[k] * nn[i, 1]) / det,
-                           (nn[i, 0] * b[k] - nn[k, 0] * b[i]) / det], axis=1))  # fmt: skip
-    c = np.vstack(cands)
-    feasible = np.all(c @ nn.T >= b - tol, axis=1)
-    if not feasible.any():
-        return None
-    c = c[feasible]
-    return c[int(np.argmin(np.sum((c - x0) ** 2, axis=1)))]
+    lift = np.maximum(b - np.sum(nn * x0[:, None], axis=-1), 0.0) / np.where(ok, n2, 1.0)
+    proj = x0[:, None] + lift[..., None] * nn  # (n, R, 2)
+    i, k = np.triu_indices(r, 1)
+    det = nn[:, i, 0] * nn[:, k, 1] - nn[:, i, 1] * nn[:, k, 0]
+    good = ok[:, i] & ok[:, k] & (np.abs(det) > 1e-12 * np.sqrt(n2[:, i] * n2[:, k]))
+    d = np.where(good, det, 1.0)
+    cross = np.stack([(b[:, i] * nn[:, k, 1] - b[:, k] * nn[:, i, 1]) / d,
+                      (nn[:, i, 0] * b[:, k] - nn[:, k, 0] * b[:, i]) / d], axis=-1)  # fmt: skip
+    cands = np.concatenate([x0[:, None], proj, cross], axis=1)  # (n, 1 + R + P, 2)
+    usable = np.concatenate([np.ones((n, 1), dtype=bool), ok, good], axis=1)
+    feasible = usable & np.all(
+        np.einsum("ncd,nrd->ncr", cands, nn) >= (b - tol[:, None])[:, None, :], axis=2
+    )
+    dist = np.where(feasible, np.sum((cands - x0[:, None]) ** 2, axis=-1), np.inf)
+    best = np.argmin(dist, axis=1)
+    found = np.isfinite(dist[np.arange(n), best])
+    return np.where(found[:, None], cands[np.arange(n), best], x0), found
