@@ -157,6 +157,18 @@ def run() -> list[Row]:
                 )
             )
 
+        # bvh2usd's floor: the interpreter importing what every .usdc writer needs
+        floor = _wall([sys.executable, "-c", "import numpy; from pxr import Usd, UsdSkel"], 3)
+        units.append(unit())
+        rows.append(
+            (
+                "floor: python -c 'import numpy; from pxr import Usd, UsdSkel' (subprocess)",
+                floor,
+                "bvhio.readAsBvh = 1 unit",
+                (units[-2] + units[-1]) / 2,
+                f"{floor / ((units[-2] + units[-1]) / 2):.2f} units: below it no bvh2usd can go",
+            )
+        )
         command(
             "usdanim bvh2usd 10k frames -> .usdc",
             ["bvh2usd", str(bvh_path), "-o", str(tmp / "walk10k.usdc"), "--units", "cm", "-q"],
