@@ -28,6 +28,7 @@ from render_stages import (
 from usdanim import names
 from usdanim.errors import InputError
 from usdanim.render import render
+from usdanim.render.camera_views import camera_axes
 from usdanim.render.color import srgb8_to_linear
 from usdanim.usd.evaluate import StageScene, read_camera, time_range, triangulate
 from usdanim.usd.render_stage import RenderSession
@@ -243,6 +244,16 @@ def test_no_plate_and_free_view_leave_the_picture_out(tmp_path):
     assert free.skip == {f"{names.PICTURE_PATH}/Plate"} and free.size == (512, 512)
     lo, hi = free.bbox
     assert lo[1] == pytest.approx(0.05, abs=1e-5) and free.ground == pytest.approx(lo[1])
+
+
+def test_orbit_turns_a_quarter_per_frame_of_four(tmp_path):
+    """The free orbit's phase is the frame's index over the frame count (keyword ``phase``)."""
+    stage = open_stage(save_with_plate(tmp_path))
+    orbit = RenderSession(stage, [0.0, 0.25, 0.5, 0.75], view="orbit", size=(64, 64))
+    for i in range(4):
+        back = camera_axes(orbit.matrix(i))[2]  # towards the camera; azimuth 0 = +z, 90 = +x
+        azimuth = np.degrees(np.arctan2(back[0], back[2]))
+        assert (azimuth - 90 * i + 180) % 360 - 180 == pytest.approx(0, abs=1e-6), i
 
 
 def test_plate_written_by_usdanim_picture_is_composited(tmp_path):

@@ -137,7 +137,7 @@ def gap_handles(
     f = np.asarray(faces, dtype=np.int64)
     covered = template_mask(xy, f, camera)
     gap = m & ~covered
-    n_lab, labels, stats, _ = cv2.connectedComponentsWithStats(gap.astype(np.uint8), 8)
+    n_lab, labels, stats, _ = cv2.connectedComponentsWithStats(gap.astype(np.uint8), connectivity=8)
     big = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= min_area * area) + 1
     if not len(big):
         return empty

@@ -230,6 +230,7 @@ def drawing_mask(
     h, w = rgb.shape[:2]
     size = max(h, w)
     ink = _ink(rgb)
+    inside = None
     if rect is not None:
         x, y, rw, rh = rect
         inside = np.zeros_like(ink)
@@ -252,7 +253,7 @@ def drawing_mask(
         region = cv2.dilate(region.astype(np.uint8), _disc(2 * grow + 1)) > 0
     if bg is not None:
         region &= ~bg
-    if rect is not None:
+    if inside is not None:
         region &= inside
     return region
 
@@ -327,7 +328,10 @@ def grabcut(
     bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
     cv2.setRNGSeed(0)
     try:
-        cv2.grabCut(img, labels, None, bgd, fgd, iterations, cv2.GC_INIT_WITH_MASK)
+        # The stubs want a rect; with GC_INIT_WITH_MASK OpenCV takes None (no rect is used).
+        cv2.grabCut(  # type: ignore[call-overload]
+            img, labels, None, bgd, fgd, iterations, cv2.GC_INIT_WITH_MASK
+        )
     except cv2.error as exc:
         raise InputError(f"GrabCut failed ({str(exc).strip().splitlines()[-1]})") from None
     cut = np.isin(labels, (cv2.GC_FGD, cv2.GC_PR_FGD))[pad : pad + h, pad : pad + w]

@@ -31,12 +31,16 @@ import os
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from usdanim.errors import InputError, ProcessingError
 from usdanim.fileio import atomic_output, staged_folder
 from usdanim.render.color import linear_to_srgb8, unpremultiply
+
+if TYPE_CHECKING:
+    import OpenImageIO as oiio  # noqa: N813 (the conventional name)
 
 log = logging.getLogger(__name__)
 
@@ -148,7 +152,8 @@ class MovieWriter:
         self.matte = matte
         self.count = 0
         self._stack = contextlib.ExitStack()
-        self._writer = None
+        self._ffmpeg: _Ffmpeg | None = None  # the .mp4 encoder
+        self._gif: oiio.ImageOutput | None = None  # the .gif writer
         self._size: tuple[int, int] | None = None
         self._last: tuple[np.ndarray, np.ndarray] | None = None  # previous frame, its pixels
 
@@ -165,8 +170,8 @@ class MovieWriter:
             self._open(w, h)
         elif self._size != (w, h):
             raise ValueError("every frame of a movie must have the same size")
-        if self.suffix == ".mp4":
-            self._writer.write(pad_even(pixels))
+        if self._ffmpeg is not None:
+            self._ffmpeg.write(pad_even(pixels))
         else:
             self._write_gif_frame(pixels)
         self.count += 1
@@ -190,12 +195,12 @@ class MovieWriter:
 
     def _open(self, w: int, h: int) -> None:
         if self.suffix == ".mp4":
-            self._writer = _Ffmpeg(self._tmp, self.path, w + w % 2, h + h % 2, self.fps)
+            self._ffmpeg = _Ffmpeg(self._tmp, self.path, w + w % 2, h + h % 2, self.fps)
         else:
             import OpenImageIO as oiio  # noqa: N813 (the conventional name)
 
-            self._writer = oiio.ImageOutput.create(str(self._tmp))
-            if self._writer is None or not self._writer.supports("appendsubimage"):
+            self._gif = oiio.ImageOutput.create(str(self._tmp))
+            if self._gif is None or not self._gif.supports("appendsubimage"):
                 raise ProcessingError("this OpenImageIO cannot write animated GIFs")
 
     def _write_gif_frame(self, pixels: np.ndarray) -> None:
@@ -208,19 +213,21 @@ class MovieWriter:
         spec.attribute("FramesPerSecond", oiio.TypeDesc("rational"), (num, den))
         spec.attribute("gif:LoopCount", 0)  # loop forever
         mode = "Create" if self.count == 0 else "AppendSubimage"
-        if not self._writer.open(str(self._tmp), spec, mode) or not self._writer.write_image(
+        out = self._gif
+        assert out is not None  # _open made it before the first frame
+        if not out.open(str(self._tmp), spec, mode) or not out.write_image(
             np.ascontiguousarray(pixels)
         ):
-            raise _oiio_error(self.path, self._writer.geterror(), self._tmp)
+            raise _oiio_error(self.path, out.geterror(), self._tmp)
 
     def __exit__(self, exc_type, exc, tb) -> None:
         error: BaseException | None = None
         try:
-            if self._writer is not None:
-                if self.suffix == ".mp4":
-                    self._writer.close(abort=exc_type is not None)  # checks ffmpeg's status
-                elif not self._writer.close() and exc_type is None:
-                    raise _oiio_error(self.path, self._writer.geterror(), self._tmp)
+            if self._ffmpeg is not None:
+                self._ffmpeg.close(abort=exc_type is not None)  # checks ffmpeg's status
+            elif self._gif is not None:
+                if not self._gif.close() and exc_type is None:
+                    raise _oiio_error(self.path, self._gif.geterror(), self._tmp)
                 elif exc_type is None:
                     verify_image(self._tmp, self.path, self.count)
             if exc_type is None and self.count == 0:
@@ -266,6 +273,7 @@ class _Ffmpeg:
             str(tmp),
         ]  # fmt: skip
         self._log = tempfile.TemporaryFile()  # noqa: SIM115 (closed in close())
+        self._proc: subprocess.Popen[bytes] | None
         try:
             self._proc = subprocess.Popen(
                 cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self._log
@@ -275,6 +283,7 @@ class _Ffmpeg:
             raise ProcessingError(f"cannot start ffmpeg to write {target}: {exc}") from None
 
     def write(self, pixels: np.ndarray) -> None:
+        assert self._proc is not None and self._proc.stdin is not None  # open, stdin a pipe
         try:
             self._proc.stdin.write(pixels.tobytes())
         except (BrokenPipeError, OSError):
@@ -285,6 +294,7 @@ class _Ffmpeg:
         if self._proc is None:
             return
         proc, self._proc = self._proc, None
+        assert proc.stdin is not None  # stdin is a pipe
         try:
             if abort:
                 proc.kill()
@@ -325,7 +335,7 @@ def verify_image(path: Path, target: Path, subimages: int = 1) -> None:
 
     inp = oiio.ImageInput.open(str(path))
     ok = inp is not None
-    if ok:
+    if inp is not None:
         for i in range(subimages):
             if not inp.seek_subimage(i, 0) or inp.read_image() is None:
                 ok = False

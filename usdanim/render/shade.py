@@ -221,6 +221,7 @@ class RasterMesh:
     def corner_color(self) -> np.ndarray:
         """(F, 3, 3) float32 linear colour per face corner."""
         c = self.color
+        assert c is not None  # __post_init__ fills the default
         if c.ndim == 1:
             return np.broadcast_to(c, (len(self.faces), 3, 3))
         return c if c.ndim == 3 else c[self.faces]
@@ -290,7 +291,7 @@ def sample_texture(
     cols = 4096  # cv2 maps are images; keep them well inside its size limits
     rows = max(1, -(-n // cols))
     maps = [np.empty(rows * cols, np.float32) for _ in range(2)]
-    interior = None  # samples whose 2 x 2 texels are all inside: any border mode reads them
+    inside = []  # per axis: samples whose 2 x 2 texels are inside
     for m, c, size, mode in ((maps[0], s, w, wrap[0]), (maps[1], 1.0 - np.asarray(t), h, wrap[1])):
         v = m[:n]
         np.multiply(np.asarray(c, dtype=np.float32), np.float32(size), out=v)
@@ -308,8 +309,8 @@ def sample_texture(
             v[:] = np.where(v >= size, 2 * size - v, v)
             v -= np.float32(0.5)
         m[n:] = 0
-        inside = (v >= 1) & (v <= size - 2)  # a texel of margin around the 2 x 2 read
-        interior = inside if interior is None else interior & inside
+        inside.append((v >= 1) & (v <= size - 2))  # a texel of margin around the 2 x 2 read
+    interior = inside[0] & inside[1]  # samples any border mode reads alike
     border = getattr(cv2, "BORDER_" + _WRAP_BORDER[wrap[0] if wrap[0] == wrap[1] else "clamp"])
     image = np.ascontiguousarray(texture, dtype=np.float32)
     slow = border not in (cv2.BORDER_REPLICATE, cv2.BORDER_CONSTANT)
@@ -469,16 +470,19 @@ def render(
     px0, py0, px1, py1 = (v // samples for v in window)
     fg = fg.reshape(py1 - py0, px1 - px0, 4)
 
+    bg_rgb: np.ndarray
+    bg_a: np.ndarray
     if background is None:
         bg_rgb = np.zeros((height, width, 3), np.float32)
         bg_a = np.zeros((height, width), np.float32)
+        opaque_rgb = False
     else:
         bg = np.asarray(background, dtype=np.float32)
         if bg.ndim != 3 or bg.shape[:2] != (height, width) or bg.shape[2] not in (3, 4):
             raise ValueError(f"background must be ({height}, {width}, 3 or 4), got {bg.shape}")
         bg_rgb = bg[..., :3]
         bg_a = np.ones((height, width), np.float32) if bg.shape[2] == 3 else bg[..., 3]
-    opaque_rgb = background is not None and bg.shape[2] == 3  # bg_rgb is bg, bg_a is 1
+        opaque_rgb = bg.shape[2] == 3  # bg_rgb is bg, bg_a is 1
     if shadow is not None and light is not None and offsets[-1]:
         opaque_rgb = False
         # The shadow is a black layer of alpha s laid over the background ("over").
@@ -490,7 +494,7 @@ def render(
     if opaque_rgb:
         import cv2
 
-        cv2.cvtColor(np.ascontiguousarray(bg), cv2.COLOR_RGB2RGBA, dst=rgba)  # one pass; alpha 1
+        cv2.cvtColor(np.ascontiguousarray(bg_rgb), cv2.COLOR_RGB2RGBA, dst=rgba)  # alpha 1
     else:
         rgba[..., :3] = bg_rgb
         rgba[..., 3] = bg_a
@@ -723,14 +727,12 @@ def _sample_colors(keys, idx, grid, samples, meshes, offsets, xy, w, faces, ligh
     def interp(row: int, stride: int, sel) -> np.ndarray:
         """b0·a0 + b1·a1 + b2·a2 of the attribute ``row`` (corners ``stride`` apart)."""
         tt = t if sel is None else t[sel]
-        out = None
-        for k, b in enumerate(bary):
+        out = table[row][tt]
+        out *= bary[0] if sel is None else bary[0][sel]
+        for k in (1, 2):
             term = table[row + k * stride][tt]
-            term *= b if sel is None else b[sel]
-            if out is None:
-                out = term
-            else:
-                out += term
+            term *= bary[k] if sel is None else bary[k][sel]
+            out += term
         return out
 
     sample_mesh = np.searchsorted(offsets, t, side="right") - 1 if len(meshes) > 1 else None

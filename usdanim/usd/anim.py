@@ -372,11 +372,11 @@ def _to_world_metres(stage, skel_prim, times, parents, rotations, translations, 
         if p.IsA(UsdGeom.Xformable)
     )
     sample_at = times if times_varying else times[:1]
-    worlds = []
+    per_time = []
     for t in sample_at:
         cache = UsdGeom.XformCache(Usd.TimeCode(float(t)))
-        worlds.append(np.array(cache.GetLocalToWorldTransform(skel_prim), dtype=np.float64))
-    worlds = np.array(worlds) @ up  # (T, 4, 4) row vectors, T = F or 1
+        per_time.append(np.array(cache.GetLocalToWorldTransform(skel_prim), dtype=np.float64))
+    worlds = np.array(per_time) @ up  # (T, 4, 4) row vectors, T = F or 1
     linear = worlds[:, :3, :3]
     scale = np.cbrt(np.linalg.det(linear))
     if np.any(scale <= 0):

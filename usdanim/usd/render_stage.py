@@ -164,10 +164,13 @@ class RenderSession:
             self.skip |= {m.path for m in picture}
             self.size = size or (DEFAULT_LONG_SIDE, DEFAULT_LONG_SIDE)
         else:
+            assert camera is not None  # without a free view there is a stage camera
             cam0 = read_camera(stage, camera, self.times[0])
             if size is None:
                 if plate_mesh is not None:  # the picture's size, with or without the plate
-                    th, tw = plate_mesh.surface.texture.shape[:2]
+                    texture = plate_mesh.surface.texture
+                    assert texture is not None  # plate_mesh was picked for its texture
+                    th, tw = texture.shape[:2]
                     size = _shot_size(stage, camera, (tw, th))
                 else:
                     a = cam0.aperture_aspect
@@ -256,6 +259,7 @@ class RenderSession:
                 lo, hi = np.minimum(lo, pts.min(0)), np.maximum(hi, pts.max(0))
                 cloud.append(pts[:: max(1, len(pts) // 2000)])  # framing needs no more
         self.framing_points = np.concatenate(cloud) if cloud else None
+        self.bbox: tuple[np.ndarray, np.ndarray] | None
         if not np.isfinite(lo).all():
             if self.view is not None:
                 raise InputError(
@@ -300,9 +304,11 @@ class RenderSession:
     def matrix(self, index: int) -> np.ndarray:
         """World → clip matrix for the ``index``-th time code."""
         if self.view is not None:
+            assert self.bbox is not None  # _bounds raises when a free view has nothing to frame
+            lo, hi = self.bbox
             phase = index / len(self.times)
             return view_camera(
-                self.view, *self.bbox, self.aspect, phase=phase, points=self.framing_points
+                self.view, lo, hi, self.aspect, phase=phase, points=self.framing_points
             )
         return self._stage_camera(self.times[index], self.aspect)
 
