@@ -111,7 +111,8 @@ def prepare_picture(
 
     def scaled(r: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
         check_rect(r, orig)  # outside the picture file: an error in the user's own units
-        return check_rect(tuple(int(round(v * pic.scale)) for v in r), size)
+        x, y, w, h = (int(round(v * pic.scale)) for v in r)
+        return check_rect((x, y, w, h), size)
 
     fg_mask = None if fg is None else load(fg, "--fg scribble mask")
     bg_mask = None if bg is None else load(bg, "--bg scribble mask")

@@ -336,7 +336,7 @@ def fit_picture(
     joints2d = None
     if joints is not None:
         joints2d = _checked_joints(
-            joints, tpl, Path(image).name, pic.scale, size, tuple(pic.original_size),
+            joints, tpl, Path(image).name, pic.scale, size, pic.original_size,
             person=person, rect=rect,
         )  # fmt: skip
     elif auto_joints:
@@ -374,13 +374,13 @@ def fit_picture(
         mask=np.asarray(cut.mask, dtype=bool),
         plate=np.asarray(prepared.plate),
         source=str(Path(image).resolve()),
-        original_size=tuple(pic.original_size),
+        original_size=pic.original_size,
         working_scale=float(pic.scale),
         kind=cut.kind,
         method=cut.method,
         rect=cut.rect,
         texture=atlas,
-        anchor_names=tuple(names) if given is not None else anchor_names(result),
+        anchor_names=tuple(names) if names is not None else anchor_names(result),
         anchor_source="user" if given is not None else "auto",
         template_source=tpl_source,
         timings=tuple(clock.rows),
@@ -455,32 +455,35 @@ def refit(
     rec = stored.picture
     cam = rec.camera
     size = (cam.width, cam.height)
-    for what, value, authored in (
-        ("source picture", stored.source_path, rec.source),
-        ("mask", stored.mask_path, rec.mask),
-        ("plate", stored.plate_path, rec.plate),
-    ):
+
+    def found(what: str, value: str | None, authored: str | None) -> str:
+        """``value``, the file the record names; InputError when it is not found."""
         if value is None:
-            found = f"names the {what} @{authored}@, which is not found"
+            says = f"names the {what} @{authored}@, which is not found"
             if not authored:
-                found = f"names no {what}"
+                says = f"names no {what}"
             raise InputError(
-                f"the fitting record {found} (paths are relative to the stage); put it back "
+                f"the fitting record {says} (paths are relative to the stage); put it back "
                 "or fit from the picture again",
                 path=where,
             )
+        return value
+
+    source_path = found("source picture", stored.source_path, rec.source)
+    mask_path = found("mask", stored.mask_path, rec.mask)
+    plate_path = found("plate", stored.plate_path, rec.plate)
     max_side = 0 if rec.working_scale == 1.0 else max(size)
-    pic = read_picture(stored.source_path, max_side=max_side)
+    pic = read_picture(source_path, max_side=max_side)
     if pic.size != size:
         raise InputError(
             f"the picture is now {pic.size[0]}x{pic.size[1]} working pixels, the record "
             f"{size[0]}x{size[1]}; fit from the picture again",
-            path=stored.source_path,
+            path=source_path,
         )
-    mask = read_mask(stored.mask_path, size)
-    plate = read_picture(stored.plate_path, max_side=0, what="plate")
+    mask = read_mask(mask_path, size)
+    plate = read_picture(plate_path, max_side=0, what="plate")
     if plate.size != size:
-        raise InputError(f"the plate is not {size[0]}x{size[1]}", path=stored.plate_path)
+        raise InputError(f"the plate is not {size[0]}x{size[1]}", path=plate_path)
     clock.lap("read the stage and its files")
     if correspondences is not None:
         given, names = read_correspondences(correspondences, scale=rec.working_scale)
@@ -494,6 +497,8 @@ def refit(
         labels = [f"anchor {n} (usdanim:fit:anchors entry {k})" for k, n in enumerate(names)]
         c_path, source = where, stored.anchor_source
     loop = rec.loops[0]
+    original_size = rec.original_size
+    assert original_size is not None  # PictureRecord.__post_init__ fills it in
     result = fit_template(
         stored.template,
         loop.points,
@@ -518,8 +523,8 @@ def refit(
         picture=np.asarray(pic.rgb),
         mask=mask,
         plate=np.asarray(plate.rgb),
-        source=stored.source_path,
-        original_size=tuple(rec.original_size),
+        source=source_path,
+        original_size=original_size,
         working_scale=rec.working_scale,
         kind=rec.kind,
         method=rec.method,
@@ -588,7 +593,7 @@ def write_fitted(
         images["texture"] = character.texture.image
     images["overlay"] = fit_overlay(character)
     images["skeleton"] = skeleton_overlay(character)
-    assets = {k: files[k].name for k in ("texture", "plate", "mask") if k in files}
+    assets: dict[str, str] = {k: files[k].name for k in ("texture", "plate", "mask") if k in files}
     with transaction():  # all the files, or (on any error) none of them
         for key, image in images.items():
             write_image(files[key], image)

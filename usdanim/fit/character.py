@@ -9,6 +9,7 @@ pictures in working pixels.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -17,6 +18,10 @@ from usdanim.fit.thickness import vertex_ratios
 from usdanim.image.contour import ContourLoop
 from usdanim.skeleton import Skeleton
 from usdanim.template.model import Material, Template
+
+if TYPE_CHECKING:  # fit/quality.py and fit/texture.py need no FittedCharacter at run time
+    from usdanim.fit.quality import FitQuality
+    from usdanim.fit.texture import TextureAtlas
 
 __all__ = ["FittedCharacter", "bind_local", "fitted_rest_transforms"]
 
@@ -80,14 +85,14 @@ class FittedCharacter:
     kind: str = "photo"
     method: str = "mask"
     rect: tuple[int, int, int, int] | None = None
-    texture: object | None = None
+    texture: TextureAtlas | None = None
     anchor_names: tuple[str, ...] = ()
     anchor_source: str = "auto"
     template_source: str | None = None
     timings: tuple[tuple[str, float], ...] = field(default=())
     weights: tuple[np.ndarray, np.ndarray] | None = None
     weights_source: str = "template"
-    quality: object | None = None
+    quality: FitQuality | None = None
     refusal: str | None = None
     given_joints: dict | None = None
 

@@ -16,7 +16,12 @@ pixel centres at +0.5); line widths grow with the picture.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from usdanim.fit.character import FittedCharacter
 
 __all__ = ["YELLOW", "BLUE", "RED", "fit_overlay", "skeleton_overlay", "draw_skeleton"]
 
@@ -43,7 +48,7 @@ def _thickness(shape) -> int:
     return max(1, int(round(max(shape[:2]) / 450)))
 
 
-def fit_overlay(character) -> np.ndarray:
+def fit_overlay(character: FittedCharacter) -> np.ndarray:
     """(H, W, 3) uint8: contour yellow, silhouette blue, anchors red (Figure 2).
 
     ``character`` is a :class:`usdanim.fit.character.FittedCharacter`.
@@ -101,7 +106,7 @@ def draw_skeleton(
         )
 
 
-def skeleton_overlay(character) -> np.ndarray:
+def skeleton_overlay(character: FittedCharacter) -> np.ndarray:
     """(H, 2W, 3) uint8: the skeleton before (left) and after (right) the fit (Figure 4)."""
     import cv2
 

@@ -36,6 +36,7 @@ import numpy as np
 
 if TYPE_CHECKING:
     from usdanim.camera import PictureCamera
+    from usdanim.fit.character import FittedCharacter
     from usdanim.skeleton import Motion
     from usdanim.template.model import Template
 
@@ -140,7 +141,9 @@ def joint_residual(joints: np.ndarray, names: Sequence[str], camera: PictureCame
     return float(np.max(np.linalg.norm(px[idx] - want, axis=1)))
 
 
-def fitted_template(character, *, weights: tuple[np.ndarray, np.ndarray] | None = None) -> Template:
+def fitted_template(
+    character: FittedCharacter, *, weights: tuple[np.ndarray, np.ndarray] | None = None
+) -> Template:
     """The fitted character as a :class:`~usdanim.template.Template` (bind = picture pose).
 
     ``weights`` ``(joint_indices, joint_weights)`` replace the posed template's.
@@ -190,7 +193,9 @@ def walk_stretch(
 
 
 def measure_quality(
-    character, mask: np.ndarray, joints2d: Mapping[str, Sequence[float]] | None = None
+    character: FittedCharacter,
+    mask: np.ndarray,
+    joints2d: Mapping[str, Sequence[float]] | None = None,
 ) -> FitQuality:
     """The :class:`FitQuality` of a :class:`~usdanim.fit.character.FittedCharacter`."""
     r = character.result

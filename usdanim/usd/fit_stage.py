@@ -54,6 +54,7 @@ import logging
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
@@ -73,6 +74,9 @@ from usdanim.usd.picture import (
     write_picture_record,
 )
 from usdanim.usd.skel import define_skel_root, define_skeleton, matrices_to_vt, vt_to_matrices
+
+if TYPE_CHECKING:
+    from usdanim.fit.character import FittedCharacter
 
 __all__ = ["StoredFit", "placement_matrix", "write_fit_stage", "read_fit_record"]
 
@@ -103,7 +107,7 @@ def _set(prim: Usd.Prim, name: str, type_name, value) -> None:
     prim.CreateAttribute(name, type_name, custom=False).Set(value)
 
 
-def _check(character) -> None:
+def _check(character: FittedCharacter) -> None:
     r = character.result
     t = character.template
     n_v, n_j = t.n_points, t.n_joints
@@ -132,7 +136,9 @@ def _guide_curve(stage, path: str, world: np.ndarray, width: float, colour) -> N
     curves.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(*colour)]))
 
 
-def _author_character(stage, character, assets) -> tuple[UsdSkel.Skeleton, UsdGeom.Mesh]:
+def _author_character(
+    stage, character: FittedCharacter, assets
+) -> tuple[UsdSkel.Skeleton, UsdGeom.Mesh]:
     from usdanim.usd.template_io import define_character_mesh, define_material
 
     t, r = character.template, character.result
@@ -170,7 +176,9 @@ def _author_character(stage, character, assets) -> tuple[UsdSkel.Skeleton, UsdGe
     return skel, mesh
 
 
-def _write_record(stage, character, skel, mesh, template_asset: str | None) -> Usd.Prim:
+def _write_record(
+    stage, character: FittedCharacter, skel, mesh, template_asset: str | None
+) -> Usd.Prim:
     r, t = character.result, character.template
     cam = r.camera
     mpu = float(UsdGeom.GetStageMetersPerUnit(stage))
@@ -294,7 +302,9 @@ def _write_record(stage, character, skel, mesh, template_asset: str | None) -> U
     return prim
 
 
-def write_fit_stage(character, path: str | os.PathLike[str], *, assets: dict[str, str]) -> Path:
+def write_fit_stage(
+    character: FittedCharacter, path: str | os.PathLike[str], *, assets: dict[str, str]
+) -> Path:
     """Write a :class:`usdanim.fit.character.FittedCharacter` as a stage (atomically).
 
     ``assets`` names the files beside the stage (paths relative to it):
@@ -318,13 +328,14 @@ def write_fit_stage(character, path: str | os.PathLike[str], *, assets: dict[str
     cam = character.result.camera
     define_picture_camera(stage, cam)
     define_plate(stage, cam, assets["plate"])
+    width, height = character.original_size
     record = PictureRecord(
         camera=cam,
         loops=character.loops,
         source=None if packaged else _relative(character.source, folder),
         mask=assets["mask"],
         plate=assets["plate"],
-        original_size=tuple(character.original_size),
+        original_size=(width, height),
         working_scale=character.working_scale,
         kind=character.kind,
         method=character.method,
