@@ -53,7 +53,7 @@ from usdanim.motion.joint_map import JointMap
 from usdanim.motion.resample import check_frame_options, cut_frames, resample_to
 from usdanim.motion.rest_pose import rest_skeleton
 from usdanim.motion.retarget import Retargeted, RetargetOptions
-from usdanim.names import sanitize_name
+from usdanim.names import USD_SUFFIXES, sanitize_name, unique_name
 from usdanim.skeleton import Motion, Skeleton, descends
 from usdanim.template.model import Template
 
@@ -471,7 +471,7 @@ def animate(
     out = Path(output)
     several = len(bvh_paths) > 1 and not variants
     if several:
-        if out.suffix.lower() in (".usda", ".usdc", ".usd", ".usdz") or out.is_file():
+        if out.suffix.lower() in USD_SUFFIXES or out.is_file():
             raise InputError("with several BVH files (no --variants) -o must be a folder", path=out)
         check_usd_suffix(Path("x" + suffix))
         targets = [out / (Path(p).stem + suffix) for p in bvh_paths]
@@ -496,12 +496,7 @@ def animate(
     if variants:
         seen: set[str] = set()
         for i, clip in enumerate(clips):
-            name, k = clip.name, 1
-            while name in seen:
-                k += 1
-                name = f"{clip.name}_{k}"
-            seen.add(name)
-            clips[i] = replace(clip, name=name)
+            clips[i] = replace(clip, name=unique_name(clip.name, seen))
 
     def to_clip(c: AnimatedClip) -> Clip:
         comment = f"animated by usdanim animate: {Path(c.source).name} on {Path(character).name}"

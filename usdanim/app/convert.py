@@ -53,6 +53,7 @@ from usdanim.motion.units import (
     without_root_travel,
     z_up_to_y_up,
 )
+from usdanim.names import unique_name
 from usdanim.skeleton import Motion, Skeleton
 
 __all__ = [
@@ -238,17 +239,8 @@ def bvh_to_usd(
 
 def _bvh_names(names: tuple[str, ...]) -> tuple[str, ...]:
     """Joint names a BVH file can hold: no whitespace, unique."""
-    out: list[str] = []
     taken: set[str] = set()
-    for name in names:
-        base = "_".join(str(name).split()) or "joint"
-        candidate, k = base, 1
-        while candidate in taken:
-            k += 1
-            candidate = f"{base}_{k}"
-        taken.add(candidate)
-        out.append(candidate)
-    return tuple(out)
+    return tuple(unique_name("_".join(str(n).split()) or "joint", taken) for n in names)
 
 
 def usd_to_bvh(

@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from usdanim.errors import InputError, OutputError, UsdanimError
+from usdanim.names import USD_SUFFIXES
 
 if TYPE_CHECKING:
     from usdanim.template.model import Template
@@ -193,7 +194,7 @@ def plan_fit_batch(
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise InputError("with a folder of pictures, -o must be a folder, not a file", path=out)
-    if out.suffix.lower() in (".usda", ".usdc", ".usd", ".usdz") and not out.is_dir():
+    if out.suffix.lower() in USD_SUFFIXES and not out.is_dir():
         raise InputError(
             "with a folder of pictures, -o must be a folder (OUTDIR/); "
             "--format chooses the stages' format",

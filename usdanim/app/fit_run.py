@@ -41,6 +41,7 @@ from usdanim.errors import InputError
 from usdanim.fit.character import FittedCharacter, bind_local, fitted_rest_transforms
 from usdanim.fit.pipeline import FitOptions, FitResult, fit_template
 from usdanim.image.contour import ContourLoop, contour_loop, loop_length
+from usdanim.names import unique_name
 from usdanim.template.model import Template
 
 __all__ = [
@@ -133,13 +134,8 @@ def anchor_names(result: FitResult) -> tuple[str, ...]:
     t = result.posed
     verts = result.silhouette[result.anchors]
     joints = t.joint_indices[verts, 0]
-    seen: dict[str, int] = {}
-    out = []
-    for j in joints:
-        base = t.skeleton.names[int(j)]
-        seen[base] = seen.get(base, 0) + 1
-        out.append(base if seen[base] == 1 else f"{base}_{seen[base]}")
-    return tuple(out)
+    taken: set[str] = set()
+    return tuple(unique_name(t.skeleton.names[int(j)], taken) for j in joints)
 
 
 def fit_contour(mask: np.ndarray, part: str = "body") -> ContourLoop:
