@@ -132,6 +132,16 @@ def test_every_character_is_written_and_valid(batch_runs):
     assert "notes: skipped (not an AnimatedDrawings character folder" in err
 
 
+def test_log_lines_name_their_character_once(batch_runs):
+    """The fit's own log lines are tagged with the character (usdanim.logtag.tagged_log)."""
+    err = batch_runs[1][2]
+    for name in FITTED:
+        assert f"usdanim: INFO: {name}: fitting {name} (" in err
+        assert f"usdanim: INFO: {name}: fit: " in err  # a line of the fit itself
+        assert f"{name}: {name}: " not in err
+    assert "usdanim: INFO: bad: fitting bad (" in err
+
+
 def test_failed_characters_get_one_line_each_in_plan_order(batch_runs, pictures):
     code, _, err, out_dir = batch_runs[1]
     lines = [ln for ln in err.splitlines() if ln.startswith("usdanim fit: error: ")]

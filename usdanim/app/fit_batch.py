@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from usdanim.errors import InputError, OutputError, UsdanimError
+from usdanim.logtag import tagged_log
 from usdanim.names import USD_SUFFIXES
 
 if TYPE_CHECKING:
@@ -264,30 +265,9 @@ def fit_one(
     if item.problem is not None:
         return failed(item.problem)
     # the fit's own warnings (e.g. a clamped thickness ratio) name the character
-    tag = _NameTag(item.name)
-    for handler in logging.getLogger("usdanim").handlers:
-        handler.addFilter(tag)
-    try:
+    with tagged_log(item.name):
         return _fit_one(item, template, template_source, kind=kind, usdz=usdz, force=force,
                         failed=failed)  # fmt: skip
-    finally:
-        for handler in logging.getLogger("usdanim").handlers:
-            handler.removeFilter(tag)
-
-
-class _NameTag(logging.Filter):
-    """Prefixes usdanim's log records with the character being fitted."""
-
-    def __init__(self, name: str) -> None:
-        super().__init__()
-        self.tag = name
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        if record.name.startswith("usdanim") and not getattr(record, "_tagged", False):
-            record.msg = f"{self.tag}: {record.getMessage()}"
-            record.args = ()
-            record._tagged = True
-        return True
 
 
 def _fit_one(item, template, template_source, *, kind, usdz, force, failed) -> FitBatchResult:
