@@ -301,7 +301,33 @@ def test_contour_too_small_to_fit(run_cli, tmp_path, picture, small_template):
     out.mkdir()
     r = run_cli("fit", "--image", picture["picture"], "--mask", tmp_path / "tiny.png",
                 "--template", small_template, "-o", out / "c.usda")  # fmt: skip
-    one_error(r, "fit", "too small")
+    one_error(r, "fit", "too small", f"error: {tmp_path / 'tiny.png'}: contour: ")
+    assert _files(out) == []
+    # without a mask the contour comes from the picture (here its alpha): the picture is named
+    rgba = np.zeros((384, 256, 4), np.float32)
+    rgba[200:205, 100:104] = (0.2, 0.1, 0.1, 1.0)
+    write_image(tmp_path / "speck.png", rgba)
+    r = run_cli("fit", "--image", tmp_path / "speck.png", "--template", small_template,
+                "-o", out / "c.usda")  # fmt: skip
+    one_error(r, "fit", "too small", f"error: {tmp_path / 'speck.png'}: contour: ")
+    assert _files(out) == []
+
+
+def test_from_a_contour_too_small_to_fit_names_the_stage(run_cli, fitted, tmp_path):
+    import shutil
+
+    for f in fitted.parent.iterdir():
+        shutil.copy(f, tmp_path / f.name)
+    source = tmp_path / fitted.name
+    layer = Sdf.Layer.FindOrOpen(str(source))
+    attr = layer.GetAttributeAtPath(f"{names.FIT_PATH}.{names.ATTR_CONTOUR_POINTS}")
+    pts = np.array(attr.default, dtype=np.float32)
+    attr.default = Vt.Vec2fArray.FromNumpy((pts[0] + 0.01 * (pts - pts[0])).astype(np.float32))
+    layer.Save()
+    out = tmp_path / "out"
+    out.mkdir()
+    r = run_cli("fit", "--from", source, "-o", out / "refit.usda")
+    one_error(r, "fit", "too small", f"error: {source}: contour: ")
     assert _files(out) == []
 
 

@@ -354,6 +354,7 @@ def fit_picture(
         correspondence_path=None if correspondences is None else str(correspondences),
         options=options,
         mask=np.asarray(prepared.cutout.mask, dtype=bool),
+        contour_source=str(image if mask is None else mask),
     )
     clock.lap("fit (steps 1-7)")
     atlas = character_texture(result, pic.rgb, prepared.cutout.mask) if texture else None
@@ -506,6 +507,7 @@ def refit(
         camera=cam,
         obey=stored.given_joints or None,
         mask=np.asarray(mask, dtype=bool),
+        contour_source=where,
     )
     clock.lap("fit (steps 3-7)")
     atlas = character_texture(result, pic.rgb, mask) if texture else None
