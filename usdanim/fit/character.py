@@ -141,7 +141,7 @@ def fitted_rest_transforms(
     picture pose). Posing the fitted character to the picture (step 2) only
     turned its bones, so this is the same character standing in the template's
     rest pose (T or A), with its fitted bone lengths - what retargeting starts
-    from (DESIGN.md, "Poses").
+    from (docs/DESIGN.md, "Frames and units", poses).
     """
     out = np.array(template_rest, dtype=np.float64)
     out[:, 3, :3] = bind_local(bind_world, parents)[:, 3, :3]
