@@ -188,6 +188,34 @@ def test_a_character_is_the_bytes_of_a_single_fit(run_cli, batch_runs, pictures,
         assert (single / file).read_bytes() == (out_dir / file).read_bytes(), file
 
 
+def test_weights_apply_to_every_character(run_cli, template, tmp_path):
+    """--weights with a folder binds each character as a single ``fit --weights`` does."""
+    from pxr import Sdf
+
+    from usdanim import names
+
+    folder = tmp_path / "in"
+    folder.mkdir()
+    for name in ("picture.png", "picture_mask.png", "picture_joints.json"):
+        shutil.copy(SAMPLES / name, folder / name)
+    out = tmp_path / "out"
+    r = run_cli("fit", "--image", folder, "-o", f"{out}/", "--template", template,
+                "--weights", "fitted", "-q")  # fmt: skip
+    assert r.code == 0, r.err
+    layer = Sdf.Layer.FindOrOpen(str(out / "picture.usda"))
+    attr = layer.GetAttributeAtPath(f"{names.FIT_PATH}.{names.ATTR_WEIGHTS_SOURCE}")
+    assert attr is not None and attr.default == "fitted"
+    single = tmp_path / "single"  # a sibling: the same relative asset paths
+    single.mkdir()
+    r = run_cli("fit", "--image", folder / "picture.png", "--mask", folder / "picture_mask.png",
+                "--joints", folder / "picture_joints.json", "--template", template,
+                "--weights", "fitted", "-o", single / "picture.usda", "-q")  # fmt: skip
+    assert r.code == 0, r.err
+    assert _files(single) == _files(out)
+    for file in _files(single):
+        assert (single / file).read_bytes() == (out / file).read_bytes(), file
+
+
 def test_format_and_usdz_apply_to_every_character(run_cli, shared_data, template, tmp_path):
     folder = tmp_path / "in"
     shutil.copytree(shared_data / "pictures" / "ad_char2", folder / "ad_char2")

@@ -246,12 +246,14 @@ def fit_one(
     kind: str = "auto",
     usdz: bool = False,
     force: bool = False,
+    weights: str = "template",
 ) -> FitBatchResult:
     """Fit and write one planned character; never raises for a bad character.
 
     ``template`` is the :class:`~usdanim.template.model.Template` every
     character is fitted to (loaded once), ``template_source`` its file
-    (None: the built-in one). Returns the files written, or the error. A
+    (None: the built-in one); ``weights`` as for
+    :func:`usdanim.app.fit_run.fit_picture`. Returns the files written, or the error. A
     character the quality gate refuses (:func:`usdanim.fit.quality.gate`) is
     an error naming its picture, with nothing written, unless ``force``: then
     it is written with a warning, as a single ``usdanim fit --force`` does.
@@ -267,10 +269,12 @@ def fit_one(
     # the fit's own warnings (e.g. a clamped thickness ratio) name the character
     with tagged_log(item.name):
         return _fit_one(item, template, template_source, kind=kind, usdz=usdz, force=force,
-                        failed=failed)  # fmt: skip
+                        weights=weights, failed=failed)  # fmt: skip
 
 
-def _fit_one(item, template, template_source, *, kind, usdz, force, failed) -> FitBatchResult:
+def _fit_one(
+    item, template, template_source, *, kind, usdz, force, weights, failed
+) -> FitBatchResult:
     from usdanim.app.batch import guarded
     from usdanim.app.fit_run import fit_picture, write_fitted
     from usdanim.fileio import check_not_input, check_readable
@@ -291,6 +295,7 @@ def _fit_one(item, template, template_source, *, kind, usdz, force, failed) -> F
             mask=item.mask,
             kind=kind,
             joints=item.joints,
+            weights=weights,
         )
         if character.refusal is not None:  # the quality gate, as for one picture
             if not force:
@@ -333,14 +338,16 @@ def _init_worker(template: str | None) -> None:
         _worker_template = str(exc)
 
 
-def _fit_in_worker(item: PlannedCharacter, kind: str, usdz: bool, force: bool) -> FitBatchResult:
+def _fit_in_worker(
+    item: PlannedCharacter, kind: str, usdz: bool, force: bool, weights: str
+) -> FitBatchResult:
     loaded = _worker_template
     if not isinstance(loaded, tuple):
         message = loaded or "the worker has no template (internal error)"
         return FitBatchResult(
             item.index, item.name, str(item.image), str(item.output), error=message
         )
-    return fit_one(item, loaded[0], loaded[1], kind=kind, usdz=usdz, force=force)
+    return fit_one(item, loaded[0], loaded[1], kind=kind, usdz=usdz, force=force, weights=weights)
 
 
 def fit_many(
@@ -351,6 +358,7 @@ def fit_many(
     usdz: bool = False,
     jobs: int = 1,
     force: bool = False,
+    weights: str = "template",
 ) -> Iterator[FitBatchResult]:
     """Fit every planned character; returns an iterator of results as characters finish.
 
@@ -362,19 +370,24 @@ def fit_many(
     is forked) loads it once (:func:`usdanim.app.batch.run_batch`). Never stops
     at a failed character. Each character's files are the same bytes whatever
     ``jobs``. The output folders must exist when iteration starts. ``force``
-    writes the characters the quality gate refuses (see :func:`fit_one`).
+    writes the characters the quality gate refuses (see :func:`fit_one`);
+    ``weights`` (``"template"`` or ``"fitted"``) binds every character as
+    ``usdanim fit --weights`` does.
     """
     from usdanim.app.batch import check_jobs, in_process, run_batch
     from usdanim.app.fit_run import load_fit_template
+    from usdanim.fit.rebind import WEIGHTS
 
     check_jobs(jobs)
+    if weights not in WEIGHTS:
+        raise ValueError(f"weights must be one of {WEIGHTS}, got {weights!r}")
     path = None if template is None else str(template)
-    calls = [(item, kind, usdz, force) for item in plan]
+    calls = [(item, kind, usdz, force, weights) for item in plan]
     if in_process(jobs, len(plan)):
         tpl, source = load_fit_template(path)
 
-        def local(item, kind, usdz, force):
-            return fit_one(item, tpl, source, kind=kind, usdz=usdz, force=force)
+        def local(item, kind, usdz, force, weights):
+            return fit_one(item, tpl, source, kind=kind, usdz=usdz, force=force, weights=weights)
 
         return run_batch(_fit_in_worker, calls, jobs=jobs, local=local)
     if path is not None:

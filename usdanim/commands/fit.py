@@ -158,7 +158,7 @@ def _run_folder(args: argparse.Namespace) -> int:
     out = Path(args.output)
     plan = plan_fit_batch(args.image, out, "." + (args.format or "usda"))
     pending = fit_many(plan, args.template, kind=args.kind, usdz=args.usdz, jobs=args.jobs,
-                       force=args.force)  # fmt: skip
+                       force=args.force, weights=args.weights)  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)  # only once the plan and template are good
 
     def done(result) -> None:
