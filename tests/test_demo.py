@@ -12,12 +12,33 @@ pytestmark = pytest.mark.slow  # whole commands end to end (pyproject markers)
 
 
 @pytest.fixture(scope="module")
-def demo_dir(tmp_path_factory):
+def demo_run(tmp_path_factory):
+    """The demo's folder and what it printed (one line per stage)."""
+    import contextlib
+    import io
+
     from usdanim.cli import main
 
     out = tmp_path_factory.mktemp("demo") / "out"
-    assert main(["demo", "-q", "-o", str(out)]) == 0
-    return out
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        assert main(["demo", "-o", str(out)]) == 0
+    return out, printed.getvalue()
+
+
+@pytest.fixture(scope="module")
+def demo_dir(demo_run):
+    return demo_run[0]
+
+
+def test_the_template_step_says_where_the_template_came_from(demo_run):
+    """The package data holds the built-in template (usdanim.template.shipped): the demo
+    loads it, and its first line says so rather than naming a build step it did not run."""
+    from usdanim.template import shipped
+
+    assert shipped.data_is_current()
+    first = demo_run[1].splitlines()[0]
+    assert first.startswith("template (built-in, shipped data) "), first
 
 
 def test_every_output_exists(demo_dir):

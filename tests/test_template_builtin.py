@@ -126,7 +126,7 @@ def test_shipped_data_is_a_fresh_build(template, tmp_path):
     tool's writer reproduces its bytes (else: python tools/make_sample_template.py)."""
     from usdanim.template import shipped
 
-    assert shipped.DATA_FILE.is_file()
+    assert shipped.DATA_FILE.is_file() and shipped.data_is_current()
     loaded = shipped._load(shipped.DATA_FILE)
     assert loaded is not None, "stale fingerprint: run python tools/make_sample_template.py"
     for name in ("points", "faces", "joint_indices", "joint_weights", "bind_world", "bone_tails"):
@@ -152,5 +152,7 @@ def test_shipped_data_from_another_builder_is_not_used(tmp_path, caplog):
     with caplog.at_level("WARNING", logger="usdanim.template.shipped"):
         assert shipped._load(stale) is None
         assert shipped._load(tmp_path / "missing.npz") is None
+    assert not shipped.data_is_current(stale)
+    assert not shipped.data_is_current(tmp_path / "missing.npz")
     assert "another version of the builder" in caplog.text and "missing" in caplog.text
     assert shipped.fingerprint() != "0" * 64

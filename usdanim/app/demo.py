@@ -107,6 +107,7 @@ def run_demo(
     from usdanim.motion.walk import walk
     from usdanim.progress import progress
     from usdanim.render import output
+    from usdanim.template.shipped import data_is_current
     from usdanim.usd.render_stage import RenderSession
     from usdanim.usd.stage import open_stage
     from usdanim.usd.template_io import write_template_stage
@@ -126,11 +127,12 @@ def run_demo(
         say(f"{stage:<34s} {seconds:6.2f} s   {names}")
 
     t0 = time.perf_counter()
+    shipped = data_is_current()  # else builtin() builds it (bone heat; it warns)
     template = builtin()
     with transaction():  # each stage's files go into place before the next reads them
         write_template_stage(template, path["template"])
     files["template"] = path["template"]
-    done("template (built-in, bone heat)", t0, path["template"])
+    done(f"template (built-in, {'shipped data' if shipped else 'rebuilt'})", t0, path["template"])
 
     t0 = time.perf_counter()
     sample = render_sample()

@@ -28,7 +28,14 @@ import numpy as np
 
 from usdanim.template.model import Template
 
-__all__ = ["BUILDER_MODULES", "DATA_FILE", "builtin_template", "fingerprint", "write_data"]
+__all__ = [
+    "BUILDER_MODULES",
+    "DATA_FILE",
+    "builtin_template",
+    "data_is_current",
+    "fingerprint",
+    "write_data",
+]
 
 log = logging.getLogger(__name__)
 
@@ -71,6 +78,15 @@ def _load(path: Path) -> Template | None:
     from usdanim.template.builtin import assemble_builtin
 
     return assemble_builtin(*arrays)
+
+
+def data_is_current(path: Path = DATA_FILE) -> bool:
+    """Whether :func:`builtin_template` loads ``path`` (it is there, written by this
+    builder) rather than building the 10,000-vertex template."""
+    if not path.is_file():
+        return False
+    with np.load(path, allow_pickle=False) as data:
+        return str(data["fingerprint"]) == fingerprint()
 
 
 def builtin_template(vertices: int = SHIPPED_VERTICES) -> Template:
