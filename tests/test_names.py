@@ -41,3 +41,21 @@ def test_duplicates_get_suffixes():
 def test_empty_name_rejected():
     with pytest.raises(ValueError):
         sanitize_name("")
+
+
+def test_anchor_names_stay_unique_beside_a_joint_named_like_a_repeat():
+    """usdanim.app.fit_run.anchor_names: a name per anchor from its vertex's main joint,
+    ``_2``, ``_3`` ... on repeats, never a name that is already taken (here a joint that is
+    itself called ``Hand_2``)."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from usdanim.app.fit_run import anchor_names
+
+    skeleton = SimpleNamespace(names=("Hand", "Hand_2", "Head"))
+    posed = SimpleNamespace(skeleton=skeleton, joint_indices=np.array([[0], [1], [0], [2], [0]]))
+    result = SimpleNamespace(posed=posed, silhouette=np.arange(5), anchors=np.arange(5))
+    got = anchor_names(result)
+    assert got == ("Hand", "Hand_2", "Hand_3", "Head", "Hand_4")
+    assert len(set(got)) == len(got)
