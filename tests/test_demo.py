@@ -37,8 +37,8 @@ def test_the_template_step_says_where_the_template_came_from(demo_run):
     from usdanim.template import shipped
 
     assert shipped.data_is_current()
-    first = demo_run[1].splitlines()[0]
-    assert first.startswith("template (built-in, shipped data) "), first
+    steps = demo_run[1].splitlines()[1:]  # after the "usdanim demo -> FOLDER" header
+    assert steps[0].startswith("template (built-in, shipped data) "), demo_run[1]
 
 
 def test_every_output_exists(demo_dir):
