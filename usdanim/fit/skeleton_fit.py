@@ -466,7 +466,7 @@ def settle_free_joints(
     for j in order:
         p = int(par[j])
         rest_turn = rl[j, :3, :3] @ rot[p] if p >= 0 else pose[j, :3, :3]
-        drawn = [
+        drawn_kids = [
             c
             for c in kids[j]
             if mode[c] == 0
@@ -475,11 +475,11 @@ def settle_free_joints(
         ]
         if mode[j]:
             rot[j] = rest_turn
-        elif len(drawn) == 1:
-            c = drawn[0]
+        elif len(drawn_kids) == 1:
+            c = drawn_kids[0]
             rot[j] = pose[j, :3, :3] @ _rotation_between(b[c] - b[j], p_out[c] - p_out[j])
-        elif len(drawn) > 1:
-            u, v = b[drawn] - b[j], p_out[drawn] - p_out[j]
+        elif len(drawn_kids) > 1:
+            u, v = b[drawn_kids] - b[j], p_out[drawn_kids] - p_out[j]
             h = u.T @ (v / np.linalg.norm(v, axis=1)[:, None])
             uu, _, vt = np.linalg.svd(h)
             d = np.sign(np.linalg.det(uu @ vt))
