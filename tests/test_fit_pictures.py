@@ -20,7 +20,7 @@ from usdanim.image.contour import contour_loop
 
 # Regression bars about two points below the IoU measured (comment) with `pytest -s`;
 # the given joints are obeyed exactly (mean error measured 0.00 % of the height).
-IOU_BARS = {"ad_char1": 0.975, "ad_char2": 0.93, "coco_785": 0.945}  # 0.9945 0.9476 0.9651
+IOU_BARS = {"ad_char1": 0.985, "ad_char2": 0.955, "coco_785": 0.975}  # 0.9952 0.9650 0.9875
 JOINT_ERROR_BAR = 0.001
 
 pytestmark = pytest.mark.slow  # whole commands end to end (pyproject markers)

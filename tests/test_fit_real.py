@@ -26,7 +26,7 @@ from usdanim.fit.joints2d import joints_to_template, read_joints
 
 # Regression bars about two points below the IoU measured (comment) with `pytest -s`;
 # the given joints are obeyed exactly (mean error measured 0.00 % of the height).
-IOU_BARS = {"ad_char1": 0.975, "ad_char2": 0.93, "coco_785": 0.945}  # 0.9945 0.9476 0.9651
+IOU_BARS = {"ad_char1": 0.985, "ad_char2": 0.955, "coco_785": 0.975}  # 0.9955 0.9678 0.9894
 JOINT_ERROR_BAR = 0.001
 
 pytestmark = pytest.mark.slow  # whole commands end to end (pyproject markers)
