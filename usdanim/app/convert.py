@@ -140,8 +140,9 @@ class PreparedMotion:
     times : (F,) float64
         Time code of each frame.
     time_codes_per_second : float
-    extent : (2, 3) float64
-        Min and max corner of every joint position over every frame (metres).
+    extent : (2, 3) float64 or None
+        Min and max corner of every joint position over every frame (metres); None
+        when not asked for (the stage's SkelRoot extent is then UsdSkel's bound alone).
     meters_per_unit : float
         The scale that was applied to the source.
     """
@@ -149,17 +150,19 @@ class PreparedMotion:
     motion: Motion
     times: np.ndarray
     time_codes_per_second: float
-    extent: np.ndarray
+    extent: np.ndarray | None
     meters_per_unit: float
 
 
 def prepare_motion(
-    motion: Motion, options: ConvertOptions, *, name: str = "motion"
+    motion: Motion, options: ConvertOptions, *, name: str = "motion", extent: bool = True
 ) -> PreparedMotion:
     """Apply units, up axis, frame range, root motion and resampling (module notes).
 
     ``motion`` is in the BVH file's units and axes; ``name`` names it in
-    messages. Raises InputError when the frame range selects no frame.
+    messages; ``extent``: also measure the joints' box over every frame (a
+    forward-kinematics pass: a quarter of a 10k-frame conversion). Raises
+    InputError when the frame range selects no frame.
     """
     cut, frames = cut_frames(motion, options.start, options.end, name=name)
     if options.scale is not None:
@@ -181,9 +184,11 @@ def prepare_motion(
     if not options.root_motion:
         out = without_root_travel(out)
     out, times, tcps = resample_to(out, frames, options.fps, name=name)
-    points = out.world_matrices()[..., 3, :3].reshape(-1, 3)
-    extent = np.stack([points.min(axis=0), points.max(axis=0)])
-    return PreparedMotion(out, times, tcps, extent, mpu)
+    box = None
+    if extent:
+        points = out.world_matrices()[..., 3, :3].reshape(-1, 3)
+        box = np.stack([points.min(axis=0), points.max(axis=0)])
+    return PreparedMotion(out, times, tcps, box, mpu)
 
 
 def motion_to_stage(
@@ -201,7 +206,8 @@ def motion_to_stage(
     """
     from usdanim.usd.motion_stage import build_motion_stage
 
-    prepared = prepare_motion(motion, options or ConvertOptions(), name=name)
+    # the SkelRoot's extent is UsdSkel's bound of the joints at every frame: no FK pass here
+    prepared = prepare_motion(motion, options or ConvertOptions(), name=name, extent=False)
     return build_motion_stage(
         prepared.motion,
         times=prepared.times,

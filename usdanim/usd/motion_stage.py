@@ -35,7 +35,7 @@ def build_motion_stage(
     *,
     times: np.ndarray,
     time_codes_per_second: float,
-    extent: np.ndarray,
+    extent: np.ndarray | None = None,
     comment: str | None = None,
 ) -> Usd.Stage:
     """An in-memory Y-up, metre stage playing ``motion``.
@@ -49,16 +49,19 @@ def build_motion_stage(
     time_codes_per_second
         Also written as framesPerSecond.
     extent
-        (2, 3) min/max corner (metres) covering the motion's joints: with UsdSkel's
-        per-frame bounds, the SkelRoot's extent at the default time.
+        (2, 3) min/max corner (metres) covering the motion's joints, or None: with
+        UsdSkel's per-frame bounds (which already cover every joint at every frame),
+        the SkelRoot's extent at the default time.
     comment
         Written as the root layer's comment (e.g. the source file name).
     """
     times = np.asarray(times, dtype=np.float64)
-    box = np.asarray(extent, dtype=np.float64)
+    box = None if extent is None else np.asarray(extent, dtype=np.float64)
     if times.shape != (motion.n_frames,) or motion.n_frames == 0:
         raise ValueError("times must have one entry per frame (and at least one frame)")
-    if box.shape != (2, 3) or not np.all(np.isfinite(box)) or np.any(box[0] > box[1]):
+    if box is not None and (
+        box.shape != (2, 3) or not np.all(np.isfinite(box)) or np.any(box[0] > box[1])
+    ):
         raise ValueError("extent must be a finite (2, 3) min/max box")
     if not time_codes_per_second > 0:
         raise ValueError("time_codes_per_second must be positive")
@@ -76,15 +79,11 @@ def build_motion_stage(
     define_skel_animation(stage, ANIMATION_PATH, motion, times=times, skeleton=skel)
     # UsdSkel's bound at each frame (what validators compare), the take's box as default
     author_skel_root_extent(root, times)
-    extent_attr = root.GetExtentAttr()
-    union = np.asarray(extent_attr.Get(), dtype=np.float64)
-    extent_attr.Set(
-        Vt.Vec3fArray.FromNumpy(
-            np.stack([np.minimum(union[0], box[0]), np.maximum(union[1], box[1])]).astype(
-                np.float32
-            )
-        )
-    )
+    if box is not None:
+        extent_attr = root.GetExtentAttr()
+        union = np.asarray(extent_attr.Get(), dtype=np.float64)
+        both = np.stack([np.minimum(union[0], box[0]), np.maximum(union[1], box[1])])
+        extent_attr.Set(Vt.Vec3fArray.FromNumpy(both.astype(np.float32)))
     if comment:
         stage.GetRootLayer().comment = comment
     return stage
