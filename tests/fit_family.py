@@ -301,6 +301,26 @@ def quadruped_case(k: int = 0) -> FamilyCase:
                  fill=0.6, style=STYLES[k % 3])  # fmt: skip
 
 
+#: The three captures of the stretch bar (``../shared/data/bvh``; the built-in template
+#: itself, unfitted, tears 0.48 %, 0.54 % and 0.24 % of its edges in their worst frames).
+CAPTURES = ("cmu_12_01_walk.bvh", "ad_fair1_dab.bvh", "bandai1_bow_masculinity_001.bvh")
+
+
+def capture_motions(bvh_folder, every: int = 10, names=CAPTURES) -> list:
+    """The captures ``names`` of ``bvh_folder``, every ``every``-th frame, as Motions."""
+    from pathlib import Path
+
+    from usdanim.bvh import read_bvh
+    from usdanim.skeleton import Motion
+
+    out = []
+    for name in names:
+        m = read_bvh(Path(bvh_folder) / name).to_motion()
+        out.append(Motion(m.skeleton, m.rotations[::every], m.translations[::every],
+                          m.frame_time * every))  # fmt: skip
+    return out
+
+
 def fit_case(template, mask: np.ndarray, joints2d: dict | None, weights: str, options=None):
     """A :class:`~usdanim.fit.character.FittedCharacter` for an exact mask and 2D joints (working
     pixels): steps 1-7 without texture, then the weights choice and the quality gate."""

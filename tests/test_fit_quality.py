@@ -254,19 +254,11 @@ def test_family_subset_meets_the_iou_and_joint_bars():
 
 # -- stretch under the three captures of the stretch bar ---------------------------------------
 
-_CAPTURES = ("cmu_12_01_walk.bvh", "ad_fair1_dab.bvh", "bandai1_bow_masculinity_001.bvh")
-
 
 def _captures(shared_data, every: int = 10):
-    from usdanim.bvh import read_bvh
-    from usdanim.skeleton import Motion
+    from fit_family import capture_motions
 
-    out = []
-    for name in _CAPTURES:
-        m = read_bvh(shared_data / "bvh" / name).to_motion()
-        out.append(Motion(m.skeleton, m.rotations[::every], m.translations[::every],
-                          m.frame_time * every))  # fmt: skip
-    return out
+    return capture_motions(shared_data / "bvh", every)
 
 
 def test_builtin_template_itself_tears_little_under_the_captures(shared_data):

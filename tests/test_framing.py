@@ -22,11 +22,10 @@ import numpy as np
 import pytest
 from conftest import REPO
 from fit_cases import TEMPLATE
+from fit_family import CAPTURES  # the three captures of the stretch bar
 from pxr import Gf, Usd, UsdGeom, UsdSkel
 
 from usdanim import names
-
-CAPTURES = ("cmu_12_01_walk.bvh", "ad_fair1_dab.bvh", "bandai1_bow_masculinity_001.bvh")
 
 
 @pytest.fixture(scope="module")

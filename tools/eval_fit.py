@@ -42,23 +42,9 @@ REPO = Path(__file__).resolve().parent.parent
 DATA = REPO.parent / "shared" / "data"
 sys.path.insert(0, str(REPO / "tests"))
 
-#: The three captures of the stretch bar (cap0-cap2; the built-in template itself, unfitted,
-#: tears 0.48 %, 0.54 % and 0.24 % of its edges in their worst frames), then two harder ones
-#: reported beside them (cap3-cap4: the template itself 1.34 % and 0.97 %).
-CAPTURES = ("cmu_12_01_walk.bvh", "ad_fair1_dab.bvh", "bandai1_bow_masculinity_001.bvh")
+#: Two harder captures reported beside the stretch bar's three (fit_family.CAPTURES,
+#: cap0-cap2): cap3-cap4, the template itself tears 1.34 % and 0.97 % of its edges.
 HARD = ("ad_rokoko_jesse_dance.bvh", "bvhpython_test_mocapbank.bvh")
-
-
-def capture_motions(every: int, names=CAPTURES):
-    from usdanim.bvh import read_bvh
-    from usdanim.skeleton import Motion
-
-    out = []
-    for name in names:
-        m = read_bvh(DATA / "bvh" / name).to_motion()
-        out.append(Motion(m.skeleton, m.rotations[::every], m.translations[::every],
-                          m.frame_time * every))  # fmt: skip
-    return out
 
 
 def real_cases():
@@ -225,8 +211,10 @@ def main(argv=None) -> int:
                     for n, m, j in real_cases()]  # fmt: skip
             _print_rows(real, "real pictures")
         return 0
+    from fit_family import CAPTURES, capture_motions
+
     names = CAPTURES + (HARD if args.hard else ())
-    motions = capture_motions(args.every, names)
+    motions = capture_motions(DATA / "bvh", args.every, names)
     print("captures:", ", ".join(names), f"(every {args.every}th frame)")
     for weights in args.weights:
         rows = []
