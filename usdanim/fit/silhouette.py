@@ -36,7 +36,6 @@ from usdanim.fit.polyline import signed_area
 
 __all__ = [
     "projected_signed_areas",
-    "front_facing",
     "silhouette_edges",
     "outer_silhouette_loop",
     "rasterize_projection",
@@ -67,11 +66,6 @@ def projected_signed_areas(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
     a, b, c = p[f[:, 0], :2], p[f[:, 1], :2], p[f[:, 2], :2]
     u, v = b - a, c - a
     return 0.5 * (u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
-
-
-def front_facing(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(F,) bool: the triangle faces the camera (projected signed area > 0)."""
-    return projected_signed_areas(points, faces) > 0.0
 
 
 def silhouette_edges(points: np.ndarray, faces: np.ndarray, *, edge_on: float = 1e-9) -> np.ndarray:
