@@ -187,14 +187,17 @@ def test_fitted_weights_bind_the_mesh_and_refit_keeps_the_template_weights(run_c
 
 
 def test_stretch_measure_agrees_with_usdskel_bakeskinning(run_cli, tmp_path, shared_data):
-    """The torn-edge share of our LBS (what tools/eval_fit.py reports) against the same
-    share on the points OpenUSD's UsdSkel.BakeSkinning computes for the animated stage."""
+    """The torn-edge share of our skinning (what tools/eval_fit.py reports) against the same
+    share on the points OpenUSD's UsdSkel.BakeSkinning computes for the animated stage: LBS
+    as written, and DQS with the Body's ``primvars:skel:skinningMethod`` set to
+    ``dualQuaternion`` (``tools/eval_fit.py --skinning dq``)."""
     from pxr import Gf, Usd, UsdGeom, UsdSkel
 
     from usdanim import names
     from usdanim.app.animate import AnimateOptions, animate
     from usdanim.bvh import read_bvh
     from usdanim.fit.quality import motion_stretch
+    from usdanim.skeleton import Motion
     from usdanim.usd.fit_stage import read_fit_record
     from usdanim.usd.template_io import read_template
 
@@ -207,25 +210,33 @@ def test_stretch_measure_agrees_with_usdskel_bakeskinning(run_cli, tmp_path, sha
     bvh = shared_data / "bvh" / "cmu_12_01_walk.bvh"
     anim = tmp_path / "walk.usdc"
     animate(out, [bvh], anim, AnimateOptions(end=80))
-    stage = Usd.Stage.Open(str(anim))
-    times = np.arange(stage.GetStartTimeCode(), stage.GetEndTimeCode() + 0.5)
-    root = UsdSkel.Root(stage.GetPrimAtPath(names.CHARACTER_PATH))
-    assert UsdSkel.BakeSkinning(root, Gf.Interval(float(times[0]), float(times[-1])))
-    body = UsdGeom.Mesh(stage.GetPrimAtPath(f"{names.CHARACTER_PATH}/{names.BODY_NAME}"))
-    baked = np.array([np.array(body.GetPointsAttr().Get(float(t))) for t in times])
     fitted = read_template(out)
     edges = mesh_edges(fitted.faces)
-    theirs = edge_stretch(fitted.points, baked, edges)
     motion = read_bvh(bvh).to_motion()
-    from usdanim.skeleton import Motion
-
-    frames = times.astype(np.int64)  # time code N is BVH frame N (a calibration frame 0 is dropped)
-    motion = Motion(motion.skeleton, motion.rotations[frames],
-                    motion.translations[frames], motion.frame_time)  # fmt: skip
-    ours = motion_stretch(fitted, read_fit_record(out).template_rest, motion, edges)
-    print(f"\nworst frame: ours {ours.max():.4%}, BakeSkinning {theirs.max():.4%}")
-    assert len(ours) == len(theirs)
-    assert np.abs(ours - theirs).max() <= 2e-4  # a few edges at the 2x line, of ~30k
+    body_path = f"{names.CHARACTER_PATH}/{names.BODY_NAME}"
+    worst = {}
+    for method in ("lbs", "dq"):
+        # an in-memory copy, so the LBS bake does not leave points in the file's layer
+        stage = Usd.Stage.Open(Usd.Stage.Open(str(anim)).Flatten())
+        body_prim = stage.GetPrimAtPath(body_path)
+        if method == "dq":
+            UsdSkel.BindingAPI(body_prim).CreateSkinningMethodAttr(UsdSkel.Tokens.dualQuaternion)
+        times = np.arange(stage.GetStartTimeCode(), stage.GetEndTimeCode() + 0.5)
+        root = UsdSkel.Root(stage.GetPrimAtPath(names.CHARACTER_PATH))
+        assert UsdSkel.BakeSkinning(root, Gf.Interval(float(times[0]), float(times[-1])))
+        body = UsdGeom.Mesh(body_prim)
+        baked = np.array([np.array(body.GetPointsAttr().Get(float(t))) for t in times])
+        theirs = edge_stretch(fitted.points, baked, edges)
+        frames = times.astype(np.int64)  # time code N is BVH frame N (calibration frame 0 dropped)
+        clip = Motion(motion.skeleton, motion.rotations[frames],
+                      motion.translations[frames], motion.frame_time)  # fmt: skip
+        ours = motion_stretch(fitted, read_fit_record(out).template_rest, clip, edges,
+                              method=method)  # fmt: skip
+        print(f"\n{method} worst frame: ours {ours.max():.4%}, BakeSkinning {theirs.max():.4%}")
+        assert len(ours) == len(theirs)
+        assert np.abs(ours - theirs).max() <= 2e-4  # a few edges at the 2x line, of ~30k
+        worst[method] = theirs
+    assert np.abs(worst["lbs"] - worst["dq"]).max() > 5e-4  # the method was honoured
 
 
 def test_family_subset_meets_the_iou_and_joint_bars():

@@ -1,4 +1,5 @@
-"""Linear blend skinning, checked analytically and against UsdSkel.BakeSkinning."""
+"""Linear blend and dual-quaternion skinning, checked analytically and against
+UsdSkel.BakeSkinning."""
 
 import numpy as np
 import pytest
@@ -6,7 +7,7 @@ from scipy.spatial.transform import Rotation
 from template_helpers import author_pose, baked_points, flattened, random_pose
 
 from usdanim.skeleton import local_to_world
-from usdanim.skinning import skin_frames, skin_points, skinning_matrices
+from usdanim.skinning import skin, skin_frames, skin_points, skin_points_dq, skinning_matrices
 
 
 def _rigid(seed):
@@ -107,3 +108,66 @@ def test_repeated_joint_in_a_row_sums_like_the_lbs_formula():
     hom = np.c_[pts, np.ones(5)]
     expected = 0.5 * (hom @ skin[1])[:, :3] + 0.5 * (hom @ skin[0])[:, :3]
     assert np.allclose(skin_points(pts, idx, w, skin), expected, atol=1e-12)
+
+
+# -- dual-quaternion skinning ------------------------------------------------------------------
+
+
+def test_dq_single_influence_is_the_rigid_motion_and_bind_is_identity():
+    rng = np.random.default_rng(21)
+    pts = rng.normal(size=(30, 3))
+    bind, posed = _rigid(8)[None], _rigid(9)[None]
+    one = np.ones((30, 1))
+    out = skin_points_dq(pts, np.zeros((30, 1), int), one, skinning_matrices(bind, posed))
+    expected = (np.c_[pts, one] @ np.linalg.inv(bind[0]) @ posed[0])[:, :3]
+    assert np.allclose(out, expected, atol=1e-12)
+    same = skin_points_dq(pts, np.zeros((30, 1), int), one, skinning_matrices(bind, bind))
+    assert np.allclose(same, pts, atol=1e-12)
+
+
+def test_dq_halfway_blend_turns_half_way_and_keeps_the_distance():
+    """A point at distance 1 from a joint, weighed half to a bone turned 120 degrees about
+    the joint and half to one that stays: DQS turns it 60 degrees at distance 1; LBS puts it
+    at the chord's midpoint, cos(60 degrees) = 0.5 from the joint (the collapse DQS removes)."""
+    joint = np.array([0.3, -0.2, 0.5])
+    turn = np.eye(4)
+    turn[:3, :3] = Rotation.from_euler("z", 120, degrees=True).as_matrix().T  # row vectors
+    to, back = np.eye(4), np.eye(4)
+    to[3, :3], back[3, :3] = -joint, joint
+    skin_m = np.stack([to @ turn @ back, np.eye(4)])
+    p = (joint + [1.0, 0.0, 0.0])[None]
+    idx, w = np.array([[0, 1]]), np.array([[0.5, 0.5]])
+    dq = skin_points_dq(p, idx, w, skin_m)[0]
+    lbs = skin_points(p, idx, w, skin_m)[0]
+    half = Rotation.from_euler("z", 60, degrees=True).apply([1.0, 0.0, 0.0])
+    assert np.allclose(dq, joint + half, atol=1e-12)
+    assert np.isclose(np.linalg.norm(lbs - joint), 0.5)
+    assert np.allclose(skin(p, idx, w, skin_m, "dq"), dq[None])
+    with pytest.raises(ValueError):
+        skin(p, idx, w, skin_m, "cubic")
+
+
+@pytest.mark.parametrize(("seed", "scale"), [(11, 1.0), (12, 1.0), (13, 1.25)])
+def test_dq_posed_builtin_matches_usdskel_bake(builtin_small, tmp_path, seed, scale):
+    """Random joint rotations (one joint also scaled): our DQS equals UsdSkel.BakeSkinning
+    on the stage we wrote with ``primvars:skel:skinningMethod = "dualQuaternion"``, and
+    differs from our LBS (so the attribute was honoured)."""
+    from pxr import UsdGeom, UsdSkel
+
+    from usdanim.usd.template_io import write_template_stage
+
+    template = builtin_small
+    stage = flattened(write_template_stage(template, tmp_path / "t.usda"))
+    for prim in stage.Traverse():
+        if prim.IsA(UsdGeom.Mesh) and prim.HasAPI(UsdSkel.BindingAPI):
+            UsdSkel.BindingAPI(prim).CreateSkinningMethodAttr(UsdSkel.Tokens.dualQuaternion)
+    local = random_pose(template.skeleton, seed, max_angle=1.2)
+    local[5, :3, :3] *= scale  # a half-float scale in the animation: 1.25 is exact
+    author_pose(stage, local)
+    usd = baked_points(stage)
+    posed = local_to_world(local, template.skeleton.parents)
+    skin_m = skinning_matrices(template.bind_world, posed)
+    ours = skin_points_dq(template.points, template.joint_indices, template.joint_weights, skin_m)
+    lbs = skin_points(template.points, template.joint_indices, template.joint_weights, skin_m)
+    assert np.abs(lbs - usd).max() > 1e-3 * template.height
+    assert np.abs(ours - usd).max() < 1e-5 * template.height

@@ -2,6 +2,7 @@
 
     python tools/eval_fit.py [--cases N] [--weights template fitted] [--every 10] [--hard]
                              [--no-real] [--start 0] [--iou-only] [--option NAME=VALUE ...]
+                             [--skinning lbs dq]
 
 Per case: the built-in template fitted to the exact mask with the case's given
 2D joints (steps 1-7, no texture), then
@@ -13,7 +14,8 @@ Per case: the built-in template fitted to the exact mask with the case's given
 - ``capN``: worst-frame share of edges past 2x / under 0.5x their bind length
   under capture N (every ``--every``-th frame) retargeted onto the fitted
   character, LBS (UsdSkel's; tests/test_fit_quality.py checks it against
-  UsdSkel.BakeSkinning);
+  UsdSkel.BakeSkinning); with ``--skinning lbs dq`` also ``worst_dq``, the same
+  worst with dual-quaternion skinning (UsdSkel's ``dualQuaternion``, checked likewise);
 - ``worst``: the largest of cap0-cap2 (the stretch bar's three captures);
 - ``time``: seconds for the fit and the weights.
 
@@ -69,16 +71,21 @@ def real_cases():
     yield "coco_000000000785", mask, joints_to_template(kind, raw, skel)
 
 
-def _row(name, ch, motions, seconds):
+def _row(name, ch, motions, seconds, methods=("lbs",)):
     from usdanim.fit.quality import fitted_template, mesh_edges, motion_stretch
 
     q = ch.quality
     fitted = fitted_template(ch, weights=ch.weights)
     edges = mesh_edges(fitted.faces)
-    caps = [float(np.max(motion_stretch(fitted, ch.rest_transforms, m, edges))) for m in motions]
+    caps = {how: [float(np.max(motion_stretch(fitted, ch.rest_transforms, m, edges,
+                                              method=how))) for m in motions]
+            for how in methods}  # fmt: skip
+    first = caps[methods[0]]
     return {"name": name, "iou": q.iou, "joint": q.joint_residual, "dist": q.distortion,
-            "walk": q.stretch, **{f"cap{k}": c for k, c in enumerate(caps)},
-            "worst": max(caps[:3]), "time": seconds, "refusal": ch.refusal}  # fmt: skip
+            "walk": q.stretch, **{f"cap{k}": c for k, c in enumerate(first)},
+            "worst": max(first[:3]),
+            **{f"worst_{how}": max(c[:3]) for how, c in caps.items() if how != methods[0]},
+            "time": seconds, "refusal": ch.refusal}  # fmt: skip
 
 
 def _iou_row(name, tpl, mask, joints, options, seconds0):
@@ -98,7 +105,9 @@ def _print_rows(rows, label):
     if "walk" not in rows[0]:
         return _print_iou_rows(rows, label)
     n_caps = sum(k.startswith("cap") for k in rows[0])
-    keys = ["iou", "joint", "dist", "walk"] + [f"cap{k}" for k in range(n_caps)] + ["time"]
+    others = [k for k in rows[0] if k.startswith("worst_")]
+    keys = (["iou", "joint", "dist", "walk"] + [f"cap{k}" for k in range(n_caps)] + others
+            + ["time"])  # fmt: skip
     print(f"\n== {label}")
     print("case".ljust(20) + "".join(k.rjust(9) for k in keys) + "  gate")
     for r in rows:
@@ -115,6 +124,9 @@ def _print_rows(rows, label):
     ok_all = np.mean([r["iou"] >= 0.95 and r["joint"] <= 1 and r["worst"] <= 0.006 for r in rows])
     print(f"  bars: IoU>=0.95 {ok_iou:.0%}, joints<=1px {ok_j:.0%}, stretch<=0.6% {ok_s:.0%}, "
           f"all three {ok_all:.0%} of {len(rows)}")  # fmt: skip
+    for k in others:
+        ok = np.mean([r[k] <= 0.006 for r in rows])
+        print(f"  stretch<=0.6% with {k[6:]} skinning {ok:.0%}")
 
 
 def _print_iou_rows(rows, label):
@@ -151,6 +163,14 @@ def main(argv=None) -> int:
     parser.add_argument("--cases", type=int, default=None, help="default: the whole family")
     parser.add_argument("--start", type=int, default=0)
     parser.add_argument("--weights", nargs="+", default=["template", "fitted"])
+    parser.add_argument(
+        "--skinning",
+        nargs="+",
+        default=["lbs"],
+        choices=["lbs", "dq"],
+        help="skinning methods the captures are measured with (the first "
+        "gives cap0-cap4 and worst, the others worst_<method>)",
+    )
     parser.add_argument("--every", type=int, default=10, help="capture frame stride")
     parser.add_argument("--hard", action="store_true", help="also the two harder captures")
     parser.add_argument("--no-real", action="store_true")
@@ -213,6 +233,7 @@ def main(argv=None) -> int:
         return 0
     from fit_family import CAPTURES, capture_motions
 
+    methods = tuple(dict.fromkeys(args.skinning))
     names = CAPTURES + (HARD if args.hard else ())
     motions = capture_motions(DATA / "bvh", args.every, names)
     print("captures:", ", ".join(names), f"(every {args.every}th frame)")
@@ -222,9 +243,10 @@ def main(argv=None) -> int:
             case = family_case(k)
             t0 = time.perf_counter()
             ch = fit_case(tpl, case.mask, case.joints, weights)
-            rows.append(_row(case.name, ch, motions, time.perf_counter() - t0))
+            rows.append(_row(case.name, ch, motions, time.perf_counter() - t0, methods))
+            more = "".join(f" {k} {v:.4f}" for k, v in rows[-1].items() if k.startswith("worst_"))
             print(f"  {case.name} {case.params} iou {rows[-1]['iou']:.4f} "
-                  f"worst {rows[-1]['worst']:.4f}", flush=True)  # fmt: skip
+                  f"worst {rows[-1]['worst']:.4f}{more}", flush=True)  # fmt: skip
         if rows:
             _print_rows(rows, f"family, weights={weights}")
         if not args.no_real:
@@ -232,7 +254,7 @@ def main(argv=None) -> int:
             for name, mask, joints in real_cases():
                 t0 = time.perf_counter()
                 ch = fit_case(tpl, mask, joints, weights)
-                real.append(_row(name, ch, motions, time.perf_counter() - t0))
+                real.append(_row(name, ch, motions, time.perf_counter() - t0, methods))
             _print_rows(real, f"real pictures, weights={weights}")
     refused = 0
     for k in range(args.quadrupeds):

@@ -1,4 +1,5 @@
-"""Linear blend skinning (LBS) on numpy arrays, as UsdSkel evaluates it.
+"""Linear blend (LBS) and dual-quaternion (DQS) skinning on numpy arrays, as UsdSkel
+evaluates them.
 
 A vertex ``p`` (bind pose, world/skeleton space) influenced by joints ``j_k``
 with weights ``w_k`` goes to
@@ -12,13 +13,32 @@ Arithmetic is float64 unless ``dtype=np.float32`` is asked for (about twice as
 fast, ~1e-7 relative error, enough for the raster). LBS is linear in the
 skinning matrices, so the weights and bind points are folded once into a
 (V, 4J) matrix and every block of frames is one BLAS product.
+
+DQS (:func:`skin_points_dq`, UsdSkel's ``skinningMethod = "dualQuaternion"``)
+blends each joint's rotation and translation as a unit dual quaternion instead
+of blending matrices, so a vertex between two bones turning apart keeps its
+distance from the joint (LBS folds it inwards: the "candy wrapper" at a twist,
+the collapse at the inner side of a bent knee). Any scale in a skinning matrix
+(its symmetric polar factor) is blended linearly first, as UsdSkel does.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["skinning_matrices", "skin_points", "skin_frames", "blend_matrix"]
+__all__ = [
+    "SKINNING_METHODS",
+    "skinning_matrices",
+    "skin_points",
+    "skin_frames",
+    "blend_matrix",
+    "joint_dual_quats",
+    "skin_points_dq",
+    "skin",
+]
+
+#: The skinning methods (``--skinning``): UsdSkel's ``classicLinear`` and ``dualQuaternion``.
+SKINNING_METHODS = ("lbs", "dq")
 
 
 def skinning_matrices(bind_world: np.ndarray, posed_world: np.ndarray) -> np.ndarray:
@@ -130,3 +150,112 @@ def skin_frames(
         stacked = chunk.transpose(1, 2, 0, 3).reshape(4 * n_joints, 3 * b)
         out[t0 : t0 + b] = (q @ stacked).reshape(len(q), b, 3).transpose(1, 0, 2)
     return out
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of (..., 4) quaternions stored (x, y, z, w)."""
+    av, aw = a[..., :3], a[..., 3:]
+    bv, bw = b[..., :3], b[..., 3:]
+    vec = aw * bv + bw * av + np.cross(av, bv)
+    return np.concatenate([vec, aw * bw - np.sum(av * bv, axis=-1, keepdims=True)], axis=-1)
+
+
+def _rotation_quats(rot: np.ndarray) -> np.ndarray:
+    """(..., 4) unit quaternions (x, y, z, w) of (..., 3, 3) row-vector rotations."""
+    from scipy.spatial.transform import Rotation
+
+    shape = rot.shape[:-2]
+    # a row-vector matrix (p' = p @ R) is the transpose of the column-vector rotation
+    col = np.swapaxes(rot, -1, -2).reshape(-1, 3, 3)
+    return np.asarray(Rotation.from_matrix(col).as_quat()).reshape(shape + (4,))
+
+
+def joint_dual_quats(skinning: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Split (..., J, 4, 4) row-vector skinning matrices as UsdSkel's DQS does.
+
+    Returns ``(real, dual, scale)``: (..., J, 4) unit rotation quaternions and their
+    dual parts ``0.5 * (t, 0) * real`` (translation ``t``), and the (..., J, 3, 3)
+    symmetric scale factors ``P`` with ``upper-left 3x3 = P @ U`` (polar decomposition,
+    ``U`` the rotation).
+    """
+    s = np.asarray(skinning, dtype=np.float64)
+    a = s[..., :3, :3]
+    u_, _, vt = np.linalg.svd(a)
+    rot = u_ @ vt
+    flip = np.linalg.det(rot) < 0  # a mirror: keep a proper rotation, the sign in the scale
+    if np.any(flip):
+        u_[flip, :, -1] *= -1
+        rot = u_ @ vt
+    scale = a @ np.swapaxes(rot, -1, -2)
+    real = _rotation_quats(rot)
+    t = np.concatenate([s[..., 3, :3], np.zeros(s.shape[:-2] + (1,))], axis=-1)
+    dual = 0.5 * _quat_mul(t, real)
+    return real, dual, scale
+
+
+def skin_points_dq(
+    points: np.ndarray,
+    joint_indices: np.ndarray,
+    joint_weights: np.ndarray,
+    skinning: np.ndarray,
+) -> np.ndarray:
+    """Dual-quaternion skinning of (V, 3) points, as UsdSkel's ``dualQuaternion`` method.
+
+    Same arguments as :func:`skin_points` (``skinning`` (J, 4, 4) or (T, J, 4, 4),
+    row vectors); returns (V, 3) or (T, V, 3) float64. Per vertex, the joints'
+    dual quaternions are summed with their weights, each flipped onto the
+    hemisphere of the most weighted joint's rotation, normalised by the length
+    of the real part, and applied to the point; where any joint's matrix has a
+    scale, the point is first moved by the linear blend of the scales (weights
+    not renormalised, as in UsdSkel).
+    """
+    s = np.asarray(skinning, dtype=np.float64)
+    single = s.ndim == 3
+    if single:
+        s = s[None]
+    if s.ndim != 4 or s.shape[2:] != (4, 4):
+        raise ValueError("skinning matrices must be (J, 4, 4) or (T, J, 4, 4)")
+    p = np.asarray(points, dtype=np.float64)
+    idx = np.asarray(joint_indices, dtype=np.int64)
+    w = np.asarray(joint_weights, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3 or idx.shape != w.shape or idx.shape[0] != len(p):
+        raise ValueError("points (V, 3), joint_indices and joint_weights (V, K) do not match")
+    if idx.size and (idx.min() < 0 or idx.max() >= s.shape[1]):
+        raise ValueError("joint_indices out of range of the skinning matrices")
+    real, dual, scale = joint_dual_quats(s)
+    pivot = idx[np.arange(len(idx)), np.argmax(w, axis=1)]  # first of the largest weights
+    out = np.empty((len(s), len(p), 3))
+    for t in range(len(s)):
+        q = real[t][idx]  # (V, K, 4)
+        sign = np.where(np.sum(q * real[t][pivot][:, None, :], axis=-1) < 0, -1.0, 1.0)
+        ws = (w * sign)[..., None]
+        qr = np.sum(ws * q, axis=1)
+        qd = np.sum(ws * dual[t][idx], axis=1)
+        norm = np.linalg.norm(qr, axis=1, keepdims=True)
+        norm[norm == 0] = 1.0
+        qr, qd = qr / norm, qd / norm
+        sc = scale[t]
+        if np.any(np.abs(sc - np.eye(3)) > 1e-6):
+            x = np.einsum("vk,vi,vkij->vj", w, p, sc[idx])
+        else:
+            x = p
+        v, r = qr[:, :3], qr[:, 3:]
+        rotated = x + 2.0 * np.cross(v, np.cross(v, x) + r * x)
+        conj = np.concatenate([-v, r], axis=1)
+        out[t] = rotated + 2.0 * _quat_mul(qd, conj)[:, :3]
+    return out[0] if single else out
+
+
+def skin(
+    points: np.ndarray,
+    joint_indices: np.ndarray,
+    joint_weights: np.ndarray,
+    skinning: np.ndarray,
+    method: str = "lbs",
+) -> np.ndarray:
+    """:func:`skin_points` (``"lbs"``) or :func:`skin_points_dq` (``"dq"``)."""
+    if method == "lbs":
+        return skin_points(points, joint_indices, joint_weights, skinning)
+    if method == "dq":
+        return skin_points_dq(points, joint_indices, joint_weights, skinning)
+    raise ValueError(f"skinning method must be one of {SKINNING_METHODS}, got {method!r}")

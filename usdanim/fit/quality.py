@@ -158,17 +158,19 @@ def fitted_template(
 
 
 def motion_stretch(fitted: Template, rest_transforms: np.ndarray, source: Motion,
-                   edges: np.ndarray | None = None, *, every: int = 1) -> np.ndarray:  # fmt: skip
+                   edges: np.ndarray | None = None, *, every: int = 1,
+                   method: str = "lbs") -> np.ndarray:  # fmt: skip
     """(T,) share of torn edges per frame of ``source`` (a Motion) retargeted onto ``fitted``.
 
     ``fitted`` is :func:`fitted_template`'s result, ``rest_transforms`` the fitted
     character's template-rest local transforms (what ``usdanim animate`` retargets
-    from). Frames are skinned with :mod:`usdanim.skinning` (UsdSkel's LBS).
+    from). Frames are skinned with :mod:`usdanim.skinning` as UsdSkel does, by
+    ``method`` (``"lbs"`` or ``"dq"``, :data:`usdanim.skinning.SKINNING_METHODS`).
     """
     from usdanim.motion.joint_map import map_joints
     from usdanim.motion.rest_pose import rest_skeleton
     from usdanim.motion.retarget import retarget
-    from usdanim.skinning import skin_points, skinning_matrices
+    from usdanim.skinning import skin, skinning_matrices
 
     rest = rest_skeleton(fitted, rest_transforms)
     joint_map = map_joints(source.skeleton, rest)
@@ -177,8 +179,8 @@ def motion_stretch(fitted: Template, rest_transforms: np.ndarray, source: Motion
     e = mesh_edges(fitted.faces) if edges is None else edges
     out = []
     for k in range(0, len(world), 16):  # a few frames at a time: (T, V, 3) stays small
-        skin = skinning_matrices(fitted.bind_world, world[k : k + 16])
-        posed = skin_points(fitted.points, fitted.joint_indices, fitted.joint_weights, skin)
+        mats = skinning_matrices(fitted.bind_world, world[k : k + 16])
+        posed = skin(fitted.points, fitted.joint_indices, fitted.joint_weights, mats, method)
         out.append(edge_stretch(fitted.points, posed, e))
     return np.concatenate(out)
 
