@@ -13,16 +13,39 @@ and scaled by the fitted parent bone's length change.
 
 ``tools/eval_fit.py`` measures both choices on the evaluation family
 (BENCHMARKS.md, "weights" rows).
+
+With the template's weights (the default), the built-in template's character is
+bound after the fit with :func:`binding_weights`: the template's bone heat
+recomputed with ``Hips`` owning its helpers' bones, a lower heat constant and
+eight influences (:data:`BINDING_HEAT`, :data:`BINDING_INFLUENCES`), while the
+pose step keeps the template's own four (BENCHMARKS.md, "Stretch: skinning and
+weights (session 5)").
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["WEIGHTS", "fitted_tails", "fitted_weights", "helper_owner", "merge_helpers"]
+__all__ = [
+    "WEIGHTS",
+    "BINDING_HEAT",
+    "BINDING_INFLUENCES",
+    "binding_weights",
+    "fitted_tails",
+    "fitted_weights",
+    "helper_owner",
+    "merge_helpers",
+    "pelvis_heat",
+]
 
 #: The ``--weights`` choices of ``usdanim fit``.
 WEIGHTS = ("fitted", "template")
+#: Heat constant and influences per vertex of the built-in template's output binding
+#: (:func:`pelvis_heat`); the template's own weights (what the pose step skins with) use
+#: :func:`usdanim.template.weights.heat_weights`' defaults, 4.0 and 4. Chosen on the
+#: evaluation family (BENCHMARKS.md, "Stretch: skinning and weights (session 5)").
+BINDING_HEAT = 1.0
+BINDING_INFLUENCES = 8
 
 
 def fitted_tails(template, posed_world: np.ndarray, fitted_world: np.ndarray) -> np.ndarray | None:
@@ -126,3 +149,57 @@ def merge_helpers(character) -> tuple[np.ndarray, np.ndarray] | None:
     dense = np.zeros((len(idx), t.skeleton.n_joints))
     np.add.at(dense, (np.repeat(np.arange(len(idx)), idx.shape[1]), owner[idx].ravel()), w.ravel())
     return limit_influences(dense, idx.shape[1])
+
+
+_PELVIS_HEAT: dict[int, tuple] = {}  # id(template) -> (template, weights): the last one only
+
+
+def pelvis_heat(template, *, heat: float = BINDING_HEAT,
+                influences: int = BINDING_INFLUENCES) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """Bone-heat ``(joint_indices, joint_weights)`` (V, ``influences``) of the *unposed*
+    ``template`` with each zero-length helper's bones owned by the joint it sits on
+    (:func:`helper_owner`), heat constant ``heat`` (:func:`~usdanim.template.weights.heat_weights`).
+
+    Heat is linear in the bones' owners, so before truncation this is :func:`merge_helpers`
+    of the template's own heat; truncated after the merge, the pelvis no longer spends up
+    to three of its slots on ``Hips``' helpers. A lower ``heat`` spreads each joint's
+    weight over a wider band (a bend is shared by more edges), which pays only with more
+    influences kept (BENCHMARKS.md). Computed once per template (1-3 s at 10k vertices).
+    """
+    key = id(template)
+    hit = _PELVIS_HEAT.get(key)
+    if hit is not None and hit[0] is template and hit[1] == (heat, influences):
+        return hit[2]
+    from dataclasses import replace
+
+    from usdanim.template.model import bones
+    from usdanim.template.weights import heat_weights
+
+    segs = bones(template)
+    owner = helper_owner(template.joint_positions(), template.skeleton.parents)
+    segs = replace(segs, joint=owner[segs.joint])
+    n_joints = template.skeleton.n_joints
+    out = heat_weights(template.points, template.faces, segs, n_joints=n_joints,
+                       max_influences=influences, heat=heat)  # fmt: skip
+    _PELVIS_HEAT.clear()
+    _PELVIS_HEAT[key] = (template, (heat, influences), out)
+    return out
+
+
+def binding_weights(character, template) -> tuple[np.ndarray, np.ndarray] | None:
+    """The weights a character fitted with the template's weights is bound with, or None
+    for the posed template's own.
+
+    ``template`` is the unposed template the fit started from. For the built-in template
+    (bone heat, ``template.source == "builtin"``): :func:`pelvis_heat`, the heat with
+    the helpers' bones given to ``Hips``. The pose step keeps the template's own weights
+    (the helpers turn the pelvis to the drawn thigh tops; weighing them for ``Hips``
+    there moved the fitted hips and cost family037/047 their IoU), so only the output
+    binding changes. Any other template (its weights may be an artist's): the template's
+    weights with the helpers merged (:func:`merge_helpers`). Measured on the family with
+    ``tools/eval_fit.py`` (BENCHMARKS.md, "Stretch: skinning and weights").
+    """
+    n = len(np.asarray(character.template.points))
+    if getattr(template, "source", None) == "builtin" and len(np.asarray(template.points)) == n:
+        return pelvis_heat(template)
+    return merge_helpers(character)
