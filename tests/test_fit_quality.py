@@ -289,6 +289,33 @@ def test_builtin_template_itself_tears_little_under_the_captures(shared_data):
     assert worst[0] <= 0.0052 and worst[1] <= 0.0054 and worst[2] <= 0.0026
 
 
+def test_builtin_output_binding_tears_less_than_the_template_weights(shared_data):
+    """The unfitted built-in template bound as a fitted character is (fit.rebind.pelvis_heat:
+    Hips owns its helpers' bones, heat 1.0, 8 influences) under the three captures, every
+    10th frame: 0.47 %, 0.39 %, 0.09 % of its edges torn in the worst frame (its own weights
+    0.48 %, 0.50 %, 0.24 %); dual-quaternion skinning of it 0.32 %, 0.20 %, 0.09 %."""
+    from dataclasses import replace
+
+    from usdanim.app.fit_run import builtin
+    from usdanim.fit.quality import motion_stretch
+    from usdanim.fit.rebind import pelvis_heat
+
+    tpl = builtin()
+    idx, w = pelvis_heat(tpl)
+    bound = replace(tpl, joint_indices=idx, joint_weights=w)
+    edges = mesh_edges(tpl.faces)
+    rows = {}
+    captures = _captures(shared_data)
+    for label, t, how in (("own", tpl, "lbs"), ("binding", bound, "lbs"), ("dq", bound, "dq")):
+        rest = tpl.skeleton.rest_local
+        rows[label] = [float(motion_stretch(t, rest, m, edges, method=how).max())
+                       for m in captures]  # fmt: skip
+        print(f"\n{label}: " + ", ".join(f"{x:.3%}" for x in rows[label]))
+    assert all(b <= o for b, o in zip(rows["binding"], rows["own"], strict=True))
+    assert rows["binding"][0] <= 0.0050 and rows["binding"][1] <= 0.0042
+    assert rows["binding"][2] <= 0.0010 and max(rows["dq"]) <= 0.0035
+
+
 @pytest.mark.parametrize(("k", "bar"), [(4, 0.0076), (19, 0.0080)])
 def test_family_fit_tears_little_under_the_captures(shared_data, k, bar):
     """Worst-frame torn-edge share over the three captures (every 10th frame) of two family

@@ -215,8 +215,34 @@ def _three(folder: Path, glb: Path, times, screenshot: Path | None = None):
     return posed.reshape(len(times), -1, 3), info
 
 
+def _with_gltf_influences(stage: Usd.Stage) -> tuple[Usd.Stage, int]:
+    """``stage`` and its Body's influences per point; when they are more than glTF's
+    JOINTS_0/WEIGHTS_0 hold (the built-in template's output binding has 8), an in-memory
+    copy whose Body keeps its four strongest, cut and renormalised by OpenUSD's own
+    UsdSkel.ResizeInfluences (the influences are stored strongest first)."""
+    body = UsdSkel.BindingAPI(stage.GetPrimAtPath(BODY))
+    k = body.GetJointWeightsPrimvar().GetElementSize()
+    if k <= 4:
+        return stage, k
+    copy = Usd.Stage.Open(stage.Flatten())
+    body = UsdSkel.BindingAPI(copy.GetPrimAtPath(BODY))
+    idx_pv, wts_pv = body.GetJointIndicesPrimvar(), body.GetJointWeightsPrimvar()
+    idx, wts = idx_pv.Get(), wts_pv.Get()
+    rows = np.asarray(wts).reshape(-1, k)
+    assert np.all(np.diff(rows, axis=1) <= 0), "stored strongest first"
+    assert UsdSkel.ResizeInfluences(idx, k, 4) and UsdSkel.ResizeInfluences(wts, k, 4)
+    idx_pv.Set(idx)
+    idx_pv.SetElementSize(4)
+    wts_pv.Set(wts)
+    wts_pv.SetElementSize(4)
+    return copy, k
+
+
 @pytest.mark.parametrize("label", ["animated", "fitted"])
 def test_threejs_skins_the_vertices_openusd_does(exported, tmp_path, label):
+    """three.js skins the exported vertices where OpenUSD skins the stage's (its four
+    strongest influences per point: all of them for a template's four, glTF's JOINTS_0
+    of the built-in template's eight)."""
     stage_path, glb = exported[label]
     stage = Usd.Stage.Open(str(stage_path))
     tcps, start = stage.GetTimeCodesPerSecond(), stage.GetStartTimeCode()
@@ -231,7 +257,8 @@ def test_threejs_skins_the_vertices_openusd_does(exported, tmp_path, label):
         .GetAttribute(names.ATTR_ORIGINAL_JOINT_NAMES)
         .Get()
     )
-    want = skinned_points(stage, BODY, codes)  # (T, V, 3): OpenUSD's own skinning
+    four, k = _with_gltf_influences(stage)
+    want = skinned_points(four, BODY, codes)  # (T, V, 3): OpenUSD's own skinning
     # which USD point each glTF vertex is: its bind position (exact in float32)
     doc, read = _gltf(glb)
     bind_positions = read(doc.meshes[0].primitives[0].attributes.POSITION).astype(np.float64)
@@ -247,7 +274,8 @@ def test_threejs_skins_the_vertices_openusd_does(exported, tmp_path, label):
              for i, cands in enumerate(candidates)]
         )  # fmt: skip
         worst.append(err.max() / height)
-    print(f"{label}: three.js vs OpenUSD skinning, max error per time {np.round(worst, 8)} h")
+    print(f"{label}: three.js vs OpenUSD skinning ({k} influences, 4 in glTF), max error per "
+          f"time {np.round(worst, 8)} h")  # fmt: skip
     assert max(worst) < 1e-4
     if shot is not None:  # the frame three.js drew: the textured character, not blank
         import cv2

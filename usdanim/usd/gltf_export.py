@@ -11,7 +11,9 @@ and most UsdSkel assets export. What is written:
 - the skinned mesh: triangles (polygons fanned), POSITION (the points with
   geomBindTransform applied, skeleton space), NORMAL, TEXCOORD_0 (t flipped: glTF's v
   runs down the image), JOINTS_0 / WEIGHTS_0: the four strongest influences of each
-  point, normalised to sum 1 (faceVarying UVs split points along seams);
+  point, normalised to sum 1 (faceVarying UVs split points along seams; a character
+  fitted from the built-in template has 8, and its glTF plays the four strongest:
+  BENCHMARKS.md, "Stretch: skinning and weights");
 - inverseBindMatrices = the inverses of the Skeleton's bindTransforms;
 - one animation per motion (each variant of a ``motion`` variant set, else the bound
   SkelAnimation): LINEAR samplers of every joint's translation, rotation and scale at
