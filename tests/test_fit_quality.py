@@ -316,13 +316,15 @@ def test_builtin_output_binding_tears_less_than_the_template_weights(shared_data
     assert rows["binding"][2] <= 0.0010 and max(rows["dq"]) <= 0.0035
 
 
-@pytest.mark.parametrize(("k", "bar"), [(4, 0.0076), (19, 0.0080)])
+@pytest.mark.parametrize(("k", "bar"), [(4, 0.0058), (19, 0.0047)])
 def test_family_fit_tears_little_under_the_captures(shared_data, k, bar):
     """Worst-frame torn-edge share over the three captures (every 10th frame) of two family
-    fits with their given joints: family004 (a neckless cone, arms out of its middle)
-    0.69 % (2.60 % before settle_free_joints: the clavicles aimed down the cone and the
-    zero-length neck along the view axis turned 72-90 degrees in every frame), family019
-    (a box) 0.73 %. The issue's bar is 0.6 %: not met (BENCHMARKS.md)."""
+    fits with their given joints, bound with the built-in template's output binding
+    (fit.rebind.binding_weights): family004 (a neckless cone, arms out of its middle)
+    0.52 % (0.69 % with the template's weights merged; 2.60 % before settle_free_joints:
+    the clavicles aimed down the cone and the zero-length neck along the view axis turned
+    72-90 degrees in every frame), family019 (a box) 0.42 % (0.73 %). The issue's bar is
+    0.6 % on 90 % of the family: not met (BENCHMARKS.md)."""
     from fit_family import fit_case
 
     from usdanim.app.fit_run import builtin
