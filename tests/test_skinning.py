@@ -125,6 +125,24 @@ def test_dq_single_influence_is_the_rigid_motion_and_bind_is_identity():
     assert np.allclose(same, pts, atol=1e-12)
 
 
+@pytest.mark.parametrize("seed", [31, 32])
+def test_dq_single_influence_with_scale_shear_or_mirror_is_the_affine_map(seed):
+    """A joint whose skinning matrix scales, shears or mirrors: its rotation goes through
+    the dual quaternion and the rest (the polar factor) is applied first, so a point it
+    moves alone ends where the matrix puts it."""
+    rng = np.random.default_rng(seed)
+    pts = rng.normal(size=(25, 3))
+    m = np.eye(4)
+    m[:3, :3] = rng.normal(size=(3, 3))
+    mirror = seed == 31  # one of each: a mirror and a proper map
+    if (np.linalg.det(m[:3, :3]) < 0) != mirror:
+        m[:3, 0] *= -1
+    assert (np.linalg.det(m[:3, :3]) < 0) == mirror
+    m[3, :3] = rng.normal(size=3)
+    out = skin_points_dq(pts, np.zeros((25, 1), int), np.ones((25, 1)), m[None])
+    assert np.allclose(out, (np.c_[pts, np.ones(25)] @ m)[:, :3], atol=1e-10)
+
+
 def test_dq_halfway_blend_turns_half_way_and_keeps_the_distance():
     """A point at distance 1 from a joint, weighed half to a bone turned 120 degrees about
     the joint and half to one that stays: DQS turns it 60 degrees at distance 1; LBS puts it

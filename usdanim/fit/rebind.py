@@ -151,7 +151,8 @@ def merge_helpers(character) -> tuple[np.ndarray, np.ndarray] | None:
     return limit_influences(dense, idx.shape[1])
 
 
-_PELVIS_HEAT: dict[int, tuple] = {}  # id(template) -> (template, weights): the last one only
+#: id(template) -> (template, (heat, influences), weights), for the last template only
+_PELVIS_HEAT: dict[int, tuple] = {}
 
 
 def pelvis_heat(template, *, heat: float = BINDING_HEAT,
