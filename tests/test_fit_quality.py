@@ -187,14 +187,17 @@ def test_fitted_weights_bind_the_mesh_and_refit_keeps_the_template_weights(run_c
 
 
 def test_stretch_measure_agrees_with_usdskel_bakeskinning(run_cli, tmp_path, shared_data):
-    """The torn-edge share of our LBS (what tools/eval_fit.py reports) against the same
-    share on the points OpenUSD's UsdSkel.BakeSkinning computes for the animated stage."""
+    """The torn-edge share of our skinning (what tools/eval_fit.py reports) against the same
+    share on the points OpenUSD's UsdSkel.BakeSkinning computes for the animated stage: LBS
+    as written, and DQS with the Body's ``primvars:skel:skinningMethod`` set to
+    ``dualQuaternion`` (``tools/eval_fit.py --skinning dq``)."""
     from pxr import Gf, Usd, UsdGeom, UsdSkel
 
     from usdanim import names
     from usdanim.app.animate import AnimateOptions, animate
     from usdanim.bvh import read_bvh
     from usdanim.fit.quality import motion_stretch
+    from usdanim.skeleton import Motion
     from usdanim.usd.fit_stage import read_fit_record
     from usdanim.usd.template_io import read_template
 
@@ -207,25 +210,33 @@ def test_stretch_measure_agrees_with_usdskel_bakeskinning(run_cli, tmp_path, sha
     bvh = shared_data / "bvh" / "cmu_12_01_walk.bvh"
     anim = tmp_path / "walk.usdc"
     animate(out, [bvh], anim, AnimateOptions(end=80))
-    stage = Usd.Stage.Open(str(anim))
-    times = np.arange(stage.GetStartTimeCode(), stage.GetEndTimeCode() + 0.5)
-    root = UsdSkel.Root(stage.GetPrimAtPath(names.CHARACTER_PATH))
-    assert UsdSkel.BakeSkinning(root, Gf.Interval(float(times[0]), float(times[-1])))
-    body = UsdGeom.Mesh(stage.GetPrimAtPath(f"{names.CHARACTER_PATH}/{names.BODY_NAME}"))
-    baked = np.array([np.array(body.GetPointsAttr().Get(float(t))) for t in times])
     fitted = read_template(out)
     edges = mesh_edges(fitted.faces)
-    theirs = edge_stretch(fitted.points, baked, edges)
     motion = read_bvh(bvh).to_motion()
-    from usdanim.skeleton import Motion
-
-    frames = times.astype(np.int64)  # time code N is BVH frame N (a calibration frame 0 is dropped)
-    motion = Motion(motion.skeleton, motion.rotations[frames],
-                    motion.translations[frames], motion.frame_time)  # fmt: skip
-    ours = motion_stretch(fitted, read_fit_record(out).template_rest, motion, edges)
-    print(f"\nworst frame: ours {ours.max():.4%}, BakeSkinning {theirs.max():.4%}")
-    assert len(ours) == len(theirs)
-    assert np.abs(ours - theirs).max() <= 2e-4  # a few edges at the 2x line, of ~30k
+    body_path = f"{names.CHARACTER_PATH}/{names.BODY_NAME}"
+    worst = {}
+    for method in ("lbs", "dq"):
+        # an in-memory copy, so the LBS bake does not leave points in the file's layer
+        stage = Usd.Stage.Open(Usd.Stage.Open(str(anim)).Flatten())
+        body_prim = stage.GetPrimAtPath(body_path)
+        if method == "dq":
+            UsdSkel.BindingAPI(body_prim).CreateSkinningMethodAttr(UsdSkel.Tokens.dualQuaternion)
+        times = np.arange(stage.GetStartTimeCode(), stage.GetEndTimeCode() + 0.5)
+        root = UsdSkel.Root(stage.GetPrimAtPath(names.CHARACTER_PATH))
+        assert UsdSkel.BakeSkinning(root, Gf.Interval(float(times[0]), float(times[-1])))
+        body = UsdGeom.Mesh(body_prim)
+        baked = np.array([np.array(body.GetPointsAttr().Get(float(t))) for t in times])
+        theirs = edge_stretch(fitted.points, baked, edges)
+        frames = times.astype(np.int64)  # time code N is BVH frame N (calibration frame 0 dropped)
+        clip = Motion(motion.skeleton, motion.rotations[frames],
+                      motion.translations[frames], motion.frame_time)  # fmt: skip
+        ours = motion_stretch(fitted, read_fit_record(out).template_rest, clip, edges,
+                              method=method)  # fmt: skip
+        print(f"\n{method} worst frame: ours {ours.max():.4%}, BakeSkinning {theirs.max():.4%}")
+        assert len(ours) == len(theirs)
+        assert np.abs(ours - theirs).max() <= 2e-4  # a few edges at the 2x line, of ~30k
+        worst[method] = theirs
+    assert np.abs(worst["lbs"] - worst["dq"]).max() > 5e-4  # the method was honoured
 
 
 def test_family_subset_meets_the_iou_and_joint_bars():
@@ -278,13 +289,42 @@ def test_builtin_template_itself_tears_little_under_the_captures(shared_data):
     assert worst[0] <= 0.0052 and worst[1] <= 0.0054 and worst[2] <= 0.0026
 
 
-@pytest.mark.parametrize(("k", "bar"), [(4, 0.0076), (19, 0.0080)])
+def test_builtin_output_binding_tears_less_than_the_template_weights(shared_data):
+    """The unfitted built-in template bound as a fitted character is (fit.rebind.pelvis_heat:
+    Hips owns its helpers' bones, heat 1.0, 8 influences) under the three captures, every
+    10th frame: 0.47 %, 0.39 %, 0.09 % of its edges torn in the worst frame (its own weights
+    0.48 %, 0.50 %, 0.24 %); dual-quaternion skinning of it 0.32 %, 0.20 %, 0.09 %."""
+    from dataclasses import replace
+
+    from usdanim.app.fit_run import builtin
+    from usdanim.fit.quality import motion_stretch
+    from usdanim.fit.rebind import pelvis_heat
+
+    tpl = builtin()
+    idx, w = pelvis_heat(tpl)
+    bound = replace(tpl, joint_indices=idx, joint_weights=w)
+    edges = mesh_edges(tpl.faces)
+    rows = {}
+    captures = _captures(shared_data)
+    for label, t, how in (("own", tpl, "lbs"), ("binding", bound, "lbs"), ("dq", bound, "dq")):
+        rest = tpl.skeleton.rest_local
+        rows[label] = [float(motion_stretch(t, rest, m, edges, method=how).max())
+                       for m in captures]  # fmt: skip
+        print(f"\n{label}: " + ", ".join(f"{x:.3%}" for x in rows[label]))
+    assert all(b <= o for b, o in zip(rows["binding"], rows["own"], strict=True))
+    assert rows["binding"][0] <= 0.0050 and rows["binding"][1] <= 0.0042
+    assert rows["binding"][2] <= 0.0010 and max(rows["dq"]) <= 0.0035
+
+
+@pytest.mark.parametrize(("k", "bar"), [(4, 0.0058), (19, 0.0047)])
 def test_family_fit_tears_little_under_the_captures(shared_data, k, bar):
     """Worst-frame torn-edge share over the three captures (every 10th frame) of two family
-    fits with their given joints: family004 (a neckless cone, arms out of its middle)
-    0.69 % (2.60 % before settle_free_joints: the clavicles aimed down the cone and the
-    zero-length neck along the view axis turned 72-90 degrees in every frame), family019
-    (a box) 0.73 %. The issue's bar is 0.6 %: not met (BENCHMARKS.md)."""
+    fits with their given joints, bound with the built-in template's output binding
+    (fit.rebind.binding_weights): family004 (a neckless cone, arms out of its middle)
+    0.52 % (0.69 % with the template's weights merged; 2.60 % before settle_free_joints:
+    the clavicles aimed down the cone and the zero-length neck along the view axis turned
+    72-90 degrees in every frame), family019 (a box) 0.42 % (0.73 %). The issue's bar is
+    0.6 % on 90 % of the family: not met (BENCHMARKS.md)."""
     from fit_family import fit_case
 
     from usdanim.app.fit_run import builtin
