@@ -551,3 +551,59 @@ def user_anchors(
     return check_anchors(
         len(lp), np.array(pos), arc, cumulative_length(c)[1], names=labels, path=path
     )
+
+
+def joint_anchors(
+    positions: np.ndarray,
+    arcs: np.ndarray,
+    contour: np.ndarray,
+    loop_xy: np.ndarray,
+    rings: Sequence[np.ndarray],
+    joints_xy: np.ndarray,
+    goals_xy: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Anchors ``(positions, arcs)`` with one more per side of each given joint's ring.
+
+    ``rings`` are loop positions (into ``loop_xy``, the silhouette loop's points as
+    posed, world x, y) of each joint's ring of skin (where its weights split
+    with its parent's); ``joints_xy`` (K, 2) the joints as posed, ``goals_xy``
+    (K, 2) where they are given. Each run of consecutive ring positions along the
+    loop (one per side of the limb) gets its middle vertex anchored at the
+    contour point nearest to the given joint plus the vertex's offset from its
+    joint as posed: the ring's sides land beside the drawn joint, not wherever
+    the arc lengths between the tip and notch landmarks put them. A new anchor
+    is kept only where it keeps the cyclic order of the anchors before it
+    (tried in order) and is not on an anchored vertex.
+    """
+    c = as_loop(contour, "contour")
+    cum, total = cumulative_length(c)
+    n = len(loop_xy)
+    pos = [int(p) for p in np.asarray(positions).ravel()]
+    arc = [float(a) % total for a in np.asarray(arcs).ravel()]
+    for ring, joint, goal in zip(rings, joints_xy, goals_xy, strict=True):
+        r = np.unique(np.asarray(ring, dtype=np.int64))
+        if not len(r):
+            continue
+        # runs of consecutive loop positions (cyclically)
+        breaks = np.flatnonzero(np.diff(r) > 1)
+        runs = np.split(r, breaks + 1)
+        if len(runs) > 1 and r[0] == 0 and r[-1] == n - 1:
+            runs = [np.r_[runs[-1], runs[0]]] + runs[1:-1]
+        for run in runs:
+            m = int(run[len(run) // 2])
+            want = np.asarray(goal) + loop_xy[m] - np.asarray(joint)
+            k = int(np.argmin(np.sum((c - want) ** 2, axis=1)))
+            a = float(cum[k])
+            if m in pos:
+                continue
+            order = np.argsort(pos)
+            p_sorted = np.array(pos)[order]
+            a_sorted = np.array(arc)[order]
+            i = int(np.searchsorted(p_sorted, m))
+            before, after = a_sorted[i - 1], a_sorted[i % len(p_sorted)]
+            # cyclically strictly between its neighbours' arcs
+            span = (after - before) % total or total
+            if 0 < (a - before) % total < span:
+                pos.append(m)
+                arc.append(a)
+    return check_anchors(n, np.array(pos), np.array(arc), total)

@@ -37,7 +37,13 @@ import numpy as np
 
 from usdanim.camera import PictureCamera
 from usdanim.errors import InputError
-from usdanim.fit.correspond import auto_anchors, loop_parameters, spread, user_anchors
+from usdanim.fit.correspond import (
+    auto_anchors,
+    joint_anchors,
+    loop_parameters,
+    spread,
+    user_anchors,
+)
 from usdanim.fit.coverage import template_mask
 from usdanim.fit.girth import girth_ratios, scale_girth
 from usdanim.fit.place import similarity_from_points
@@ -122,6 +128,28 @@ class FitOptions:
         tests/test_fit_synthetic.py it raises the mean error of all 31 joints from
         0.83 % to 2.09 % of the height and drops the side-view IoU from 0.907 to
         0.825 (the mesh stretched along each bone before the fit).
+    joint_anchors
+        With 2D joints (and automatic correspondences), step 4 also anchors each
+        side of each given joint's ring of skin (:func:`joint_rings`; the roles
+        :data:`ANCHOR_ROLES`) at the contour beside the drawn joint
+        (:func:`usdanim.fit.correspond.joint_anchors`). Without them the contour
+        targets between the tip and notch landmarks are spread by arc length, and
+        the mesh slides along the limbs away from its joints: measured on the
+        generated family, the centroid of the elbow's ring (weights split between
+        the elbow and the upper arm) ended 5 px (a box, family020) to 68 px (a
+        long coat, family000: more than the forearm's length) off the fitted
+        elbow, so under motion the mesh bent at the wrong place; with them 0.2-3
+        px. The captures' worst-frame stretch on 14 family cases: median 1.25 %
+        -> 1.00 %, the long coat family028 2.21 % -> 0.99 % (BENCHMARKS.md).
+    joint_handles
+        With 2D joints, the skin fit also pulls the centroid of each given joint's
+        ring towards the drawn joint (plus its offset as posed), a soft term of
+        this stiffness (:func:`usdanim.fit.skin.prepare_skin_fit`'s ``soft``); 0 =
+        off (default). Measured with the joint anchors on, at 0.03 the three
+        captures' worst frame on 12 family cases: mean 1.458 % -> 1.435 %, the
+        coat family000 2.43 % -> 2.34 %, the boxes 0.79 -> 0.80 %; at 0.1-10 (the
+        rings held exactly) the boxes tear more (family020 0.78 % -> 1.07 %, IoU
+        0.995 -> 0.977): the ring pulled against the contour's handles shears.
     obey_joints
         With 2D joints, after step 6 the given joints are put exactly on their
         positions and the others follow (:func:`usdanim.fit.skeleton_fit.obey_joints`).
@@ -158,6 +186,8 @@ class FitOptions:
     reference: str = "traced"
     girth: bool = True
     stretch: bool = False
+    joint_handles: float = 0.0
+    joint_anchors: bool = True
     obey_joints: bool = True
     align_frames: bool = True
 
@@ -320,9 +350,15 @@ def _girth(points, faces, joints, parents, camera: PictureCamera, contour_px: np
     return girth_ratios(pic > 0, tpl, camera.world_to_pixel(joints), parents, measure=measure)
 
 
-def _close_gaps(
-    xy, wp, wf, loop, targets, camera, c_px, mask, parents, idx, wts, rounds=2, spill=True
-):
+def _prepare(wp, wf, handles, soft):
+    """:func:`prepare_skin_fit` with the soft joint rings of ``soft`` (a dict, maybe empty)."""
+    if not soft:
+        return prepare_skin_fit(wp, wf, handles)
+    return prepare_skin_fit(wp, wf, handles, soft=soft["soft"], soft_weight=soft["soft_weight"])
+
+
+def _close_gaps(xy, wp, wf, loop, targets, camera, c_px, mask, parents, idx, wts, rounds=2,
+                spill=True, soft=None):  # fmt: skip
     """Skin fit re-solved with the gaps' border vertices (:func:`usdanim.fit.holes.gap_handles`)
     and, with ``spill``, the free vertices pushed out of the outline
     (:func:`usdanim.fit.holes.spill_handles`) as extra handles, ``rounds`` times on the
@@ -347,9 +383,74 @@ def _close_gaps(
         if not len(v):
             break
         extra_v, extra_t = np.r_[extra_v, v], np.r_[extra_t, t]
-        xy = prepare_skin_fit(wp, wf, np.r_[loop, extra_v]).solve(np.r_[targets, extra_t])
+        xy = _prepare(wp, wf, np.r_[loop, extra_v], soft).solve(
+            np.r_[targets, extra_t], (soft or {}).get("soft_targets")
+        )
         log.info("fit: %d gap vertices handled", len(v))
     return xy
+
+
+def joint_rings(
+    joint_indices: np.ndarray,
+    joint_weights: np.ndarray,
+    parents: np.ndarray,
+    joints: np.ndarray,
+    given: Sequence[int],
+) -> tuple[list[np.ndarray], list[int]]:
+    """Each given joint's ring of skin: the vertices its weights split between the joint
+    and its parent (through zero-length helpers), where the mesh bends when the joint turns.
+
+    A vertex is in joint ``j``'s ring when the weights on ``j`` and on its parent
+    side (the parent, or the first ancestor off ``j``'s position, with the
+    zero-length helpers between) make up at least ``RING_SHARE`` of its weight and
+    neither has more than ``RING_BALANCE`` of that sum. Returns ``(rings, joints)``:
+    the vertex indices of each ring with at least 3 vertices and the joint it
+    belongs to (roots and joints without a ring are left out).
+    """
+    idx = np.asarray(joint_indices)
+    w = np.asarray(joint_weights, dtype=np.float64)
+    w = w / np.maximum(w.sum(axis=1, keepdims=True), 1e-300)
+    pos = np.asarray(joints, dtype=np.float64)
+    size = float(np.ptp(pos, axis=0).max()) or 1.0
+    rings, owners = [], []
+    for j in given:
+        p = int(parents[j])
+        side = []
+        while p >= 0:  # the parent, and above it while it is a helper on its own parent
+            side.append(p)
+            q = int(parents[p])
+            if q < 0 or np.linalg.norm(pos[p] - pos[q]) > 1e-6 * size:
+                break
+            p = q
+        if not side:
+            continue
+        wj = np.sum(np.where(idx == j, w, 0.0), axis=1)
+        wp = np.sum(np.where(np.isin(idx, side), w, 0.0), axis=1)
+        tot = wj + wp
+        ring = np.flatnonzero((tot >= RING_SHARE) & (np.maximum(wj, wp) <= RING_BALANCE * tot))
+        if len(ring) >= 3:
+            rings.append(ring)
+            owners.append(int(j))
+    return rings, owners
+
+
+#: The given joints (by role, :func:`usdanim.motion.joint_map.joint_roles`) whose
+#: rings ``FitOptions.joint_anchors`` anchors on the contour: shoulders, elbows,
+#: wrists, hips, knees, neck and head - not the ankles. Chosen on the generated
+#: family by the contour IoU of each role alone (``--iou-only``, family015 / 050
+#: / 051 / 055; without anchors 0.962 / 0.961 / 0.937 / 0.931): the ankles' rings
+#: run over the instep and sole, not across the leg, and anchored they open a
+#: wedge between the legs (015: 0.949; the knees 0.963, the hips 0.979); the
+#: neck and head together mend the stick figure's and the kick's shoulder flap
+#: (051 0.966, 055 0.994); the elbows alone fold it (050: 0.865), with the rest
+#: 0.947 (BENCHMARKS.md, "Stretch: the fit's own geometry").
+ANCHOR_ROLES = ("upper_arm", "forearm", "hand", "thigh", "shin", "neck", "head")
+
+#: :func:`joint_rings`: the joint and its parent carry at least this share of a ring
+#: vertex's weight...
+RING_SHARE = 0.8
+#: ... and neither more than this share of their sum (a 35 / 65 split at most).
+RING_BALANCE = 0.65
 
 
 def keep_helpers(fitted: np.ndarray, before: np.ndarray, parents: np.ndarray) -> np.ndarray:
@@ -519,15 +620,40 @@ def fit_template(
         pos, arcs = auto_anchors(s_xy, c_world, outline=outline, min_depth=opts.min_depth,
                                  skip_cost=opts.skip_cost,
                                  notch_skip_cost=opts.notch_skip_cost)  # fmt: skip
+    rings: list[np.ndarray] = []
+    owners: list[int] = []
+    goal_xy: dict[int, np.ndarray] = {}
+    if joints2d and (opts.joint_handles > 0 or opts.joint_anchors):
+        from usdanim.motion.joint_map import joint_roles
+
+        roles = joint_roles(template.skeleton)
+        names = list(template.skeleton.names)
+        given_ix = [names.index(n) for n in joints2d if n in names]
+        rings, owners = joint_rings(idx, wts, parents, joints, given_ix)
+        goal_xy = {names.index(n): camera.pixel_to_world(np.array([xy], dtype=float))[0]
+                   for n, xy in joints2d.items() if n in names}  # fmt: skip
+    if rings and opts.joint_anchors and correspondences is None:
+        use = [k for k, j in enumerate(owners)
+               if roles.get(names[j], "").split(".")[0] in ANCHOR_ROLES]  # fmt: skip
+        on_loop = [np.flatnonzero(np.isin(loop, rings[k])) for k in use]
+        pos, arcs = joint_anchors(pos, arcs, c_world, s_xy, on_loop,
+                                  joints[[owners[k] for k in use], :2],
+                                  np.array([goal_xy[owners[k]] for k in use]))  # fmt: skip
     params = loop_parameters(s_xy, outline) if opts.spacing == "length" else None
     targets = spread(len(loop), pos, arcs, c_world, spacing=opts.spacing, parameters=params)
 
     # 5. skin fit (x, y), z kept; then no triangle may flip (edge-on slivers at
     # the silhouette can): a margin of 0.01 px² survives float32 points
-    fitted_xy = prepare_skin_fit(wp, wf, loop).solve(targets)
+    soft: dict = {}
+    if rings and opts.joint_handles > 0:
+        # each ring's centroid keeps its offset from its joint in the posed template
+        t = np.array([goal_xy[j] + wp[r, :2].mean(axis=0) - joints[j, :2]
+                      for r, j in zip(rings, owners, strict=True)])  # fmt: skip
+        soft = {"soft": rings, "soft_weight": opts.joint_handles, "soft_targets": t}
+    fitted_xy = _prepare(wp, wf, loop, soft).solve(targets, soft.get("soft_targets"))
     if opts.close_gaps:
         fitted_xy = _close_gaps(fitted_xy, wp, wf, loop, targets, camera, c_px, mask,
-                                parents, idx, wts)  # fmt: skip
+                                parents, idx, wts, soft=soft)  # fmt: skip
     px2 = camera.meters_per_pixel**2
     mpp = camera.meters_per_pixel
     fitted_xy, flipped = keep_orientation(fitted_xy, wp, wf, loop, min_area=0.01 * px2,

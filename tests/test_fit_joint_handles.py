@@ -1,0 +1,111 @@
+"""Given joints in the skin fit: soft ring centroids (usdanim.fit.skin) and joint anchors
+(usdanim.fit.correspond.joint_anchors), and the rings themselves (usdanim.fit.pipeline)."""
+
+from __future__ import annotations
+
+import numpy as np
+from fit_shapes import ellipsoid
+
+from usdanim.fit.correspond import joint_anchors
+from usdanim.fit.pipeline import joint_rings
+from usdanim.fit.silhouette import outer_silhouette_loop
+from usdanim.fit.skin import prepare_skin_fit
+
+
+def _ellipsoid_fit(**soft):
+    v, f = ellipsoid()
+    loop = outer_silhouette_loop(v, f)
+    inner = np.setdiff1d(np.arange(len(v)), loop)
+    # a patch of free vertices near the middle
+    ring = inner[np.linalg.norm(v[inner, :2], axis=1) < 0.2 * np.ptp(v[:, 0])]
+    return v, f, loop, ring
+
+
+def test_soft_centroid_at_its_rest_place_moves_nothing():
+    v, f, loop, ring = _ellipsoid_fit()
+    fit = prepare_skin_fit(v, f, loop, soft=[ring], soft_weight=10.0)
+    out = fit.solve(v[loop, :2], v[ring, :2].mean(axis=0)[None])
+    assert np.abs(out - v[:, :2]).max() <= 1e-9
+
+
+def test_soft_centroid_is_pulled_towards_its_target_the_more_the_stiffer():
+    v, f, loop, ring = _ellipsoid_fit()
+    rest = v[ring, :2].mean(axis=0)
+    shift = np.array([0.1, -0.05]) * np.ptp(v[:, 0])
+    moved = []
+    for weight in (0.1, 1.0, 100.0):
+        fit = prepare_skin_fit(v, f, loop, soft=[ring], soft_weight=weight)
+        out = fit.solve(v[loop, :2], (rest + shift)[None])
+        assert np.abs(out[loop] - v[loop, :2]).max() <= 1e-12  # handles stay exact
+        got = out[ring].mean(axis=0) - rest
+        moved.append(float(got @ shift / (shift @ shift)))  # share of the shift reached
+    assert 0 < moved[0] < moved[1] < moved[2] <= 1.0 + 1e-9
+    assert moved[2] > 0.95
+
+
+def test_soft_targets_are_required_and_shaped():
+    v, f, loop, ring = _ellipsoid_fit()
+    fit = prepare_skin_fit(v, f, loop, soft=[ring, ring[:5]])
+    try:
+        fit.solve(v[loop, :2], np.zeros((1, 2)))
+    except ValueError as e:
+        assert "soft_targets" in str(e)
+    else:
+        raise AssertionError("a wrong soft_targets shape was accepted")
+
+
+def test_joint_rings_split_weights_between_a_joint_and_its_parent_through_helpers():
+    # joints: 0 root, 1 helper on the root, 2 child of the helper, 3 child of 2
+    parents = np.array([-1, 0, 1, 2])
+    joints = np.array([[0, 0, 0], [0, 0, 0], [0, 1, 0], [0, 2, 0]], dtype=float)
+    idx = np.array([[0, 2], [1, 2], [2, 3], [2, 3], [3, 0], [0, 2], [1, 2]])
+    wts = np.array([[0.5, 0.5], [0.6, 0.4], [0.5, 0.5], [0.9, 0.1], [1.0, 0.0], [0.2, 0.8],
+                    [0.45, 0.55]])  # fmt: skip
+    rings, owners = joint_rings(idx, wts, parents, joints, [2, 3, 0])
+    # joint 2's parent side is the helper 1 and the root 0 (the helper sits on it):
+    # vertices 0 (0.5 / 0.5), 1 (0.6 / 0.4) and 6 split; 5 is 0.2 / 0.8, past 35 / 65
+    assert owners == [2]  # joint 3's ring has one vertex (2), fewer than 3; the root none
+    assert rings[0].tolist() == [0, 1, 6]
+
+
+def test_joint_anchors_put_each_side_of_a_ring_beside_the_given_joint():
+    # a tall rectangle contour (counter-clockwise), the silhouette the same shape
+    # sampled every 0.1; the joint at y = 1 is given at y = 1.5
+    h, w = 3.0, 0.4
+    side = np.arange(0, h, 0.1)
+    loop = np.concatenate([
+        np.stack([np.full_like(side, w / 2), side], 1),  # right side, up
+        np.stack([np.full_like(side, -w / 2), h - side], 1),  # left side, down
+    ])  # fmt: skip
+    fine = np.arange(0, h, 0.01)
+    contour = np.concatenate([np.stack([np.full_like(fine, w / 2), fine], 1),
+                              np.stack([np.full_like(fine, -w / 2), h - fine], 1)])  # fmt: skip
+    # the ring at y = 1: right side loop positions 9-11, left side 49-51 (y = 1.1..0.9)
+    ring = np.array([9, 10, 11, 49, 50, 51])
+    pos, arc = joint_anchors(np.array([0]), np.array([0.0]), contour, loop, [ring],
+                             np.array([[0.0, 1.0]]), np.array([[0.0, 1.5]]))  # fmt: skip
+    assert pos.tolist() == [0, 10, 50]
+    # the contour's arc length at (0.2, 1.5), and at (-0.2, 1.5): up the right side to
+    # y = 2.99, across the top to (-0.2, 3.0), down to y = 1.5
+    assert np.allclose(arc[1:], [1.5, 2.99 + np.hypot(0.4, 0.01) + 1.5], atol=1e-9)
+
+
+def test_joint_anchors_out_of_order_are_left_out():
+    h, w = 3.0, 0.4
+    side = np.arange(0, h, 0.1)
+    loop = np.concatenate([np.stack([np.full_like(side, w / 2), side], 1),
+                           np.stack([np.full_like(side, -w / 2), h - side], 1)])  # fmt: skip
+    contour = loop.copy()
+    # anchors at loop positions 20 (right, y = 2.0) and 40 (left, y = 2.0), each on its
+    # own place; the ring at position 10 (right, y = 1.0) given at y = 2.5 would land
+    # past the first on the contour: out of order, dropped
+    arc40 = 2.9 + np.hypot(0.4, 0.1) + 1.0
+    pos, arc = joint_anchors(np.array([20, 40]), np.array([2.0, arc40]), contour, loop,
+                             [np.array([10])], np.array([[0.2, 1.0]]),
+                             np.array([[0.2, 2.5]]))  # fmt: skip
+    assert pos.tolist() == [20, 40]
+    # given at y = 1.5 it is kept
+    pos, arc = joint_anchors(np.array([20, 40]), np.array([2.0, arc40]), contour, loop,
+                             [np.array([10])], np.array([[0.2, 1.0]]),
+                             np.array([[0.2, 1.5]]))  # fmt: skip
+    assert pos.tolist() == [10, 20, 40] and np.isclose(arc[0], 1.5)
