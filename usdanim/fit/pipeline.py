@@ -620,14 +620,15 @@ def fit_template(
         pos, arcs = auto_anchors(s_xy, c_world, outline=outline, min_depth=opts.min_depth,
                                  skip_cost=opts.skip_cost,
                                  notch_skip_cost=opts.notch_skip_cost)  # fmt: skip
+    from usdanim.motion.joint_map import joint_roles
+
     rings: list[np.ndarray] = []
     owners: list[int] = []
     goal_xy: dict[int, np.ndarray] = {}
+    roles: dict[str, str] = {}
+    names = list(template.skeleton.names)
     if joints2d and (opts.joint_handles > 0 or opts.joint_anchors):
-        from usdanim.motion.joint_map import joint_roles
-
         roles = joint_roles(template.skeleton)
-        names = list(template.skeleton.names)
         given_ix = [names.index(n) for n in joints2d if n in names]
         rings, owners = joint_rings(idx, wts, parents, joints, given_ix)
         goal_xy = {names.index(n): camera.pixel_to_world(np.array([xy], dtype=float))[0]
