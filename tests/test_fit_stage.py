@@ -230,7 +230,9 @@ def test_template_rest_transforms_are_the_template_pose_with_fitted_bones(case, 
         f"fitted rest bones vs template rest bones: median {np.median(angles):.1f} deg, "
         f"max {angles.max():.1f} deg"
     )
-    assert np.median(angles) < 1.0 and angles.max() < 3.0  # measured 0.0 and 1.3 degrees
+    # measured: median 0.0, max 3.0 degrees (the clavicles, whose inner ends the mesh
+    # carries: the shoulders' and neck's joint anchors move it; 1.9 without them)
+    assert np.median(angles) < 1.0 and angles.max() < 4.0
     fitted_len = np.linalg.norm(own[:, 3, :3], axis=1)
     np.testing.assert_allclose(np.linalg.norm(rest[:, 3, :3], axis=1), fitted_len, rtol=1e-12)
     # and H2b's reader accepts it as the rest pose to retarget from
