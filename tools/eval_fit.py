@@ -23,7 +23,9 @@ With ``--iou-only`` only steps 1-7 run (no weights, walk or captures: ``iou``,
 ``joint`` and ``time``), which is what the correspondence constants are swept
 with; ``--option NAME=VALUE`` sets a :class:`~usdanim.fit.pipeline.FitOptions`
 field (e.g. ``notch_skip_cost=0.1``) for every fit, ``--girth NAME=VALUE`` a
-keyword of :func:`usdanim.fit.girth.girth_ratios` (e.g. ``threshold=1.3``);
+keyword of :func:`usdanim.fit.girth.girth_ratios` (e.g. ``threshold=1.3``),
+``--binding heat=C`` / ``--binding influences=K`` the built-in template's output
+binding (:func:`usdanim.fit.rebind.binding_weights`);
 ``--list K ...`` fits those cases only.
 
 Then the distribution (min, 10 %, median, 90 %, max) of each column and the
@@ -189,6 +191,14 @@ def main(argv=None) -> int:
     )
     parser.add_argument("--list", type=int, nargs="+", help="these case numbers instead")
     parser.add_argument(
+        "--binding",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="heat=C or influences=K of the built-in template's output binding "
+        "(usdanim.fit.rebind.BINDING_HEAT / BINDING_INFLUENCES)",
+    )
+    parser.add_argument(
         "--girth",
         action="append",
         default=[],
@@ -205,6 +215,20 @@ def main(argv=None) -> int:
         kw = {k: float(v) for k, v in (g.split("=") for g in args.girth)}
         pipeline.girth_ratios = functools.partial(pipeline.girth_ratios, **kw)
         print("girth_ratios:", kw)
+    if args.binding:
+        import usdanim.fit.rebind as rebind
+
+        for pair in args.binding:
+            name, _, value = pair.partition("=")
+            if name == "heat":
+                rebind.BINDING_HEAT = float(value)
+            elif name == "influences":
+                rebind.BINDING_INFLUENCES = int(value)
+            else:
+                raise SystemExit(
+                    f"eval_fit: error: --binding takes heat= or influences=, not {name!r}"
+                )
+        print(f"binding: heat {rebind.BINDING_HEAT}, influences {rebind.BINDING_INFLUENCES}")
     import logging
 
     logging.disable(logging.WARNING)

@@ -155,11 +155,13 @@ def merge_helpers(character) -> tuple[np.ndarray, np.ndarray] | None:
 _PELVIS_HEAT: dict[int, tuple] = {}
 
 
-def pelvis_heat(template, *, heat: float = BINDING_HEAT,
-                influences: int = BINDING_INFLUENCES) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+def pelvis_heat(template, *, heat: float | None = None,
+                influences: int | None = None) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """Bone-heat ``(joint_indices, joint_weights)`` (V, ``influences``) of the *unposed*
     ``template`` with each zero-length helper's bones owned by the joint it sits on
-    (:func:`helper_owner`), heat constant ``heat`` (:func:`~usdanim.template.weights.heat_weights`).
+    (:func:`helper_owner`), heat constant ``heat`` (:func:`~usdanim.template.weights.heat_weights`;
+    None: :data:`BINDING_HEAT` and :data:`BINDING_INFLUENCES` as they are at the call,
+    which ``tools/eval_fit.py --binding`` sets).
 
     Heat is linear in the bones' owners, so before truncation this is :func:`merge_helpers`
     of the template's own heat; truncated after the merge, the pelvis no longer spends up
@@ -167,6 +169,8 @@ def pelvis_heat(template, *, heat: float = BINDING_HEAT,
     weight over a wider band (a bend is shared by more edges), which pays only with more
     influences kept (BENCHMARKS.md). Computed once per template (1-3 s at 10k vertices).
     """
+    heat = BINDING_HEAT if heat is None else float(heat)
+    influences = BINDING_INFLUENCES if influences is None else int(influences)
     key = id(template)
     hit = _PELVIS_HEAT.get(key)
     if hit is not None and hit[0] is template and hit[1] == (heat, influences):
