@@ -138,9 +138,11 @@ class FitOptions:
         generated family, the centroid of the elbow's ring (weights split between
         the elbow and the upper arm) ended 5 px (a box, family020) to 68 px (a
         long coat, family000: more than the forearm's length) off the fitted
-        elbow, so under motion the mesh bent at the wrong place; with them 0.2-3
-        px. The captures' worst-frame stretch on 14 family cases: median 1.25 %
-        -> 1.00 %, the long coat family028 2.21 % -> 0.99 % (BENCHMARKS.md).
+        elbow, so under motion the mesh bent at the wrong place; with them 0.1-3
+        px (an arm lying over a coat, not on the outline, stays off). The three
+        captures' worst-frame stretch over the whole family: median 1.17 % ->
+        1.01 %, 90th percentile 2.10 % -> 1.75 %, the long coat family028 2.21 % ->
+        0.99 %; contour IoU >= 0.95 for 55 of 56 cases (54 before; BENCHMARKS.md).
     joint_handles
         With 2D joints, the skin fit also pulls the centroid of each given joint's
         ring towards the drawn joint (plus its offset as posed), a soft term of
