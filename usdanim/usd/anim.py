@@ -32,11 +32,13 @@ from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
 from usdanim.errors import InputError
 from usdanim.names import ATTR_ORIGINAL_JOINT_NAMES
 from usdanim.skeleton import Motion, Skeleton, joint_paths
+from usdanim.usd.geometry import JointValues
 from usdanim.usd.skel import vt_to_matrices
 
 __all__ = [
     "AnimationSource",
     "define_skel_animation",
+    "skel_animation_values",
     "bind_skel_animation",
     "find_animated_skeletons",
     "read_skel_animation",
@@ -87,21 +89,17 @@ def define_skel_animation(
     bad = [tok for tok in tokens if not Sdf.Path.IsValidPathString(tok)]
     if bad:
         raise ValueError(f"joint tokens are not valid USD paths: {bad[:3]}")
-    norms = np.linalg.norm(motion.rotations, axis=-1, keepdims=True)
-    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(motion.translations))):
-        raise ValueError("times and translations must be finite")
-    if not np.all(np.isfinite(norms)) or np.any(norms < 1e-12):
-        raise ValueError("rotations must be finite, non-zero quaternions")
-    # Vt.QuatfArray.FromNumpy takes (x, y, z, w) rows (Gf.Quatf's memory layout).
-    rotations = np.ascontiguousarray(motion.rotations / norms, dtype=np.float32)
-    translations = np.ascontiguousarray(motion.translations, dtype=np.float32)
+    if not np.all(np.isfinite(t)):
+        raise ValueError("times must be finite")
+    values = skel_animation_values(motion)
+    rotations, translations = values.rotations, values.translations
 
     anim = UsdSkel.Animation.Define(stage, Sdf.Path(path))
     anim.CreateJointsAttr(Vt.TokenArray(tokens))
     rot_attr = anim.CreateRotationsAttr()
     tra_attr = anim.CreateTranslationsAttr()
     # Unit scales at every time: one default value, not a sample per frame.
-    anim.CreateScalesAttr(Vt.Vec3hArray.FromNumpy(np.ones((n_joints, 3), dtype=np.float16)))
+    anim.CreateScalesAttr(Vt.Vec3hArray.FromNumpy(values.scales))
     target = stage.GetEditTarget()
     if target.GetMapFunction().timeOffset.IsIdentity():  # samples straight into the layer
         layer = target.GetLayer()
@@ -121,6 +119,26 @@ def define_skel_animation(
     if skeleton is not None:
         bind_skel_animation(skeleton, anim)
     return anim
+
+
+def skel_animation_values(motion: Motion) -> JointValues:
+    """The values :func:`define_skel_animation` authors for ``motion``, per frame and joint.
+
+    Translations (F, J, 3) and rotations (F, J, 4) ``(x, y, z, w)``, normalised, as float32
+    (``Vt.QuatfArray.FromNumpy`` takes ``(x, y, z, w)`` rows: ``Gf.Quatf``'s memory
+    layout); unit scales (J, 3) float16. Units those of ``motion``. Raises ValueError
+    for a non-finite translation or a non-finite or zero quaternion.
+    """
+    norms = np.linalg.norm(motion.rotations, axis=-1, keepdims=True)
+    if not np.all(np.isfinite(motion.translations)):
+        raise ValueError("translations must be finite")
+    if not np.all(np.isfinite(norms)) or np.any(norms < 1e-12):
+        raise ValueError("rotations must be finite, non-zero quaternions")
+    return JointValues(
+        translations=np.ascontiguousarray(motion.translations, dtype=np.float32),
+        rotations=np.ascontiguousarray(motion.rotations / norms, dtype=np.float32),
+        scales=np.ones((motion.rotations.shape[1], 3), dtype=np.float16),
+    )
 
 
 def bind_skel_animation(skeleton: UsdSkel.Skeleton, animation: UsdSkel.Animation) -> None:

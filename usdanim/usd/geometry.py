@@ -10,11 +10,37 @@ extents (NVIDIA's ``ExtentsChecker``, Hydra's culling) sees what OpenUSD would c
 from __future__ import annotations
 
 from collections.abc import Iterable
+from typing import NamedTuple
 
 import numpy as np
-from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
-__all__ = ["vertex_normals", "set_computed_extent", "author_skel_root_extent"]
+__all__ = [
+    "vertex_normals",
+    "set_computed_extent",
+    "author_skel_root_extent",
+    "JointValues",
+    "skel_space_transforms",
+]
+
+
+class JointValues(NamedTuple):
+    """A SkelAnimation's values as authored, at each of T times, in its skeleton's joint order.
+
+    Attributes
+    ----------
+    translations : (T, J, 3) float32
+        Joint-local translations (the stage's units).
+    rotations : (T, J, 4) float32
+        Joint-local rotations as ``(x, y, z, w)`` rows (``Gf.Quatf``'s memory layout), as
+        authored (UsdSkel does not renormalise them).
+    scales : (J, 3) float16
+        Joint-local scales, the same at every time.
+    """
+
+    translations: np.ndarray
+    rotations: np.ndarray
+    scales: np.ndarray
 
 
 def vertex_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -60,18 +86,26 @@ def set_computed_extent(
     return extent
 
 
-def author_skel_root_extent(root: UsdSkel.Root, times: Iterable[float]) -> np.ndarray:
+def author_skel_root_extent(
+    root: UsdSkel.Root, times: Iterable[float], *, joint_values: JointValues | None = None
+) -> np.ndarray:
     """Author the SkelRoot's extent at every one of ``times``, and at the default time.
 
     Each time sample is UsdSkel's bound at that time (``ComputeExtentFromPlugins`` on the
     SkelRoot: the joints padded by the skinned points' reach); the default value is their
     union, a box for the whole take. Authored at the current edit target (inside a
     variant, say). Returns the (T, 2, 3) extents at ``times``.
+
+    ``joint_values``: the values the skeleton's animation holds at ``times`` (what
+    :func:`usdanim.usd.anim.define_skel_animation` authored), in the skeleton's joint
+    order; with them the joints' skeleton-space transforms at every time are computed
+    in one vectorised pass (:func:`skel_space_transforms`) instead of one UsdSkel query
+    per time. Either way the result is checked against UsdSkel (below).
     """
     times = [float(t) for t in times]
     boundable = UsdGeom.Boundable(root)
     attr = boundable.CreateExtentAttr()
-    boxes = _skel_root_extents(root, times)
+    boxes = _skel_root_extents(root, times, joint_values)
     if boxes is None:  # the plugin itself at every time
         boxes = np.empty((len(times), 2, 3), np.float32)
         for i, t in enumerate(times):
@@ -97,7 +131,9 @@ def author_skel_root_extent(root: UsdSkel.Root, times: Iterable[float]) -> np.nd
     return boxes
 
 
-def _skel_root_extents(root: UsdSkel.Root, times: list[float]) -> np.ndarray | None:
+def _skel_root_extents(
+    root: UsdSkel.Root, times: list[float], joint_values: JointValues | None
+) -> np.ndarray | None:
     """(T, 2, 3) float32: the SkelRoot extent plugin's values at ``times`` from one
     UsdSkel.Cache, or None (then the plugin itself is called per time).
 
@@ -108,6 +144,9 @@ def _skel_root_extents(root: UsdSkel.Root, times: list[float]) -> np.ndarray | N
     skeleton's joints' box. Here that is done for the simple case - one skeleton, a
     rest pose and transforms that do not vary - and checked against the plugin at the
     first, middle and last time: any difference, and the plugin is used throughout.
+    The joint transforms are :func:`skel_space_transforms` of ``joint_values`` when
+    given (checked against ``SkeletonQuery.ComputeJointSkelTransforms`` at those three
+    times, bit for bit; any difference, and the query is used at every time).
     """
     if not times:
         return None
@@ -142,16 +181,150 @@ def _skel_root_extents(root: UsdSkel.Root, times: list[float]) -> np.ndarray | N
     for target in targets:
         reach = target.ComputeExtentsPadding(rest, UsdGeom.Boundable(target.GetPrim()))
         padding = max(padding, reach)
-    ranges = []
-    for t in times:
-        xforms = query.ComputeJointSkelTransforms(Usd.TimeCode(t))
-        if xforms is None or not len(xforms):
-            return None
-        ranges.append(UsdSkel.ComputeJointsExtent(xforms, padding, to_root))
-    boxes = np.array([(r.GetMin(), r.GetMax()) for r in ranges], dtype=np.float32)
+    checked = sorted({0, len(times) // 2, len(times) - 1})
+    boxes = None
+    if joint_values is not None:
+        boxes = _bulk_joint_boxes(query, times, checked, joint_values, padding, to_root)
+    if boxes is None:
+        ranges = []
+        for t in times:
+            xforms = query.ComputeJointSkelTransforms(Usd.TimeCode(t))
+            if xforms is None or not len(xforms):
+                return None
+            ranges.append(UsdSkel.ComputeJointsExtent(xforms, padding, to_root))
+        boxes = np.array([(r.GetMin(), r.GetMax()) for r in ranges], dtype=np.float32)
     boundable = UsdGeom.Boundable(root)
-    for i in sorted({0, len(times) // 2, len(times) - 1}):
+    for i in checked:
         theirs = UsdGeom.Boundable.ComputeExtentFromPlugins(boundable, Usd.TimeCode(times[i]))
-        if theirs is None or not np.array_equal(np.asarray(theirs, dtype=np.float32), boxes[i]):
+        if theirs is None or not _same_bits(np.asarray(theirs, dtype=np.float32), boxes[i]):
             return None
     return boxes
+
+
+def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
+    """Equal bit for bit (so -0.0 differs from 0.0, as in the written file)."""
+    return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
+
+
+def _bulk_joint_boxes(
+    query: UsdSkel.SkeletonQuery,
+    times: list[float],
+    checked: list[int],
+    values: JointValues,
+    padding: float,
+    to_root: Gf.Matrix4d,
+) -> np.ndarray | None:
+    """(T, 2, 3) float32 ``UsdSkel.ComputeJointsExtent`` of the skeleton-space joint
+    transforms of ``values`` at every time, or None when ``values`` are not what the
+    query computes from (not one per joint and time, an animation whose joint order is
+    not the skeleton's, a difference at one of the ``checked`` times)."""
+    topology = query.GetTopology()
+    anim = query.GetAnimQuery()
+    n = len(topology)
+    if not anim or not query.GetMapper().IsIdentity():
+        return None
+    if (
+        values.translations.shape != (len(times), n, 3)
+        or values.rotations.shape != (len(times), n, 4)
+        or values.scales.shape != (n, 3)
+    ):
+        return None
+    parents = np.asarray(topology.GetParentIndices(), dtype=np.int64)
+    rotate_scale, translate = skel_space_transforms(parents, values)
+    for i in checked:
+        theirs = np.asarray(query.ComputeJointSkelTransforms(Usd.TimeCode(times[i])))
+        mine = np.zeros((n, 4, 4))
+        mine[:, :3, :3], mine[:, 3, :3], mine[:, 3, 3] = rotate_scale[i], translate[i], 1.0
+        if not _same_bits(np.ascontiguousarray(theirs, dtype=np.float64), mine):
+            return None
+    # UsdSkelComputeJointsExtent: GfVec3f(translation), to_root.TransformAffine (double,
+    # summed left to right, then float), a GfRange3f of them, minus/plus the padding (float)
+    m = np.array(to_root, dtype=np.float64).reshape(4, 4)
+    p0, p1, p2 = (translate[..., k].astype(np.float32).astype(np.float64) for k in range(3))
+    pad = np.float32(padding)
+    boxes = np.empty((len(times), 2, 3), dtype=np.float32)
+    for j in range(3):
+        points = (p0 * m[0, j] + p1 * m[1, j] + p2 * m[2, j] + m[3, j]).astype(np.float32)
+        boxes[:, 0, j] = points.min(axis=1) - pad
+        boxes[:, 1, j] = points.max(axis=1) + pad
+    return boxes
+
+
+def skel_space_transforms(
+    parents: np.ndarray, values: JointValues
+) -> tuple[np.ndarray, np.ndarray]:
+    """The skeleton-space joint transforms UsdSkel computes from ``values`` at every time.
+
+    ``parents`` (J,): each joint's parent index, -1 for a root, parents before children
+    (``UsdSkel.Topology``'s order). Returns ``(rotate_scale, translate)``, (T, J, 3, 3)
+    and (T, J, 3) float64: the upper 3x3 block and the last row of each row-vector
+    ``Gf.Matrix4d`` of ``SkeletonQuery.ComputeJointSkelTransforms`` at that time (the
+    last column is (0, 0, 0, 1)); units those of ``values``.
+
+    OpenUSD's arithmetic is repeated operation by operation, in the same precision and
+    order, so the result is the same bit for bit (``_bulk_joint_boxes`` checks it):
+    ``UsdSkelMakeTransform`` (``GfMatrix3f(GfQuatf)``: products and sums of the
+    quaternion in float, ``1 - 2 s`` / ``2 s`` in double, stored as float; each row times
+    the half scale in float) and ``UsdSkelConcatJointTransforms`` (joint local x parent's
+    skeleton-space matrix, each ``GfMatrix4d`` entry summed left to right over its four
+    terms, zero terms included: they decide the sign of a zero). numpy's element-wise
+    float32/float64 operations are IEEE ones, never fused.
+    """
+    parents = np.asarray(parents, dtype=np.int64)
+    depth = np.zeros(len(parents), dtype=np.int64)
+    for j, p in enumerate(parents):
+        if p >= j:
+            raise ValueError("parents must come before their children")
+        depth[j] = 0 if p < 0 else depth[p] + 1
+    q = np.asarray(values.rotations, dtype=np.float32)
+    t = np.asarray(values.translations, dtype=np.float32)
+    scale = np.asarray(values.scales).astype(np.float32)
+    n_times, n_joints = q.shape[:2]
+    # planar: entry (i, j) of every joint's matrix at every time is rs[i, j] (J, T); filled
+    # level by level (roots, their children, ...), fresh memory being dear on these VMs
+    rs = np.empty((3, 3, n_joints, n_times))
+    tr = np.empty((3, n_joints, n_times))
+    for level in range(int(depth.max(initial=-1)) + 1):
+        joints = np.flatnonzero(depth == level)
+        local, local_t = _local_transforms(q[:, joints], t[:, joints], scale[joints])
+        if level == 0:
+            rs[:, :, joints], tr[:, joints] = local, local_t
+            continue
+        up = parents[joints]
+        b, b_t = rs[:, :, up], tr[:, up]
+        for i in range(3):
+            a = local[i]
+            for j in range(3):
+                # a[i][0] b[0][j] + a[i][1] b[1][j] + a[i][2] b[2][j] + 0 b[3][j]
+                rs[i, j, joints] = a[0] * b[0, j] + a[1] * b[1, j] + a[2] * b[2, j] + 0.0 * b_t[j]
+        for j in range(3):
+            # t0 b[0][j] + t1 b[1][j] + t2 b[2][j] + 1 b[3][j]
+            tr[j, joints] = (
+                local_t[0] * b[0, j] + local_t[1] * b[1, j] + local_t[2] * b[2, j] + b_t[j]
+            )
+    return rs.transpose(3, 2, 0, 1), tr.transpose(2, 1, 0)
+
+
+def _local_transforms(
+    q: np.ndarray, t: np.ndarray, scale: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``UsdSkelMakeTransform`` of (T, n, 4) float32 quaternions (x, y, z, w), (T, n, 3)
+    float32 translations and (n, 3) float32 scales: (3, 3, n, T) and (3, n, T) float64."""
+    x, y, z, w = (q[..., k].T for k in range(4))
+
+    def one_minus_twice(a: np.ndarray) -> np.ndarray:
+        return (1.0 - 2.0 * a.astype(np.float64)).astype(np.float32)
+
+    def twice(a: np.ndarray) -> np.ndarray:
+        return (2.0 * a.astype(np.float64)).astype(np.float32)
+
+    rot = (
+        (one_minus_twice(y * y + z * z), twice(x * y + z * w), twice(z * x - y * w)),
+        (twice(x * y - z * w), one_minus_twice(z * z + x * x), twice(y * z + x * w)),
+        (twice(z * x + y * w), twice(y * z - x * w), one_minus_twice(y * y + x * x)),
+    )
+    local = np.empty((3, 3) + x.shape)
+    for i in range(3):
+        for j in range(3):
+            local[i, j] = rot[i][j] * scale[:, i, None]  # float, then widened
+    return local, t.transpose(2, 1, 0).astype(np.float64)

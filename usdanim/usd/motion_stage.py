@@ -19,7 +19,7 @@ from pxr import Usd, Vt
 
 from usdanim.names import ANIMATION_NAME, CHARACTER_PATH, SKELETON_NAME
 from usdanim.skeleton import Motion
-from usdanim.usd.anim import define_skel_animation
+from usdanim.usd.anim import define_skel_animation, skel_animation_values
 from usdanim.usd.geometry import author_skel_root_extent
 from usdanim.usd.skel import define_skel_root, define_skeleton
 from usdanim.usd.stage import new_stage
@@ -78,7 +78,7 @@ def build_motion_stage(
     skel = define_skeleton(stage, SKELETON_PATH, motion.skeleton)
     define_skel_animation(stage, ANIMATION_PATH, motion, times=times, skeleton=skel)
     # UsdSkel's bound at each frame (what validators compare), the take's box as default
-    author_skel_root_extent(root, times)
+    author_skel_root_extent(root, times, joint_values=skel_animation_values(motion))
     if box is not None:
         extent_attr = root.GetExtentAttr()
         union = np.asarray(extent_attr.Get(), dtype=np.float64)
