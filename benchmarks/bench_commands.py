@@ -34,6 +34,8 @@ Inputs, made in a temporary folder (nothing downloaded):
   512x768 through the picture camera, over the plate, to MP4.
 
 Run: ``python tools/bench.py commands`` (slow: a few minutes under load).
+``USDANIM_BENCH_COMMANDS=bvh2usd`` (comma-separated, of ``help``, ``bvh2usd``,
+``fit``, ``demo``, ``render``) times only those rows; ``bvh2usd`` includes its floor row.
 """
 
 from __future__ import annotations
@@ -94,6 +96,19 @@ def _in_process(args: list[str]) -> float:
     return seconds
 
 
+_GROUPS = ("help", "bvh2usd", "fit", "demo", "render")
+
+
+def _selected() -> set[str]:
+    """The row groups ``USDANIM_BENCH_COMMANDS`` names (default: all)."""
+    names = {n.strip() for n in os.environ.get("USDANIM_BENCH_COMMANDS", "").split(",")}
+    names.discard("")
+    unknown = names - set(_GROUPS)
+    if unknown:
+        raise ValueError(f"USDANIM_BENCH_COMMANDS: unknown {sorted(unknown)}; use {_GROUPS}")
+    return names or set(_GROUPS)
+
+
 def run() -> list[Row]:
     import bvhio
 
@@ -102,6 +117,7 @@ def run() -> list[Row]:
     from usdanim.motion import walk
 
     exe = _usdanim()
+    selected = _selected()
     rows: list[Row] = []
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
@@ -144,72 +160,80 @@ def run() -> list[Row]:
             )
 
         # start-up: absolute targets, against the bare interpreter
-        bare = _wall([sys.executable, "-c", "pass"], 5)
-        for args in (["--help"], ["bvh2usd", "--help"]):
-            seconds = _wall(exe + args, 5)
+        if "help" in selected:
+            bare = _wall([sys.executable, "-c", "pass"], 5)
+            for args in (["--help"], ["bvh2usd", "--help"]):
+                seconds = _wall(exe + args, 5)
+                rows.append(
+                    (
+                        f"usdanim {' '.join(args)} (subprocess)",
+                        seconds,
+                        "python -c pass",
+                        bare,
+                        "target well under 0.5 s",
+                    )
+                )
+
+        if "bvh2usd" in selected:
+            # bvh2usd's floor: the interpreter importing what every .usdc writer needs
+            floor = _wall([sys.executable, "-c", "import numpy; from pxr import Usd, UsdSkel"], 3)
+            units.append(unit())
+            u = (units[-2] + units[-1]) / 2
             rows.append(
                 (
-                    f"usdanim {' '.join(args)} (subprocess)",
-                    seconds,
-                    "python -c pass",
-                    bare,
-                    "target well under 0.5 s",
+                    "floor: python -c 'import numpy; from pxr import Usd, UsdSkel' (subprocess)",
+                    floor,
+                    "bvhio.readAsBvh = 1 unit",
+                    u,
+                    f"{floor / u:.2f} units: below it no bvh2usd can go",
                 )
             )
-
-        # bvh2usd's floor: the interpreter importing what every .usdc writer needs
-        floor = _wall([sys.executable, "-c", "import numpy; from pxr import Usd, UsdSkel"], 3)
-        units.append(unit())
-        rows.append(
-            (
-                "floor: python -c 'import numpy; from pxr import Usd, UsdSkel' (subprocess)",
-                floor,
-                "bvhio.readAsBvh = 1 unit",
-                (units[-2] + units[-1]) / 2,
-                f"{floor / ((units[-2] + units[-1]) / 2):.2f} units: below it no bvh2usd can go",
+            command(
+                "usdanim bvh2usd 10k frames -> .usdc",
+                ["bvh2usd", str(bvh_path), "-o", str(tmp / "walk10k.usdc"), "--units", "cm", "-q"],
+                0.5,
+                "writing the BVH file",
+                repeat=2,
             )
-        )
-        command(
-            "usdanim bvh2usd 10k frames -> .usdc",
-            ["bvh2usd", str(bvh_path), "-o", str(tmp / "walk10k.usdc"), "--units", "cm", "-q"],
-            0.5,
-            "writing the BVH file",
-            repeat=2,
-        )
+        if "fit" in selected:
+            width, height = FIT_SIZE
+            sample = render_sample(SampleParams(width=width, height=height))
+            pic, mask, joints = tmp / "pic.png", tmp / "pic_mask.png", tmp / "pic_joints.json"
+            sample.save(pic, mask, joints)
+            (tmp / "fit_mask").mkdir()
+            (tmp / "fit_rect").mkdir()
+            mp = width * height / 1e6
+            command(
+                f"usdanim fit {width}x{height} ({mp:.1f} MP) --mask --joints",
+                ["fit", "--image", str(pic), "--mask", str(mask), "--joints", str(joints)]
+                + ["-o", str(tmp / "fit_mask" / "c.usda"), "-q"],
+                4.0,
+                "the cut-out (its mask is given) and the joints' detection",
+            )
+            from usdanim.app.demo import _sample_rect
 
-        width, height = FIT_SIZE
-        sample = render_sample(SampleParams(width=width, height=height))
-        pic, mask, joints = tmp / "pic.png", tmp / "pic_mask.png", tmp / "pic_joints.json"
-        sample.save(pic, mask, joints)
-        (tmp / "fit_mask").mkdir()
-        (tmp / "fit_rect").mkdir()
-        mp = width * height / 1e6
-        command(
-            f"usdanim fit {width}x{height} ({mp:.1f} MP) --mask --joints",
-            ["fit", "--image", str(pic), "--mask", str(mask), "--joints", str(joints)]
-            + ["-o", str(tmp / "fit_mask" / "c.usda"), "-q"],
-            4.0,
-            "the cut-out (its mask is given) and the joints' detection",
-        )
-        from usdanim.app.demo import _sample_rect
+            x, y, w, h = _sample_rect(sample.mask)
+            command(
+                f"usdanim fit {width}x{height} ({mp:.1f} MP) --rect --joints (GrabCut)",
+                ["fit", "--image", str(pic), "--rect", f"{x},{y},{w},{h}", "--joints", str(joints)]
+                + ["-o", str(tmp / "fit_rect" / "c.usda"), "-q"],
+                4.0,
+                "the joints' detection (they are given)",
+            )
 
-        x, y, w, h = _sample_rect(sample.mask)
-        command(
-            f"usdanim fit {width}x{height} ({mp:.1f} MP) --rect --joints (GrabCut)",
-            ["fit", "--image", str(pic), "--rect", f"{x},{y},{w},{h}", "--joints", str(joints)]
-            + ["-o", str(tmp / "fit_rect" / "c.usda"), "-q"],
-            4.0,
-            "the joints' detection (they are given)",
-        )
-
-        command("usdanim demo", ["demo", "-o", str(tmp / "demo"), "-q"], 15.0, "nothing")
-        walk_usda = tmp / "demo" / "walk.usda"
-        command(
-            "usdanim render 100 frames 512x768 over the plate -> .mp4",
-            ["render", str(walk_usda), "-o", str(tmp / "walk100.mp4"), "--frames", "0:99", "-q"],
-            5.0,
-            "the fit and animate that make walk.usda (the demo's)",
-        )
+        if "demo" in selected:
+            command("usdanim demo", ["demo", "-o", str(tmp / "demo"), "-q"], 15.0, "nothing")
+        if "render" in selected:
+            if "demo" not in selected:  # render draws the demo's walk.usda: made, not timed
+                _in_process(["demo", "-o", str(tmp / "demo"), "-q"])
+            walk_usda = tmp / "demo" / "walk.usda"
+            command(
+                "usdanim render 100 frames 512x768 over the plate -> .mp4",
+                ["render", str(walk_usda), "-o", str(tmp / "walk100.mp4"), "--frames", "0:99"]
+                + ["-q"],
+                5.0,
+                "the fit and animate that make walk.usda (the demo's)",
+            )
     return rows
 
 

@@ -117,7 +117,11 @@ def run(args: argparse.Namespace) -> int:
     from usdanim.app.batch import collect, report_failures
     from usdanim.app.convert import ConvertOptions, bvh_to_usd, convert_many, plan_batch
     from usdanim.errors import InputError
+    from usdanim.render.memory import keep_freed_memory
 
+    # the conversion's multi-megabyte arrays come and go: reusing their pages saves about
+    # a tenth of a 10k-frame conversion's CPU (page faults) on this project's VMs
+    keep_freed_memory()
     check_arkit(args, folder_usdz=args.format == "usdz")
     options = ConvertOptions(
         units=args.units,

@@ -58,6 +58,7 @@ def define_skel_animation(
     times: np.ndarray | None = None,
     joints: list[str] | None = None,
     skeleton: UsdSkel.Skeleton | None = None,
+    values: JointValues | None = None,
 ) -> UsdSkel.Animation:
     """Define a SkelAnimation at ``path`` playing ``motion``.
 
@@ -73,6 +74,9 @@ def define_skel_animation(
         ``joint_paths(motion.skeleton)``, as :func:`usdanim.usd.skel.define_skeleton`.
     skeleton
         If given, the animation is bound to it (:func:`bind_skel_animation`).
+    values
+        :func:`skel_animation_values` of ``motion`` when the caller has it already
+        (default: computed here).
 
     Everything is validated before anything is authored: on a ValueError the
     stage is untouched.
@@ -91,8 +95,10 @@ def define_skel_animation(
         raise ValueError(f"joint tokens are not valid USD paths: {bad[:3]}")
     if not np.all(np.isfinite(t)):
         raise ValueError("times must be finite")
-    values = skel_animation_values(motion)
+    values = skel_animation_values(motion) if values is None else values
     rotations, translations = values.rotations, values.translations
+    if rotations.shape != (n_frames, n_joints, 4) or translations.shape != (n_frames, n_joints, 3):
+        raise ValueError("values must hold a rotation and a translation per frame and joint")
 
     anim = UsdSkel.Animation.Define(stage, Sdf.Path(path))
     anim.CreateJointsAttr(Vt.TokenArray(tokens))
@@ -106,10 +112,9 @@ def define_skel_animation(
         rot_spec = target.MapToSpecPath(rot_attr.GetPath())
         tra_spec = target.MapToSpecPath(tra_attr.GetPath())
         with Sdf.ChangeBlock():
-            for f in range(n_frames):
-                time = float(t[f])
-                layer.SetTimeSample(rot_spec, time, Vt.QuatfArray.FromNumpy(rotations[f]))
-                layer.SetTimeSample(tra_spec, time, Vt.Vec3fArray.FromNumpy(translations[f]))
+            for time, rot, tra in zip(t.tolist(), rotations, translations, strict=True):
+                layer.SetTimeSample(rot_spec, time, Vt.QuatfArray.FromNumpy(rot))
+                layer.SetTimeSample(tra_spec, time, Vt.Vec3fArray.FromNumpy(tra))
     else:
         with Sdf.ChangeBlock():
             for f in range(n_frames):

@@ -76,9 +76,10 @@ def build_motion_stage(
     root = define_skel_root(stage, CHARACTER_PATH)
     stage.SetDefaultPrim(root.GetPrim())
     skel = define_skeleton(stage, SKELETON_PATH, motion.skeleton)
-    define_skel_animation(stage, ANIMATION_PATH, motion, times=times, skeleton=skel)
+    values = skel_animation_values(motion)
+    define_skel_animation(stage, ANIMATION_PATH, motion, times=times, skeleton=skel, values=values)
     # UsdSkel's bound at each frame (what validators compare), the take's box as default
-    author_skel_root_extent(root, times, joint_values=skel_animation_values(motion))
+    author_skel_root_extent(root, times, joint_values=values)
     if box is not None:
         extent_attr = root.GetExtentAttr()
         union = np.asarray(extent_attr.Get(), dtype=np.float64)
