@@ -230,23 +230,23 @@ def _bulk_joint_boxes(
     ):
         return None
     parents = np.asarray(topology.GetParentIndices(), dtype=np.int64)
-    rotate_scale, translate = skel_space_transforms(parents, values)
+    rs, tr = _skel_space_planar(parents, values)
     for i in checked:
         theirs = np.asarray(query.ComputeJointSkelTransforms(Usd.TimeCode(times[i])))
         mine = np.zeros((n, 4, 4))
-        mine[:, :3, :3], mine[:, 3, :3], mine[:, 3, 3] = rotate_scale[i], translate[i], 1.0
+        mine[:, :3, :3], mine[:, 3, :3], mine[:, 3, 3] = rs[..., i], tr[..., i], 1.0
         if not _same_bits(np.ascontiguousarray(theirs, dtype=np.float64), mine):
             return None
     # UsdSkelComputeJointsExtent: GfVec3f(translation), to_root.TransformAffine (double,
     # summed left to right, then float), a GfRange3f of them, minus/plus the padding (float)
     m = np.array(to_root, dtype=np.float64).reshape(4, 4)
-    p0, p1, p2 = (translate[..., k].astype(np.float32).astype(np.float64) for k in range(3))
+    p0, p1, p2 = (tr[:, k].astype(np.float32).astype(np.float64) for k in range(3))  # (J, T)
     pad = np.float32(padding)
     boxes = np.empty((len(times), 2, 3), dtype=np.float32)
     for j in range(3):
         points = (p0 * m[0, j] + p1 * m[1, j] + p2 * m[2, j] + m[3, j]).astype(np.float32)
-        boxes[:, 0, j] = points.min(axis=1) - pad
-        boxes[:, 1, j] = points.max(axis=1) + pad
+        boxes[:, 0, j] = points.min(axis=0) - pad
+        boxes[:, 1, j] = points.max(axis=0) + pad
     return boxes
 
 
@@ -270,47 +270,52 @@ def skel_space_transforms(
     terms, zero terms included: they decide the sign of a zero). numpy's element-wise
     float32/float64 operations are IEEE ones, never fused.
     """
+    rs, tr = _skel_space_planar(parents, values)
+    return rs.transpose(3, 0, 1, 2), tr.transpose(2, 0, 1)
+
+
+def _skel_space_planar(parents: np.ndarray, values: JointValues) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`skel_space_transforms` as (J, 3, 3, T) and (J, 3, T) float64 (time last, so
+    every product below runs over long contiguous rows), filled level by level: the
+    roots, then their children, and so on."""
     parents = np.asarray(parents, dtype=np.int64)
     depth = np.zeros(len(parents), dtype=np.int64)
     for j, p in enumerate(parents):
         if p >= j:
             raise ValueError("parents must come before their children")
         depth[j] = 0 if p < 0 else depth[p] + 1
-    q = np.asarray(values.rotations, dtype=np.float32)
-    t = np.asarray(values.translations, dtype=np.float32)
+    q = np.ascontiguousarray(np.asarray(values.rotations, dtype=np.float32).transpose(1, 2, 0))
+    t = np.ascontiguousarray(np.asarray(values.translations, dtype=np.float32).transpose(1, 2, 0))
     scale = np.asarray(values.scales).astype(np.float32)
-    n_times, n_joints = q.shape[:2]
-    # planar: entry (i, j) of every joint's matrix at every time is rs[i, j] (J, T); filled
-    # level by level (roots, their children, ...), fresh memory being dear on these VMs
-    rs = np.empty((3, 3, n_joints, n_times))
-    tr = np.empty((3, n_joints, n_times))
+    n_joints, _, n_times = q.shape
+    rs = np.empty((n_joints, 3, 3, n_times))
+    tr = np.empty((n_joints, 3, n_times))
     for level in range(int(depth.max(initial=-1)) + 1):
         joints = np.flatnonzero(depth == level)
-        local, local_t = _local_transforms(q[:, joints], t[:, joints], scale[joints])
+        a = _local_rotate_scale(q[joints], scale[joints])  # (n, 3, 3, T)
+        a_t = t[joints].astype(np.float64)  # (n, 3, T)
         if level == 0:
-            rs[:, :, joints], tr[:, joints] = local, local_t
+            rs[joints], tr[joints] = a, a_t
             continue
-        up = parents[joints]
-        b, b_t = rs[:, :, up], tr[:, up]
-        for i in range(3):
-            a = local[i]
-            for j in range(3):
-                # a[i][0] b[0][j] + a[i][1] b[1][j] + a[i][2] b[2][j] + 0 b[3][j]
-                rs[i, j, joints] = a[0] * b[0, j] + a[1] * b[1, j] + a[2] * b[2, j] + 0.0 * b_t[j]
-        for j in range(3):
-            # t0 b[0][j] + t1 b[1][j] + t2 b[2][j] + 1 b[3][j]
-            tr[j, joints] = (
-                local_t[0] * b[0, j] + local_t[1] * b[1, j] + local_t[2] * b[2, j] + b_t[j]
-            )
-    return rs.transpose(3, 2, 0, 1), tr.transpose(2, 1, 0)
+        b, b_t = rs[parents[joints]], tr[parents[joints]]
+        # rows 0-2: a[i][0] b[0][j] + a[i][1] b[1][j] + a[i][2] b[2][j] + 0 b[3][j]
+        rs[joints] = (
+            a[:, :, 0, None] * b[:, None, 0]
+            + a[:, :, 1, None] * b[:, None, 1]
+            + a[:, :, 2, None] * b[:, None, 2]
+            + (0.0 * b_t)[:, None]
+        )
+        # row 3: t0 b[0][j] + t1 b[1][j] + t2 b[2][j] + 1 b[3][j]
+        tr[joints] = (
+            a_t[:, 0, None] * b[:, 0] + a_t[:, 1, None] * b[:, 1] + a_t[:, 2, None] * b[:, 2] + b_t
+        )
+    return rs, tr
 
 
-def _local_transforms(
-    q: np.ndarray, t: np.ndarray, scale: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """``UsdSkelMakeTransform`` of (T, n, 4) float32 quaternions (x, y, z, w), (T, n, 3)
-    float32 translations and (n, 3) float32 scales: (3, 3, n, T) and (3, n, T) float64."""
-    x, y, z, w = (q[..., k].T for k in range(4))
+def _local_rotate_scale(q: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """The upper 3x3 of ``UsdSkelMakeTransform`` of (n, 4, T) float32 quaternions
+    (x, y, z, w) and (n, 3) float32 scales: (n, 3, 3, T) float64."""
+    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
 
     def one_minus_twice(a: np.ndarray) -> np.ndarray:
         return (1.0 - 2.0 * a.astype(np.float64)).astype(np.float32)
@@ -318,13 +323,18 @@ def _local_transforms(
     def twice(a: np.ndarray) -> np.ndarray:
         return (2.0 * a.astype(np.float64)).astype(np.float32)
 
-    rot = (
-        (one_minus_twice(y * y + z * z), twice(x * y + z * w), twice(z * x - y * w)),
-        (twice(x * y - z * w), one_minus_twice(z * z + x * x), twice(y * z + x * w)),
-        (twice(z * x + y * w), twice(y * z - x * w), one_minus_twice(y * y + x * x)),
-    )
-    local = np.empty((3, 3) + x.shape)
-    for i in range(3):
-        for j in range(3):
-            local[i, j] = rot[i][j] * scale[:, i, None]  # float, then widened
-    return local, t.transpose(2, 1, 0).astype(np.float64)
+    rot = np.stack(
+        [
+            np.stack(
+                [one_minus_twice(y * y + z * z), twice(x * y + z * w), twice(z * x - y * w)], 1
+            ),
+            np.stack(
+                [twice(x * y - z * w), one_minus_twice(z * z + x * x), twice(y * z + x * w)], 1
+            ),
+            np.stack(
+                [twice(z * x + y * w), twice(y * z - x * w), one_minus_twice(y * y + x * x)], 1
+            ),
+        ],
+        1,
+    )  # (n, 3, 3, T) float32
+    return (rot * scale[:, :, None, None]).astype(np.float64)  # each row times its scale, in float
