@@ -358,24 +358,25 @@ def euler_to_quat(angles: np.ndarray, order: str) -> np.ndarray:
     angles = np.asarray(angles, dtype=np.float64)
     half = np.radians(angles) * 0.5
     s, c = np.sin(half), np.cos(half)
-    q = np.zeros(angles.shape[:-1] + (4,))
-    q[..., 3] = 1.0
+    # the four components as separate contiguous arrays (the same operations as on a
+    # (..., 4) array, element by element, at a fraction of the strided cost)
+    comp = [np.zeros(angles.shape[:-1]) for _ in range(4)]
+    comp[3][...] = 1.0
     for k, axis in enumerate(order.upper()):
+        sk, ck = np.ascontiguousarray(s[..., k]), np.ascontiguousarray(c[..., k])
         if k == 0:
-            q[..., _AXIS[axis]] = s[..., 0]
-            q[..., 3] = c[..., 0]
+            comp[_AXIS[axis]], comp[3] = sk, ck
             continue
         # q ⊗ (s·e_axis + c): only two non-zero terms in the right-hand factor.
-        x, y, z, w = (q[..., i] for i in range(4))
-        sk, ck = s[..., k], c[..., k]
+        x, y, z, w = comp
         if axis == "X":
             turned = (w, z, -y, -x)
         elif axis == "Y":
             turned = (-z, w, x, -y)
         else:
             turned = (y, -x, w, -z)
-        q = np.stack([ck * a + sk * b for a, b in zip((x, y, z, w), turned, strict=True)], -1)
-    return q
+        comp = [ck * a + sk * b for a, b in zip(comp, turned, strict=True)]
+    return np.stack(comp, -1)
 
 
 def quat_to_euler(quats: np.ndarray, order: str) -> np.ndarray:

@@ -10,7 +10,6 @@ the threshold to 32 MiB (glibc's maximum) and not trimming keeps the pages.
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 
 __all__ = ["keep_freed_memory"]
 
@@ -27,15 +26,26 @@ def keep_freed_memory() -> bool:
     if _done:
         return _done[0]
     ok = False
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        mallopt = libc.mallopt
-    except (OSError, AttributeError):
-        pass
-    else:
+    mallopt = _mallopt()
+    if mallopt is not None:
         mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
         ok = bool(mallopt(_M_MMAP_THRESHOLD, 32 << 20))
         ok = bool(mallopt(_M_TRIM_THRESHOLD, 1 << 30)) and ok
         ok = bool(mallopt(_M_TOP_PAD, 16 << 20)) and ok
     _done.append(ok)
     return ok
+
+
+def _mallopt():
+    """glibc's ``mallopt``, or None. By its soname first: ``ctypes.util.find_library``
+    runs ``ldconfig`` in a child process (20-40 ms of a 2 s bvh2usd)."""
+    try:
+        return ctypes.CDLL("libc.so.6").mallopt
+    except (OSError, AttributeError):
+        pass
+    from ctypes.util import find_library
+
+    try:
+        return ctypes.CDLL(find_library("c")).mallopt
+    except (OSError, AttributeError, TypeError):
+        return None
