@@ -75,7 +75,9 @@ def _timed(argv: list[str], repeat: int = 1) -> tuple[float, float]:
     for _ in range(repeat):
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t = time.perf_counter()
-        done = subprocess.run(argv, capture_output=True, text=True)
+        # from a neutral folder: with ``python -m usdanim`` the current folder comes before
+        # PYTHONPATH on sys.path, so a run from a checkout would time that checkout
+        done = subprocess.run(argv, capture_output=True, text=True, cwd=tempfile.gettempdir())
         seconds = time.perf_counter() - t
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         if done.returncode != 0:
