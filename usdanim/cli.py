@@ -45,8 +45,14 @@ class _Formatter(argparse.RawDescriptionHelpFormatter):
     pass
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argparse parser with every subcommand registered."""
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The argparse parser with every subcommand registered.
+
+    ``only``: the name of the one subcommand whose options are added (the others keep
+    their name, help and epilog, so ``usdanim --help`` reads the same); what
+    :func:`main` uses when the first argument names a command, since adding every
+    command's options costs a bvh2usd run about 20 ms.
+    """
     parser = argparse.ArgumentParser(
         prog="usdanim",
         description="Bring characters in pictures to life, in USD.",
@@ -65,6 +71,8 @@ def build_parser() -> argparse.ArgumentParser:
             epilog="example:\n" + module.EXAMPLES.rstrip(),
             formatter_class=_Formatter,
         )
+        if only is not None and only != module.NAME:
+            continue
         verbosity = p.add_mutually_exclusive_group()
         verbosity.add_argument("-q", "--quiet", action="store_true", help="only print errors")
         verbosity.add_argument(
@@ -175,9 +183,10 @@ def interrupted_exit(exc: KeyboardInterrupt) -> tuple[str, int]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI with ``argv`` (default: ``sys.argv[1:]``) and return the exit code."""
-    parser = build_parser()
+    args_list = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(args_list[0] if args_list and args_list[0] in COMMANDS else None)
     try:
-        args = parser.parse_args(argv)
+        args = parser.parse_args(args_list)
     except SystemExit as exc:  # argparse exits 2 on usage errors and 0 on --help
         return int(exc.code or 0)
     if args.command is None:
