@@ -182,7 +182,25 @@ def interrupted_exit(exc: KeyboardInterrupt) -> tuple[str, int]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI with ``argv`` (default: ``sys.argv[1:]``) and return the exit code."""
+    """Run the CLI with ``argv`` (default: ``sys.argv[1:]``) and return the exit code.
+
+    With ``argv`` None - how the ``usdanim`` script and ``python -m usdanim`` call it,
+    the process exiting next - the objects the garbage collector tracks are frozen at
+    the end (``gc.freeze``), so the interpreter's exit does not walk them again in each
+    of its collections: about 0.1 s of CPU once numpy and OpenUSD are loaded (a tenth
+    of a 10k-frame bvh2usd). Nothing is freed later that would have been: the process
+    ends, and objects freed by reference counting still are.
+    """
+    try:
+        return _main(argv)
+    finally:
+        if argv is None:
+            import gc
+
+            gc.freeze()
+
+
+def _main(argv: Sequence[str] | None) -> int:
     args_list = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser(args_list[0] if args_list and args_list[0] in COMMANDS else None)
     try:
