@@ -118,8 +118,10 @@ def _plugin_extents(root: UsdGeom.Boundable) -> np.ndarray:
     )
 
 
+@pytest.mark.parametrize("per_pass", [1024, 7], ids=["one-pass", "passes-of-7"])
 @pytest.mark.parametrize("moved", [False, True], ids=["identity", "static-xform"])
-def test_bulk_extents_are_the_plugins_at_every_time(moved):
+def test_bulk_extents_are_the_plugins_at_every_time(moved, per_pass, monkeypatch):
+    monkeypatch.setattr(geometry, "_TIMES_PER_PASS", per_pass)
     values = _values(3)
     xform = None
     if moved:  # rotation, non-uniform scale and a translation between SkelRoot and Skeleton

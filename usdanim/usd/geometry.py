@@ -230,24 +230,33 @@ def _bulk_joint_boxes(
     ):
         return None
     parents = np.asarray(topology.GetParentIndices(), dtype=np.int64)
-    rs, tr = _skel_space_planar(parents, values)
-    for i in checked:
-        theirs = np.asarray(query.ComputeJointSkelTransforms(Usd.TimeCode(times[i])))
-        mine = np.zeros((n, 4, 4))
-        mine[:, :3, :3], mine[:, 3, :3], mine[:, 3, 3] = rs[..., i], tr[..., i], 1.0
-        if not _same_bits(np.ascontiguousarray(theirs, dtype=np.float64), mine):
-            return None
-    # UsdSkelComputeJointsExtent: GfVec3f(translation), to_root.TransformAffine (double,
-    # summed left to right, then float), a GfRange3f of them, minus/plus the padding (float)
     m = np.array(to_root, dtype=np.float64).reshape(4, 4)
-    p0, p1, p2 = (tr[:, k].astype(np.float32).astype(np.float64) for k in range(3))  # (J, T)
     pad = np.float32(padding)
     boxes = np.empty((len(times), 2, 3), dtype=np.float32)
-    for j in range(3):
-        points = (p0 * m[0, j] + p1 * m[1, j] + p2 * m[2, j] + m[3, j]).astype(np.float32)
-        boxes[:, 0, j] = points.min(axis=0) - pad
-        boxes[:, 1, j] = points.max(axis=0) + pad
+    # a few thousand times at a time: the working arrays stay a few megabytes, reused
+    for t0 in range(0, len(times), _TIMES_PER_PASS):
+        t1 = min(t0 + _TIMES_PER_PASS, len(times))
+        part = JointValues(values.translations[t0:t1], values.rotations[t0:t1], values.scales)
+        rs, tr = _skel_space_planar(parents, part)
+        for i in (i for i in checked if t0 <= i < t1):
+            theirs = np.asarray(query.ComputeJointSkelTransforms(Usd.TimeCode(times[i])))
+            mine = np.zeros((n, 4, 4))
+            mine[:, :3, :3], mine[:, 3, :3] = rs[..., i - t0], tr[..., i - t0]
+            mine[:, 3, 3] = 1.0
+            if not _same_bits(np.ascontiguousarray(theirs, dtype=np.float64), mine):
+                return None
+        # UsdSkelComputeJointsExtent: GfVec3f(translation), to_root.TransformAffine (double,
+        # summed left to right, then float), a GfRange3f of them, minus/plus the padding
+        p0, p1, p2 = (tr[:, k].astype(np.float32).astype(np.float64) for k in range(3))
+        for j in range(3):
+            points = (p0 * m[0, j] + p1 * m[1, j] + p2 * m[2, j] + m[3, j]).astype(np.float32)
+            boxes[t0:t1, 0, j] = points.min(axis=0) - pad
+            boxes[t0:t1, 1, j] = points.max(axis=0) + pad
     return boxes
+
+
+#: Times per pass of :func:`_bulk_joint_boxes` (each pass's arrays: ~100 KB per joint).
+_TIMES_PER_PASS = 1024
 
 
 def skel_space_transforms(
