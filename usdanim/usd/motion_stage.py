@@ -19,7 +19,7 @@ from pxr import Usd, Vt
 
 from usdanim.names import ANIMATION_NAME, CHARACTER_PATH, SKELETON_NAME
 from usdanim.skeleton import Motion
-from usdanim.usd.anim import define_skel_animation
+from usdanim.usd.anim import define_skel_animation, skel_animation_values
 from usdanim.usd.geometry import author_skel_root_extent
 from usdanim.usd.skel import define_skel_root, define_skeleton
 from usdanim.usd.stage import new_stage
@@ -76,9 +76,10 @@ def build_motion_stage(
     root = define_skel_root(stage, CHARACTER_PATH)
     stage.SetDefaultPrim(root.GetPrim())
     skel = define_skeleton(stage, SKELETON_PATH, motion.skeleton)
-    define_skel_animation(stage, ANIMATION_PATH, motion, times=times, skeleton=skel)
+    values = skel_animation_values(motion)
+    define_skel_animation(stage, ANIMATION_PATH, motion, times=times, skeleton=skel, values=values)
     # UsdSkel's bound at each frame (what validators compare), the take's box as default
-    author_skel_root_extent(root, times)
+    author_skel_root_extent(root, times, joint_values=values)
     if box is not None:
         extent_attr = root.GetExtentAttr()
         union = np.asarray(extent_attr.Get(), dtype=np.float64)
