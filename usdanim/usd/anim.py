@@ -40,7 +40,6 @@ __all__ = [
     "define_skel_animation",
     "skel_animation_values",
     "bind_skel_animation",
-    "find_animated_skeletons",
     "read_skel_animation",
     "read_skel_animation_source",
 ]
@@ -172,18 +171,6 @@ class AnimationSource:
     time_codes_per_second: float
     skeleton_path: str
     animation_path: str
-
-
-def find_animated_skeletons(stage: Usd.Stage) -> list[str]:
-    """Paths of the Skeleton prims that have a valid bound SkelAnimation, in stage order."""
-    cache = UsdSkel.Cache()
-    found = []
-    for prim in stage.Traverse(Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)):
-        if prim.IsA(UsdSkel.Skeleton):
-            query = cache.GetSkelQuery(UsdSkel.Skeleton(prim))
-            if query and query.GetAnimQuery():
-                found.append(str(prim.GetPath()))
-    return found
 
 
 def read_skel_animation(
