@@ -1,8 +1,15 @@
-"""Shared fixtures: the real data folder beside the checkout, and a CLI runner."""
+"""Shared fixtures: the real data folder beside the checkout, and a CLI runner.
+
+The suite runs on pytest-xdist's workers (pyproject.toml's addopts). A session fixture is
+built once per worker; the costly files below (the template stages, the fitted sample)
+are built once per run instead, by whichever worker asks first (:func:`once_per_run`).
+"""
 
 from __future__ import annotations
 
 import os
+import shutil
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -87,14 +94,43 @@ def pytest_configure(config):
 # -- characters the animate tests share (built once per run) --------------------------
 
 
+def once_per_run(tmp_path_factory, name: str, build: Callable[[Path], Path]) -> Path:
+    """``build(folder)`` once per test run: the file it made in the new, empty ``folder``.
+
+    Alone, pytest builds it in a new temporary folder. Under pytest-xdist every worker's
+    base temporary folder is in one folder of the run (pytest-xdist's documented
+    pattern): the first worker to take ``NAME.lock`` there builds it in ``NAME/`` and
+    writes ``NAME.done``; the others wait for the lock and reuse it. A build that fails
+    leaves no ``NAME.done``: the next worker builds again (and fails with the same error).
+    The file and its folder are shared: tests read them, and copy before they change them.
+    """
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
+        return build(tmp_path_factory.mktemp(name))
+    from filelock import FileLock
+
+    root = tmp_path_factory.getbasetemp().parent
+    done, folder = root / f"{name}.done", root / name
+    with FileLock(str(root / f"{name}.lock")):
+        if done.is_file():
+            return Path(done.read_text())
+        shutil.rmtree(folder, ignore_errors=True)  # a failed build's leftovers
+        folder.mkdir()
+        path = build(folder)
+        done.write_text(str(path))
+    return path
+
+
 @pytest.fixture(scope="session")
-def builtin_stage(builtin_small, tmp_path_factory):
+def builtin_stage(request, tmp_path_factory):
     """The small built-in template written as a stage (shared by the animate tests)."""
     from usdanim.usd.template_io import write_template_stage
 
-    path = tmp_path_factory.mktemp("builtin") / "template.usda"
-    write_template_stage(builtin_small, path)
-    return path
+    def build(folder: Path) -> Path:
+        path = folder / "template.usda"
+        write_template_stage(request.getfixturevalue("builtin_small"), path)
+        return path
+
+    return once_per_run(tmp_path_factory, "builtin", build)
 
 
 @pytest.fixture(scope="session")
@@ -102,23 +138,26 @@ def makehuman_stage(shared_data, tmp_path_factory):
     """The MakeHuman base mesh with its artist rig and weights, imported by ``usdanim template``."""
     from usdanim.cli import main
 
-    folder = shared_data / "templates" / "makehuman_hm08"
-    path = tmp_path_factory.mktemp("makehuman") / "makehuman.usdc"
-    code = main(
-        [
-            "template",
-            str(folder / "base.obj"),
-            "--skeleton",
-            str(folder / "rig.cmu_mb.json"),
-            "--weights",
-            str(folder / "weights.cmu_mb.json"),
-            "-o",
-            str(path),
-            "-q",
-        ]
-    )
-    assert code == 0
-    return path
+    def build(out: Path) -> Path:
+        folder = shared_data / "templates" / "makehuman_hm08"
+        path = out / "makehuman.usdc"
+        code = main(
+            [
+                "template",
+                str(folder / "base.obj"),
+                "--skeleton",
+                str(folder / "rig.cmu_mb.json"),
+                "--weights",
+                str(folder / "weights.cmu_mb.json"),
+                "-o",
+                str(path),
+                "-q",
+            ]
+        )
+        assert code == 0
+        return path
+
+    return once_per_run(tmp_path_factory, "makehuman", build)
 
 
 @pytest.fixture(scope="session")
@@ -128,19 +167,23 @@ def fitted_stage(tmp_path_factory):
 
     if "fit" not in COMMANDS:
         pytest.skip("'usdanim fit' does not exist yet")
-    samples = REPO / "samples"
-    path = tmp_path_factory.mktemp("fitted") / "character.usda"
-    argv = [
-        "fit",
-        "--image",
-        str(samples / "picture.png"),
-        "--mask",
-        str(samples / "picture_mask.png"),
-        "--joints",
-        str(samples / "picture_joints.json"),
-        "-o",
-        str(path),
-        "-q",
-    ]
-    assert main(argv) == 0
-    return path
+
+    def build(folder: Path) -> Path:
+        samples = REPO / "samples"
+        path = folder / "character.usda"
+        argv = [
+            "fit",
+            "--image",
+            str(samples / "picture.png"),
+            "--mask",
+            str(samples / "picture_mask.png"),
+            "--joints",
+            str(samples / "picture_joints.json"),
+            "-o",
+            str(path),
+            "-q",
+        ]
+        assert main(argv) == 0
+        return path
+
+    return once_per_run(tmp_path_factory, "fitted", build)
