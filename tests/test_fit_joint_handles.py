@@ -109,3 +109,41 @@ def test_joint_anchors_out_of_order_are_left_out():
                              [np.array([10])], np.array([[0.2, 1.0]]),
                              np.array([[0.2, 1.5]]))  # fmt: skip
     assert pos.tolist() == [10, 20, 40] and np.isclose(arc[0], 1.5)
+
+
+def _rectangle_loop():
+    h, w = 3.0, 0.4
+    side = np.arange(0, h, 0.1)
+    loop = np.concatenate([np.stack([np.full_like(side, w / 2), side], 1),
+                           np.stack([np.full_like(side, -w / 2), h - side], 1)])  # fmt: skip
+    return loop, 2.9 + np.hypot(0.4, 0.1) + 1.0  # the loop, the arc of position 40
+
+
+def test_a_landmark_far_off_gives_way_to_a_ring_side_a_tie_does_not():
+    loop, arc40 = _rectangle_loop()
+    # landmarks at loop positions 20 (arc 2.0) and 40; the ring side at position 10
+    # (right side, y = 1.0) of a joint on the axis: offset 0.2 (the half-width)
+    ring, joint = [np.array([10])], np.array([[0.0, 1.0]])
+
+    def anchors(y_given, displace):
+        return joint_anchors(np.array([20, 40]), np.array([2.0, arc40]), loop, loop, ring,
+                             joint, np.array([[0.0, y_given]]), displace=displace)  # fmt: skip
+
+    # given at y = 2.5 it lands 0.5 past the landmark at 2.0: 2.5 times its offset
+    pos, arc = anchors(2.5, 2.0)
+    assert pos.tolist() == [10, 40] and np.allclose(arc, [2.5, arc40])
+    for displace in (0.0, 3.0):  # off, or a gap under 3 offsets: the landmark stays
+        assert anchors(2.5, displace)[0].tolist() == [20, 40]
+    # given at y = 2.2: 0.2 past, one offset - a tie, the landmark stays
+    assert anchors(2.2, 2.0)[0].tolist() == [20, 40]
+
+
+def test_only_landmarks_give_way_not_other_ring_sides():
+    loop, arc40 = _rectangle_loop()
+    # no landmark between: the first ring's side (position 20, given at y = 2.0) is
+    # anchored; the second's (position 10) given at y = 2.8 would cross it: dropped
+    pos, arc = joint_anchors(np.array([40]), np.array([arc40]), loop, loop,
+                             [np.array([20]), np.array([10])],
+                             np.array([[0.0, 2.0], [0.0, 1.0]]),
+                             np.array([[0.0, 2.0], [0.0, 2.8]]), displace=2.0)  # fmt: skip
+    assert sorted(pos.tolist()) == [20, 40]

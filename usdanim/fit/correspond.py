@@ -561,6 +561,8 @@ def joint_anchors(
     rings: Sequence[np.ndarray],
     joints_xy: np.ndarray,
     goals_xy: np.ndarray,
+    *,
+    displace: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Anchors ``(positions, arcs)`` with one more per side of each given joint's ring.
 
@@ -573,13 +575,22 @@ def joint_anchors(
     joint as posed: the ring's sides land beside the drawn joint, not wherever
     the arc lengths between the tip and notch landmarks put them. A new anchor
     is kept only where it keeps the cyclic order of the anchors before it
-    (tried in order) and is not on an anchored vertex.
+    (tried in order) and is not on an anchored vertex. With ``displace`` > 0 a
+    landmark anchor (one of ``positions``, which come first) that a side on the
+    outline would cross gives way to it when the two lie more than ``displace``
+    times the side's offset from its joint apart along the contour: the joint is
+    given, a landmark that far off was paired with the wrong tip or notch (a
+    hand lying along a coat's side); closer, it is a tie (an armpit notch a few
+    vertices from the armpit's side of the shoulder's ring) and the landmark stays.
+    A side hidden inside the outline (its nearest contour point farther from it
+    than it is from its joint) displaces nothing.
     """
     c = as_loop(contour, "contour")
     cum, total = cumulative_length(c)
     n = len(loop_xy)
     pos = [int(p) for p in np.asarray(positions).ravel()]
     arc = [float(a) % total for a in np.asarray(arcs).ravel()]
+    n_auto = len(pos)  # the first n_auto anchors are the landmarks'
     for ring, joint, goal in zip(rings, joints_xy, goals_xy, strict=True):
         r = np.unique(np.asarray(ring, dtype=np.int64))
         if not len(r):
@@ -596,14 +607,28 @@ def joint_anchors(
             a = float(cum[k])
             if m in pos:
                 continue
-            order = np.argsort(pos)
-            p_sorted = np.array(pos)[order]
-            a_sorted = np.array(arc)[order]
-            i = int(np.searchsorted(p_sorted, m))
-            before, after = a_sorted[i - 1], a_sorted[i % len(p_sorted)]
-            # cyclically strictly between its neighbours' arcs
-            span = (after - before) % total or total
-            if 0 < (a - before) % total < span:
-                pos.append(m)
-                arc.append(a)
+            offset2 = float(np.sum((want - goal) ** 2))
+            hidden = float(np.sum((c[k] - want) ** 2)) > offset2
+            for _ in range(3):  # at most two landmarks give way
+                order = np.argsort(pos)
+                p_sorted = np.array(pos)[order]
+                a_sorted = np.array(arc)[order]
+                i = int(np.searchsorted(p_sorted, m))
+                before, after = a_sorted[i - 1], a_sorted[i % len(p_sorted)]
+                # cyclically strictly between its neighbours' arcs
+                span = (after - before) % total or total
+                if 0 < (a - before) % total < span:
+                    pos.append(m)
+                    arc.append(a)
+                    break
+                if displace > 0 and not hidden:
+                    # the neighbour it overshoots gives way if it is a landmark far off
+                    nearer_before = (before - a) % total < (a - after) % total
+                    j = int(order[i - 1] if nearer_before else order[i % len(p_sorted)])
+                    gap = abs((arc[j] - a + total / 2) % total - total / 2)
+                    if j < n_auto and len(pos) > 1 and gap > displace * float(np.sqrt(offset2)):
+                        del pos[j], arc[j]
+                        n_auto -= 1
+                        continue
+                break
     return check_anchors(n, np.array(pos), np.array(arc), total)

@@ -143,6 +143,24 @@ class FitOptions:
         captures' worst-frame stretch over the whole family: median 1.17 % ->
         1.01 %, 90th percentile 2.10 % -> 1.75 %, the long coat family028 2.21 % ->
         0.99 %; contour IoU >= 0.95 for 55 of 56 cases (54 before; BENCHMARKS.md).
+    anchor_displace
+        With the joint anchors: a landmark anchor that a ring side's anchor would
+        cross gives way when the two lie more than this many times the side's
+        offset from its joint apart along the contour (0 = never: the side's
+        anchor is dropped, as before; :func:`usdanim.fit.correspond.joint_anchors`).
+        Measured on the generated family (all 56 fits, ``FitOptions`` default
+        otherwise): 37 sides cross a landmark; the gap over the offset is
+        0.003-0.67 for 32 of them and 1.01, 1.04, 1.21 (ties: an armpit notch a
+        few vertices from the armpit side of the shoulder's ring, where the
+        landmark is right), then 2.53 (family041: a landmark on the right hip's
+        vertices) and 2.92 (family000: the left hand's tip, the hand lying along
+        the coat's side, against the left hip's outer side).
+        2 sits in the largest gap. At 2 the three captures' worst frame:
+        family000 1.64 % -> 1.32 %, family041 0.52 % -> 0.47 %, the 54 other
+        fits unchanged; at 1, family013 1.62 % -> 1.49 %, 004 0.45 -> 0.43 %,
+        but 021 0.57 -> 0.60 % and the COCO skier (gap 1.97 times the offset: a
+        knee's inner side against the crotch notch) 0.95 -> 1.13 %, IoU 0.9956 ->
+        0.9767 (BENCHMARKS.md, "Stretch: the fit's geometry, round 2").
     joint_handles
         With 2D joints, the skin fit also pulls the centroid of each given joint's
         ring towards the drawn joint (plus its offset as posed), a soft term of
@@ -190,6 +208,7 @@ class FitOptions:
     stretch: bool = False
     joint_handles: float = 0.0
     joint_anchors: bool = True
+    anchor_displace: float = 2.0
     obey_joints: bool = True
     align_frames: bool = True
 
@@ -641,7 +660,8 @@ def fit_template(
         on_loop = [np.flatnonzero(np.isin(loop, rings[k])) for k in use]
         pos, arcs = joint_anchors(pos, arcs, c_world, s_xy, on_loop,
                                   joints[[owners[k] for k in use], :2],
-                                  np.array([goal_xy[owners[k]] for k in use]))  # fmt: skip
+                                  np.array([goal_xy[owners[k]] for k in use]),
+                                  displace=opts.anchor_displace)  # fmt: skip
     params = loop_parameters(s_xy, outline) if opts.spacing == "length" else None
     targets = spread(len(loop), pos, arcs, c_world, spacing=opts.spacing, parameters=params)
 
