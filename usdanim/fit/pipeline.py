@@ -150,17 +150,18 @@ class FitOptions:
         anchor is dropped, as before; :func:`usdanim.fit.correspond.joint_anchors`).
         Measured on the generated family (all 56 fits, ``FitOptions`` default
         otherwise): 37 sides cross a landmark; the gap over the offset is
-        0.003-0.67 for 32 of them and 1.01, 1.04, 1.21 (ties: an armpit notch a
-        few vertices from the armpit side of the shoulder's ring, where the
-        landmark is right), then 2.53 (family041: a landmark on the right hip's
-        vertices) and 2.92 (family000: the left hand's tip, the hand lying along
-        the coat's side, against the left hip's outer side).
-        2 sits in the largest gap. At 2 the three captures' worst frame:
+        0.003-0.67 for 32 of them (mostly a shoulder ring's armpit side a vertex
+        or two from the armpit notch, where the landmark giving way measured
+        worse: family009 0.89 % -> 1.01 %, 015 0.70 % -> 0.82 %), 1.01 (family013),
+        1.04 (004), 1.21 (021), then 2.53 (family041: a landmark on the right
+        hip's vertices) and 2.92 (family000: the left hand's tip, the hand lying
+        along the coat's side, against the left hip's outer side). 2 sits in the
+        largest gap. At 2 the three captures' worst frame:
         family000 1.64 % -> 1.32 %, family041 0.52 % -> 0.47 %, the 54 other
         fits unchanged; at 1, family013 1.62 % -> 1.49 %, 004 0.45 -> 0.43 %,
         but 021 0.57 -> 0.60 % and the COCO skier (gap 1.97 times the offset: a
-        knee's inner side against the crotch notch) 0.95 -> 1.13 %, IoU 0.9956 ->
-        0.9767 (BENCHMARKS.md, "Stretch: the fit's geometry, round 2").
+        knee's inner side 0.23 m along the contour from a landmark) 0.95 -> 1.13 %,
+        IoU 0.9956 -> 0.9767 (BENCHMARKS.md, "Stretch: the fit's geometry, round 2").
     joint_handles
         With 2D joints, the skin fit also pulls the centroid of each given joint's
         ring towards the drawn joint (plus its offset as posed), a soft term of
