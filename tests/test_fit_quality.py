@@ -338,3 +338,38 @@ def test_family_fit_tears_little_under_the_captures(shared_data, k, bar):
              for m in _captures(shared_data)]  # fmt: skip
     print(f"\n{case.name} {case.params}: worst frame " + ", ".join(f"{w:.3%}" for w in worst))
     assert max(worst) <= bar
+
+
+def test_eval_fit_gives_its_fit_options_to_every_fit(monkeypatch):
+    """``tools/eval_fit.py --option NAME=VALUE`` reaches the fit in the stretch mode too
+    (not only with ``--iou-only``): the family's fits, the real pictures' and the
+    quadrupeds' all get the FitOptions the command line set."""
+    import importlib.util
+    from pathlib import Path
+
+    import fit_family
+
+    spec = importlib.util.spec_from_file_location(
+        "eval_fit_tool", Path(__file__).resolve().parent.parent / "tools" / "eval_fit.py"
+    )
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    seen = []
+
+    class StopError(Exception):
+        pass
+
+    def fake_fit_case(template, mask, joints2d, weights, options=None):
+        seen.append(options)
+        raise StopError
+
+    monkeypatch.setattr(fit_family, "fit_case", fake_fit_case)
+    monkeypatch.setattr(fit_family, "capture_motions", lambda *a, **k: [])
+    runs = [["--list", "3"], ["--cases", "0", "--no-real", "--quadrupeds", "1"]]
+    if tool.DATA.is_dir():  # the real pictures (../shared/data)
+        runs.append(["--cases", "0", "--quadrupeds", "0"])
+    for argv in runs:  # the family, the quadrupeds, the real pictures
+        with pytest.raises(StopError):
+            tool.main([*argv, "--weights", "template", "--option", "notch_skip_cost=0.25"])
+    assert len(seen) == len(runs)
+    assert all(o is not None and o.notch_skip_cost == 0.25 for o in seen)

@@ -266,7 +266,7 @@ def main(argv=None) -> int:
         for k in ks:
             case = family_case(k)
             t0 = time.perf_counter()
-            ch = fit_case(tpl, case.mask, case.joints, weights)
+            ch = fit_case(tpl, case.mask, case.joints, weights, options)
             rows.append(_row(case.name, ch, motions, time.perf_counter() - t0, methods))
             more = "".join(f" {k} {v:.4f}" for k, v in rows[-1].items() if k.startswith("worst_"))
             print(f"  {case.name} {case.params} iou {rows[-1]['iou']:.4f} "
@@ -277,13 +277,13 @@ def main(argv=None) -> int:
             real = []
             for name, mask, joints in real_cases():
                 t0 = time.perf_counter()
-                ch = fit_case(tpl, mask, joints, weights)
+                ch = fit_case(tpl, mask, joints, weights, options)
                 real.append(_row(name, ch, motions, time.perf_counter() - t0, methods))
             _print_rows(real, f"real pictures, weights={weights}")
     refused = 0
     for k in range(args.quadrupeds):
         q = quadruped_case(k)
-        ch = fit_case(tpl, q.mask, None, "template")
+        ch = fit_case(tpl, q.mask, None, "template", options)
         refused += ch.refusal is not None
         print(f"{q.name}: {'refused: ' + ch.refusal if ch.refusal else 'NOT refused'}")
     print(f"quadrupeds refused: {refused} of {args.quadrupeds}")
