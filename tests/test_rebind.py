@@ -4,6 +4,7 @@ from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 
 
 def _dense(idx, w, n_joints):
@@ -65,3 +66,50 @@ def test_binding_weights_are_pelvis_heat_for_the_builtin_and_merged_for_other_te
     assert not np.allclose(
         _dense(*got, tpl.skeleton.n_joints), _dense(idx, w, tpl.skeleton.n_joints)
     )
+
+
+def _body_weights(stage_path):
+    """The fitted Body's (V, J) weights as OpenUSD reads them (UsdSkel.BindingAPI)."""
+    from pxr import UsdSkel
+
+    from usdanim import names
+    from usdanim.usd.stage import open_stage
+
+    stage = open_stage(stage_path)
+    fit = stage.GetPrimAtPath(names.FIT_PATH)
+    mesh = stage.GetPrimAtPath(fit.GetRelationship(names.REL_FIT_MESH).GetTargets()[0])
+    binding = UsdSkel.BindingAPI(mesh)
+    idx_pv, w_pv = binding.GetJointIndicesPrimvar(), binding.GetJointWeightsPrimvar()
+    k = idx_pv.GetElementSize()
+    idx = np.asarray(idx_pv.Get(), dtype=np.int64).reshape(-1, k)
+    w = np.asarray(w_pv.Get(), dtype=np.float64).reshape(-1, k)
+    skel = binding.GetInheritedSkeleton()
+    return _dense(idx, w, len(skel.GetJointsAttr().Get()))
+
+
+@pytest.mark.parametrize("which", ["builtin", "template file", "fitted weights"])
+def test_a_refit_binds_as_the_fresh_fit(which, builtin_stage, tmp_path):
+    """``usdanim fit --from`` of an unchanged record binds the Body exactly as the fit it
+    re-runs: the built-in template's output binding (``binding_weights``: bone heat with
+    the helpers' bones for Hips, 8 influences), a template file's weights with the helpers
+    merged, or ``--weights fitted``; not the template's raw weights."""
+    from fit_cases import write_sample
+
+    from usdanim.cli import main
+
+    pic = write_sample(tmp_path, width=256, height=384)
+    fresh, again = tmp_path / "fresh.usda", tmp_path / "again.usda"
+    argv = ["fit", "--image", pic["picture"], "--mask", pic["mask"], "--joints", pic["joints"],
+            "-o", fresh, "-q"]  # fmt: skip
+    if which != "builtin":
+        argv += ["--template", builtin_stage]
+    if which == "fitted weights":
+        argv += ["--weights", "fitted"]
+    assert main([str(a) for a in argv]) == 0
+    assert main([str(a) for a in ["fit", "--from", fresh, "-o", again, "-q"]]) == 0
+    a, b = _body_weights(fresh), _body_weights(again)
+    print(f"{which}: {(a > 0).sum(axis=1).max()} influences, refit differs by "
+          f"{np.abs(a - b).max():.2e}")  # fmt: skip
+    assert np.abs(a - b).max() < 1e-6
+    if which == "builtin":  # the output binding, not the shipped 4-influence weights
+        assert (a > 0).sum(axis=1).max() > 4

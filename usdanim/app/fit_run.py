@@ -536,13 +536,42 @@ def refit(
         timings=tuple(clock.rows),
         given_joints=stored.given_joints or None,
     )
-    if quality:
-        from dataclasses import replace
+    start = _start_template(stored, where)
+    return finish_fit(character, start, stored.given_joints or None,
+                      weights=_weights_source(stage_path), quality=quality,
+                      clock=clock)  # fmt: skip
 
-        character = judge(character, stored.given_joints or None)
-        clock.lap("quality")
-        character = replace(character, timings=tuple(clock.rows))
-    return character
+
+def _start_template(stored, where: str) -> Template:
+    """The unposed template a stored fit started from, for its binding (:func:`finish_fit`):
+    the template file the record names, else the built-in one when the record's mesh is
+    its mesh (same faces and joints), else the record's own template (placed and posed;
+    its weights are the template's, so the helpers' merge still applies)."""
+    if stored.template_path is not None:
+        try:
+            tpl, _ = load_fit_template(stored.template_path)
+        except InputError:
+            log.warning("%s: the template file could not be read; bound with the record's", where)
+        else:
+            if np.array_equal(tpl.faces, stored.template.faces):
+                return tpl
+        return stored.template
+    tpl = builtin()
+    names = tuple(stored.template.skeleton.names)
+    same = np.array_equal(tpl.faces, stored.template.faces) and tpl.skeleton.names == names
+    return tpl if same else stored.template
+
+
+def _weights_source(stage_path: str | os.PathLike[str]) -> str:
+    """The ``usdanim:fit:weights`` a stage was written with (``"template"`` if absent)."""
+    from usdanim import names
+    from usdanim.usd.picture import fit_record_path
+    from usdanim.usd.stage import open_stage
+
+    stage = open_stage(stage_path)
+    attr = stage.GetPrimAtPath(fit_record_path(stage)).GetAttribute(names.ATTR_WEIGHTS_SOURCE)
+    value = attr.Get() if attr and attr.HasAuthoredValue() else None
+    return str(value) if value else "template"
 
 
 def write_fitted(
