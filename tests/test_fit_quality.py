@@ -290,18 +290,20 @@ def test_builtin_template_itself_tears_little_under_the_captures(shared_data):
 
 
 def test_builtin_output_binding_tears_less_than_the_template_weights(shared_data):
-    """The unfitted built-in template bound as a fitted character is (fit.rebind.pelvis_heat:
-    Hips owns its helpers' bones, heat 1.0, 8 influences) under the three captures, every
-    10th frame: 0.47 %, 0.39 %, 0.09 % of its edges torn in the worst frame (its own weights
-    0.48 %, 0.50 %, 0.24 %); dual-quaternion skinning of it 0.32 %, 0.20 %, 0.09 %."""
+    """The unfitted built-in template bound as a fitted character is (fit.rebind.output_binding:
+    Hips owns its helpers' bones, heat 1.5, 8 influences, smoothed over the mesh, here the
+    template's own) under the three captures, every 10th frame: 0.43 %, 0.42 %, 0.08 % of
+    its edges torn in the worst frame (its own weights 0.48 %, 0.50 %, 0.24 %; session 5's
+    first binding, heat 1.0 unsmoothed, 0.47 %, 0.39 %, 0.09 %); dual-quaternion skinning
+    of it 0.25 %, 0.21 %, 0.05 %. Bars: the measured values + about 0.03 %."""
     from dataclasses import replace
 
     from usdanim.app.fit_run import builtin
     from usdanim.fit.quality import motion_stretch
-    from usdanim.fit.rebind import pelvis_heat
+    from usdanim.fit.rebind import output_binding
 
     tpl = builtin()
-    idx, w = pelvis_heat(tpl)
+    idx, w = output_binding(tpl, tpl.points)
     bound = replace(tpl, joint_indices=idx, joint_weights=w)
     edges = mesh_edges(tpl.faces)
     rows = {}
@@ -312,19 +314,20 @@ def test_builtin_output_binding_tears_less_than_the_template_weights(shared_data
                        for m in captures]  # fmt: skip
         print(f"\n{label}: " + ", ".join(f"{x:.3%}" for x in rows[label]))
     assert all(b <= o for b, o in zip(rows["binding"], rows["own"], strict=True))
-    assert rows["binding"][0] <= 0.0050 and rows["binding"][1] <= 0.0042
-    assert rows["binding"][2] <= 0.0010 and max(rows["dq"]) <= 0.0035
+    assert rows["binding"][0] <= 0.0046 and rows["binding"][1] <= 0.0045
+    assert rows["binding"][2] <= 0.0010 and max(rows["dq"]) <= 0.0030
 
 
-@pytest.mark.parametrize(("k", "bar"), [(4, 0.0058), (19, 0.0047)])
+@pytest.mark.parametrize(("k", "bar"), [(4, 0.0042), (19, 0.0045)])
 def test_family_fit_tears_little_under_the_captures(shared_data, k, bar):
     """Worst-frame torn-edge share over the three captures (every 10th frame) of two family
     fits with their given joints, bound with the built-in template's output binding
-    (fit.rebind.binding_weights): family004 (a neckless cone, arms out of its middle)
-    0.52 % (0.69 % with the template's weights merged; 2.60 % before settle_free_joints:
-    the clavicles aimed down the cone and the zero-length neck along the view axis turned
-    72-90 degrees in every frame), family019 (a box) 0.42 % (0.73 %). The issue's bar is
-    0.6 % on 90 % of the family: not met (BENCHMARKS.md)."""
+    (fit.rebind.binding_weights, smoothed over the fitted mesh): family004 (a neckless
+    cone, arms out of its middle) 0.38 % (0.45 % unsmoothed at heat 1.0; 0.69 % with the
+    template's weights merged; 2.60 % before settle_free_joints: the clavicles aimed down
+    the cone and the zero-length neck along the view axis turned 72-90 degrees in every
+    frame), family019 (a box) 0.42 % (0.44 %; 0.73 %); bars: these + 0.03-0.04 %. The
+    issue's bar is 0.6 % on 90 % of the family: not met (BENCHMARKS.md)."""
     from fit_family import fit_case
 
     from usdanim.app.fit_run import builtin

@@ -51,13 +51,28 @@ def test_pelvis_heat_is_the_template_heat_merged_before_truncation(builtin_small
 def test_binding_weights_are_pelvis_heat_for_the_builtin_and_merged_for_other_templates(
     builtin_small,
 ):
-    from usdanim.fit.rebind import binding_weights, merge_helpers, pelvis_heat
+    """The built-in template: pelvis_heat smoothed over the fitted mesh (output_binding),
+    here a fitted mesh squeezed to half the template's width; other templates: merged."""
+    from usdanim.fit.rebind import (
+        BINDING_SMOOTH,
+        binding_weights,
+        merge_helpers,
+        pelvis_heat,
+        smooth_on_fitted,
+    )
 
     tpl = builtin_small
-    character = SimpleNamespace(template=tpl, result=SimpleNamespace(joints=tpl.joint_positions()))
+    fitted = tpl.points * [0.5, 1.0, 1.0]
+    result = SimpleNamespace(joints=tpl.joint_positions(), points=fitted)
+    character = SimpleNamespace(template=tpl, result=result)
     idx, w = binding_weights(character, tpl)
-    want = pelvis_heat(tpl)
+    heat = pelvis_heat(tpl)
+    height = float(fitted[:, 1].max() - fitted[:, 1].min())
+    want = smooth_on_fitted(fitted, tpl.faces, heat, tpl.skeleton.n_joints,
+                            BINDING_SMOOTH * height)  # fmt: skip
     assert np.array_equal(idx, want[0]) and np.array_equal(w, want[1])
+    n = tpl.skeleton.n_joints
+    assert np.abs(_dense(idx, w, n) - _dense(*heat, n)).max() > 0.05  # the smoothing acts
     other = replace(tpl, source="artist.usda")
     got = binding_weights(SimpleNamespace(template=other, result=character.result), other)
     merged = merge_helpers(SimpleNamespace(template=other, result=character.result))
@@ -113,3 +128,46 @@ def test_a_refit_binds_as_the_fresh_fit(which, builtin_stage, tmp_path):
     assert np.abs(a - b).max() < 1e-6
     if which == "builtin":  # the output binding, not the shipped 4-influence weights
         assert (a > 0).sum(axis=1).max() > 4
+
+
+def _strip(nx=21, ny=9, squeeze=1.0):
+    """A flat grid 1 m long (x, along a bone) and 0.4 m * ``squeeze`` wide (y), triangulated."""
+    x, y = np.meshgrid(np.linspace(0, 1, nx), np.linspace(0, 0.4, ny), indexing="ij")
+    pts = np.c_[x.ravel(), y.ravel() * squeeze, np.zeros(x.size)]
+    v = np.arange(nx * ny).reshape(nx, ny)
+    a, b, c, d = v[:-1, :-1].ravel(), v[1:, :-1].ravel(), v[1:, 1:].ravel(), v[:-1, 1:].ravel()
+    faces = np.r_[np.c_[a, b, c], np.c_[a, c, d]]
+    return pts, faces
+
+
+def test_smoothing_on_the_fitted_mesh_ties_the_ends_of_squeezed_edges():
+    """A weight step *across* a strip (joint 1 on the far half of its width, joint 0 on the
+    near half): smoothed over the strip as drawn (0.4 m wide) and over the strip squeezed
+    to a tenth of that width, with the same length, the squeezed strip's cross edges end
+    up with nearly equal weights at both ends (the coupling is (length / l_e)^2), the
+    weights stay a partition of unity, and length 0 leaves them as they were."""
+    from usdanim.fit.quality import mesh_edges
+    from usdanim.fit.rebind import smooth_on_fitted
+
+    pts, faces = _strip()
+    far = pts[:, 1] > 0.2
+    idx = np.c_[np.where(far, 1, 0), np.where(far, 0, 1)]
+    w = np.c_[np.ones(len(pts)), np.zeros(len(pts))]
+    edges = mesh_edges(faces)
+    jump = {}
+    for squeeze in (1.0, 0.1):
+        squeezed, _ = _strip(squeeze=squeeze)
+        si, sw = smooth_on_fitted(squeezed, faces, (idx, w), 3, 0.05)
+        dense = _dense(si, sw, 3)
+        assert np.all(dense >= 0) and np.allclose(dense.sum(axis=1), 1.0)
+        assert np.all(dense[:, 2] == 0)  # a joint with no weight gets none
+        cross = edges[pts[edges[:, 0], 0] == pts[edges[:, 1], 0]]  # edges across the strip
+        jump[squeeze] = float(np.abs(dense[cross[:, 0], 1] - dense[cross[:, 1], 1]).max())
+        again = smooth_on_fitted(squeezed, faces, (idx, w), 3, 0.05)
+        assert np.array_equal(again[0], si) and np.array_equal(again[1], sw)
+    print(f"largest weight jump across an edge: drawn width {jump[1.0]:.3f}, "
+          f"a tenth of it {jump[0.1]:.4f} (1 before smoothing)")  # fmt: skip
+    assert jump[1.0] > 0.2  # 0.05 m against 0.05 m edges: the step is only softened
+    assert jump[0.1] < 0.1 * jump[1.0]
+    same = smooth_on_fitted(pts, faces, (idx, w), 3, 0.0)
+    assert np.array_equal(_dense(*same, 3), _dense(idx, w, 3))

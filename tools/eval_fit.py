@@ -24,7 +24,7 @@ With ``--iou-only`` only steps 1-7 run (no weights, walk or captures: ``iou``,
 with; ``--option NAME=VALUE`` sets a :class:`~usdanim.fit.pipeline.FitOptions`
 field (e.g. ``notch_skip_cost=0.1``) for every fit, ``--girth NAME=VALUE`` a
 keyword of :func:`usdanim.fit.girth.girth_ratios` (e.g. ``threshold=1.3``),
-``--binding heat=C`` / ``--binding influences=K`` the built-in template's output
+``--binding heat=C`` / ``influences=K`` / ``smooth=S`` the built-in template's output
 binding (:func:`usdanim.fit.rebind.binding_weights`);
 ``--list K ...`` fits those cases only.
 
@@ -195,8 +195,8 @@ def main(argv=None) -> int:
         action="append",
         default=[],
         metavar="NAME=VALUE",
-        help="heat=C or influences=K of the built-in template's output binding "
-        "(usdanim.fit.rebind.BINDING_HEAT / BINDING_INFLUENCES)",
+        help="heat=C, influences=K or smooth=S of the built-in template's output binding "
+        "(usdanim.fit.rebind.BINDING_HEAT / BINDING_INFLUENCES / BINDING_SMOOTH)",
     )
     parser.add_argument(
         "--girth",
@@ -224,11 +224,14 @@ def main(argv=None) -> int:
                 rebind.BINDING_HEAT = float(value)
             elif name == "influences":
                 rebind.BINDING_INFLUENCES = int(value)
+            elif name == "smooth":
+                rebind.BINDING_SMOOTH = float(value)
             else:
                 raise SystemExit(
-                    f"eval_fit: error: --binding takes heat= or influences=, not {name!r}"
+                    f"eval_fit: error: --binding takes heat=, influences= or smooth=, not {name!r}"
                 )
-        print(f"binding: heat {rebind.BINDING_HEAT}, influences {rebind.BINDING_INFLUENCES}")
+        print(f"binding: heat {rebind.BINDING_HEAT}, influences {rebind.BINDING_INFLUENCES}, "
+              f"smooth {rebind.BINDING_SMOOTH}")  # fmt: skip
     import logging
 
     logging.disable(logging.WARNING)

@@ -17,9 +17,11 @@ and scaled by the fitted parent bone's length change.
 With the template's weights (the default), the built-in template's character is
 bound after the fit with :func:`binding_weights`: the template's bone heat
 recomputed with ``Hips`` owning its helpers' bones, a lower heat constant and
-eight influences (:data:`BINDING_HEAT`, :data:`BINDING_INFLUENCES`), while the
-pose step keeps the template's own four (BENCHMARKS.md, "Stretch: skinning and
-weights (session 5)").
+eight influences (:data:`BINDING_HEAT`, :data:`BINDING_INFLUENCES`), then smoothed
+over the fitted mesh with a coupling that grows as an edge was squeezed
+(:func:`smooth_on_fitted`, :data:`BINDING_SMOOTH`), while the pose step keeps the
+template's own four (BENCHMARKS.md, "Stretch: skinning and weights (session 5)" and
+"Stretch: binding, round 2 (session 5)").
 """
 
 from __future__ import annotations
@@ -35,7 +37,10 @@ __all__ = [
     "fitted_weights",
     "helper_owner",
     "merge_helpers",
+    "output_binding",
     "pelvis_heat",
+    "smooth_on_fitted",
+    "BINDING_SMOOTH",
 ]
 
 #: The ``--weights`` choices of ``usdanim fit``.
@@ -43,9 +48,24 @@ WEIGHTS = ("fitted", "template")
 #: Heat constant and influences per vertex of the built-in template's output binding
 #: (:func:`pelvis_heat`); the template's own weights (what the pose step skins with) use
 #: :func:`usdanim.template.weights.heat_weights`' defaults, 4.0 and 4. Chosen on the
-#: evaluation family (BENCHMARKS.md, "Stretch: skinning and weights (session 5)").
-BINDING_HEAT = 1.0
+#: evaluation family (BENCHMARKS.md, "Stretch: skinning and weights (session 5)"; the heat
+#: re-chosen with the smoothing below, "Stretch: binding, round 2 (session 5)": on 24
+#: family cases, smoothing 0.01, heat 1 / 1.5 / 2 / 3 / 4 torn-edge means 1.36 / 1.26 /
+#: 1.21 / 1.19 / 1.20 % on the 12 hard ones (stick figures, coats, wide boxes: a higher
+#: heat keeps a stick figure's squeezed chest off its arms, a lower one spreads a coat's
+#: bends) and 0.55 / 0.54 / 0.55 / - / - % on 12 middle ones; medians 0.76 / 0.78 / 0.85 /
+#: 0.94 / 0.98 % on the hard ones, cases at <= 0.6 % 10 / 11 / 11 / - / - of 24).
+BINDING_HEAT = 1.5
 BINDING_INFLUENCES = 8
+#: Length of the output binding's smoothing over the fitted mesh (:func:`smooth_on_fitted`),
+#: as a share of the fitted mesh's height. On 12 hard family cases (heat 1): 0 / 0.0025 /
+#: 0.005 / 0.0075 / 0.01 / 0.015 give torn-edge means 1.56 / 1.37 / 1.32 / 1.33 / 1.36 /
+#: 1.45 % and medians 1.03 / 0.89 / 0.79 / 0.77 / 0.76 / 0.80 % (the stick figures best at
+#: 0.005, the coats and boxes at 0.01-0.015); on 12 middle cases 0 / 0.0075 / 0.01 give
+#: 0.66 / 0.55 / 0.55 % (3, 7, 7 of 12 at <= 0.6 %). Capping the coupling at 4 or 16
+#: (squeezed edges less tied), scaling the length by the distance to the nearest bone, or
+#: weighing the vertices by area were worse (BENCHMARKS.md).
+BINDING_SMOOTH = 0.01
 
 
 def fitted_tails(template, posed_world: np.ndarray, fitted_world: np.ndarray) -> np.ndarray | None:
@@ -196,8 +216,9 @@ def binding_weights(character, template) -> tuple[np.ndarray, np.ndarray] | None
     for the posed template's own.
 
     ``template`` is the unposed template the fit started from. For the built-in template
-    (bone heat, ``template.source == "builtin"``): :func:`pelvis_heat`, the heat with
-    the helpers' bones given to ``Hips``. The pose step keeps the template's own weights
+    (bone heat, ``template.source == "builtin"``): :func:`output_binding`, the heat with
+    the helpers' bones given to ``Hips`` (:func:`pelvis_heat`) smoothed over the fitted
+    mesh (:func:`smooth_on_fitted`). The pose step keeps the template's own weights
     (the helpers turn the pelvis to the drawn thigh tops; weighing them for ``Hips``
     there moved the fitted hips and cost family037/047 their IoU), so only the output
     binding changes. Any other template (its weights may be an artist's): the template's
@@ -206,5 +227,63 @@ def binding_weights(character, template) -> tuple[np.ndarray, np.ndarray] | None
     """
     n = len(np.asarray(character.template.points))
     if getattr(template, "source", None) == "builtin" and len(np.asarray(template.points)) == n:
-        return pelvis_heat(template)
+        return output_binding(template, character.result.points)
     return merge_helpers(character)
+
+
+def smooth_on_fitted(points: np.ndarray, faces: np.ndarray, weights: tuple[np.ndarray, np.ndarray],
+                     n_joints: int, length: float,
+                     influences: int | None = None) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """``weights`` smoothed over the mesh as it lies in ``points``: ``W`` solves
+    ``(I + L) W = H``, ``H`` the dense (V, ``n_joints``) ``weights``, ``L`` the graph
+    Laplacian of ``faces`` with edge coupling ``(length / l_e)**2``, ``l_e`` the edge's
+    length in ``points`` (the same unit as ``length``), then cut to the strongest
+    ``influences`` (None: as many as ``weights`` has).
+
+    This is the discrete ``min  sum_e length^2 (dW_e / l_e)^2 + sum_v |W_v - H_v|^2``: the
+    first term is the strain a bend puts on an edge whose two ends carry weights ``dW``
+    apart (the torn-edge measure is relative to the edge's bind length), so an edge the
+    fit squeezed (a stick figure's limb drawn a tenth of the template's width across)
+    gets its two ends' weights nearly equal, and on an unsqueezed mesh a weight transition
+    is spread over about ``length``. ``L`` annihilates constants and ``I + L`` is an
+    M-matrix, so before the cut every vertex's weights are non-negative and sum to 1.
+    One sparse LU (scipy ``splu``) for all joints: 0.1-0.5 s at 10k vertices.
+    """
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import splu
+
+    from usdanim.fit.quality import mesh_edges
+    from usdanim.template.weights import limit_influences
+
+    p = np.asarray(points, dtype=np.float64)
+    idx = np.asarray(weights[0], dtype=np.int64)
+    w = np.asarray(weights[1], dtype=np.float64)
+    k = idx.shape[1] if influences is None else int(influences)
+    n = len(p)
+    dense = np.zeros((n, n_joints))
+    np.add.at(dense, (np.repeat(np.arange(n), idx.shape[1]), idx.ravel()), w.ravel())
+    if length <= 0:
+        return limit_influences(dense, k)
+    e = mesh_edges(faces)
+    le = np.linalg.norm(p[e[:, 0]] - p[e[:, 1]], axis=1)
+    floor = 1e-6 * float(length)  # a collapsed edge: its ends tied, not an infinite coupling
+    c = (float(length) / np.maximum(le, floor)) ** 2
+    rows, cols = np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]]
+    lap = sp.coo_matrix((-np.r_[c, c], (rows, cols)), shape=(n, n)).tocsr()
+    lap = lap - sp.diags(np.asarray(lap.sum(axis=1)).ravel())
+    used = np.flatnonzero(dense.any(axis=0))
+    lu = splu((sp.identity(n, format="csc") + lap).tocsc())
+    out = np.zeros_like(dense)
+    out[:, used] = lu.solve(np.asfortranarray(dense[:, used]))
+    return limit_influences(out, k)
+
+
+def output_binding(template, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The built-in template's output binding of a mesh lying in ``points`` (V, 3, metres,
+    Y up; the fitted mesh): :func:`pelvis_heat` of the unposed ``template`` smoothed over
+    ``points`` (:func:`smooth_on_fitted`) with length :data:`BINDING_SMOOTH` times the
+    mesh's height (its Y extent)."""
+    p = np.asarray(points, dtype=np.float64)
+    height = float(np.ptp(p[:, 1])) if len(p) else 0.0
+    return smooth_on_fitted(p, template.faces, pelvis_heat(template), template.skeleton.n_joints,
+                            BINDING_SMOOTH * height)  # fmt: skip
