@@ -371,8 +371,13 @@ def test_eval_fit_gives_its_fit_options_to_every_fit(monkeypatch):
     runs = [["--list", "3"], ["--cases", "0", "--no-real", "--quadrupeds", "1"]]
     if tool.DATA.is_dir():  # the real pictures (../shared/data)
         runs.append(["--cases", "0", "--quadrupeds", "0"])
-    for argv in runs:  # the family, the quadrupeds, the real pictures
-        with pytest.raises(StopError):
-            tool.main([*argv, "--weights", "template", "--option", "notch_skip_cost=0.25"])
+    import logging
+
+    try:
+        for argv in runs:  # the family, the quadrupeds, the real pictures
+            with pytest.raises(StopError):
+                tool.main([*argv, "--weights", "template", "--option", "notch_skip_cost=0.25"])
+    finally:
+        logging.disable(logging.NOTSET)  # the tool silences warnings for the whole process
     assert len(seen) == len(runs)
     assert all(o is not None and o.notch_skip_cost == 0.25 for o in seen)
