@@ -62,7 +62,9 @@ BINDING_INFLUENCES = 8
 #: 0.005 / 0.0075 / 0.01 / 0.015 give torn-edge means 1.56 / 1.37 / 1.32 / 1.33 / 1.36 /
 #: 1.45 % and medians 1.03 / 0.89 / 0.79 / 0.77 / 0.76 / 0.80 % (the stick figures best at
 #: 0.005, the coats and boxes at 0.01-0.015); on 12 middle cases 0 / 0.0075 / 0.01 give
-#: 0.66 / 0.55 / 0.55 % (3, 7, 7 of 12 at <= 0.6 %). Capping the coupling at 4 or 16
+#: 0.66 / 0.55 / 0.55 % (3, 7, 7 of 12 at <= 0.6 %). On the whole family at heat 1.5,
+#: 0.0075 / 0.01 / 0.0125 give means 0.793 / 0.800 / 0.824 %, medians 0.52 / 0.51 / 0.49 %,
+#: maxima 4.35 / 4.86 / 5.30 %, 37 / 37 / 39 of 56 at <= 0.6 %. Capping the coupling at 4 or 16
 #: (squeezed edges less tied), scaling the length by the distance to the nearest bone, or
 #: weighing the vertices by area were worse (BENCHMARKS.md).
 BINDING_SMOOTH = 0.01
