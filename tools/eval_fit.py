@@ -24,7 +24,7 @@ With ``--iou-only`` only steps 1-7 run (no weights, walk or captures: ``iou``,
 with; ``--option NAME=VALUE`` sets a :class:`~usdanim.fit.pipeline.FitOptions`
 field (e.g. ``notch_skip_cost=0.1``) for every fit, ``--girth NAME=VALUE`` a
 keyword of :func:`usdanim.fit.girth.girth_ratios` (e.g. ``threshold=1.3``),
-``--binding heat=C`` / ``--binding influences=K`` the built-in template's output
+``--binding heat=C`` / ``influences=K`` / ``smooth=S`` the built-in template's output
 binding (:func:`usdanim.fit.rebind.binding_weights`);
 ``--list K ...`` fits those cases only.
 
@@ -195,8 +195,8 @@ def main(argv=None) -> int:
         action="append",
         default=[],
         metavar="NAME=VALUE",
-        help="heat=C or influences=K of the built-in template's output binding "
-        "(usdanim.fit.rebind.BINDING_HEAT / BINDING_INFLUENCES)",
+        help="heat=C, influences=K or smooth=S of the built-in template's output binding "
+        "(usdanim.fit.rebind.BINDING_HEAT / BINDING_INFLUENCES / BINDING_SMOOTH)",
     )
     parser.add_argument(
         "--girth",
@@ -224,11 +224,14 @@ def main(argv=None) -> int:
                 rebind.BINDING_HEAT = float(value)
             elif name == "influences":
                 rebind.BINDING_INFLUENCES = int(value)
+            elif name == "smooth":
+                rebind.BINDING_SMOOTH = float(value)
             else:
                 raise SystemExit(
-                    f"eval_fit: error: --binding takes heat= or influences=, not {name!r}"
+                    f"eval_fit: error: --binding takes heat=, influences= or smooth=, not {name!r}"
                 )
-        print(f"binding: heat {rebind.BINDING_HEAT}, influences {rebind.BINDING_INFLUENCES}")
+        print(f"binding: heat {rebind.BINDING_HEAT}, influences {rebind.BINDING_INFLUENCES}, "
+              f"smooth {rebind.BINDING_SMOOTH}")  # fmt: skip
     import logging
 
     logging.disable(logging.WARNING)
@@ -266,7 +269,7 @@ def main(argv=None) -> int:
         for k in ks:
             case = family_case(k)
             t0 = time.perf_counter()
-            ch = fit_case(tpl, case.mask, case.joints, weights)
+            ch = fit_case(tpl, case.mask, case.joints, weights, options)
             rows.append(_row(case.name, ch, motions, time.perf_counter() - t0, methods))
             more = "".join(f" {k} {v:.4f}" for k, v in rows[-1].items() if k.startswith("worst_"))
             print(f"  {case.name} {case.params} iou {rows[-1]['iou']:.4f} "
@@ -277,13 +280,13 @@ def main(argv=None) -> int:
             real = []
             for name, mask, joints in real_cases():
                 t0 = time.perf_counter()
-                ch = fit_case(tpl, mask, joints, weights)
+                ch = fit_case(tpl, mask, joints, weights, options)
                 real.append(_row(name, ch, motions, time.perf_counter() - t0, methods))
             _print_rows(real, f"real pictures, weights={weights}")
     refused = 0
     for k in range(args.quadrupeds):
         q = quadruped_case(k)
-        ch = fit_case(tpl, q.mask, None, "template")
+        ch = fit_case(tpl, q.mask, None, "template", options)
         refused += ch.refusal is not None
         print(f"{q.name}: {'refused: ' + ch.refusal if ch.refusal else 'NOT refused'}")
     print(f"quadrupeds refused: {refused} of {args.quadrupeds}")
