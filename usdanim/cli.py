@@ -188,13 +188,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     the process exiting next - the objects the garbage collector tracks are frozen at
     the end (``gc.freeze``), so the interpreter's exit does not walk them again in each
     of its collections: about 0.1 s of CPU once numpy and OpenUSD are loaded (a tenth
-    of a 10k-frame bvh2usd). Nothing is freed later that would have been: the process
-    ends, and objects freed by reference counting still are.
+    of a 10k-frame bvh2usd). Objects freed by reference counting still are. Not once
+    OpenImageIO is loaded: its nanobind bindings count the instances left at exit and
+    print every one of them to stderr (tests/test_cutout_cli.py's one-line error).
     """
     try:
         return _main(argv)
     finally:
-        if argv is None:
+        if argv is None and "OpenImageIO" not in sys.modules:
             import gc
 
             gc.freeze()
