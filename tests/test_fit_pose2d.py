@@ -64,3 +64,17 @@ def test_posed_template_is_skinned_by_lbs(template):
                            skinning_matrices(template.bind_world, posed.bind_world))  # fmt: skip
     np.testing.assert_allclose(posed.points, expected, atol=1e-12)
     assert np.abs(posed.points - template.points).max() > 0.1  # the arms did move
+
+
+def test_joint_below_a_given_one_is_not_turned_past_its_childs_target():
+    # a chain root - a (given) - b (not given) - c (given) along +y, 1 apart; c's
+    # target lies behind b (a drawn neck shorter than the template's a-b bone)
+    world = np.tile(np.eye(4), (4, 1, 1))
+    world[:, 3, 1] = [0.0, 1.0, 2.0, 3.0]
+    parents = np.array([-1, 0, 1, 2])
+    targets = {1: np.array([0.0, 1.0]), 3: np.array([0.1, 1.6])}
+    kept = aim_in_view_plane(world, parents, targets, max_free_turn=2 * np.pi / 3)
+    np.testing.assert_allclose(kept, world, atol=1e-12)  # b stays upright: c above it
+    flipped = aim_in_view_plane(world, parents, targets)  # the default turns always
+    aim = (targets[3] - [0.0, 2.0]) / np.linalg.norm(targets[3] - [0.0, 2.0])
+    np.testing.assert_allclose(flipped[3, 3, :2], [0.0, 2.0] + aim, atol=1e-12)

@@ -128,6 +128,22 @@ class FitOptions:
         tests/test_fit_synthetic.py it raises the mean error of all 31 joints from
         0.83 % to 2.09 % of the height and drops the side-view IoU from 0.907 to
         0.825 (the mesh stretched along each bone before the fit).
+    max_free_turn
+        Radians, step 2 (:func:`usdanim.fit.pose2d.aim_in_view_plane`): a joint
+        not given whose parent is given (the template's ``Neck1`` below the
+        drawn ``Neck``) is not turned toward its child's target by more than
+        this. A drawn neck shorter than the template's ``Neck``-``Neck1`` bone
+        puts the given ``Head`` (the chin) behind ``Neck1``, and turned the
+        template's head hung upside down: the fit then spread the neck's skin
+        over the drawn head (family031, a box with a big head: pre-stretch of
+        the torn edges up to 6.8x). Measured on the generated family (the three
+        placement rounds of all 56 fits): such joints turn at most 73.8 degrees
+        (family028's ``Neck1``), then 153-177.5 (family031's ``Neck1``); 120
+        degrees sits in the gap. The clavicles (their parent not given) turn
+        past it in the stick figures (050: 150-158 degrees) and are left alone:
+        held there, 050's worst frame went from 2.87 % to 3.33 %. With it,
+        family031's worst frame over the three captures 1.13 % -> 0.80 %, IoU
+        0.978 -> 0.995 (BENCHMARKS.md, "Stretch: big heads (session 5)").
     joint_anchors
         With 2D joints (and automatic correspondences), step 4 also anchors each
         side of each given joint's ring of skin (:func:`joint_rings`; the roles
@@ -209,6 +225,7 @@ class FitOptions:
     stretch: bool = False
     joint_handles: float = 0.0
     joint_anchors: bool = True
+    max_free_turn: float = 2 * np.pi / 3
     anchor_displace: float = 2.0
     obey_joints: bool = True
     align_frames: bool = True
@@ -582,11 +599,15 @@ def fit_template(
         for _ in range(2):
             goal = {n: camera.pixel_to_world(np.array([xy], dtype=float))[0]
                     for n, xy in joints2d.items()}  # fmt: skip
-            posed = pose_template(template, goal, stretch=opts.stretch)
+            posed = pose_template(
+                template, goal, stretch=opts.stretch, max_free_turn=opts.max_free_turn
+            )
             camera = _camera_from_joints(posed, joints2d, width, height, plane_z)
         goal = {n: camera.pixel_to_world(np.array([xy], dtype=float))[0]
                 for n, xy in joints2d.items()}  # fmt: skip
-        template = pose_template(template, goal, stretch=opts.stretch)
+        template = pose_template(
+            template, goal, stretch=opts.stretch, max_free_turn=opts.max_free_turn
+        )
         pts = np.asarray(template.points, dtype=np.float64)
         joints = template.joint_positions()
     else:

@@ -16,6 +16,9 @@ everything above it has moved):
   target (an "aim" step rather than copying the target direction, so a joint
   that could not reach its own target still points the right way).
 - Roots are not turned: the global placement is step 1's.
+- A joint without a target of its own below one with a target (CMU's
+  ``Neck1``) is not turned by more than ``max_free_turn`` toward a child's
+  target.
 - By default only directions change; bone lengths stay the template's.
   With ``stretch`` (what the fit uses) each bone aimed at exactly one child
   is then also lengthened or shortened along itself so the child's projection
@@ -102,6 +105,7 @@ def aim_in_view_plane(
     *,
     passes: int = 2,
     min_length: float = 1e-6,
+    max_free_turn: float = np.pi,
 ) -> np.ndarray:
     """(J, 4, 4) world transforms with bones turned about z to aim at the targets.
 
@@ -111,6 +115,14 @@ def aim_in_view_plane(
         Joint world transforms to start from (USD row-vector convention).
     parents : (J,)
     targets : {joint index: (2,) world x, y}
+    max_free_turn
+        Radians: a joint without a target of its own whose parent has one
+        (it sits the template's bone length from a drawn joint: CMU's
+        ``Neck1`` below the drawn ``Neck``) is not turned toward a child's
+        target that would turn it by more than this (the child's target lies
+        behind it: the template's bone above it is longer than the drawn one, as
+        a short drawn neck under a big head, and turned it would hang the
+        child's subtree upside down). ``pi`` turns always.
     """
     w = np.array(world, dtype=np.float64)
     par = np.asarray(parents, dtype=np.int64)
@@ -133,7 +145,10 @@ def aim_in_view_plane(
                 if np.linalg.norm(cur) < min_length or np.linalg.norm(want) < min_length:
                     continue
                 d = np.arctan2(want[1], want[0]) - np.arctan2(cur[1], cur[0])
-                angles.append(np.arctan2(np.sin(d), np.cos(d)))
+                d = float(np.arctan2(np.sin(d), np.cos(d)))
+                if not has[j] and has[par[j]] and abs(d) > max_free_turn:
+                    continue  # a joint not given turned past the target's back
+                angles.append(d)
                 weights.append(np.linalg.norm(cur))
             if not angles:
                 continue
