@@ -538,7 +538,7 @@ def refit(
     )
     start = _start_template(stored, where)
     return finish_fit(character, start, stored.given_joints or None,
-                      weights=_weights_source(stage_path), quality=quality,
+                      weights=stored.weights_source, quality=quality,
                       clock=clock)  # fmt: skip
 
 
@@ -560,18 +560,6 @@ def _start_template(stored, where: str) -> Template:
     names = tuple(stored.template.skeleton.names)
     same = np.array_equal(tpl.faces, stored.template.faces) and tpl.skeleton.names == names
     return tpl if same else stored.template
-
-
-def _weights_source(stage_path: str | os.PathLike[str]) -> str:
-    """The ``usdanim:fit:weights`` a stage was written with (``"template"`` if absent)."""
-    from usdanim import names
-    from usdanim.usd.picture import fit_record_path
-    from usdanim.usd.stage import open_stage
-
-    stage = open_stage(stage_path)
-    attr = stage.GetPrimAtPath(fit_record_path(stage)).GetAttribute(names.ATTR_WEIGHTS_SOURCE)
-    value = attr.Get() if attr and attr.HasAuthoredValue() else None
-    return str(value) if value else "template"
 
 
 def write_fitted(

@@ -378,6 +378,9 @@ class StoredFit:
     placement : (4, 4)
     source_path, mask_path, plate_path, template_path
         Resolved files (absolute) or None where not authored or not found.
+    weights_source
+        ``usdanim:fit:weights``, the ``--weights`` the fit was bound with
+        (``"template"`` where not authored).
     """
 
     picture: PictureRecord
@@ -404,6 +407,7 @@ class StoredFit:
     mask_path: str | None
     plate_path: str | None
     template_path: str | None
+    weights_source: str
 
 
 def _read_material(stage: Usd.Stage, mesh: Usd.Prim) -> Material:
@@ -588,4 +592,5 @@ def read_fit_record(path: str | os.PathLike[str]) -> StoredFit:
         mask_path=resolved(prim, names.ATTR_PICTURE_MASK),
         plate_path=resolved(prim, names.ATTR_PICTURE_PLATE),
         template_path=resolved(prim, names.ATTR_FIT_TEMPLATE),
+        weights_source=str(get(names.ATTR_WEIGHTS_SOURCE, False) or "template"),
     )
