@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from usdanim.motion.quat import qconj, qmul, qrot
+
 __all__ = [
     "SKINNING_METHODS",
     "skinning_matrices",
@@ -152,14 +154,6 @@ def skin_frames(
     return out
 
 
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of (..., 4) quaternions stored (x, y, z, w)."""
-    av, aw = a[..., :3], a[..., 3:]
-    bv, bw = b[..., :3], b[..., 3:]
-    vec = aw * bv + bw * av + np.cross(av, bv)
-    return np.concatenate([vec, aw * bw - np.sum(av * bv, axis=-1, keepdims=True)], axis=-1)
-
-
 def _rotation_quats(rot: np.ndarray) -> np.ndarray:
     """(..., 4) unit quaternions (x, y, z, w) of (..., 3, 3) row-vector rotations."""
     from scipy.spatial.transform import Rotation
@@ -189,7 +183,7 @@ def joint_dual_quats(skinning: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.n
     scale = a @ np.swapaxes(rot, -1, -2)
     real = _rotation_quats(rot)
     t = np.concatenate([s[..., 3, :3], np.zeros(s.shape[:-2] + (1,))], axis=-1)
-    dual = 0.5 * _quat_mul(t, real)
+    dual = 0.5 * qmul(t, real)
     return real, dual, scale
 
 
@@ -239,10 +233,7 @@ def skin_points_dq(
             x = np.einsum("vk,vi,vkij->vj", w, p, sc[idx])
         else:
             x = p
-        v, r = qr[:, :3], qr[:, 3:]
-        rotated = x + 2.0 * np.cross(v, np.cross(v, x) + r * x)
-        conj = np.concatenate([-v, r], axis=1)
-        out[t] = rotated + 2.0 * _quat_mul(qd, conj)[:, :3]
+        out[t] = qrot(qr, x) + 2.0 * qmul(qd, qconj(qr))[:, :3]
     return out[0] if single else out
 
 
