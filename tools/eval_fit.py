@@ -25,7 +25,9 @@ with; ``--option NAME=VALUE`` sets a :class:`~usdanim.fit.pipeline.FitOptions`
 field (e.g. ``notch_skip_cost=0.1``) for every fit, ``--girth NAME=VALUE`` a
 keyword of :func:`usdanim.fit.girth.girth_ratios` (e.g. ``threshold=1.3``),
 ``--binding heat=C`` / ``influences=K`` / ``smooth=S`` the built-in template's output
-binding (:func:`usdanim.fit.rebind.binding_weights`);
+binding (:func:`usdanim.fit.rebind.binding_weights`), ``--blend drivers=A,B`` /
+``fractions=F,G`` / ``smooth=S`` its blend joints (:func:`usdanim.fit.rebind.blend_binding`;
+``drivers=`` none);
 ``--list K ...`` fits those cases only.
 
 Then the distribution (min, 10 %, median, 90 %, max) of each column and the
@@ -199,6 +201,14 @@ def main(argv=None) -> int:
         "(usdanim.fit.rebind.BINDING_HEAT / BINDING_INFLUENCES / BINDING_SMOOTH)",
     )
     parser.add_argument(
+        "--blend",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="drivers=A,B (empty: no blend joints), fractions=F,G or smooth=S of the output "
+        "binding's blend joints (usdanim.fit.rebind.BLEND_DRIVERS / _FRACTIONS / _SMOOTH)",
+    )
+    parser.add_argument(
         "--girth",
         action="append",
         default=[],
@@ -232,6 +242,23 @@ def main(argv=None) -> int:
                 )
         print(f"binding: heat {rebind.BINDING_HEAT}, influences {rebind.BINDING_INFLUENCES}, "
               f"smooth {rebind.BINDING_SMOOTH}")  # fmt: skip
+    if args.blend:
+        import usdanim.fit.rebind as rebind
+
+        for pair in args.blend:
+            name, _, value = pair.partition("=")
+            if name == "drivers":
+                rebind.BLEND_DRIVERS = tuple(v for v in value.split(",") if v)
+            elif name == "fractions":
+                rebind.BLEND_FRACTIONS = tuple(float(v) for v in value.split(",") if v)
+            elif name == "smooth":
+                rebind.BLEND_SMOOTH = float(value)
+            else:
+                raise SystemExit(
+                    f"eval_fit: error: --blend takes drivers=, fractions= or smooth=, not {name!r}"
+                )
+        print(f"blend joints: drivers {rebind.BLEND_DRIVERS}, fractions {rebind.BLEND_FRACTIONS}, "
+              f"smooth {rebind.BLEND_SMOOTH}")  # fmt: skip
     import logging
 
     logging.disable(logging.WARNING)

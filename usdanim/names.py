@@ -25,6 +25,8 @@ __all__ = [
     "LEGACY_PICTURE_PATH",
     "LEGACY_FIT_PATH",
     "ATTR_ORIGINAL_JOINT_NAMES",
+    "ATTR_BLEND_DRIVERS",
+    "ATTR_BLEND_FRACTIONS",
     "ATTR_BONE_TAILS",
     "ATTR_BONE_TAIL_JOINTS",
     "ATTR_TEMPLATE_CONVERSION",
@@ -112,6 +114,11 @@ LEGACY_FIT_PATH = "/Fit"
 
 # Custom attributes outside the applied schema.
 ATTR_ORIGINAL_JOINT_NAMES = "usdanim:originalJointNames"
+#: On a Skeleton with blend joints (usdanim.motion.blend), one value per joint: the
+#: original name of the joint a blend joint follows ("" for an ordinary joint), and the
+#: share of its driver's turn it takes (0 for an ordinary joint).
+ATTR_BLEND_DRIVERS = "usdanim:blend:drivers"
+ATTR_BLEND_FRACTIONS = "usdanim:blend:fractions"
 #: On a Skeleton made by bvh2usd: each joint's Euler channel order in the source BVH
 #: ("ZXY"; "" for a joint without rotation channels), so usd2bvh writes it back alike.
 ATTR_BVH_ROTATION_ORDERS = "usdanim:bvh:rotationOrders"

@@ -7,6 +7,9 @@ Conventions (shared by BVH, templates, retargeting and skinning):
   ``local @ world[parent]``.
 - Quaternions are scalar-last ``(x, y, z, w)``, as scipy's ``Rotation``.
 - Joints are in topological order: ``parents[j] < j``; roots have parent -1.
+- A skeleton may carry *blend joints* (:class:`BlendJoint`, :mod:`usdanim.motion.blend`):
+  leaf joints beside a driver joint that turn a fixed share of the driver's turn from
+  its bind pose. No motion drives them; they are filled from their driver.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import numpy as np
 from usdanim.names import sanitize_names
 
 __all__ = [
+    "BlendJoint",
     "Skeleton",
     "Motion",
     "compose",
@@ -37,6 +41,37 @@ def _as_array(value, dtype, shape_tail: tuple[int, ...], what: str) -> np.ndarra
 
 
 @dataclass(frozen=True)
+class BlendJoint:
+    """A blend joint: joint ``joint`` turns ``fraction`` of joint ``driver``'s turn.
+
+    Attributes
+    ----------
+    joint, driver : int
+        Indices in the skeleton; the blend joint is a leaf and a sibling of its driver.
+    fraction : float
+        In (0, 1): 0 would stay with the parent, 1 would follow the driver.
+    reference : (4, 4) float64
+        The driver's local transform at bind time (row vectors): turns are measured from it.
+    """
+
+    joint: int
+    driver: int
+    fraction: float
+    reference: np.ndarray
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "joint", int(self.joint))
+        object.__setattr__(self, "driver", int(self.driver))
+        object.__setattr__(self, "fraction", float(self.fraction))
+        ref = _as_array(self.reference, np.float64, (4, 4), "reference")
+        if ref.shape != (4, 4):
+            raise ValueError("a blend joint's reference must be one (4, 4) matrix")
+        object.__setattr__(self, "reference", ref)
+        if not 0.0 < self.fraction < 1.0:
+            raise ValueError(f"a blend joint's fraction must be in (0, 1), got {self.fraction}")
+
+
+@dataclass(frozen=True)
 class Skeleton:
     """A joint hierarchy with its rest pose.
 
@@ -49,11 +84,14 @@ class Skeleton:
     rest_local : (J, 4, 4) float64
         Each joint's rest transform relative to its parent (world for roots),
         USD row-vector convention.
+    blends : tuple of BlendJoint
+        The blend joints among the J (default none).
     """
 
     names: tuple[str, ...]
     parents: np.ndarray
     rest_local: np.ndarray
+    blends: tuple[BlendJoint, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "names", tuple(self.names))
@@ -68,6 +106,15 @@ class Skeleton:
             raise ValueError("names, parents and rest_local must all have J entries")
         if n and (np.any(parents >= np.arange(n)) or np.any(parents < -1)):
             raise ValueError("joints must be in topological order (parents[j] < j, roots -1)")
+        object.__setattr__(self, "blends", tuple(self.blends))
+        for b in self.blends:
+            if not (0 <= b.joint < n and 0 <= b.driver < n) or b.joint == b.driver:
+                raise ValueError(f"blend joint {b.joint} (driver {b.driver}) is not a joint")
+            if parents[b.joint] != parents[b.driver] or np.any(parents == b.joint):
+                raise ValueError(
+                    f"blend joint {self.names[b.joint]!r} must be a leaf beside its driver "
+                    f"{self.names[b.driver]!r}"
+                )
 
     @property
     def n_joints(self) -> int:

@@ -396,7 +396,7 @@ def finish_fit(character: FittedCharacter, template: Template, joints2d=None, *,
     """
     from dataclasses import replace
 
-    from usdanim.fit.rebind import WEIGHTS, binding_weights, fitted_weights
+    from usdanim.fit.rebind import WEIGHTS, binding_weights, blend_binding, fitted_weights
 
     if weights not in WEIGHTS:
         raise ValueError(f"weights must be one of {WEIGHTS}, got {weights!r}")
@@ -407,6 +407,7 @@ def finish_fit(character: FittedCharacter, template: Template, joints2d=None, *,
             clock.lap("weights on the fitted shape")
     else:  # the template's, with the helpers' weight on the joint they sit on
         character = replace(character, weights=binding_weights(character, template))
+        character = blend_binding(character, template)
     if quality:
         character = judge(character, joints2d)
         if clock is not None:

@@ -16,6 +16,7 @@ import numpy as np
 from usdanim.fit.pipeline import FitResult
 from usdanim.fit.thickness import vertex_ratios
 from usdanim.image.contour import ContourLoop
+from usdanim.motion.blend import add_blend_joints, driver_rows, with_blend_rows
 from usdanim.skeleton import Skeleton
 from usdanim.template.model import Material, Template
 
@@ -65,6 +66,9 @@ class FittedCharacter:
         ``(joint_indices, joint_weights)`` (V, K) the stage binds the fitted mesh
         with, None for the template's (``weights_source`` says which:
         ``"template"`` or ``"fitted"``, :mod:`usdanim.fit.rebind`).
+    blend_drivers, blend_fractions
+        The joints given blend joints (:mod:`usdanim.motion.blend`) and the shares of
+        their turn those take (the same for every driver); ``weights`` then weigh them.
     quality
         The fit's :class:`~usdanim.fit.quality.FitQuality`, when measured.
     refusal
@@ -92,6 +96,8 @@ class FittedCharacter:
     timings: tuple[tuple[str, float], ...] = field(default=())
     weights: tuple[np.ndarray, np.ndarray] | None = None
     weights_source: str = "template"
+    blend_drivers: tuple[str, ...] = ()
+    blend_fractions: tuple[float, ...] = ()
     quality: FitQuality | None = None
     refusal: str | None = None
     given_joints: dict | None = None
@@ -103,16 +109,38 @@ class FittedCharacter:
 
     @property
     def skeleton(self) -> Skeleton:
-        """The fitted skeleton: rest = bind = the picture pose (local transforms)."""
+        """The fitted skeleton: rest = bind = the picture pose (local transforms), with the
+        blend joints (appended after the template's joints) when there are any."""
         sk = self.template.skeleton
-        return Skeleton(sk.names, sk.parents, bind_local(self.result.bind_world, sk.parents))
+        core = Skeleton(sk.names, sk.parents, bind_local(self.result.bind_world, sk.parents))
+        if not self.blend_drivers:
+            return core
+        return add_blend_joints(
+            core, self.result.bind_world, self.blend_drivers, self.blend_fractions
+        )[0]
 
     @property
-    def rest_transforms(self) -> np.ndarray:
-        """(J, 4, 4) ``usdanim:fit:templateRestTransforms`` of this character."""
+    def bind_world(self) -> np.ndarray:
+        """(J, 4, 4) world bind transforms of :attr:`skeleton`'s joints (a blend joint's
+        is its driver's)."""
+        if not self.blend_drivers:
+            return self.result.bind_world
+        return driver_rows(self.skeleton, self.result.bind_world)
+
+    @property
+    def core_rest_transforms(self) -> np.ndarray:
+        """(J_template, 4, 4) ``usdanim:fit:templateRestTransforms``: the template's joints
+        in its rest pose with the fitted bone offsets (:func:`fitted_rest_transforms`)."""
         return fitted_rest_transforms(
             self.result.bind_world, self.template.skeleton.parents, self.template_rest
         )
+
+    @property
+    def rest_transforms(self) -> np.ndarray:
+        """(J, 4, 4) what motions are retargeted from, for :attr:`skeleton`'s joints: the
+        record's, the blend joints filled from their drivers."""
+        core = self.core_rest_transforms
+        return with_blend_rows(self.skeleton, core) if self.blend_drivers else core
 
     @property
     def vertex_ratio(self) -> np.ndarray:

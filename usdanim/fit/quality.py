@@ -153,7 +153,7 @@ def fitted_template(
     r = character.result
     t = character.template
     idx, wts = weights if weights is not None else (t.joint_indices, t.joint_weights)
-    return replace(t, points=r.points, bind_world=r.bind_world, skeleton=character.skeleton,
+    return replace(t, points=r.points, bind_world=character.bind_world, skeleton=character.skeleton,
                    joint_indices=idx, joint_weights=wts, bone_tails=None)  # fmt: skip
 
 

@@ -41,6 +41,11 @@ __all__ = [
     "pelvis_heat",
     "smooth_on_fitted",
     "BINDING_SMOOTH",
+    "BLEND_DRIVERS",
+    "BLEND_FRACTIONS",
+    "BLEND_SMOOTH",
+    "blend_binding",
+    "blend_weights",
 ]
 
 #: The ``--weights`` choices of ``usdanim fit``.
@@ -68,6 +73,12 @@ BINDING_INFLUENCES = 8
 #: (squeezed edges less tied), scaling the length by the distance to the nearest bone, or
 #: weighing the vertices by area were worse (BENCHMARKS.md).
 BINDING_SMOOTH = 0.01
+#: The built-in template's joints given blend joints in the output binding
+#: (:mod:`usdanim.motion.blend`, :func:`blend_binding`), the shares of their turn the
+#: blend joints take, and the length the bend is spread over (share of the mesh height).
+BLEND_DRIVERS = ("LeftArm", "RightArm", "LeftForeArm", "RightForeArm")
+BLEND_FRACTIONS = (0.25, 0.5, 0.75)
+BLEND_SMOOTH = 0.05
 
 
 def fitted_tails(template, posed_world: np.ndarray, fitted_world: np.ndarray) -> np.ndarray | None:
@@ -233,6 +244,32 @@ def binding_weights(character, template) -> tuple[np.ndarray, np.ndarray] | None
     return merge_helpers(character)
 
 
+def blend_binding(character, template):
+    """``character`` (a :class:`~usdanim.fit.character.FittedCharacter` bound by
+    :func:`binding_weights`) with blend joints for the built-in template's shoulders and
+    elbows (:data:`BLEND_DRIVERS` at :data:`BLEND_FRACTIONS`) and its weights spread over
+    them (:func:`blend_weights`, length :data:`BLEND_SMOOTH` times the mesh height);
+    ``character`` itself for any other template or when a driver is missing."""
+    from dataclasses import replace
+
+    drivers, fractions, length = tuple(BLEND_DRIVERS), tuple(BLEND_FRACTIONS), BLEND_SMOOTH
+    names = set(character.template.skeleton.names)
+    if (
+        getattr(template, "source", None) != "builtin"
+        or character.weights is None
+        or not drivers
+        or not fractions
+        or not set(drivers) <= names
+    ):
+        return character
+    out = replace(character, blend_drivers=drivers, blend_fractions=fractions)
+    p = np.asarray(character.result.points, dtype=np.float64)
+    height = float(np.ptp(p[:, 1])) if len(p) else 0.0
+    weights = blend_weights(p, character.template.faces, character.weights, out.skeleton,
+                            length * height)  # fmt: skip
+    return replace(out, weights=weights)
+
+
 def smooth_on_fitted(points: np.ndarray, faces: np.ndarray, weights: tuple[np.ndarray, np.ndarray],
                      n_joints: int, length: float,
                      influences: int | None = None) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
@@ -251,10 +288,8 @@ def smooth_on_fitted(points: np.ndarray, faces: np.ndarray, weights: tuple[np.nd
     M-matrix, so before the cut every vertex's weights are non-negative and sum to 1.
     One sparse LU (scipy ``splu``) for all joints: 0.1-0.5 s at 10k vertices.
     """
-    import scipy.sparse as sp
     from scipy.sparse.linalg import splu
 
-    from usdanim.fit.quality import mesh_edges
     from usdanim.template.weights import limit_influences
 
     p = np.asarray(points, dtype=np.float64)
@@ -266,18 +301,98 @@ def smooth_on_fitted(points: np.ndarray, faces: np.ndarray, weights: tuple[np.nd
     np.add.at(dense, (np.repeat(np.arange(n), idx.shape[1]), idx.ravel()), w.ravel())
     if length <= 0:
         return limit_influences(dense, k)
+    used = np.flatnonzero(dense.any(axis=0))
+    lu = splu((_identity(n) + _laplacian(p, faces, length)).tocsc())
+    out = np.zeros_like(dense)
+    out[:, used] = lu.solve(np.asfortranarray(dense[:, used]))
+    return limit_influences(out, k)
+
+
+def _laplacian(points: np.ndarray, faces: np.ndarray, length: float):
+    """(V, V) sparse graph Laplacian of ``faces`` with edge coupling ``(length / l_e)**2``."""
+    import scipy.sparse as sp
+
+    from usdanim.fit.quality import mesh_edges
+
+    n = len(points)
     e = mesh_edges(faces)
-    le = np.linalg.norm(p[e[:, 0]] - p[e[:, 1]], axis=1)
+    le = np.linalg.norm(points[e[:, 0]] - points[e[:, 1]], axis=1)
     floor = 1e-6 * float(length)  # a collapsed edge: its ends tied, not an infinite coupling
     c = (float(length) / np.maximum(le, floor)) ** 2
     rows, cols = np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]]
     lap = sp.coo_matrix((-np.r_[c, c], (rows, cols)), shape=(n, n)).tocsr()
-    lap = lap - sp.diags(np.asarray(lap.sum(axis=1)).ravel())
-    used = np.flatnonzero(dense.any(axis=0))
-    lu = splu((sp.identity(n, format="csc") + lap).tocsc())
-    out = np.zeros_like(dense)
-    out[:, used] = lu.solve(np.asfortranarray(dense[:, used]))
-    return limit_influences(out, k)
+    return lap - sp.diags(np.asarray(lap.sum(axis=1)).ravel())
+
+
+def blend_weights(
+    points: np.ndarray,
+    faces: np.ndarray,
+    weights: tuple[np.ndarray, np.ndarray],
+    skeleton,
+    length: float,
+    influences: int = BINDING_INFLUENCES,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``weights`` (V, K) over ``skeleton``'s joints spread over its blend joints
+    (:mod:`usdanim.motion.blend`), for a mesh lying in ``points`` (V, 3, metres).
+
+    For each driver ``c`` with blend joints at fractions ``f_1 < .. < f_n``: a vertex's
+    share ``s`` of ``c``'s subtree (the rest of the body being ``1 - s``) is smoothed over
+    the mesh (``(I + L) s' = s``, :func:`smooth_on_fitted`'s Laplacian, ``length`` in
+    metres) so the bend is spread over about ``length`` on either side of the joint, then
+    ``s'`` is placed on the chain ``rest, h_1 .. h_n, c`` by linear interpolation between
+    the knots ``0, f_1 .. f_n, 1``: each side keeps its own joints' proportions, and a
+    vertex is weighted to two neighbours whose turns differ by a share of the driver's.
+    Returns the strongest ``influences`` per vertex (normalised).
+    """
+    from scipy.sparse.linalg import splu
+
+    from usdanim.skeleton import descends
+    from usdanim.template.weights import limit_influences
+
+    p = np.asarray(points, dtype=np.float64)
+    idx = np.asarray(weights[0], dtype=np.int64)
+    w = np.asarray(weights[1], dtype=np.float64)
+    n, n_j = len(p), skeleton.n_joints
+    dense = np.zeros((n, n_j))
+    np.add.at(dense, (np.repeat(np.arange(n), idx.shape[1]), idx.ravel()), w.ravel())
+    groups: dict[int, list] = {}
+    for b in skeleton.blends:
+        groups.setdefault(b.driver, []).append(b)
+    lu = splu((_identity(n) + _laplacian(p, faces, length)).tocsc()) if length > 0 else None
+    parents = skeleton.parents
+    eps = 1e-9
+    for c, members in groups.items():
+        members = sorted(members, key=lambda b: b.fraction)
+        sub = np.array([j == c or descends(parents, j, c) for j in range(n_j)])
+        w_sub = dense[:, sub].sum(axis=1)
+        w_up = dense[:, ~sub].sum(axis=1)
+        total = w_sub + w_up
+        share = np.divide(w_sub, total, out=np.zeros(n), where=total > eps)
+        if lu is not None:
+            share = np.clip(lu.solve(share), 0.0, 1.0)
+        knots = np.array([0.0] + [b.fraction for b in members] + [1.0])
+        k = np.clip(np.searchsorted(knots, share, side="right") - 1, 0, len(knots) - 2)
+        t = (share - knots[k]) / (knots[k + 1] - knots[k])
+        coef = np.zeros((n, len(knots)))
+        coef[np.arange(n), k] = 1.0 - t
+        coef[np.arange(n), k + 1] += t
+        up, down = coef[:, 0] * total, coef[:, -1] * total
+        # each side keeps its own joints' proportions; a side with no weight hands its
+        # share to the joint at the bend (the driver's parent, or the driver)
+        keep_up, keep_down = w_up > eps, w_sub > eps
+        dense[:, ~sub] *= np.divide(up, w_up, out=np.zeros(n), where=keep_up)[:, None]
+        dense[:, sub] *= np.divide(down, w_sub, out=np.zeros(n), where=keep_down)[:, None]
+        dense[~keep_up, parents[c]] += up[~keep_up]
+        dense[~keep_down, c] += down[~keep_down]
+        for m, b in enumerate(members):
+            dense[:, b.joint] = coef[:, m + 1] * total
+    return limit_influences(dense, influences)
+
+
+def _identity(n: int):
+    import scipy.sparse as sp
+
+    return sp.identity(n, format="csc")
 
 
 def output_binding(template, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

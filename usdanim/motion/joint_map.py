@@ -91,7 +91,14 @@ def split_name(name: str) -> tuple[str | None, str]:
 
 
 def joint_roles(skeleton: Skeleton) -> dict[str, str]:
-    """Role of each joint that has one (see the module notes); joint name → role."""
+    """Role of each joint that has one (see the module notes); joint name → role.
+
+    Blend joints (:mod:`usdanim.motion.blend`) have none: no motion drives them.
+    """
+    if skeleton.blends:
+        from usdanim.motion.blend import core_skeleton
+
+        return joint_roles(core_skeleton(skeleton))
     names, parents = skeleton.names, [int(p) for p in skeleton.parents]
     parts = [split_name(n) for n in names]
     helper = [bool(_HELPER.search(b)) for _, b in parts]

@@ -36,7 +36,7 @@ def rest_skeleton(template: Template, template_rest: np.ndarray | None = None) -
         lengths = np.linalg.norm(rest[:, 3, :3], axis=1)
         own = np.linalg.norm(skel.rest_local[:, 3, :3], axis=1)
         if np.allclose(lengths[skel.parents >= 0], own[skel.parents >= 0], rtol=1e-4, atol=1e-6):
-            return Skeleton(skel.names, skel.parents, rest)
+            return Skeleton(skel.names, skel.parents, rest, skel.blends)
     log.warning(
         "the fitting record's template rest pose does not fit this skeleton's bones; "
         "retargeting from the stage's rest pose"

@@ -58,6 +58,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from usdanim.errors import InputError
+from usdanim.motion.blend import fill_blends
 from usdanim.motion.joint_map import JointMap
 from usdanim.motion.orient import AXES, detect_orientation, source_rotation
 from usdanim.motion.quat import (
@@ -528,6 +529,8 @@ def retarget(
     offset = desired - float(X[:, feet, 1].min())
     translations[:, root, 1] += offset
 
+    if target.blends:  # no source joint drives them: they follow their drivers
+        local, translations = fill_blends(target, local, translations)
     motion = Motion(target, local, translations, source.frame_time)
     log.info(
         "retargeted %d frames: %d of %d target joints driven; source up %s, facing %s; "

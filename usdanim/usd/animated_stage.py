@@ -43,6 +43,7 @@ from pxr import Ar, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from usdanim import names
 from usdanim.errors import InputError
+from usdanim.motion.blend import core_joints, with_blend_rows
 from usdanim.skeleton import Motion
 from usdanim.template.model import Template
 from usdanim.usd.anim import define_skel_animation
@@ -223,6 +224,9 @@ def load_character(path: str | os.PathLike[str]) -> CharacterStage:
         attr = fit.GetAttribute(names.ATTR_FIT_TEMPLATE_REST) if fit else None
         if attr and attr.HasAuthoredValue():
             rest = vt_to_matrices(attr.Get())
+            if template.skeleton.blends and len(rest) == len(core_joints(template.skeleton)):
+                # the record holds the template's joints: the blend joints follow their drivers
+                rest = with_blend_rows(template.skeleton, rest)
             if len(rest) == len(tokens):
                 usd_tokens = [
                     str(t)

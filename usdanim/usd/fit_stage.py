@@ -62,6 +62,7 @@ from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
 from usdanim import names
 from usdanim.camera import PictureCamera
 from usdanim.errors import InputError
+from usdanim.motion.blend import core_joints
 from usdanim.skeleton import Skeleton
 from usdanim.template.model import Material, Template
 from usdanim.usd.geometry import set_computed_extent
@@ -73,7 +74,13 @@ from usdanim.usd.picture import (
     read_picture_record,
     write_picture_record,
 )
-from usdanim.usd.skel import define_skel_root, define_skeleton, matrices_to_vt, vt_to_matrices
+from usdanim.usd.skel import (
+    define_skel_root,
+    define_skeleton,
+    matrices_to_vt,
+    read_blends,
+    vt_to_matrices,
+)
 
 if TYPE_CHECKING:
     from usdanim.fit.character import FittedCharacter
@@ -148,7 +155,7 @@ def _author_character(
         stage,
         f"{names.CHARACTER_PATH}/{names.SKELETON_NAME}",
         character.skeleton,
-        bind_world=r.bind_world,
+        bind_world=character.bind_world,
     )
     atlas = character.texture
     mesh = define_character_mesh(
@@ -194,7 +201,7 @@ def _write_record(
         prim,
         names.ATTR_FIT_TEMPLATE_REST,
         v.Matrix4dArray,
-        matrices_to_vt(character.rest_transforms),
+        matrices_to_vt(character.core_rest_transforms),
     )
     _set(
         prim,
@@ -506,6 +513,19 @@ def read_fit_record(path: str | os.PathLike[str]) -> StoredFit:
     bind = vt_to_matrices(get(names.ATTR_FIT_TEMPLATE_BIND))
     tpl_points = np.asarray(get(names.ATTR_FIT_TEMPLATE_POINTS), dtype=np.float64)
     n_j = len(tokens)
+    # The template the fit started from has no blend joints (the fit adds them): drop them.
+    skel_bind = skel.GetBindTransformsAttr().Get()
+    blends = (
+        read_blends(skel.GetPrim(), joint_names, parents, vt_to_matrices(skel_bind))
+        if skel_bind is not None and len(skel_bind) == n_j
+        else ()
+    )
+    if blends:
+        eye = np.tile(np.eye(4), (n_j, 1, 1))
+        core = core_joints(Skeleton(tuple(joint_names), parents, eye, blends))
+        if np.array_equal(core, np.arange(len(core))):  # appended after the template's
+            n_j = len(core)
+            joint_names, parents = joint_names[:n_j], parents[:n_j]
     if (
         len(rest) != n_j
         or len(bind) != n_j

@@ -9,10 +9,16 @@ from __future__ import annotations
 import numpy as np
 from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
 
-from usdanim.names import ATTR_ORIGINAL_JOINT_NAMES
-from usdanim.skeleton import Skeleton, joint_paths
+from usdanim.names import ATTR_BLEND_DRIVERS, ATTR_BLEND_FRACTIONS, ATTR_ORIGINAL_JOINT_NAMES
+from usdanim.skeleton import BlendJoint, Skeleton, joint_paths
 
-__all__ = ["define_skel_root", "define_skeleton", "matrices_to_vt", "vt_to_matrices"]
+__all__ = [
+    "define_skel_root",
+    "define_skeleton",
+    "matrices_to_vt",
+    "vt_to_matrices",
+    "read_blends",
+]
 
 
 def matrices_to_vt(matrices: np.ndarray) -> Vt.Matrix4dArray:
@@ -55,7 +61,9 @@ def define_skeleton(
         (J, 4, 4) world-space bind transforms; default: the rest pose in world
         space (``skeleton.rest_world()``).
 
-    The original joint names are kept in ``usdanim:originalJointNames``.
+    The original joint names are kept in ``usdanim:originalJointNames``; blend
+    joints (``skeleton.blends``) are named in ``usdanim:blend:drivers`` and
+    ``usdanim:blend:fractions``.
     """
     tokens = joint_paths(skeleton)
     bind = skeleton.rest_world() if bind_world is None else np.asarray(bind_world, np.float64)
@@ -74,4 +82,44 @@ def define_skeleton(
         ATTR_ORIGINAL_JOINT_NAMES, Sdf.ValueTypeNames.StringArray, custom=True
     )
     original.Set(Vt.StringArray(list(skeleton.names)))
+    if skeleton.blends:
+        drivers = [""] * skeleton.n_joints
+        fractions = np.zeros(skeleton.n_joints, dtype=np.float32)
+        for b in skeleton.blends:
+            drivers[b.joint], fractions[b.joint] = skeleton.names[b.driver], b.fraction
+        prim = skel.GetPrim()
+        prim.CreateAttribute(ATTR_BLEND_DRIVERS, Sdf.ValueTypeNames.StringArray, custom=True).Set(
+            Vt.StringArray(drivers)
+        )
+        prim.CreateAttribute(ATTR_BLEND_FRACTIONS, Sdf.ValueTypeNames.FloatArray, custom=True).Set(
+            Vt.FloatArray.FromNumpy(fractions)
+        )
     return skel
+
+
+def read_blends(
+    prim: Usd.Prim, names: list[str], parents: np.ndarray, bind_world: np.ndarray
+) -> tuple[BlendJoint, ...]:
+    """The blend joints recorded on a Skeleton prim (:func:`define_skeleton`), in the
+    joint order of ``names`` / ``parents`` / ``bind_world`` (J, 4, 4, the Skeleton's
+    bindTransforms: a blend joint turns from its driver's bind pose). () when there are
+    none or the record does not fit the joints (a warning is not needed: the joints
+    then play as ordinary joints)."""
+    from usdanim.motion.blend import blends_from_bind
+
+    d_attr, f_attr = prim.GetAttribute(ATTR_BLEND_DRIVERS), prim.GetAttribute(ATTR_BLEND_FRACTIONS)
+    if not (d_attr and d_attr.HasAuthoredValue() and f_attr and f_attr.HasAuthoredValue()):
+        return ()
+    drivers, fractions = list(d_attr.Get()), np.asarray(f_attr.Get(), dtype=np.float64)
+    if len(drivers) != len(names) or len(fractions) != len(names):
+        return ()
+    index = {n: j for j, n in enumerate(names)}
+    joints, driving, shares = [], [], []
+    for j, (d, f) in enumerate(zip(drivers, fractions, strict=True)):
+        c = index.get(str(d)) if d else None
+        if c is None or not 0.0 < f < 1.0 or parents[c] != parents[j]:
+            continue
+        joints.append(j)
+        driving.append(c)
+        shares.append(float(f))
+    return blends_from_bind(parents, bind_world, joints, driving, shares)

@@ -242,8 +242,10 @@ def read_raw_template(stage: Usd.Stage, *, source: str = "") -> RawTemplate:
     roots = skeleton.parents < 0
     rest[roots] = c_inv @ skeleton.rest_local[roots] @ skel_world @ c
     from usdanim.skeleton import Skeleton
+    from usdanim.usd.skel import read_blends
 
-    skeleton = Skeleton(skeleton.names, skeleton.parents, rest)
+    blends = read_blends(skel.GetPrim(), list(skeleton.names), skeleton.parents, bind_world)
+    skeleton = Skeleton(skeleton.names, skeleton.parents, rest, blends)
     to_world = skel_world @ c
 
     points, faces, idx_all, wts_all, parts = [], [], [], [], []

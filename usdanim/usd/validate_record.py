@@ -43,7 +43,8 @@ class Rule:
     ``kind`` is one of ``loops`` (counts, values, parts: counts sum to the
     number of values, one part per count, parts unique, loops of >= 3), ``parallel``
     (same length), ``per_joint`` / ``per_vertex`` (one value per joint of the
-    fitted Skeleton / point of the fitted mesh), ``vertex_index`` (indices of
+    fitted Skeleton that is not a blend joint - the record is the template's fit, the
+    blend joints come after it - / point of the fitted mesh), ``vertex_index`` (indices of
     mesh points), ``pixels`` (inside the working picture), ``positive``,
     ``finite``, ``barycentric`` (rows sum to 1, none negative), ``ratio``
     (third = second / first), ``subset`` (the first's values all occur in the
@@ -369,7 +370,14 @@ def _count(record: _Record, rule: Rule, expected: int | None, what: str) -> str 
 
 def _per_joint(record: _Record, rule: Rule) -> str | None:
     tokens = record.joint_tokens()
-    return _count(record, rule, None if tokens is None else len(tokens), "joints")
+    if tokens is None:
+        return _count(record, rule, None, "joints")
+    skel = record.target(n.REL_FIT_SKELETON)
+    drivers = skel.GetAttribute(n.ATTR_BLEND_DRIVERS) if skel is not None else None
+    blend = 0
+    if drivers is not None and drivers.HasAuthoredValue():
+        blend = len([d for d in drivers.Get() or [] if d])
+    return _count(record, rule, len(tokens) - blend, "joints (blend joints aside)")
 
 
 def _per_vertex(record: _Record, rule: Rule) -> str | None:
