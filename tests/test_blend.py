@@ -296,3 +296,18 @@ def test_openusd_plays_each_blend_joint_as_a_share_of_its_driver(
     theirs = skinned_points(stage, "/Character/Body", clip.times[::10])
     height = np.ptp(template.points[:, 1])
     assert np.abs(ours - theirs).max() < 1e-5 * height
+
+
+def test_usd2bvh_leaves_the_blend_joints_out(fitted_stage, shared_data, tmp_path):
+    """They follow their drivers: a BVH of an animated character holds its own joints."""
+    from usdanim.app.animate import AnimateOptions, animate
+    from usdanim.app.convert import usd_to_bvh
+    from usdanim.app.fit_run import builtin
+    from usdanim.bvh import read_bvh
+
+    out = tmp_path / "walk.usda"
+    animate(fitted_stage, [shared_data / "bvh" / "cmu_12_01_walk.bvh"], out,
+            AnimateOptions(end=10))  # fmt: skip
+    usd_to_bvh(out, tmp_path / "walk.bvh")
+    names = read_bvh(tmp_path / "walk.bvh").to_motion().skeleton.names
+    assert list(names) == list(builtin().skeleton.names)

@@ -295,39 +295,57 @@ def test_builtin_output_binding_tears_less_than_the_template_weights(shared_data
     template's own) under the three captures, every 10th frame: 0.43 %, 0.42 %, 0.08 % of
     its edges torn in the worst frame (its own weights 0.48 %, 0.50 %, 0.24 %; session 5's
     first binding, heat 1.0 unsmoothed, 0.47 %, 0.39 %, 0.09 %); dual-quaternion skinning
-    of it 0.25 %, 0.21 %, 0.05 %. Bars: the measured values + about 0.03 %."""
+    of it 0.25 %, 0.21 %, 0.05 %; with the blend joints of the shoulders and elbows
+    (fit.rebind.blend_binding) 0.06 %, 0.04 %, 0.00 %. Bars: the measured values + about
+    0.03 %."""
     from dataclasses import replace
 
     from usdanim.app.fit_run import builtin
     from usdanim.fit.quality import motion_stretch
-    from usdanim.fit.rebind import output_binding
+    from usdanim.fit.rebind import (
+        BLEND_DRIVERS,
+        BLEND_FRACTIONS,
+        BLEND_SMOOTH,
+        blend_weights,
+        output_binding,
+    )
+    from usdanim.motion.blend import add_blend_joints
 
     tpl = builtin()
     idx, w = output_binding(tpl, tpl.points)
     bound = replace(tpl, joint_indices=idx, joint_weights=w)
+    skel, bind = add_blend_joints(tpl.skeleton, tpl.bind_world, BLEND_DRIVERS, BLEND_FRACTIONS)
+    bi, bw = blend_weights(tpl.points, tpl.faces, (idx, w), skel,
+                           BLEND_SMOOTH * float(np.ptp(tpl.points[:, 1])))  # fmt: skip
+    blended = replace(tpl, skeleton=skel, bind_world=bind, joint_indices=bi, joint_weights=bw,
+                      bone_tails=None)  # fmt: skip
     edges = mesh_edges(tpl.faces)
     rows = {}
     captures = _captures(shared_data)
-    for label, t, how in (("own", tpl, "lbs"), ("binding", bound, "lbs"), ("dq", bound, "dq")):
-        rest = tpl.skeleton.rest_local
+    for label, t, how in (("own", tpl, "lbs"), ("binding", bound, "lbs"), ("dq", bound, "dq"),
+                          ("blend", blended, "lbs")):  # fmt: skip
+        rest = t.skeleton.rest_local
         rows[label] = [float(motion_stretch(t, rest, m, edges, method=how).max())
                        for m in captures]  # fmt: skip
         print(f"\n{label}: " + ", ".join(f"{x:.3%}" for x in rows[label]))
     assert all(b <= o for b, o in zip(rows["binding"], rows["own"], strict=True))
     assert rows["binding"][0] <= 0.0046 and rows["binding"][1] <= 0.0045
     assert rows["binding"][2] <= 0.0010 and max(rows["dq"]) <= 0.0030
+    assert all(b <= o for b, o in zip(rows["blend"], rows["binding"], strict=True))
+    assert rows["blend"][0] <= 0.0010 and rows["blend"][1] <= 0.0008 and rows["blend"][2] <= 0.0003
 
 
-@pytest.mark.parametrize(("k", "bar"), [(4, 0.0042), (19, 0.0045)])
+@pytest.mark.parametrize(("k", "bar"), [(4, 0.0019), (19, 0.0018)])
 def test_family_fit_tears_little_under_the_captures(shared_data, k, bar):
     """Worst-frame torn-edge share over the three captures (every 10th frame) of two family
     fits with their given joints, bound with the built-in template's output binding
-    (fit.rebind.binding_weights, smoothed over the fitted mesh): family004 (a neckless
-    cone, arms out of its middle) 0.38 % (0.45 % unsmoothed at heat 1.0; 0.69 % with the
+    (fit.rebind.binding_weights, smoothed over the fitted mesh, with the blend joints of
+    fit.rebind.blend_binding): family004 (a neckless cone, arms out of its middle) 0.15 %
+    (0.38 % without the blend joints; 0.45 % unsmoothed at heat 1.0; 0.69 % with the
     template's weights merged; 2.60 % before settle_free_joints: the clavicles aimed down
     the cone and the zero-length neck along the view axis turned 72-90 degrees in every
-    frame), family019 (a box) 0.42 % (0.44 %; 0.73 %); bars: these + 0.03-0.04 %. The
-    issue's bar is 0.6 % on 90 % of the family: not met (BENCHMARKS.md)."""
+    frame), family019 (a box) 0.14 % (0.42 %; 0.44 %; 0.73 %); bars: these + 0.04 %. The
+    issue's bar (0.6 % on 90 % of the family) is tests/test_fit_bars.py's."""
     from fit_family import fit_case
 
     from usdanim.app.fit_run import builtin

@@ -21,7 +21,9 @@ eight influences (:data:`BINDING_HEAT`, :data:`BINDING_INFLUENCES`), then smooth
 over the fitted mesh with a coupling that grows as an edge was squeezed
 (:func:`smooth_on_fitted`, :data:`BINDING_SMOOTH`), while the pose step keeps the
 template's own four (BENCHMARKS.md, "Stretch: skinning and weights (session 5)" and
-"Stretch: binding, round 2 (session 5)").
+"Stretch: binding, round 2 (session 5)"). Then :func:`blend_binding` gives its shoulders
+and elbows blend joints (:mod:`usdanim.motion.blend`) and spreads their weights over them
+(:func:`blend_weights`).
 """
 
 from __future__ import annotations
@@ -76,9 +78,18 @@ BINDING_SMOOTH = 0.01
 #: The built-in template's joints given blend joints in the output binding
 #: (:mod:`usdanim.motion.blend`, :func:`blend_binding`), the shares of their turn the
 #: blend joints take, and the length the bend is spread over (share of the mesh height).
+#: Chosen on the whole family of 56 and reported on the three real pictures (worst frame of
+#: the three captures; BENCHMARKS.md "Stretch: blend joints (session 6)"): without blend
+#: joints 37 of 56 at <= 0.6 %, median 0.51 %; shoulders and elbows at 1/4, 1/2, 3/4 and
+#: length 0.05 / 0.07: 50 / 51 of 56, medians 0.26 / 0.25 %, 90th percentiles 0.58 / 0.55 %,
+#: real pictures at most 0.59 / 0.57 %. Length 0.03 was worse everywhere, 0.10 tore the real
+#: pictures more (up to 0.77 %); one or two fractions instead of three changed no count;
+#: blend joints on the hips and knees too (0.33, 0.67) gave 51 of 56 again (median 0.21 %),
+#: on the clavicles too 50 of 56 (a lower walk on the kicks); a length scaled by each limb's
+#: radius 51 of 56, sensitive on ad_char1 (0.46-0.81 % for 1.25-2 radii).
 BLEND_DRIVERS = ("LeftArm", "RightArm", "LeftForeArm", "RightForeArm")
 BLEND_FRACTIONS = (0.25, 0.5, 0.75)
-BLEND_SMOOTH = 0.05
+BLEND_SMOOTH = 0.07
 
 
 def fitted_tails(template, posed_world: np.ndarray, fitted_world: np.ndarray) -> np.ndarray | None:
@@ -335,13 +346,16 @@ def blend_weights(
     """``weights`` (V, K) over ``skeleton``'s joints spread over its blend joints
     (:mod:`usdanim.motion.blend`), for a mesh lying in ``points`` (V, 3, metres).
 
-    For each driver ``c`` with blend joints at fractions ``f_1 < .. < f_n``: a vertex's
-    share ``s`` of ``c``'s subtree (the rest of the body being ``1 - s``) is smoothed over
-    the mesh (``(I + L) s' = s``, :func:`smooth_on_fitted`'s Laplacian, ``length`` in
-    metres) so the bend is spread over about ``length`` on either side of the joint, then
-    ``s'`` is placed on the chain ``rest, h_1 .. h_n, c`` by linear interpolation between
-    the knots ``0, f_1 .. f_n, 1``: each side keeps its own joints' proportions, and a
-    vertex is weighted to two neighbours whose turns differ by a share of the driver's.
+    For each driver ``c`` (parent ``p``) with blend joints at fractions ``f_1 < .. < f_n``:
+    of a vertex's weight on ``p`` and on ``c``'s subtree, the subtree's share ``s`` is
+    smoothed over the mesh (``(I + L) s' = s``, :func:`smooth_on_fitted`'s Laplacian,
+    ``length`` in metres) so the bend is spread over about ``length`` on either side of the
+    joint, then ``s'`` is placed on the chain ``p, h_1 .. h_n, c`` by linear interpolation
+    between the knots ``0, f_1 .. f_n, 1`` (the subtree keeps its joints' proportions), so
+    a vertex is weighted to two neighbours whose turns differ by a share of the driver's.
+    Weight on other joints (the spine beside a shoulder, the head above it) stays: the
+    chain turns between ``p`` and ``c`` only, and pulling the chest or a big head along
+    with the arm tore them (a skier's chest, family013's head: BENCHMARKS.md).
     Returns the strongest ``influences`` per vertex (normalised).
     """
     from scipy.sparse.linalg import splu
@@ -365,7 +379,7 @@ def blend_weights(
         members = sorted(members, key=lambda b: b.fraction)
         sub = np.array([j == c or descends(parents, j, c) for j in range(n_j)])
         w_sub = dense[:, sub].sum(axis=1)
-        w_up = dense[:, ~sub].sum(axis=1)
+        w_up = dense[:, parents[c]]
         total = w_sub + w_up
         share = np.divide(w_sub, total, out=np.zeros(n), where=total > eps)
         if lu is not None:
@@ -376,14 +390,12 @@ def blend_weights(
         coef = np.zeros((n, len(knots)))
         coef[np.arange(n), k] = 1.0 - t
         coef[np.arange(n), k + 1] += t
-        up, down = coef[:, 0] * total, coef[:, -1] * total
-        # each side keeps its own joints' proportions; a side with no weight hands its
-        # share to the joint at the bend (the driver's parent, or the driver)
-        keep_up, keep_down = w_up > eps, w_sub > eps
-        dense[:, ~sub] *= np.divide(up, w_up, out=np.zeros(n), where=keep_up)[:, None]
-        dense[:, sub] *= np.divide(down, w_sub, out=np.zeros(n), where=keep_down)[:, None]
-        dense[~keep_up, parents[c]] += up[~keep_up]
-        dense[~keep_down, c] += down[~keep_down]
+        # the subtree keeps its joints' proportions (all on c where it had no weight)
+        down = coef[:, -1] * total
+        keep = w_sub > eps
+        dense[:, sub] *= np.divide(down, w_sub, out=np.zeros(n), where=keep)[:, None]
+        dense[~keep, c] += down[~keep]
+        dense[:, parents[c]] = coef[:, 0] * total
         for m, b in enumerate(members):
             dense[:, b.joint] = coef[:, m + 1] * total
     return limit_influences(dense, influences)

@@ -30,7 +30,7 @@ import numpy as np
 from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from usdanim.errors import InputError
-from usdanim.names import ATTR_ORIGINAL_JOINT_NAMES
+from usdanim.names import ATTR_BLEND_DRIVERS, ATTR_ORIGINAL_JOINT_NAMES
 from usdanim.skeleton import Motion, Skeleton, joint_paths
 from usdanim.usd.geometry import JointValues
 from usdanim.usd.skel import vt_to_matrices
@@ -238,6 +238,15 @@ def read_skel_animation_source(
             stage, skel_prim, times, parents, rotations, translations, rest_local
         )
     names = _joint_names(skel_prim, tokens)
+    keep = _not_blend(skel_prim, parents)
+    if keep is not None:  # blend joints follow their drivers: not part of the motion
+        new = np.full(len(parents), -1, dtype=np.int64)
+        new[keep] = np.arange(len(keep))
+        parents = np.array([new[p] if p >= 0 else -1 for p in parents[keep]], dtype=np.int64)
+        names = [names[j] for j in keep]
+        rest_local, rotations, translations = (
+            rest_local[keep], rotations[:, keep], translations[:, keep]
+        )
     skel = Skeleton(names, parents, rest_local)
     motion = Motion(skel, rotations, translations, step / tcps)
     anim_path = str(anim_query.GetPrim().GetPath())
@@ -422,6 +431,19 @@ def _ancestors(prim: Usd.Prim):
     while parent and not parent.IsPseudoRoot():
         yield parent
         parent = parent.GetParent()
+
+
+def _not_blend(skel_prim: Usd.Prim, parents: np.ndarray) -> np.ndarray | None:
+    """Indices of the joints that are not blend joints (``usdanim:blend:drivers``), None
+    when there are none (or the record does not fit: then every joint is kept)."""
+    attr = skel_prim.GetAttribute(ATTR_BLEND_DRIVERS)
+    if not attr or not attr.HasAuthoredValue():
+        return None
+    drivers = list(attr.Get() or [])
+    blend = np.array([bool(d) for d in drivers], dtype=bool)
+    if len(blend) != len(parents) or not blend.any() or blend[parents[parents >= 0]].any():
+        return None  # a blend joint is a leaf
+    return np.flatnonzero(~blend)
 
 
 def _joint_names(skel_prim: Usd.Prim, tokens: list[str]) -> tuple[str, ...]:
