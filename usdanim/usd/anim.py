@@ -243,7 +243,7 @@ def read_skel_animation_source(
         new = np.full(len(parents), -1, dtype=np.int64)
         new[keep] = np.arange(len(keep))
         parents = np.array([new[p] if p >= 0 else -1 for p in parents[keep]], dtype=np.int64)
-        names = [names[j] for j in keep]
+        names = tuple(names[j] for j in keep)
         rest_local, rotations, translations = (
             rest_local[keep], rotations[:, keep], translations[:, keep]
         )
