@@ -231,7 +231,9 @@ def test_a_fitted_stage_records_its_blend_joints(fitted_stage):
         assert tokens[j].rsplit("/", 1)[0] == tokens[c].rsplit("/", 1)[0]  # a sibling
         np.testing.assert_array_equal(bind[j], bind[c])
     assert sorted(set(drivers) - {""}) == sorted(BLEND_DRIVERS)
-    assert sorted(set(np.round(fractions[n_core:], 6))) == list(BLEND_FRACTIONS)
+    np.testing.assert_allclose(
+        sorted(set(fractions[n_core:])), sorted(BLEND_FRACTIONS), rtol=1e-6
+    )  # float in USD
 
     template = read_template(fitted_stage)
     assert len(template.skeleton.blends) == len(names) - n_core

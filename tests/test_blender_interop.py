@@ -83,7 +83,9 @@ def test_blender_deforms_the_vertices_openusd_does(files, tmp_path, label):
     frames = sorted({start, (start + end) // 2, end}) if stage.HasAuthoredTimeCodeRange() else [0]
     report = _dump(path, frames, tmp_path)
     (bones,) = report["armatures"].values()
-    assert bones == [names.sanitize_name(j) for j in joints] or bones == joints
+    # every joint a bone, by name (Blender lists them depth first: blend joints, which
+    # the Skeleton keeps last, come beside their drivers)
+    assert sorted(bones) in (sorted(names.sanitize_name(j) for j in joints), sorted(joints))
     if label == "bvh2usd":
         assert report["frame_range"] == [start, end]
         return

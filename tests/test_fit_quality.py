@@ -295,8 +295,8 @@ def test_builtin_output_binding_tears_less_than_the_template_weights(shared_data
     template's own) under the three captures, every 10th frame: 0.43 %, 0.42 %, 0.08 % of
     its edges torn in the worst frame (its own weights 0.48 %, 0.50 %, 0.24 %; session 5's
     first binding, heat 1.0 unsmoothed, 0.47 %, 0.39 %, 0.09 %); dual-quaternion skinning
-    of it 0.25 %, 0.21 %, 0.05 %; with the blend joints of the shoulders and elbows
-    (fit.rebind.blend_binding) 0.06 %, 0.04 %, 0.00 %. Bars: the measured values + about
+    of it 0.25 %, 0.21 %, 0.05 %; with the blend joints of the shoulders, elbows, hips
+    and knees (fit.rebind.blend_binding) 0.04 %, 0.04 %, 0.00 %. Bars: the measured values + about
     0.03 %."""
     from dataclasses import replace
 
@@ -332,19 +332,19 @@ def test_builtin_output_binding_tears_less_than_the_template_weights(shared_data
     assert rows["binding"][0] <= 0.0046 and rows["binding"][1] <= 0.0045
     assert rows["binding"][2] <= 0.0010 and max(rows["dq"]) <= 0.0030
     assert all(b <= o for b, o in zip(rows["blend"], rows["binding"], strict=True))
-    assert rows["blend"][0] <= 0.0010 and rows["blend"][1] <= 0.0008 and rows["blend"][2] <= 0.0003
+    assert rows["blend"][0] <= 0.0008 and rows["blend"][1] <= 0.0007 and rows["blend"][2] <= 0.0003
 
 
-@pytest.mark.parametrize(("k", "bar"), [(4, 0.0019), (19, 0.0018)])
+@pytest.mark.parametrize(("k", "bar"), [(4, 0.0016), (19, 0.0015)])
 def test_family_fit_tears_little_under_the_captures(shared_data, k, bar):
     """Worst-frame torn-edge share over the three captures (every 10th frame) of two family
     fits with their given joints, bound with the built-in template's output binding
     (fit.rebind.binding_weights, smoothed over the fitted mesh, with the blend joints of
-    fit.rebind.blend_binding): family004 (a neckless cone, arms out of its middle) 0.15 %
+    fit.rebind.blend_binding): family004 (a neckless cone, arms out of its middle) 0.12 %
     (0.38 % without the blend joints; 0.45 % unsmoothed at heat 1.0; 0.69 % with the
     template's weights merged; 2.60 % before settle_free_joints: the clavicles aimed down
     the cone and the zero-length neck along the view axis turned 72-90 degrees in every
-    frame), family019 (a box) 0.14 % (0.42 %; 0.44 %; 0.73 %); bars: these + 0.04 %. The
+    frame), family019 (a box) 0.12 % (0.42 %; 0.44 %; 0.73 %); bars: these + 0.03 %. The
     issue's bar (0.6 % on 90 % of the family) is tests/test_fit_bars.py's."""
     from fit_family import fit_case
 

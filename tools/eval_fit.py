@@ -162,6 +162,21 @@ def _options(pairs):
     return FitOptions(**values)
 
 
+def _set_constants(module, flag: str, pairs: list[str], table: dict) -> None:
+    """``NAME=VALUE`` pairs of ``flag`` set ``module``'s constants per ``table``
+    (name -> (constant, parse)), and the constants are printed."""
+    if not pairs:
+        return
+    for pair in pairs:
+        name, _, value = pair.partition("=")
+        if name not in table:
+            takes = ", ".join(f"{k}=" for k in table)
+            raise SystemExit(f"eval_fit: error: {flag} takes {takes}, not {name!r}")
+        constant, parse = table[name]
+        setattr(module, constant, parse(value))
+    print(f"{flag}: " + ", ".join(f"{c} {getattr(module, c)}" for c, _ in table.values()))
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--cases", type=int, default=None, help="default: the whole family")
@@ -225,40 +240,20 @@ def main(argv=None) -> int:
         kw = {k: float(v) for k, v in (g.split("=") for g in args.girth)}
         pipeline.girth_ratios = functools.partial(pipeline.girth_ratios, **kw)
         print("girth_ratios:", kw)
-    if args.binding:
-        import usdanim.fit.rebind as rebind
+    import usdanim.fit.rebind as rebind
 
-        for pair in args.binding:
-            name, _, value = pair.partition("=")
-            if name == "heat":
-                rebind.BINDING_HEAT = float(value)
-            elif name == "influences":
-                rebind.BINDING_INFLUENCES = int(value)
-            elif name == "smooth":
-                rebind.BINDING_SMOOTH = float(value)
-            else:
-                raise SystemExit(
-                    f"eval_fit: error: --binding takes heat=, influences= or smooth=, not {name!r}"
-                )
-        print(f"binding: heat {rebind.BINDING_HEAT}, influences {rebind.BINDING_INFLUENCES}, "
-              f"smooth {rebind.BINDING_SMOOTH}")  # fmt: skip
-    if args.blend:
-        import usdanim.fit.rebind as rebind
+    def floats(value):
+        return tuple(float(v) for v in value.split(",") if v)
 
-        for pair in args.blend:
-            name, _, value = pair.partition("=")
-            if name == "drivers":
-                rebind.BLEND_DRIVERS = tuple(v for v in value.split(",") if v)
-            elif name == "fractions":
-                rebind.BLEND_FRACTIONS = tuple(float(v) for v in value.split(",") if v)
-            elif name == "smooth":
-                rebind.BLEND_SMOOTH = float(value)
-            else:
-                raise SystemExit(
-                    f"eval_fit: error: --blend takes drivers=, fractions= or smooth=, not {name!r}"
-                )
-        print(f"blend joints: drivers {rebind.BLEND_DRIVERS}, fractions {rebind.BLEND_FRACTIONS}, "
-              f"smooth {rebind.BLEND_SMOOTH}")  # fmt: skip
+    def names(value):
+        return tuple(v for v in value.split(",") if v)
+
+    _set_constants(rebind, "--binding", args.binding, {
+        "heat": ("BINDING_HEAT", float), "influences": ("BINDING_INFLUENCES", int),
+        "smooth": ("BINDING_SMOOTH", float)})  # fmt: skip
+    _set_constants(rebind, "--blend", args.blend, {
+        "drivers": ("BLEND_DRIVERS", names), "fractions": ("BLEND_FRACTIONS", floats),
+        "smooth": ("BLEND_SMOOTH", float)})  # fmt: skip
     import logging
 
     logging.disable(logging.WARNING)

@@ -21,9 +21,9 @@ eight influences (:data:`BINDING_HEAT`, :data:`BINDING_INFLUENCES`), then smooth
 over the fitted mesh with a coupling that grows as an edge was squeezed
 (:func:`smooth_on_fitted`, :data:`BINDING_SMOOTH`), while the pose step keeps the
 template's own four (BENCHMARKS.md, "Stretch: skinning and weights (session 5)" and
-"Stretch: binding, round 2 (session 5)"). Then :func:`blend_binding` gives its shoulders
-and elbows blend joints (:mod:`usdanim.motion.blend`) and spreads their weights over them
-(:func:`blend_weights`).
+"Stretch: binding, round 2 (session 5)"). Then :func:`blend_binding` gives its shoulders,
+elbows, hips and knees blend joints (:mod:`usdanim.motion.blend`) and spreads their
+weights over them (:func:`blend_weights`).
 """
 
 from __future__ import annotations
@@ -83,12 +83,23 @@ BINDING_SMOOTH = 0.01
 #: joints 37 of 56 at <= 0.6 %, median 0.51 %; shoulders and elbows at 1/4, 1/2, 3/4 and
 #: length 0.05 / 0.07: 50 / 51 of 56, medians 0.26 / 0.25 %, 90th percentiles 0.58 / 0.55 %,
 #: real pictures at most 0.59 / 0.57 %. Length 0.03 was worse everywhere, 0.10 tore the real
-#: pictures more (up to 0.77 %); one or two fractions instead of three changed no count;
-#: blend joints on the hips and knees too (0.33, 0.67) gave 51 of 56 again (median 0.21 %),
-#: on the clavicles too 50 of 56 (a lower walk on the kicks); a length scaled by each limb's
-#: radius 51 of 56, sensitive on ad_char1 (0.46-0.81 % for 1.25-2 radii).
-BLEND_DRIVERS = ("LeftArm", "RightArm", "LeftForeArm", "RightForeArm")
-BLEND_FRACTIONS = (0.25, 0.5, 0.75)
+#: pictures more (up to 0.77 %); one, two or three fractions changed no count; the
+#: clavicles too: 50 of 56 (the kicks' walk worse). The hips and knees too, at 1/3 and 2/3
+#: (these constants): 51 of 56 again, median 0.22 %, real pictures at most 0.58 %, and on
+#: the two captures not used to choose (a dance, a mocap bank) the family's median 0.60 /
+#: 0.59 % against 0.68 / 0.93 % with the arms' only; a length scaled by each limb's radius:
+#: 51 of 56, sensitive on ad_char1 (0.46-0.81 % for 1.25-2 radii).
+BLEND_DRIVERS = (
+    "LeftArm",
+    "RightArm",
+    "LeftForeArm",
+    "RightForeArm",
+    "LeftUpLeg",
+    "RightUpLeg",
+    "LeftLeg",
+    "RightLeg",
+)
+BLEND_FRACTIONS = (1 / 3, 2 / 3)
 BLEND_SMOOTH = 0.07
 
 
@@ -257,9 +268,10 @@ def binding_weights(character, template) -> tuple[np.ndarray, np.ndarray] | None
 
 def blend_binding(character, template):
     """``character`` (a :class:`~usdanim.fit.character.FittedCharacter` bound by
-    :func:`binding_weights`) with blend joints for the built-in template's shoulders and
-    elbows (:data:`BLEND_DRIVERS` at :data:`BLEND_FRACTIONS`) and its weights spread over
-    them (:func:`blend_weights`, length :data:`BLEND_SMOOTH` times the mesh height);
+    :func:`binding_weights`) with blend joints for the built-in template's shoulders,
+    elbows, hips and knees (:data:`BLEND_DRIVERS` at :data:`BLEND_FRACTIONS`) and its
+    weights spread over them (:func:`blend_weights`, length :data:`BLEND_SMOOTH` times the
+    mesh height);
     ``character`` itself for any other template or when a driver is missing."""
     from dataclasses import replace
 

@@ -45,7 +45,7 @@ __all__ = [
 
 
 def blend_name(driver: str, fraction: float) -> str:
-    """The blend joint of ``driver`` at ``fraction``: ``LeftArm`` at 0.25 -> ``LeftArm_blend25``."""
+    """The blend joint of ``driver`` at ``fraction``: ``LeftArm`` at 1/3 -> ``LeftArm_blend33``."""
     return f"{driver}_blend{int(round(100 * fraction)):02d}"
 
 

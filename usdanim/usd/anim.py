@@ -245,7 +245,9 @@ def read_skel_animation_source(
         parents = np.array([new[p] if p >= 0 else -1 for p in parents[keep]], dtype=np.int64)
         names = tuple(names[j] for j in keep)
         rest_local, rotations, translations = (
-            rest_local[keep], rotations[:, keep], translations[:, keep]
+            rest_local[keep],
+            rotations[:, keep],
+            translations[:, keep],
         )
     skel = Skeleton(names, parents, rest_local)
     motion = Motion(skel, rotations, translations, step / tcps)

@@ -3,7 +3,8 @@
 Layout (docs/DESIGN.md, "USD layout")::
 
     /Character              SkelRoot (kind component), the default prim; everything below
-      Skeleton              joints in the template's order and names;
+      Skeleton              joints in the template's order and names, then the blend
+                            joints (usdanim.motion.blend; usdanim:blend:drivers/fractions);
                             bindTransforms = the fitted picture pose (world),
                             restTransforms = the same pose (local)
       Body                  Mesh + SkelBindingAPI: the fitted points, the template's
@@ -33,6 +34,8 @@ documents each attribute). What is not obvious from the schema:
   v down, working pixels): the template kept its metric size and place, the
   camera absorbed the picture's scale (docs/DESIGN.md), so the placement is the
   camera's.
+- The record's per-joint attributes are the template's joints only (the Skeleton's
+  first joints); the blend joints after them follow their drivers.
 - ``usdanim:fit:templateRestTransforms``: local transforms of the fitted
   character in the template's rest pose (template rest rotations, fitted bone
   offsets; :func:`usdanim.fit.character.fitted_rest_transforms`). Retargeting starts
