@@ -313,3 +313,30 @@ def test_usd2bvh_leaves_the_blend_joints_out(fitted_stage, shared_data, tmp_path
     usd_to_bvh(out, tmp_path / "walk.bvh")
     names = read_bvh(tmp_path / "walk.bvh").to_motion().skeleton.names
     assert list(names) == list(builtin().skeleton.names)
+
+
+def test_a_blend_record_that_does_not_fit_leaves_ordinary_joints(tmp_path):
+    """A hand-edited record (a driver that is not a sibling, a joint with children,
+    a share out of (0, 1)) is not trusted: those joints read back as ordinary ones."""
+    from usdanim.usd.skel import define_skeleton, read_blends
+
+    skel, bind = _arm()
+    out, bind_out = add_blend_joints(skel, bind, ["arm"], (0.5,))
+    stage = Usd.Stage.CreateInMemory()
+    prim = define_skeleton(stage, "/Skel", out, bind_world=bind_out).GetPrim()
+    names = list(out.names)
+    (b,) = read_blends(prim, names, out.parents, bind_out)
+    assert (b.joint, b.driver, b.fraction) == (3, 1, 0.5)
+    np.testing.assert_allclose(b.reference, bind[1] @ np.linalg.inv(bind[0]))
+    for drivers, fractions in (
+        (["", "", "", "hand"], [0, 0, 0, 0.5]),  # not a sibling
+        (["", "", "", "arm"], [0, 0, 0, 1.0]),  # share 1
+        (["arm", "", "", ""], [0.5, 0, 0, 0]),
+    ):  # the root
+        prim.GetAttribute("usdanim:blend:drivers").Set(Vt.StringArray(drivers))
+        prim.GetAttribute("usdanim:blend:fractions").Set(Vt.FloatArray(fractions))
+        assert read_blends(prim, names, out.parents, bind_out) == ()
+    # arm as a blend joint of its sibling arm_blend50: but arm has a child (hand)
+    prim.GetAttribute("usdanim:blend:drivers").Set(Vt.StringArray(["", "arm_blend50", "", ""]))
+    prim.GetAttribute("usdanim:blend:fractions").Set(Vt.FloatArray([0, 0.5, 0, 0]))
+    assert read_blends(prim, names, out.parents, bind_out) == ()

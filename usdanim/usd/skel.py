@@ -102,9 +102,9 @@ def read_blends(
 ) -> tuple[BlendJoint, ...]:
     """The blend joints recorded on a Skeleton prim (:func:`define_skeleton`), in the
     joint order of ``names`` / ``parents`` / ``bind_world`` (J, 4, 4, the Skeleton's
-    bindTransforms: a blend joint turns from its driver's bind pose). () when there are
-    none or the record does not fit the joints (a warning is not needed: the joints
-    then play as ordinary joints)."""
+    bindTransforms: a blend joint turns from its driver's bind pose). An entry that does
+    not describe a leaf beside its driver is left out (that joint then plays as an
+    ordinary one); () when there are none."""
     from usdanim.motion.blend import blends_from_bind
 
     d_attr, f_attr = prim.GetAttribute(ATTR_BLEND_DRIVERS), prim.GetAttribute(ATTR_BLEND_FRACTIONS)
@@ -117,7 +117,9 @@ def read_blends(
     joints, driving, shares = [], [], []
     for j, (d, f) in enumerate(zip(drivers, fractions, strict=True)):
         c = index.get(str(d)) if d else None
-        if c is None or not 0.0 < f < 1.0 or parents[c] != parents[j]:
+        if c is None or c == j or not 0.0 < f < 1.0 or parents[c] != parents[j]:
+            continue
+        if np.any(np.asarray(parents) == j):  # a blend joint is a leaf
             continue
         joints.append(j)
         driving.append(c)
