@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from usdanim.motion.quat import qconj, qmul, qrot
+from usdanim.motion.quat import matrix_quats, qconj, qmul, qrot
 
 __all__ = [
     "SKINNING_METHODS",
@@ -154,16 +154,6 @@ def skin_frames(
     return out
 
 
-def _rotation_quats(rot: np.ndarray) -> np.ndarray:
-    """(..., 4) unit quaternions (x, y, z, w) of (..., 3, 3) row-vector rotations."""
-    from scipy.spatial.transform import Rotation
-
-    shape = rot.shape[:-2]
-    # a row-vector matrix (p' = p @ R) is the transpose of the column-vector rotation
-    col = np.swapaxes(rot, -1, -2).reshape(-1, 3, 3)
-    return np.asarray(Rotation.from_matrix(col).as_quat()).reshape(shape + (4,))
-
-
 def joint_dual_quats(skinning: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Split (..., J, 4, 4) row-vector skinning matrices as UsdSkel's DQS does.
 
@@ -181,7 +171,7 @@ def joint_dual_quats(skinning: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.n
         u_[flip, :, -1] *= -1
         rot = u_ @ vt
     scale = a @ np.swapaxes(rot, -1, -2)
-    real = _rotation_quats(rot)
+    real = matrix_quats(rot)
     t = np.concatenate([s[..., 3, :3], np.zeros(s.shape[:-2] + (1,))], axis=-1)
     dual = 0.5 * qmul(t, real)
     return real, dual, scale

@@ -28,7 +28,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from usdanim.motion.quat import qconj, qmul
+from usdanim.motion.quat import matrix_quats, qconj, qmul
 from usdanim.skeleton import BlendJoint, Skeleton, compose
 
 __all__ = [
@@ -47,15 +47,6 @@ __all__ = [
 def blend_name(driver: str, fraction: float) -> str:
     """The blend joint of ``driver`` at ``fraction``: ``LeftArm`` at 1/3 -> ``LeftArm_blend33``."""
     return f"{driver}_blend{int(round(100 * fraction)):02d}"
-
-
-def _quat(m: np.ndarray) -> np.ndarray:
-    """(..., 4, 4) row-vector rigid matrices -> (..., 4) unit quaternions (x, y, z, w)."""
-    from scipy.spatial.transform import Rotation
-
-    r = np.asarray(m, np.float64)[..., :3, :3]
-    flat = np.swapaxes(r, -1, -2).reshape(-1, 3, 3)  # row-vector -> column-vector matrices
-    return Rotation.from_matrix(flat).as_quat().reshape(r.shape[:-2] + (4,))
 
 
 def _continuous(q: np.ndarray) -> np.ndarray:
@@ -81,7 +72,7 @@ def _power(q: np.ndarray, f: float) -> np.ndarray:
 def blend_local(blend: BlendJoint, rotations: np.ndarray, translations: np.ndarray):
     """The blend joint's local rotation (..., 4) and translation (..., 3) given its driver's."""
     ref = blend.reference
-    q_b = _quat(ref)
+    q_b = matrix_quats(ref[:3, :3])
     rel = _continuous(qmul(np.asarray(rotations, np.float64), qconj(q_b)))
     q = qmul(_power(rel, blend.fraction), q_b)
     t = (1.0 - blend.fraction) * ref[3, :3] + blend.fraction * np.asarray(translations, np.float64)
@@ -109,7 +100,7 @@ def _local_filled(skeleton: Skeleton, local: np.ndarray) -> np.ndarray:
     local = np.array(local, dtype=np.float64)
     if not skeleton.blends:
         return local
-    q = _quat(local)
+    q = matrix_quats(local[:, :3, :3])
     rot, tra = fill_blends(skeleton, q[None], local[None, :, 3, :3])
     blend = [b.joint for b in skeleton.blends]
     local[blend] = compose(rot[0, blend], tra[0, blend])

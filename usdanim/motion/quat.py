@@ -15,7 +15,16 @@ import numpy as np
 
 from usdanim.skeleton import Skeleton
 
-__all__ = ["qmul", "qconj", "qrot", "qbetween", "unit", "rest_rotations", "forward_kinematics"]
+__all__ = [
+    "qmul",
+    "qconj",
+    "qrot",
+    "qbetween",
+    "unit",
+    "matrix_quats",
+    "rest_rotations",
+    "forward_kinematics",
+]
 
 EPS = 1e-9
 
@@ -75,16 +84,23 @@ def unit(v: np.ndarray) -> np.ndarray:
     return v / np.where(n > EPS, n, 1.0)
 
 
-def rest_rotations(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
-    """(J, 4) local rest rotations (x, y, z, w) and (J, 3) translations of ``skeleton``.
+def matrix_quats(rot: np.ndarray) -> np.ndarray:
+    """(..., 4) unit quaternions (x, y, z, w) of (..., 3, 3) row-vector rotations.
 
-    The rotation is read from each row-vector ``rest_local`` (its transpose is
-    the column-vector matrix), orthonormalised by scipy.
+    A row-vector matrix (``p' = p @ R``) is the transpose of the column-vector
+    rotation; scipy orthonormalises it.
     """
-    linear = np.transpose(skeleton.rest_local[:, :3, :3], (0, 2, 1))
     from scipy.spatial.transform import Rotation  # lazy: bvh2usd's up-axis check needs no scipy
 
-    return Rotation.from_matrix(linear).as_quat(), skeleton.rest_local[:, 3, :3].copy()
+    rot = np.asarray(rot, dtype=np.float64)
+    col = np.swapaxes(rot, -1, -2).reshape(-1, 3, 3)
+    return np.asarray(Rotation.from_matrix(col).as_quat()).reshape(rot.shape[:-2] + (4,))
+
+
+def rest_rotations(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
+    """(J, 4) local rest rotations (x, y, z, w) and (J, 3) translations of ``skeleton``
+    (:func:`matrix_quats` of each row-vector ``rest_local``)."""
+    return matrix_quats(skeleton.rest_local[:, :3, :3]), skeleton.rest_local[:, 3, :3].copy()
 
 
 def forward_kinematics(
