@@ -30,10 +30,9 @@ import numpy as np
 from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from usdanim.errors import InputError
-from usdanim.names import ATTR_BLEND_DRIVERS, ATTR_ORIGINAL_JOINT_NAMES
 from usdanim.skeleton import Motion, Skeleton, joint_paths
 from usdanim.usd.geometry import JointValues
-from usdanim.usd.skel import vt_to_matrices
+from usdanim.usd.skel import original_joint_names, recorded_blends, vt_to_matrices
 
 __all__ = [
     "AnimationSource",
@@ -237,9 +236,10 @@ def read_skel_animation_source(
         rotations, translations, rest_local = _to_world_metres(
             stage, skel_prim, times, parents, rotations, translations, rest_local
         )
-    names = _joint_names(skel_prim, tokens)
-    keep = _not_blend(skel_prim, parents)
-    if keep is not None:  # blend joints follow their drivers: not part of the motion
+    names = original_joint_names(skel_prim, tokens)
+    blend = [j for j, _, _ in recorded_blends(skel_prim, names, parents)]
+    if blend:  # blend joints follow their drivers: not part of the motion
+        keep = np.setdiff1d(np.arange(len(parents)), blend)
         new = np.full(len(parents), -1, dtype=np.int64)
         new[keep] = np.arange(len(keep))
         parents = np.array([new[p] if p >= 0 else -1 for p in parents[keep]], dtype=np.int64)
@@ -433,26 +433,3 @@ def _ancestors(prim: Usd.Prim):
     while parent and not parent.IsPseudoRoot():
         yield parent
         parent = parent.GetParent()
-
-
-def _not_blend(skel_prim: Usd.Prim, parents: np.ndarray) -> np.ndarray | None:
-    """Indices of the joints that are not blend joints (``usdanim:blend:drivers``), None
-    when there are none (or the record does not fit: then every joint is kept)."""
-    attr = skel_prim.GetAttribute(ATTR_BLEND_DRIVERS)
-    if not attr or not attr.HasAuthoredValue():
-        return None
-    drivers = list(attr.Get() or [])
-    blend = np.array([bool(d) for d in drivers], dtype=bool)
-    if len(blend) != len(parents) or not blend.any() or blend[parents[parents >= 0]].any():
-        return None  # a blend joint is a leaf
-    return np.flatnonzero(~blend)
-
-
-def _joint_names(skel_prim: Usd.Prim, tokens: list[str]) -> tuple[str, ...]:
-    """Original names when we wrote them, else the last element of each joint token."""
-    attr = skel_prim.GetAttribute(ATTR_ORIGINAL_JOINT_NAMES)
-    if attr and attr.HasAuthoredValue():
-        names = list(attr.Get() or [])
-        if len(names) == len(tokens) and all(names):
-            return tuple(str(n) for n in names)
-    return tuple(t.rsplit("/", 1)[-1] for t in tokens)

@@ -65,7 +65,6 @@ from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
 from usdanim import names
 from usdanim.camera import PictureCamera
 from usdanim.errors import InputError
-from usdanim.motion.blend import core_joints
 from usdanim.skeleton import Skeleton
 from usdanim.template.model import Material, Template
 from usdanim.usd.geometry import set_computed_extent
@@ -81,7 +80,7 @@ from usdanim.usd.skel import (
     define_skel_root,
     define_skeleton,
     matrices_to_vt,
-    read_blends,
+    recorded_blends,
     vt_to_matrices,
 )
 
@@ -516,19 +515,12 @@ def read_fit_record(path: str | os.PathLike[str]) -> StoredFit:
     bind = vt_to_matrices(get(names.ATTR_FIT_TEMPLATE_BIND))
     tpl_points = np.asarray(get(names.ATTR_FIT_TEMPLATE_POINTS), dtype=np.float64)
     n_j = len(tokens)
-    # The template the fit started from has no blend joints (the fit adds them): drop them.
-    skel_bind = skel.GetBindTransformsAttr().Get()
-    blends = (
-        read_blends(skel.GetPrim(), joint_names, parents, vt_to_matrices(skel_bind))
-        if skel_bind is not None and len(skel_bind) == n_j
-        else ()
-    )
-    if blends:
-        eye = np.tile(np.eye(4), (n_j, 1, 1))
-        core = core_joints(Skeleton(tuple(joint_names), parents, eye, blends))
-        if np.array_equal(core, np.arange(len(core))):  # appended after the template's
-            n_j = len(core)
-            joint_names, parents = joint_names[:n_j], parents[:n_j]
+    # The template the fit started from has no blend joints (the fit adds them after its
+    # joints): drop them.
+    blend = sorted(j for j, _, _ in recorded_blends(skel.GetPrim(), joint_names, parents))
+    if blend and blend == list(range(n_j - len(blend), n_j)):
+        n_j -= len(blend)
+        joint_names, parents = joint_names[:n_j], parents[:n_j]
     if (
         len(rest) != n_j
         or len(bind) != n_j

@@ -6,6 +6,8 @@ authored, so a failure leaves the stage untouched.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
 
@@ -18,6 +20,8 @@ __all__ = [
     "matrices_to_vt",
     "vt_to_matrices",
     "read_blends",
+    "recorded_blends",
+    "original_joint_names",
 ]
 
 
@@ -97,31 +101,51 @@ def define_skeleton(
     return skel
 
 
-def read_blends(
-    prim: Usd.Prim, names: list[str], parents: np.ndarray, bind_world: np.ndarray
-) -> tuple[BlendJoint, ...]:
-    """The blend joints recorded on a Skeleton prim (:func:`define_skeleton`), in the
-    joint order of ``names`` / ``parents`` / ``bind_world`` (J, 4, 4, the Skeleton's
-    bindTransforms: a blend joint turns from its driver's bind pose). An entry that does
-    not describe a leaf beside its driver is left out (that joint then plays as an
-    ordinary one); () when there are none."""
-    from usdanim.motion.blend import blends_from_bind
-
+def recorded_blends(
+    prim: Usd.Prim, names: Sequence[str], parents: np.ndarray
+) -> list[tuple[int, int, float]]:
+    """``(joint, driver, fraction)`` of each blend joint recorded on a Skeleton prim
+    (:func:`define_skeleton`), in the joint order of ``names`` (original names) /
+    ``parents``. An entry that does not describe a leaf beside its driver with a share in
+    (0, 1) is left out: that joint plays as an ordinary one."""
     d_attr, f_attr = prim.GetAttribute(ATTR_BLEND_DRIVERS), prim.GetAttribute(ATTR_BLEND_FRACTIONS)
     if not (d_attr and d_attr.HasAuthoredValue() and f_attr and f_attr.HasAuthoredValue()):
-        return ()
+        return []
     drivers, fractions = list(d_attr.Get()), np.asarray(f_attr.Get(), dtype=np.float64)
     if len(drivers) != len(names) or len(fractions) != len(names):
-        return ()
+        return []
+    parents = np.asarray(parents)
     index = {n: j for j, n in enumerate(names)}
-    joints, driving, shares = [], [], []
+    out = []
     for j, (d, f) in enumerate(zip(drivers, fractions, strict=True)):
         c = index.get(str(d)) if d else None
         if c is None or c == j or not 0.0 < f < 1.0 or parents[c] != parents[j]:
             continue
-        if np.any(np.asarray(parents) == j):  # a blend joint is a leaf
+        if np.any(parents == j):  # a blend joint is a leaf
             continue
-        joints.append(j)
-        driving.append(c)
-        shares.append(float(f))
-    return blends_from_bind(parents, bind_world, joints, driving, shares)
+        out.append((j, c, float(f)))
+    return out
+
+
+def read_blends(
+    prim: Usd.Prim, names: Sequence[str], parents: np.ndarray, bind_world: np.ndarray
+) -> tuple[BlendJoint, ...]:
+    """The blend joints :func:`recorded_blends` finds, with ``bind_world`` (J, 4, 4, the
+    Skeleton's bindTransforms in the same order: a blend joint turns from its driver's
+    bind pose); () when there are none."""
+    from usdanim.motion.blend import blends_from_bind
+
+    found = recorded_blends(prim, names, parents)
+    return blends_from_bind(parents, bind_world, [j for j, _, _ in found],
+                            [c for _, c, _ in found], [f for _, _, f in found])  # fmt: skip
+
+
+def original_joint_names(skel_prim: Usd.Prim, tokens: Sequence[str]) -> tuple[str, ...]:
+    """Original names when we wrote them (``usdanim:originalJointNames``), else the last
+    element of each joint token."""
+    attr = skel_prim.GetAttribute(ATTR_ORIGINAL_JOINT_NAMES)
+    if attr and attr.HasAuthoredValue():
+        names = list(attr.Get() or [])
+        if len(names) == len(tokens) and all(names):
+            return tuple(str(n) for n in names)
+    return tuple(t.rsplit("/", 1)[-1] for t in tokens)

@@ -372,11 +372,13 @@ def _per_joint(record: _Record, rule: Rule) -> str | None:
     tokens = record.joint_tokens()
     if tokens is None:
         return _count(record, rule, None, "joints")
+    from usdanim.usd.skel import original_joint_names, recorded_blends
+
     skel = record.target(n.REL_FIT_SKELETON)
-    drivers = skel.GetAttribute(n.ATTR_BLEND_DRIVERS) if skel is not None else None
     blend = 0
-    if drivers is not None and drivers.HasAuthoredValue():
-        blend = len([d for d in drivers.Get() or [] if d])
+    if skel is not None:
+        parents = np.array(UsdSkel.Topology(tokens).GetParentIndices(), dtype=np.int64)
+        blend = len(recorded_blends(skel, original_joint_names(skel, tokens), parents))
     return _count(record, rule, len(tokens) - blend, "joints (blend joints aside)")
 
 
