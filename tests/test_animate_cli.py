@@ -21,7 +21,7 @@ from usdanim import names
 from usdanim.app.animate import AnimateOptions, animate
 from usdanim.bvh import BvhFile, write_bvh
 from usdanim.skeleton import Motion
-from usdanim.skinning import skin_points, skinning_matrices
+from usdanim.skinning import skin_frames, skin_points, skinning_matrices
 from usdanim.template.model import Template
 from usdanim.usd import schema
 from usdanim.usd.template_io import write_template_stage
@@ -131,17 +131,8 @@ def test_our_skinning_equals_bakeskinning_on_every_frame(builtin_stage, shared_d
 
     template = read_template(builtin_stage)
     world = clip.motion.world_matrices()
-    ours = np.array(
-        [
-            skin_points(
-                template.points,
-                template.joint_indices,
-                template.joint_weights,
-                skinning_matrices(template.bind_world, w),
-            )
-            for w in world
-        ]
-    )
+    ours = skin_frames(template.points, template.joint_indices, template.joint_weights,
+                       skinning_matrices(template.bind_world, world))  # fmt: skip
     theirs = baked(Usd.Stage.Open(str(out)), clip.times)
     height = np.ptp(template.points[:, 1])
     assert np.abs(ours - theirs).max() < 1e-5 * height

@@ -18,7 +18,7 @@ from usdanim.motion.blend import (
     with_blend_rows,
 )
 from usdanim.skeleton import Motion, Skeleton, compose
-from usdanim.skinning import skin_points, skinning_matrices
+from usdanim.skinning import skin_frames, skin_points, skinning_matrices
 
 FRACTIONS = (0.25, 0.5, 0.75)
 
@@ -284,17 +284,9 @@ def test_openusd_plays_each_blend_joint_as_a_share_of_its_driver(
     assert checked > 100
 
     template = read_template(fitted_stage)
-    ours = np.array(
-        [
-            skin_points(
-                template.points,
-                template.joint_indices,
-                template.joint_weights,
-                skinning_matrices(template.bind_world, w),
-            )  # fmt: skip
-            for w in clip.motion.world_matrices()[::10]
-        ]
-    )
+    ours = skin_frames(template.points, template.joint_indices, template.joint_weights,
+                       skinning_matrices(template.bind_world,
+                                         clip.motion.world_matrices()[::10]))  # fmt: skip
     theirs = skinned_points(stage, "/Character/Body", clip.times[::10])
     height = np.ptp(template.points[:, 1])
     assert np.abs(ours - theirs).max() < 1e-5 * height
