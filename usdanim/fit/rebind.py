@@ -260,10 +260,17 @@ def binding_weights(character, template) -> tuple[np.ndarray, np.ndarray] | None
     weights with the helpers merged (:func:`merge_helpers`). Measured on the family with
     ``tools/eval_fit.py`` (BENCHMARKS.md, "Stretch: skinning and weights").
     """
-    n = len(np.asarray(character.template.points))
-    if getattr(template, "source", None) == "builtin" and len(np.asarray(template.points)) == n:
+    if _builtin(character, template):
         return output_binding(template, character.result.points)
     return merge_helpers(character)
+
+
+def _builtin(character, template) -> bool:
+    """Whether ``character`` was fitted from the built-in template ``template`` (bone heat,
+    ``template.source == "builtin"``, the same points): what gets the output binding and
+    its blend joints."""
+    n = len(np.asarray(character.template.points))
+    return getattr(template, "source", None) == "builtin" and len(np.asarray(template.points)) == n
 
 
 def blend_binding(character, template):
@@ -271,14 +278,14 @@ def blend_binding(character, template):
     :func:`binding_weights`) with blend joints for the built-in template's shoulders,
     elbows, hips and knees (:data:`BLEND_DRIVERS` at :data:`BLEND_FRACTIONS`) and its
     weights spread over them (:func:`blend_weights`, length :data:`BLEND_SMOOTH` times the
-    mesh height);
-    ``character`` itself for any other template or when a driver is missing."""
+    mesh height); ``character`` itself for any other template (the same test as
+    :func:`binding_weights`') or when a driver is missing."""
     from dataclasses import replace
 
     drivers, fractions, length = tuple(BLEND_DRIVERS), tuple(BLEND_FRACTIONS), BLEND_SMOOTH
     names = set(character.template.skeleton.names)
     if (
-        getattr(template, "source", None) != "builtin"
+        not _builtin(character, template)
         or character.weights is None
         or not drivers
         or not fractions
