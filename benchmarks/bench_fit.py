@@ -108,11 +108,11 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
     import scipy.sparse.linalg as spla
     from fit_shapes import FIGURE, capsule_outline_distance, capsule_union
 
-    from usdanim.fit.correspond import auto_anchors, loop_parameters, spread
-    from usdanim.fit.silhouette import outer_silhouette_loop, projected_signed_areas
-    from usdanim.fit.skeleton_fit import apply_binding, bind_joints
-    from usdanim.fit.skin import conformal_matrix, prepare_skin_fit
-    from usdanim.fit.thickness import adjust_depth, bone_distances, thickness_ratios
+    from usdanim.fit.body.correspond import auto_anchors, loop_parameters, spread
+    from usdanim.fit.body.silhouette import outer_silhouette_loop, projected_signed_areas
+    from usdanim.fit.body.skeleton_fit import apply_binding, bind_joints
+    from usdanim.fit.body.skin import conformal_matrix, prepare_skin_fit
+    from usdanim.fit.body.thickness import adjust_depth, bone_distances, thickness_ratios
 
     v, f = capsule_union(voxel=0.0115)
     v, f = np.array(v), np.array(f)
@@ -167,7 +167,7 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
 
     # --- the whole fit (steps 1, 3-7) on the built-in template -----------------------
     from usdanim.camera import PictureCamera
-    from usdanim.fit.pipeline import fit_template, template_mask
+    from usdanim.fit.body.pipeline import fit_template, template_mask
     from usdanim.image.contour import contour_loop
     from usdanim.template.builtin import builtin_template
 

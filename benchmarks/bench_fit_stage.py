@@ -35,7 +35,7 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
     from fit_cases import picture_camera_for, render_truth, truth_character
 
     from usdanim.app.fit_run import FittedCharacter, anchor_names, character_texture, fit_contour
-    from usdanim.fit.pipeline import fit_template
+    from usdanim.fit.body.pipeline import fit_template
     from usdanim.image.io import read_picture
     from usdanim.template.builtin import builtin_template
     from usdanim.usd.fit_stage import write_fit_stage

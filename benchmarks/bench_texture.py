@@ -1,4 +1,4 @@
-"""Step 8 texture (usdanim.fit.texture): the atlas for a 20k-vertex mesh on a 1024-px picture.
+"""Step 8 texture (usdanim.fit.body.texture): the atlas for a 20k-vertex mesh on a 1024-px picture.
 
 The scene is generated here: an ellipsoid body and a sphere head
 (pymeshlab icospheres, 20,484 vertices in all) seen through a
@@ -66,7 +66,7 @@ def _scene():
 def run() -> list[tuple[str, float, str | None, float | None, str]]:
     import cv2
 
-    from usdanim.fit.texture import build_texture, extend_interior, interior_core
+    from usdanim.fit.body.texture import build_texture, extend_interior, interior_core
 
     points, faces, head, cam, pic, mask = _scene()
     n = f"{len(points)} vertices, {W}x{H} picture"

@@ -325,7 +325,7 @@ def fit_case(template, mask: np.ndarray, joints2d: dict | None, weights: str, op
     """A :class:`~usdanim.fit.character.FittedCharacter` for an exact mask and 2D joints (working
     pixels): steps 1-7 without texture, then the weights choice and the quality gate."""
     from usdanim.app.fit_run import FittedCharacter, finish_fit, fit_contour
-    from usdanim.fit.pipeline import fit_template
+    from usdanim.fit.body.pipeline import fit_template
 
     loop = fit_contour(mask)
     size = (mask.shape[1], mask.shape[0])

@@ -1,4 +1,4 @@
-"""Correspondences and the 4.1 spreading rule (usdanim.fit.correspond)."""
+"""Correspondences and the 4.1 spreading rule (usdanim.fit.body.correspond)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import pytest
 from fit_shapes import capsule_outline_distance, capsule_union
 
 from usdanim.errors import InputError
-from usdanim.fit.correspond import (
+from usdanim.fit.body.correspond import (
     NOTCH,
     TIP,
     auto_anchors,
@@ -20,8 +20,8 @@ from usdanim.fit.correspond import (
     spread,
     user_anchors,
 )
+from usdanim.fit.body.silhouette import outer_silhouette_loop
 from usdanim.fit.polyline import signed_area
-from usdanim.fit.silhouette import outer_silhouette_loop
 
 # A 4 x 2 rectangle, counter-clockwise from its bottom-left corner: arc length
 # along it is known in closed form.

@@ -1,4 +1,4 @@
-"""Girth adaptation before the silhouette loop (usdanim.fit.girth): analytic cases.
+"""Girth adaptation before the silhouette loop (usdanim.fit.body.girth): analytic cases.
 
 Masks are rectangles, so every half-width is known in pixels; the shaping is
 checked on points whose offsets from a straight bone are known.
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from conftest import REPO
 
-from usdanim.fit.girth import girth_ratios, scale_girth
+from usdanim.fit.body.girth import girth_ratios, scale_girth
 
 H, W = 300, 300
 # one bone, straight down the picture from (100, 50) to (100, 250) pixels: in the
@@ -110,7 +110,7 @@ def test_the_fit_is_unchanged_bit_for_bit_when_the_template_matches():
     from test_fit_pipeline import _camera, _traced
 
     from usdanim.app.template import load_template
-    from usdanim.fit.pipeline import FitOptions, fit_template
+    from usdanim.fit.body.pipeline import FitOptions, fit_template
 
     template = load_template(REPO / "samples" / "template.usda")
     contour = _traced(template.points, template.faces, _camera(template.points))

@@ -1,4 +1,4 @@
-"""Closing the gaps between parts the outer silhouette cannot reach (usdanim.fit.holes).
+"""Closing the gaps between parts the outer silhouette cannot reach (usdanim.fit.body.holes).
 
 Analytic: two flat closed "pillows" (a front and a back grid sharing their
 border) side by side with a gap, under one mask that covers both and the gap;
@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from usdanim.camera import PictureCamera
-from usdanim.fit.holes import gap_handles, joint_depths, spill_handles
-from usdanim.fit.pipeline import template_mask
+from usdanim.fit.body.holes import gap_handles, joint_depths, spill_handles
+from usdanim.fit.body.pipeline import template_mask
 
 
 def _pillow(x0: float, x1: float, y0: float, y1: float, n: int = 8):
@@ -106,7 +106,7 @@ def test_family_arm_over_the_body_is_covered(k, low):
     from fit_family import family_case
 
     from usdanim.app.fit_run import builtin, fit_contour
-    from usdanim.fit.pipeline import FitOptions, fit_template
+    from usdanim.fit.body.pipeline import FitOptions, fit_template
     from usdanim.fit.quality import joint_residual, mesh_iou
 
     tpl = builtin()

@@ -1,15 +1,16 @@
-"""Given joints in the skin fit: soft ring centroids (usdanim.fit.skin) and joint anchors
-(usdanim.fit.correspond.joint_anchors), and the rings themselves (usdanim.fit.pipeline)."""
+"""Given joints in the skin fit: soft ring centroids (usdanim.fit.body.skin) and joint anchors
+(usdanim.fit.body.correspond.joint_anchors), and the rings themselves
+(usdanim.fit.body.pipeline)."""
 
 from __future__ import annotations
 
 import numpy as np
 from fit_shapes import ellipsoid
 
-from usdanim.fit.correspond import joint_anchors
-from usdanim.fit.pipeline import joint_rings
-from usdanim.fit.silhouette import outer_silhouette_loop
-from usdanim.fit.skin import prepare_skin_fit
+from usdanim.fit.body.correspond import joint_anchors
+from usdanim.fit.body.pipeline import joint_rings
+from usdanim.fit.body.silhouette import outer_silhouette_loop
+from usdanim.fit.body.skin import prepare_skin_fit
 
 
 def _ellipsoid_fit(**soft):

@@ -1,4 +1,4 @@
-"""2D joint files (usdanim.fit.joints2d): our JSON, AnimatedDrawings char_cfg.yaml, COCO.
+"""2D joint files (usdanim.fit.joints.joints2d): our JSON, AnimatedDrawings char_cfg.yaml, COCO.
 
 Real files from ../shared/data/pictures (ad_char1, ad_char2, ad_char5, COCO image
 785 and 40083) are checked against values read from them here with yaml/json,
@@ -18,13 +18,13 @@ import pytest
 import yaml
 from conftest import REPO
 
-import usdanim.fit.joints2d as j2d
+import usdanim.fit.joints.joints2d as j2d
 from usdanim.errors import InputError
-from usdanim.fit.joints2d import COCO_KEYPOINTS, FileJoints, joints_to_template, read_joints
+from usdanim.fit.joints.joints2d import COCO_KEYPOINTS, FileJoints, joints_to_template, read_joints
 from usdanim.skeleton import Skeleton
 
 AD_CHARS = ("ad_char1", "ad_char2")
-LOGGER = "usdanim.fit.joints2d"
+LOGGER = "usdanim.fit.joints.joints2d"
 
 
 @pytest.fixture(scope="module")

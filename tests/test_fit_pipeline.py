@@ -1,4 +1,4 @@
-"""End to end steps 1 and 3-7 (usdanim.fit.pipeline) on the built-in template.
+"""End to end steps 1 and 3-7 (usdanim.fit.body.pipeline) on the built-in template.
 
 The pictures are the template's own projection (or a re-proportioned copy of
 it) rendered with the project's raster (pixel centres inside a triangle) and
@@ -14,8 +14,8 @@ from conftest import REPO
 
 from usdanim.camera import PictureCamera
 from usdanim.errors import InputError
-from usdanim.fit.pipeline import FitOptions, fit_template, template_mask
-from usdanim.fit.silhouette import outer_silhouette_loop, projected_signed_areas
+from usdanim.fit.body.pipeline import FitOptions, fit_template, template_mask
+from usdanim.fit.body.silhouette import outer_silhouette_loop, projected_signed_areas
 from usdanim.image.contour import contour_loop
 
 W, H = 1024, 768
@@ -86,7 +86,7 @@ def test_fit_to_its_own_traced_projection(template):
     assert moves.max() < 0.75 and np.percentile(moves, 99) < 0.6
     assert dz.max() < 0.5
     assert joints.max() / camera.meters_per_pixel < 0.75
-    assert flipped.sum() == 0  # the orientation repair (usdanim.fit.skin.keep_orientation)
+    assert flipped.sum() == 0  # the orientation repair (usdanim.fit.body.skin.keep_orientation)
     # deterministic: the same inputs give the same bytes
     again = fit_template(template, contour, (W, H))
     assert again.points.tobytes() == result.points.tobytes()
@@ -96,7 +96,7 @@ def test_fit_to_its_own_traced_projection(template):
 def test_soft_coverage_beats_the_binary_mask(template):
     """The template's own coverage matte (4x4 samples) traced on its 0.5 iso-line and fitted:
     every vertex within 0.5 px (through the binary mask: up to ~0.65 px, test above)."""
-    from usdanim.fit.pipeline import template_coverage
+    from usdanim.fit.body.pipeline import template_coverage
 
     camera = _camera(template.points)
     cover, (x0, y0) = template_coverage(template.points, template.faces, camera, samples=4)

@@ -1,11 +1,11 @@
-"""Placement similarity (usdanim.fit.place): apply a known transform, recover it."""
+"""Placement similarity (usdanim.fit.joints.place): apply a known transform, recover it."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from usdanim.fit.place import Similarity2D, similarity_from_bounds, similarity_from_points
+from usdanim.fit.joints.place import Similarity2D, similarity_from_bounds, similarity_from_points
 
 
 def _figure_points(seed=0):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from usdanim.fit.correspond import find_landmarks, register_landmarks
+from usdanim.fit.body.correspond import find_landmarks, register_landmarks
 from usdanim.fit.polyline import cumulative_length, points_at, project_onto, resample
 
 

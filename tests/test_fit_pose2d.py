@@ -1,4 +1,4 @@
-"""2D pose to the picture (usdanim.fit.pose2d): recover a known view-plane pose."""
+"""2D pose to the picture (usdanim.fit.joints.pose2d): recover a known view-plane pose."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from conftest import REPO
 
-from usdanim.fit.pose2d import aim_in_view_plane, pose_template, rotate_about_z
+from usdanim.fit.joints.pose2d import aim_in_view_plane, pose_template, rotate_about_z
 from usdanim.skeleton import compose, local_to_world
 from usdanim.skinning import skin_points, skinning_matrices
 

@@ -14,9 +14,9 @@ import pytest
 from fit_cases import TEMPLATE, iou, seen_through_camera, stage_joint_pixels
 from fit_family import family_case, quadruped_case
 
-from usdanim.fit.pose2d import stretch_bones
+from usdanim.fit.body.skeleton_fit import obey_joints, settle_free_joints
+from usdanim.fit.joints.pose2d import stretch_bones
 from usdanim.fit.quality import count_legs, edge_stretch, fit_distortion, gate, mesh_edges
-from usdanim.fit.skeleton_fit import obey_joints, settle_free_joints
 
 # -- measures on analytic cases ------------------------------------------------------------
 
@@ -244,7 +244,7 @@ def test_family_subset_meets_the_iou_and_joint_bars():
     in tools/eval_fit.py; BENCHMARKS.md): IoU >= 0.95 and every given joint within 1 px
     for all of them, and each case's IoU within 0.01 of what it measured (family022, a
     thin blob with an arm over the body, was 0.897 before the gaps between parts were
-    closed: usdanim.fit.holes)."""
+    closed: usdanim.fit.body.holes)."""
     from fit_family import fit_case
 
     from usdanim.app.fit_run import builtin

@@ -1,4 +1,4 @@
-"""The outer silhouette loop (usdanim.fit.silhouette), against analytic outlines."""
+"""The outer silhouette loop (usdanim.fit.body.silhouette), against analytic outlines."""
 
 from __future__ import annotations
 
@@ -13,12 +13,12 @@ from fit_shapes import (
 )
 
 from usdanim.errors import InputError
-from usdanim.fit.polyline import project_onto, signed_area
-from usdanim.fit.silhouette import (
+from usdanim.fit.body.silhouette import (
     outer_silhouette_loop,
     projected_signed_areas,
     silhouette_edges,
 )
+from usdanim.fit.polyline import project_onto, signed_area
 
 
 def _octahedron():

@@ -1,11 +1,11 @@
-"""Skeleton fitting by barycentric coordinates (usdanim.fit.skeleton_fit)."""
+"""Skeleton fitting by barycentric coordinates (usdanim.fit.body.skeleton_fit)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from usdanim.fit.skeleton_fit import apply_binding, bind_joints, dominant_joints
+from usdanim.fit.body.skeleton_fit import apply_binding, bind_joints, dominant_joints
 
 
 def _grid(n: int, z: float, flip: bool):
@@ -95,8 +95,8 @@ def test_dominant_joint_sums_weights_over_the_triangle():
 def test_joint_in_a_fitted_mesh_follows_the_fit():
     from fit_shapes import ellipsoid
 
-    from usdanim.fit.silhouette import outer_silhouette_loop
-    from usdanim.fit.skin import prepare_skin_fit
+    from usdanim.fit.body.silhouette import outer_silhouette_loop
+    from usdanim.fit.body.skin import prepare_skin_fit
 
     v, f = ellipsoid()
     idx = np.zeros((len(v), 1), dtype=int)

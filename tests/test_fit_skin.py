@@ -1,4 +1,4 @@
-"""The T => I skin fit (usdanim.fit.skin): exact transforms, fitting an ellipse, oracle."""
+"""The T => I skin fit (usdanim.fit.body.skin): exact transforms, fitting an ellipse, oracle."""
 
 from __future__ import annotations
 
@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from fit_shapes import capsule_union, ellipsoid, ellipsoid_outline
 
-from usdanim.fit.correspond import auto_anchors, spread
-from usdanim.fit.silhouette import outer_silhouette_loop, projected_signed_areas
-from usdanim.fit.skin import conformal_matrix, fit_skin, keep_orientation, prepare_skin_fit
+from usdanim.fit.body.correspond import auto_anchors, spread
+from usdanim.fit.body.silhouette import outer_silhouette_loop, projected_signed_areas
+from usdanim.fit.body.skin import conformal_matrix, fit_skin, keep_orientation, prepare_skin_fit
 
 
 @pytest.fixture(scope="module")

@@ -60,7 +60,7 @@ def _side_view(template, truth, camera, stage_path):
     """Side-view (depth, height) silhouettes of the truth, the fit and the fit without its
     thickness step, all in the truth's world; returns IoUs and row-width errors."""
     from usdanim.camera import PictureCamera
-    from usdanim.fit.pipeline import template_mask
+    from usdanim.fit.body.pipeline import template_mask
     from usdanim.usd.fit_stage import read_fit_record
 
     stored = read_fit_record(stage_path)
@@ -124,11 +124,11 @@ def test_fitted_character_moves_like_the_truth(template, run_cli, tmp_path, labe
     shoulders and armpits into play (front silhouettes through the picture camera, IoU;
     measured 0.972 and 0.975, and 0.950 for the first with the left elbow bent 60
     degrees more as well). The bulky truth is far wider than the template, so the
-    fit's girth step (usdanim.fit.girth) must act: checked in its log."""
+    fit's girth step (usdanim.fit.body.girth) must act: checked in its log."""
     from pxr import UsdSkel
     from template_helpers import author_pose, baked_points, flattened
 
-    from usdanim.fit.pipeline import template_mask
+    from usdanim.fit.body.pipeline import template_mask
     from usdanim.render.raster import EMPTY, zbuffer
 
     truth, joints = truth_character(template, girth=girth)

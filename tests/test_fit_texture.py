@@ -18,7 +18,7 @@ import pytest
 from fit_shapes import ellipsoid
 
 from usdanim.camera import PictureCamera
-from usdanim.fit.texture import (
+from usdanim.fit.body.texture import (
     BACK,
     FRONT,
     HEAD_BACK,

@@ -1,11 +1,11 @@
-"""Thickness adjustment (usdanim.fit.thickness) on analytic cylinders."""
+"""Thickness adjustment (usdanim.fit.body.thickness) on analytic cylinders."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from usdanim.fit.thickness import adjust_depth, bone_distances, thickness_ratios
+from usdanim.fit.body.thickness import adjust_depth, bone_distances, thickness_ratios
 
 
 def _cylinder(radius: float, length: float, z0: float, x0: float = 0.0, n_ring=24, n_len=20):

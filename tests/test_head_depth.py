@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from pxr import Usd, UsdGeom, UsdSkel
 
-from usdanim.fit.thickness import round_head
+from usdanim.fit.body.thickness import round_head
 
 
 def test_a_flat_head_becomes_round_and_the_neck_stays():

@@ -76,7 +76,11 @@ def test_the_copy_alone_keeps_them(tmp_path):
     ("module", "line", "contract"),
     [
         # the core importing pxr, even inside a function
-        ("fit/place.py", "    from pxr import Usd", "The numerical core imports neither pxr"),
+        (
+            "fit/joints/place.py",
+            "    from pxr import Usd",
+            "The numerical core imports neither pxr",
+        ),
         # the core reaching up into the USD edge
         ("bvh/model.py", "from usdanim.usd import stage", "Layers:"),
         # the USD edge reaching up into the application, through a lazy import
@@ -111,10 +115,11 @@ def test_a_violation_is_caught(tmp_path, module, line, contract):
 def test_the_ignored_import_is_type_only():
     """The acyclic contract ignores ``fit.character -> fit.quality`` (pyproject.toml) because
     that import names FitQuality for the type checker only: importing the character module
-    must not load fit/quality.py (nor fit/texture.py, its other type-only import)."""
+    must not load fit/quality.py (nor fit/body/texture.py, its other type-only import)."""
     code = (
         "import sys, usdanim.fit.character; "
-        "print([m for m in ('usdanim.fit.quality', 'usdanim.fit.texture') if m in sys.modules])"
+        "print([m for m in ('usdanim.fit.quality', 'usdanim.fit.body.texture')"
+        " if m in sys.modules])"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr

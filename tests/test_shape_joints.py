@@ -1,4 +1,5 @@
-"""2D joints from the cut-out's shape: usdanim.fit.shape_joints, usdanim joints, fit with none.
+"""2D joints from the cut-out's shape: usdanim.fit.joints.shape_joints, usdanim joints, fit
+with none.
 
 Ground truth: the sample figure generator (usdanim.image.sample) draws each pose
 from its joints, so its joints are exact; the family covers arms lowered, hanging
@@ -16,8 +17,8 @@ import numpy as np
 import pytest
 from conftest import REPO
 
-from usdanim.fit.joints2d import joints_to_template, read_joints
-from usdanim.fit.shape_joints import BodyRatios, ratios_from_template, shape_joints
+from usdanim.fit.joints.joints2d import joints_to_template, read_joints
+from usdanim.fit.joints.shape_joints import BodyRatios, ratios_from_template, shape_joints
 from usdanim.image.sample import SampleParams, render_sample
 
 #: The sample's joint names -> roles (the sample's Spine1 and toes are not estimated).
@@ -114,7 +115,7 @@ def template():
 
 def _fit_score(template, picture, mask_path, mask, truth_names):
     from usdanim.app.fit_run import fit_picture
-    from usdanim.fit.pipeline import template_mask
+    from usdanim.fit.body.pipeline import template_mask
 
     ch = fit_picture(picture, template=template, mask=mask_path, texture=False)
     r = ch.result

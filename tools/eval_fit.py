@@ -21,9 +21,9 @@ Per case: the built-in template fitted to the exact mask with the case's given
 
 With ``--iou-only`` only steps 1-7 run (no weights, walk or captures: ``iou``,
 ``joint`` and ``time``), which is what the correspondence constants are swept
-with; ``--option NAME=VALUE`` sets a :class:`~usdanim.fit.pipeline.FitOptions`
+with; ``--option NAME=VALUE`` sets a :class:`~usdanim.fit.body.pipeline.FitOptions`
 field (e.g. ``notch_skip_cost=0.1``) for every fit, ``--girth NAME=VALUE`` a
-keyword of :func:`usdanim.fit.girth.girth_ratios` (e.g. ``threshold=1.3``),
+keyword of :func:`usdanim.fit.body.girth.girth_ratios` (e.g. ``threshold=1.3``),
 ``--binding heat=C`` / ``influences=K`` / ``smooth=S`` the built-in template's output
 binding (:func:`usdanim.fit.rebind.binding_weights`), ``--blend drivers=A,B`` /
 ``fractions=F,G`` / ``smooth=S`` its blend joints (:func:`usdanim.fit.rebind.blend_binding`;
@@ -56,7 +56,7 @@ HARD = ("ad_rokoko_jesse_dance.bvh", "bvhpython_test_mocapbank.bvh")
 def real_cases():
     """(name, mask, joints2d in working pixels) of the real pictures with joint files."""
     from usdanim.app.fit_run import builtin
-    from usdanim.fit.joints2d import joints_to_template, read_joints
+    from usdanim.fit.joints.joints2d import joints_to_template, read_joints
     from usdanim.image.io import read_mask
 
     skel = builtin().skeleton
@@ -94,7 +94,7 @@ def _row(name, ch, motions, seconds, methods=("lbs",)):
 
 def _iou_row(name, tpl, mask, joints, options, seconds0):
     from usdanim.app.fit_run import fit_contour
-    from usdanim.fit.pipeline import fit_template
+    from usdanim.fit.body.pipeline import fit_template
     from usdanim.fit.quality import joint_residual, mesh_iou
 
     loop = fit_contour(mask)
@@ -148,7 +148,7 @@ def _print_iou_rows(rows, label):
 def _options(pairs):
     from dataclasses import fields
 
-    from usdanim.fit.pipeline import FitOptions
+    from usdanim.fit.body.pipeline import FitOptions
 
     types = {f.name: f.type for f in fields(FitOptions)}
     values = {}
@@ -228,14 +228,14 @@ def main(argv=None) -> int:
         action="append",
         default=[],
         metavar="NAME=VALUE",
-        help="a keyword of usdanim.fit.girth.girth_ratios for every fit",
+        help="a keyword of usdanim.fit.body.girth.girth_ratios for every fit",
     )
     args = parser.parse_args(argv)
     options = _options(args.option)
     if args.girth:
         import functools
 
-        import usdanim.fit.pipeline as pipeline
+        import usdanim.fit.body.pipeline as pipeline
 
         kw = {k: float(v) for k, v in (g.split("=") for g in args.girth)}
         pipeline.girth_ratios = functools.partial(pipeline.girth_ratios, **kw)

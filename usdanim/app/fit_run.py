@@ -3,8 +3,9 @@
 :func:`fit_picture` runs the whole fit for a picture file: the cut-out, its
 contour loop and the inpainted plate (:func:`usdanim.app.cutout.prepare_picture`),
 the template (a file, or the built-in one, built once per process), the 2D
-joints (:mod:`usdanim.fit.joints2d`), steps 1-7 (:func:`usdanim.fit.pipeline.fit_template`)
-and the texture (step 8, :func:`usdanim.fit.texture.build_texture`).
+joints (:mod:`usdanim.fit.joints.joints2d`), steps 1-7
+(:func:`usdanim.fit.body.pipeline.fit_template`)
+and the texture (step 8, :func:`usdanim.fit.body.texture.build_texture`).
 :func:`refit` re-runs steps 3-8 from a fitted stage: its stored contour, its
 camera, the template as the fit started from (``usdanim:fit:templatePoints``)
 and its - possibly edited - correspondences (``usdanim:fit:anchors:*``).
@@ -38,8 +39,8 @@ from pathlib import Path
 import numpy as np
 
 from usdanim.errors import InputError
+from usdanim.fit.body.pipeline import FitOptions, FitResult, fit_template
 from usdanim.fit.character import FittedCharacter, bind_local, fitted_rest_transforms
-from usdanim.fit.pipeline import FitOptions, FitResult, fit_template
 from usdanim.image.contour import ContourLoop, contour_loop, loop_length
 from usdanim.names import unique_name
 from usdanim.template.model import Template
@@ -159,8 +160,8 @@ class _Clock:
 
 
 def character_texture(result: FitResult, picture: np.ndarray, mask: np.ndarray):
-    """Step 8 for a fit: :func:`usdanim.fit.texture.build_texture` with the head panel."""
-    from usdanim.fit.texture import build_texture, head_vertex_mask
+    """Step 8 for a fit: :func:`usdanim.fit.body.texture.build_texture` with the head panel."""
+    from usdanim.fit.body.texture import build_texture, head_vertex_mask
 
     t = result.posed
     try:
@@ -186,7 +187,7 @@ def _checked_joints(
     person: int | None = None,
     rect: tuple[int, int, int, int] | None = None,
 ) -> dict[str, tuple[float, float]]:
-    from usdanim.fit.joints2d import joints_to_template, read_joints
+    from usdanim.fit.joints.joints2d import joints_to_template, read_joints
 
     kind, raw = read_joints(joints_path, picture=picture_name, size=original, person=person,
                             rect=rect)  # fmt: skip
@@ -236,9 +237,9 @@ def _pose_deviation(template: Template, contour: np.ndarray, size, joints2d: dic
 
 def shape_joints_for(mask: np.ndarray, template: Template, *, source: str = "") -> dict:
     """``{template joint: (x, y) mask pixels}`` found from the cut-out's shape
-    (:func:`usdanim.fit.shape_joints.shape_joints`, the template's bone ratios);
+    (:func:`usdanim.fit.joints.shape_joints.shape_joints`, the template's bone ratios);
     {} (the fit then places by the bounds) when the shape has no head and feet."""
-    from usdanim.fit.shape_joints import (
+    from usdanim.fit.joints.shape_joints import (
         NEEDED_ROLES,
         ratios_from_template,
         roles_to_names,

@@ -1,6 +1,6 @@
 """``usdanim joints`` as functions: a picture -> joints found from its shape -> JSON + overlay.
 
-The JSON is ours (:mod:`usdanim.fit.joints2d`), with a confidence per joint::
+The JSON is ours (:mod:`usdanim.fit.joints.joints2d`), with a confidence per joint::
 
     {"joints": {"Head": [x, y], ...}, "confidence": {"Head": 0.8, ...}}
 
@@ -38,7 +38,7 @@ class FoundJoints:
 
 def _template_skeleton(template):
     """(skeleton, BodyRatios) of a template file, or of the built-in template."""
-    from usdanim.fit.shape_joints import BodyRatios, ratios_from_template
+    from usdanim.fit.joints.shape_joints import BodyRatios, ratios_from_template
 
     if template is None:
         from usdanim.template.builtin import builtin_skeleton
@@ -64,7 +64,7 @@ BONES = (("head", "neck.0"), ("neck.0", "hips")) + tuple(
 
 def _found_parents(skeleton, roles) -> dict:
     """{joint: the joint it hangs from in BONES (None for none)} among the found joints."""
-    from usdanim.fit.shape_joints import roles_to_names
+    from usdanim.fit.joints.shape_joints import roles_to_names
 
     name = roles_to_names({r: r for r in roles}, skeleton)
     by_role = {r: n for n, r in name.items()}
@@ -85,7 +85,7 @@ def found_joints(
 ) -> FoundJoints:
     """Cut the character out (as ``usdanim cutout`` does) and find its joints from the shape."""
     from usdanim.errors import InputError
-    from usdanim.fit.shape_joints import roles_to_names, shape_joints
+    from usdanim.fit.joints.shape_joints import roles_to_names, shape_joints
     from usdanim.image.cutout import check_mask, check_rect, cut_out, parse_rect
     from usdanim.image.io import read_mask, read_picture
 

@@ -13,16 +13,16 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from usdanim.fit.pipeline import FitResult
-from usdanim.fit.thickness import vertex_ratios
+from usdanim.fit.body.pipeline import FitResult
+from usdanim.fit.body.thickness import vertex_ratios
 from usdanim.image.contour import ContourLoop
 from usdanim.motion.blend import add_blend_joints, driver_rows, with_blend_rows
 from usdanim.skeleton import Skeleton
 from usdanim.template.model import Material, Template
 
-if TYPE_CHECKING:  # fit/quality.py and fit/texture.py need no FittedCharacter at run time
+if TYPE_CHECKING:  # fit/quality.py and fit/body/texture.py need no FittedCharacter at run time
+    from usdanim.fit.body.texture import TextureAtlas
     from usdanim.fit.quality import FitQuality
-    from usdanim.fit.texture import TextureAtlas
 
 __all__ = ["FittedCharacter", "bind_local", "fitted_rest_transforms"]
 
@@ -55,7 +55,7 @@ class FittedCharacter:
     kind, method, rect
         How the cut-out was made (see :class:`usdanim.usd.picture.PictureRecord`).
     texture
-        The step 8 :class:`~usdanim.fit.texture.TextureAtlas` or None.
+        The step 8 :class:`~usdanim.fit.body.texture.TextureAtlas` or None.
     anchor_names, anchor_source
         A name per anchor and ``"auto"`` or ``"user"``.
     template_source

@@ -1,7 +1,7 @@
 """Which picture pixels a projected mesh covers (pixel centres inside a triangle).
 
-Kept apart from :mod:`usdanim.fit.pipeline` so the fit's later steps
-(:mod:`usdanim.fit.holes`, :mod:`usdanim.fit.quality`) can measure coverage
+Kept apart from :mod:`usdanim.fit.body.pipeline` so the fit's later steps
+(:mod:`usdanim.fit.body.holes`, :mod:`usdanim.fit.quality`) can measure coverage
 without importing the pipeline that calls them.
 """
 

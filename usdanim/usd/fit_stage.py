@@ -45,10 +45,10 @@ documents each attribute). What is not obvious from the schema:
   re-runs from.
 - ``usdanim:fit:bones:*`` lists the bones whose ratio was measured (D and D'
   defined); ``ratio`` is D'/D. The ratio *applied* is clamped to [0.25, 4]
-  and inherited by unmeasured bones (:mod:`usdanim.fit.thickness`);
+  and inherited by unmeasured bones (:mod:`usdanim.fit.body.thickness`);
   ``usdanim:fit:vertices:thicknessRatio`` is what each vertex got.
 - Joint barycentrics may be negative for a joint outside every projected
-  triangle (the nearest-triangle fallback of :mod:`usdanim.fit.skeleton_fit`).
+  triangle (the nearest-triangle fallback of :mod:`usdanim.fit.body.skeleton_fit`).
 """
 
 from __future__ import annotations

@@ -1,16 +1,16 @@
 """Fitting steps 1 and 3-7 on real objects: a :class:`Template` and a contour loop.
 
 ``fit_template`` places the template in front of the picture camera (step 1),
-poses it to given 2D joints (2, :mod:`usdanim.fit.pose2d`), extracts its
+poses it to given 2D joints (2, :mod:`usdanim.fit.joints.pose2d`), extracts its
 outer silhouette loop (3), pairs it with the contour (4, paper 4.1), fits the
 skin (5, 4.2; then closes the gaps between parts the outer loop cannot reach,
-:mod:`usdanim.fit.holes`), the skeleton (6, 4.3) and the thickness (7, 4.4). Step 8
+:mod:`usdanim.fit.body.holes`), the skeleton (6, 4.3) and the thickness (7, 4.4). Step 8
 (texture) is not here. With 2D joints the placement is least squares on
 them instead of the bounds.
 
 Between 2 and 3, when the posed template is clearly thinner or fatter than
 the picture (per bone and side, measured in picture pixels across each bone:
-:mod:`usdanim.fit.girth`), steps 3-4 (loop, landmarks, arc lengths) work on
+:mod:`usdanim.fit.body.girth`), steps 3-4 (loop, landmarks, arc lengths) work on
 a copy whose in-plane offsets from the bones are scaled to the picture's
 half-widths (world x, y; z untouched), so an arm lying over a bulky body
 has no armpit notch the contour lacks. Steps 5-7 start from the posed
@@ -37,19 +37,16 @@ import numpy as np
 
 from usdanim.camera import PictureCamera
 from usdanim.errors import InputError
-from usdanim.fit.correspond import (
+from usdanim.fit.body.correspond import (
     auto_anchors,
     joint_anchors,
     loop_parameters,
     spread,
     user_anchors,
 )
-from usdanim.fit.coverage import template_mask
-from usdanim.fit.girth import girth_ratios, scale_girth
-from usdanim.fit.place import similarity_from_points
-from usdanim.fit.polyline import as_loop, points_at, signed_area
-from usdanim.fit.silhouette import outer_silhouette_loop
-from usdanim.fit.skeleton_fit import (
+from usdanim.fit.body.girth import girth_ratios, scale_girth
+from usdanim.fit.body.silhouette import outer_silhouette_loop
+from usdanim.fit.body.skeleton_fit import (
     JointBinding,
     align_frames,
     apply_binding,
@@ -57,8 +54,8 @@ from usdanim.fit.skeleton_fit import (
     obey_joints,
     settle_free_joints,
 )
-from usdanim.fit.skin import keep_orientation, prepare_skin_fit
-from usdanim.fit.thickness import (
+from usdanim.fit.body.skin import keep_orientation, prepare_skin_fit
+from usdanim.fit.body.thickness import (
     Thickness,
     adjust_depth,
     bone_distances,
@@ -66,6 +63,9 @@ from usdanim.fit.thickness import (
     round_head,
     thickness_ratios,
 )
+from usdanim.fit.coverage import template_mask
+from usdanim.fit.joints.place import similarity_from_points
+from usdanim.fit.polyline import as_loop, points_at, signed_area
 
 if TYPE_CHECKING:
     from usdanim.template.model import Template
@@ -123,13 +123,13 @@ class FitOptions:
         in the middle of the range the family cannot tell apart.
     stretch
         With 2D joints, step 2 also changes bone lengths so the template's joints
-        project onto the given ones (:func:`usdanim.fit.pose2d.stretch_bones`).
+        project onto the given ones (:func:`usdanim.fit.joints.pose2d.stretch_bones`).
         Off by default: measured on the re-proportioned synthetic character of
         tests/test_fit_synthetic.py it raises the mean error of all 31 joints from
         0.83 % to 2.09 % of the height and drops the side-view IoU from 0.907 to
         0.825 (the mesh stretched along each bone before the fit).
     max_free_turn
-        Radians, step 2 (:func:`usdanim.fit.pose2d.aim_in_view_plane`): a joint
+        Radians, step 2 (:func:`usdanim.fit.joints.pose2d.aim_in_view_plane`): a joint
         not given whose parent is given (the template's ``Neck1`` below the
         drawn ``Neck``) is not turned toward its child's target by more than
         this. A drawn neck shorter than the template's ``Neck``-``Neck1`` bone
@@ -148,7 +148,7 @@ class FitOptions:
         With 2D joints (and automatic correspondences), step 4 also anchors each
         side of each given joint's ring of skin (:func:`joint_rings`; the roles
         :data:`ANCHOR_ROLES`) at the contour beside the drawn joint
-        (:func:`usdanim.fit.correspond.joint_anchors`). Without them the contour
+        (:func:`usdanim.fit.body.correspond.joint_anchors`). Without them the contour
         targets between the tip and notch landmarks are spread by arc length, and
         the mesh slides along the limbs away from its joints: measured on the
         generated family, the centroid of the elbow's ring (weights split between
@@ -163,7 +163,7 @@ class FitOptions:
         With the joint anchors: a landmark anchor that a ring side's anchor would
         cross gives way when the two lie more than this many times the side's
         offset from its joint apart along the contour (0 = never: the side's
-        anchor is dropped, as before; :func:`usdanim.fit.correspond.joint_anchors`).
+        anchor is dropped, as before; :func:`usdanim.fit.body.correspond.joint_anchors`).
         Measured on the generated family (all 56 fits, ``FitOptions`` default
         otherwise): 37 sides cross a landmark; the gap over the offset is
         0.003-0.67 for 32 of them (mostly a shoulder ring's armpit side a vertex
@@ -181,7 +181,7 @@ class FitOptions:
     joint_handles
         With 2D joints, the skin fit also pulls the centroid of each given joint's
         ring towards the drawn joint (plus its offset as posed), a soft term of
-        this stiffness (:func:`usdanim.fit.skin.prepare_skin_fit`'s ``soft``); 0 =
+        this stiffness (:func:`usdanim.fit.body.skin.prepare_skin_fit`'s ``soft``); 0 =
         off (default). Measured with the joint anchors on, at 0.03 the three
         captures' worst frame on 12 family cases: mean 1.458 % -> 1.435 %, the
         coat family000 2.43 % -> 2.34 %, the boxes 0.79 -> 0.80 %; at 0.1-10 (the
@@ -189,21 +189,21 @@ class FitOptions:
         0.995 -> 0.977): the ring pulled against the contour's handles shears.
     obey_joints
         With 2D joints, after step 6 the given joints are put exactly on their
-        positions and the others follow (:func:`usdanim.fit.skeleton_fit.obey_joints`).
+        positions and the others follow (:func:`usdanim.fit.body.skeleton_fit.obey_joints`).
     align_frames
         After step 7 each joint's frame is turned so its bones point, in it, where
-        the template's did (:func:`usdanim.fit.skeleton_fit.align_frames`); the
+        the template's did (:func:`usdanim.fit.body.skeleton_fit.align_frames`); the
         skinning is the same, retargeting sees the template's bone directions.
     girth
         Whether steps 3-4 may use the template shaped like the picture
-        (:mod:`usdanim.fit.girth`; it acts only when the template is clearly
+        (:mod:`usdanim.fit.body.girth`; it acts only when the template is clearly
         thinner or fatter than the picture).
     close_gaps
         After the skin fit, close the gaps of uncovered character between parts
         the outer silhouette cannot reach (an arm over a wide body, legs under a
         coat) by a second solve with their border vertices as extra handles, and
         bring back free vertices the fit pushed out of the outline (a stick
-        figure's shoulders) (:mod:`usdanim.fit.holes`).
+        figure's shoulders) (:mod:`usdanim.fit.body.holes`).
     correspondence_tolerance
         How far (pixels) a given correspondence may lie from the contour.
     reference
@@ -398,13 +398,14 @@ def _prepare(wp, wf, handles, soft):
 
 def _close_gaps(xy, wp, wf, loop, targets, camera, c_px, mask, parents, idx, wts, rounds=2,
                 spill=True, soft=None):  # fmt: skip
-    """Skin fit re-solved with the gaps' border vertices (:func:`usdanim.fit.holes.gap_handles`)
+    """Skin fit re-solved with the gaps' border vertices
+    (:func:`usdanim.fit.body.holes.gap_handles`)
     and, with ``spill``, the free vertices pushed out of the outline
-    (:func:`usdanim.fit.holes.spill_handles`) as extra handles, ``rounds`` times on the
+    (:func:`usdanim.fit.body.holes.spill_handles`) as extra handles, ``rounds`` times on the
     last result; ``xy`` unchanged when there are none."""
     import cv2
 
-    from usdanim.fit.holes import gap_handles, joint_depths, spill_handles
+    from usdanim.fit.body.holes import gap_handles, joint_depths, spill_handles
 
     inside = np.zeros((camera.height, camera.width), np.uint8)
     cv2.fillPoly(inside, [np.round((c_px - 0.5) * 16).astype(np.int32)], 1, shift=4)
@@ -541,7 +542,7 @@ def fit_template(
         squares on them instead of by the bounds.
     correspondences
         Optional ``[(template vertex index, (x, y) pixels), ...]`` replacing the
-        automatic anchors; validated (:func:`usdanim.fit.correspond.user_anchors`).
+        automatic anchors; validated (:func:`usdanim.fit.body.correspond.user_anchors`).
     correspondence_names, correspondence_path
         How to name the entries and their file in errors.
     camera
@@ -593,7 +594,7 @@ def fit_template(
         if joints2d:
             raise ValueError("give joints2d (placement and pose) or camera (a re-run), not both")
     elif joints2d:
-        from usdanim.fit.pose2d import pose_template
+        from usdanim.fit.joints.pose2d import pose_template
 
         camera = _camera_from_joints(template, joints2d, width, height, plane_z)
         for _ in range(2):
@@ -615,7 +616,7 @@ def fit_template(
     c_world = camera.pixel_to_world(c_px)
 
     # 3. silhouette loop on the welded mesh. Traced on the template shaped like
-    # the picture (girth adapted: usdanim.fit.girth) when it is clearly thinner
+    # the picture (girth adapted: usdanim.fit.body.girth) when it is clearly thinner
     # or fatter, so its notches are where the picture's are; steps 3-4 use that
     # shape, the skin fit (5) starts from the posed template itself
     rep, inverse, wf = weld(pts, template.faces)

@@ -2,7 +2,7 @@
 
 Both loops live in one 2D frame (world x, y in metres, y up, after placement)
 and run the same way round (counter-clockwise as seen by the camera, see
-:mod:`usdanim.fit.silhouette`); :func:`orient_like` turns a loop around when
+:mod:`usdanim.fit.body.silhouette`); :func:`orient_like` turns a loop around when
 it does not.
 
 An **anchor** pairs a position ``i`` in the silhouette loop ``S`` (0..n-1)

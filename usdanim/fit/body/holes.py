@@ -13,7 +13,7 @@ pixels of the character's mask form components, and those of at least
 ``min_area`` of the mask's area are gaps. A gap's border vertices are the free
 vertices (not silhouette-loop handles) on the fitted mesh's silhouette edges
 (Hertzmann's: between a front- and a back-facing triangle of the fitted 2D
-positions, see :mod:`usdanim.fit.silhouette`) within ``reach`` pixels of it.
+positions, see :mod:`usdanim.fit.body.silhouette`) within ``reach`` pixels of it.
 Each casts a ray out of the mesh (down the gradient of the blurred coverage)
 across the gap, in 0.5-pixel steps, to where the ray meets the mesh again or
 leaves the mask; length ``L``. Which side fills the gap is the skeleton's call:

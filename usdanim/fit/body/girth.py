@@ -16,7 +16,7 @@ earlier form of this measure brought the skier's IoU down to 0.66).
 
 Measure, in picture pixels. The picture's mask is the contour polygon filled;
 the template's is its projection. For each bone (the segments from its joint
-to each child, as in :mod:`usdanim.fit.thickness`) ``samples`` points spread
+to each child, as in :mod:`usdanim.fit.body.thickness`) ``samples`` points spread
 over the middle half (25-75 %) of each segment cast a ray to each side,
 perpendicular to the segment. Along it, the template's half-width is the
 distance to its first pixel outside the template; the picture's is the
@@ -53,7 +53,7 @@ synthetic copies 20 % wider, are not touched).
 Measured (``fit_template`` as in ``tests/test_fit_pictures.py``, built-in
 template; IoU / mean joint error over the height), without -> with this step,
 at the notch skip cost 0.2 and at the default 0.08
-(:class:`usdanim.fit.pipeline.FitOptions`):
+(:class:`usdanim.fit.body.pipeline.FitOptions`):
 
 =========  =====================================  =====================================
 picture    notch skip 0.2                          notch skip 0.08 (default)
@@ -69,7 +69,7 @@ picture's, so the shaped outline keeps a smaller armpit pocket).
 
 Re-measured on the generated family (``tools/eval_fit.py --iou-only --list 0 3
 6 9 12 15 17 18 21 22 24 27 30 33 36 39 42 45 48 51 54 55``, with the gaps
-between parts closed: :mod:`usdanim.fit.holes`; BENCHMARKS.md), IoU min / 10 % /
+between parts closed: :mod:`usdanim.fit.body.holes`; BENCHMARKS.md), IoU min / 10 % /
 median and the real pictures (ad_char1 / ad_char2 / COCO):
 
 =====================  ========================  ========================
@@ -94,7 +94,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from usdanim.fit.thickness import segment_parameters
+from usdanim.fit.body.thickness import segment_parameters
 
 __all__ = ["Girth", "girth_ratios", "scale_girth"]
 
