@@ -167,7 +167,8 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
 
     # --- the whole fit (steps 1, 3-7) on the built-in template -----------------------
     from usdanim.camera import PictureCamera
-    from usdanim.fit.body.pipeline import fit_template, template_mask
+    from usdanim.fit.body.pipeline import fit_template
+    from usdanim.fit.coverage import template_mask
     from usdanim.image.contour import contour_loop
     from usdanim.template.builtin import builtin_template
 

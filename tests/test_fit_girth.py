@@ -110,7 +110,8 @@ def test_the_fit_is_unchanged_bit_for_bit_when_the_template_matches():
     from test_fit_pipeline import _camera, _traced
 
     from usdanim.app.template import load_template
-    from usdanim.fit.body.pipeline import FitOptions, fit_template
+    from usdanim.fit.body.options import FitOptions
+    from usdanim.fit.body.pipeline import fit_template
 
     template = load_template(REPO / "samples" / "template.usda")
     contour = _traced(template.points, template.faces, _camera(template.points))

@@ -14,7 +14,7 @@ import pytest
 
 from usdanim.camera import PictureCamera
 from usdanim.fit.body.holes import gap_handles, joint_depths, spill_handles
-from usdanim.fit.body.pipeline import template_mask
+from usdanim.fit.coverage import template_mask
 
 
 def _pillow(x0: float, x1: float, y0: float, y1: float, n: int = 8):
@@ -106,7 +106,8 @@ def test_family_arm_over_the_body_is_covered(k, low):
     from fit_family import family_case
 
     from usdanim.app.fit_run import builtin, fit_contour
-    from usdanim.fit.body.pipeline import FitOptions, fit_template
+    from usdanim.fit.body.options import FitOptions
+    from usdanim.fit.body.pipeline import fit_template
     from usdanim.fit.quality import joint_residual, mesh_iou
 
     tpl = builtin()

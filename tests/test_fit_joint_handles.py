@@ -1,58 +1,12 @@
-"""Given joints in the skin fit: soft ring centroids (usdanim.fit.body.skin) and joint anchors
-(usdanim.fit.body.correspond.joint_anchors), and the rings themselves
-(usdanim.fit.body.pipeline)."""
+"""Given joints in the skin fit: joint anchors (usdanim.fit.body.correspond.joint_anchors)
+and the rings themselves (usdanim.fit.body.steps)."""
 
 from __future__ import annotations
 
 import numpy as np
-from fit_shapes import ellipsoid
 
 from usdanim.fit.body.correspond import joint_anchors
-from usdanim.fit.body.pipeline import joint_rings
-from usdanim.fit.body.silhouette import outer_silhouette_loop
-from usdanim.fit.body.skin import prepare_skin_fit
-
-
-def _ellipsoid_fit(**soft):
-    v, f = ellipsoid()
-    loop = outer_silhouette_loop(v, f)
-    inner = np.setdiff1d(np.arange(len(v)), loop)
-    # a patch of free vertices near the middle
-    ring = inner[np.linalg.norm(v[inner, :2], axis=1) < 0.2 * np.ptp(v[:, 0])]
-    return v, f, loop, ring
-
-
-def test_soft_centroid_at_its_rest_place_moves_nothing():
-    v, f, loop, ring = _ellipsoid_fit()
-    fit = prepare_skin_fit(v, f, loop, soft=[ring], soft_weight=10.0)
-    out = fit.solve(v[loop, :2], v[ring, :2].mean(axis=0)[None])
-    assert np.abs(out - v[:, :2]).max() <= 1e-9
-
-
-def test_soft_centroid_is_pulled_towards_its_target_the_more_the_stiffer():
-    v, f, loop, ring = _ellipsoid_fit()
-    rest = v[ring, :2].mean(axis=0)
-    shift = np.array([0.1, -0.05]) * np.ptp(v[:, 0])
-    moved = []
-    for weight in (0.1, 1.0, 100.0):
-        fit = prepare_skin_fit(v, f, loop, soft=[ring], soft_weight=weight)
-        out = fit.solve(v[loop, :2], (rest + shift)[None])
-        assert np.abs(out[loop] - v[loop, :2]).max() <= 1e-12  # handles stay exact
-        got = out[ring].mean(axis=0) - rest
-        moved.append(float(got @ shift / (shift @ shift)))  # share of the shift reached
-    assert 0 < moved[0] < moved[1] < moved[2] <= 1.0 + 1e-9
-    assert moved[2] > 0.95
-
-
-def test_soft_targets_are_required_and_shaped():
-    v, f, loop, ring = _ellipsoid_fit()
-    fit = prepare_skin_fit(v, f, loop, soft=[ring, ring[:5]])
-    try:
-        fit.solve(v[loop, :2], np.zeros((1, 2)))
-    except ValueError as e:
-        assert "soft_targets" in str(e)
-    else:
-        raise AssertionError("a wrong soft_targets shape was accepted")
+from usdanim.fit.body.steps import joint_rings
 
 
 def test_joint_rings_split_weights_between_a_joint_and_its_parent_through_helpers():

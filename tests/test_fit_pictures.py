@@ -14,7 +14,8 @@ import pytest
 from conftest import REPO
 from fit_cases import coco_skier
 
-from usdanim.fit.body.pipeline import fit_template, template_mask
+from usdanim.fit.body.pipeline import fit_template
+from usdanim.fit.coverage import template_mask
 from usdanim.fit.joints.joints2d import joints_to_template, read_joints
 from usdanim.image.contour import contour_loop
 

@@ -14,8 +14,10 @@ from conftest import REPO
 
 from usdanim.camera import PictureCamera
 from usdanim.errors import InputError
-from usdanim.fit.body.pipeline import FitOptions, fit_template, template_mask
+from usdanim.fit.body.options import FitOptions
+from usdanim.fit.body.pipeline import fit_template
 from usdanim.fit.body.silhouette import outer_silhouette_loop, projected_signed_areas
+from usdanim.fit.coverage import template_mask
 from usdanim.image.contour import contour_loop
 
 W, H = 1024, 768
@@ -96,7 +98,7 @@ def test_fit_to_its_own_traced_projection(template):
 def test_soft_coverage_beats_the_binary_mask(template):
     """The template's own coverage matte (4x4 samples) traced on its 0.5 iso-line and fitted:
     every vertex within 0.5 px (through the binary mask: up to ~0.65 px, test above)."""
-    from usdanim.fit.body.pipeline import template_coverage
+    from usdanim.fit.body.steps import template_coverage
 
     camera = _camera(template.points)
     cover, (x0, y0) = template_coverage(template.points, template.faces, camera, samples=4)

@@ -105,7 +105,7 @@ def test_openusd_skins_the_body_to_the_fitted_points(case, stage):
 
 
 def test_the_camera_sees_the_character_on_its_picture_pixel_for_pixel(case, stage):
-    from usdanim.fit.body.pipeline import template_mask
+    from usdanim.fit.coverage import template_mask
 
     character = case[0]
     cam = character.result.camera

@@ -60,7 +60,7 @@ def _side_view(template, truth, camera, stage_path):
     """Side-view (depth, height) silhouettes of the truth, the fit and the fit without its
     thickness step, all in the truth's world; returns IoUs and row-width errors."""
     from usdanim.camera import PictureCamera
-    from usdanim.fit.body.pipeline import template_mask
+    from usdanim.fit.coverage import template_mask
     from usdanim.usd.fit_stage import read_fit_record
 
     stored = read_fit_record(stage_path)
@@ -128,7 +128,7 @@ def test_fitted_character_moves_like_the_truth(template, run_cli, tmp_path, labe
     from pxr import UsdSkel
     from template_helpers import author_pose, baked_points, flattened
 
-    from usdanim.fit.body.pipeline import template_mask
+    from usdanim.fit.coverage import template_mask
     from usdanim.render.raster import EMPTY, zbuffer
 
     truth, joints = truth_character(template, girth=girth)

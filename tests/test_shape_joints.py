@@ -115,7 +115,7 @@ def template():
 
 def _fit_score(template, picture, mask_path, mask, truth_names):
     from usdanim.app.fit_run import fit_picture
-    from usdanim.fit.body.pipeline import template_mask
+    from usdanim.fit.coverage import template_mask
 
     ch = fit_picture(picture, template=template, mask=mask_path, texture=False)
     r = ch.result

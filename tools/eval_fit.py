@@ -21,7 +21,7 @@ Per case: the built-in template fitted to the exact mask with the case's given
 
 With ``--iou-only`` only steps 1-7 run (no weights, walk or captures: ``iou``,
 ``joint`` and ``time``), which is what the correspondence constants are swept
-with; ``--option NAME=VALUE`` sets a :class:`~usdanim.fit.body.pipeline.FitOptions`
+with; ``--option NAME=VALUE`` sets a :class:`~usdanim.fit.body.options.FitOptions`
 field (e.g. ``notch_skip_cost=0.1``) for every fit, ``--girth NAME=VALUE`` a
 keyword of :func:`usdanim.fit.body.girth.girth_ratios` (e.g. ``threshold=1.3``),
 ``--binding heat=C`` / ``influences=K`` / ``smooth=S`` the built-in template's output
@@ -148,7 +148,7 @@ def _print_iou_rows(rows, label):
 def _options(pairs):
     from dataclasses import fields
 
-    from usdanim.fit.body.pipeline import FitOptions
+    from usdanim.fit.body.options import FitOptions
 
     types = {f.name: f.type for f in fields(FitOptions)}
     values = {}
@@ -233,13 +233,11 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     options = _options(args.option)
     if args.girth:
-        import functools
+        from dataclasses import replace
 
-        import usdanim.fit.body.pipeline as pipeline
-
-        kw = {k: float(v) for k, v in (g.split("=") for g in args.girth)}
-        pipeline.girth_ratios = functools.partial(pipeline.girth_ratios, **kw)
-        print("girth_ratios:", kw)
+        kw = tuple((k, float(v)) for k, v in (g.split("=") for g in args.girth))
+        options = replace(options, girth_keywords=kw)
+        print("girth_ratios:", dict(kw))
     import usdanim.fit.rebind as rebind
 
     def floats(value):

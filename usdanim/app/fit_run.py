@@ -39,8 +39,10 @@ from pathlib import Path
 import numpy as np
 
 from usdanim.errors import InputError
-from usdanim.fit.body.pipeline import FitOptions, FitResult, fit_template
+from usdanim.fit.body.options import FitOptions
+from usdanim.fit.body.pipeline import FitResult, correspondences_of, fit_template, run_fit
 from usdanim.fit.character import FittedCharacter, bind_local, fitted_rest_transforms
+from usdanim.fit.joints.place import placed_as
 from usdanim.image.contour import ContourLoop, contour_loop, loop_length
 from usdanim.names import unique_name
 from usdanim.template.model import Template
@@ -500,19 +502,14 @@ def refit(
     loop = rec.loops[0]
     original_size = rec.original_size
     assert original_size is not None  # PictureRecord.__post_init__ fills it in
-    result = fit_template(
-        stored.template,
-        loop.points,
-        size,
-        correspondences=given,
-        correspondence_names=labels,
-        correspondence_path=c_path,
+    placement = placed_as(stored.template, loop.points, cam, given=stored.given_joints,
+                          contour_source=where)  # fmt: skip
+    result = run_fit(
+        placement,
         options=options,
-        camera=cam,
-        obey=stored.given_joints or None,
+        correspondences=correspondences_of(given, labels, c_path),
         mask=np.asarray(mask, dtype=bool),
-        contour_source=where,
-    )
+    ).result()
     clock.lap("fit (steps 3-7)")
     atlas = character_texture(result, pic.rgb, mask) if texture else None
     if texture:

@@ -53,7 +53,7 @@ synthetic copies 20 % wider, are not touched).
 Measured (``fit_template`` as in ``tests/test_fit_pictures.py``, built-in
 template; IoU / mean joint error over the height), without -> with this step,
 at the notch skip cost 0.2 and at the default 0.08
-(:class:`usdanim.fit.body.pipeline.FitOptions`):
+(:class:`usdanim.fit.body.options.FitOptions`):
 
 =========  =====================================  =====================================
 picture    notch skip 0.2                          notch skip 0.08 (default)

@@ -71,7 +71,6 @@ real 2n x 2n system (``benchmarks/bench_fit.py``).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -179,15 +178,9 @@ class SkinFit:
     _lu: SuperLU = field(repr=False)
     _m_fc: csc_matrix = field(repr=False)
     _m_ff: csc_matrix = field(repr=False)
-    #: soft terms: (K, V) real csr matrix C (row k: the vertex weights of centroid k)
-    #: and (K,) stiffness; ``Σ_k λ_k |C_k z - t_k|²`` is added to the energy
-    _soft: tuple | None = field(default=None, repr=False)
 
-    def solve(self, targets: np.ndarray, soft_targets: np.ndarray | None = None) -> np.ndarray:
-        """(V, 2) fitted positions with ``handles`` exactly at ``targets`` (H, 2).
-
-        ``soft_targets`` (K, 2): where the K soft centroids of :func:`prepare_skin_fit`
-        are pulled to (required when it was given ``soft``)."""
+    def solve(self, targets: np.ndarray) -> np.ndarray:
+        """(V, 2) fitted positions with ``handles`` exactly at ``targets`` (H, 2)."""
         q = np.asarray(targets, dtype=np.float64)
         if q.shape != (len(self.handles), 2):
             raise ValueError(f"targets must have shape ({len(self.handles)}, 2), got {q.shape}")
@@ -203,17 +196,6 @@ class SkinFit:
             # edge-on triangles make the matrix ill-conditioned
             # (M g = 0 for a similarity g, so the regulariser's pull cancels too)
             rhs = -(self._m_fc @ (zc - out[self.handles]))
-            if self._soft is not None:
-                c, lam = self._soft
-                t = np.asarray(soft_targets, dtype=np.float64)
-                if t.shape != (c.shape[0], 2):
-                    raise ValueError(f"soft_targets must have shape ({c.shape[0]}, 2)")
-                known = out.copy()
-                known[self.handles] = zc
-                known[self.free] = 0.0
-                # residual of each centroid with the free departures at zero
-                res = c @ known + c[:, self.free] @ out[self.free] - (t[:, 0] + 1j * t[:, 1])
-                rhs = rhs - c[:, self.free].T @ (lam * res)
             delta = self._lu.solve(rhs)
             delta += self._lu.solve(rhs - self._m_ff @ delta)
             out[self.free] += delta
@@ -228,8 +210,6 @@ def prepare_skin_fit(
     *,
     area_floor: float = 1e-8,
     regularization: float = 1e-9,
-    soft: Sequence[np.ndarray] | None = None,
-    soft_weight: float = 1.0,
 ) -> SkinFit:
     """Assemble and factorise the T ⇒ I system (see the module docstring).
 
@@ -244,13 +224,6 @@ def prepare_skin_fit(
     area_floor, regularization
         Relative: projected areas below ``area_floor`` times the mean count as
         that much; ``μ`` is ``regularization`` times the mean diagonal of ``M``.
-    soft, soft_weight
-        Optional soft centroids: each an array of vertex indices whose mean
-        position :meth:`SkinFit.solve` pulls to its ``soft_targets`` row, with
-        ``soft_weight · |R| · d`` (``|R|`` its vertex count, ``d`` the median
-        diagonal of ``M``) times the squared distance added to the energy: as
-        stiff, for a move of the whole set, as ``soft_weight`` times pinning each
-        of its vertices as hard as its own triangles hold it.
     """
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
@@ -273,22 +246,6 @@ def prepare_skin_fit(
     m_rows = m[free]
     m_ff = (m_rows[:, free] + mu * sp.identity(len(free), format="csc")).tocsc()
     m_fc = m_rows[:, h].tocsc()
-    soft_terms = None
-    if soft:
-        # the median: edge-on slivers' floored areas make the mean 1e5x a typical vertex's
-        d_mean = float(np.median(diag[diag > 0])) if np.any(diag > 0) else 1.0
-        rows, cols, vals = [], [], []
-        for k, ring in enumerate(soft):
-            r = np.unique(np.asarray(ring, dtype=np.int64))
-            rows.append(np.full(len(r), k))
-            cols.append(r)
-            vals.append(np.full(len(r), 1.0 / len(r)))
-        c = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                          shape=(len(soft), n))  # fmt: skip
-        lam = soft_weight * d_mean * np.array([len(np.unique(r)) for r in soft], dtype=float)
-        cf = c[:, free]
-        m_ff = (m_ff + (cf.T @ sp.diags(lam) @ cf)).tocsc()
-        soft_terms = (c, lam)
     lu = None
     if len(free):
         # Hermitian positive definite: symmetric mode, no pivoting, AMD on A^T + A.
@@ -301,7 +258,7 @@ def prepare_skin_fit(
     rest = np.ascontiguousarray(p[:, :2])
     for arr in (rest, h, free, kept):
         arr.setflags(write=False)
-    return SkinFit(rest, h, free, kept, mu, lu, m_fc, m_ff, soft_terms)
+    return SkinFit(rest, h, free, kept, mu, lu, m_fc, m_ff)
 
 
 def fit_skin(

@@ -1,4 +1,13 @@
-"""Placement (fitting step 1): a 2D similarity between the template and the picture.
+"""Placement (the fit's step ``place``): the template in front of the picture camera.
+
+:func:`place` is the step: the picture camera under which the template covers
+the contour (from the contour's bounds), or, with given 2D joints, the camera
+by least squares on them and the template posed to them
+(:func:`usdanim.fit.joints.pose2d.pose_template`). :func:`placed_as` is the
+same result for a re-run: a stored camera and the template as it was posed.
+Both shapes (the inflated body and the flat one) start from a :class:`Placement`.
+
+Below it, the similarities it is made of:
 
 Both point sets are 2D in frames with the same handedness: typically the
 template's projected world ``(x, y)`` (metres, y up) and the picture's pixels
@@ -19,11 +28,27 @@ the scale, see docs/DESIGN.md).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-__all__ = ["Similarity2D", "similarity_from_bounds", "similarity_from_points"]
+from usdanim.camera import PictureCamera
+from usdanim.errors import InputError
+from usdanim.fit.polyline import as_loop, signed_area
+
+if TYPE_CHECKING:
+    from usdanim.template.model import Template
+
+__all__ = [
+    "Placement",
+    "place",
+    "placed_as",
+    "Similarity2D",
+    "similarity_from_bounds",
+    "similarity_from_points",
+]
 
 
 @dataclass(frozen=True)
@@ -135,3 +160,163 @@ def similarity_from_points(
     sim = Similarity2D(scale, angle)
     t = md - sim.apply(ms[None])[0]
     return Similarity2D(scale, angle, (t[0], t[1]))
+
+
+@dataclass(frozen=True, eq=False)
+class Placement:
+    """The result of the step ``place``: the template in front of the picture camera.
+
+    Attributes
+    ----------
+    camera
+        The picture camera (orthographic, looking down -z; world metres, y up).
+    template
+        The template as the fit starts from: posed to the given joints, else the
+        template itself (world metres, bind pose facing +z).
+    contour : (N, 2)
+        The contour loop, picture pixels, clockwise on screen (the silhouette's sense).
+    contour_world : (N, 2)
+        The same loop in world x, y through ``camera``.
+    given
+        The given 2D joints ``{name: (x, y) picture pixels}`` that the fit obeys
+        (``{}`` without); names not in the template are ignored.
+    goals
+        ``{joint index: (2,) world x, y}``: ``given`` through ``camera``, the template's
+        joints only.
+    plane_z
+        World z of the template's root joint: the picture plane's depth.
+    posed
+        Whether ``template`` was posed here (a fresh fit with joints) or came as stored.
+    """
+
+    camera: PictureCamera
+    template: Template
+    contour: np.ndarray
+    contour_world: np.ndarray
+    given: Mapping[str, tuple[float, float]]
+    goals: Mapping[int, np.ndarray]
+    plane_z: float
+    posed: bool = False
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """The picture's ``(width, height)`` in pixels."""
+        return self.camera.width, self.camera.height
+
+
+def oriented_contour(contour: np.ndarray, source: str | None = None) -> np.ndarray:
+    """(N, 2) the contour loop, picture pixels, clockwise on screen (counter-clockwise
+    in the world, y up); InputError naming ``source`` when it is too small to fit."""
+    c_px = as_loop(contour, "contour")
+    if signed_area(c_px) > 0:  # picture pixels: counter-clockwise on screen is negative
+        c_px = c_px[::-1].copy()
+    extent = np.ptp(c_px, axis=0)
+    if min(extent) < 8:
+        raise InputError(
+            f"the character's contour is too small to fit ({extent[0]:.0f} x {extent[1]:.0f} "
+            "pixels, at least 8 x 8 needed); use a bigger picture, or a mask or --rect that "
+            "covers the whole character",
+            path=source,
+            element="contour",
+        )
+    return c_px
+
+
+def joint_goals(
+    camera: PictureCamera, names: Sequence[str], joints2d: Mapping[str, Sequence[float]]
+) -> dict[int, np.ndarray]:
+    """``{joint index: (2,) world x, y}`` of the 2D joints (picture pixels) named in
+    ``names`` (the template's joints), through ``camera``."""
+    index = {n: k for k, n in enumerate(names)}
+    return {index[n]: camera.pixel_to_world(np.array([xy], dtype=float))[0]
+            for n, xy in joints2d.items() if n in index}  # fmt: skip
+
+
+def _plane_z(template: Template) -> float:
+    parents = template.skeleton.parents
+    root = int(np.flatnonzero(parents < 0)[0])
+    return float(template.joint_positions()[root, 2])
+
+
+def place(
+    template: Template,
+    contour: np.ndarray,
+    size: tuple[int, int],
+    *,
+    joints2d: Mapping[str, Sequence[float]] | None = None,
+    stretch: bool = False,
+    max_free_turn: float = 2 * np.pi / 3,
+    contour_source: str | None = None,
+) -> Placement:
+    """The step ``place`` of a fresh fit.
+
+    Without ``joints2d`` the camera maps the template's projected bounds onto the
+    contour's (:meth:`PictureCamera.fit_to_pixels`). With ``joints2d`` (``{name:
+    (x, y) picture pixels}``, at least two of the template's joints) the camera is
+    least squares on them and the template is posed to them, twice (the pose
+    changes where the joints are, and so the best placement); ``stretch`` and
+    ``max_free_turn`` go to :func:`usdanim.fit.joints.pose2d.pose_template`.
+    ``contour`` is (N, 2) picture pixels, either orientation; ``size`` the
+    picture's ``(width, height)``.
+    """
+    width, height = int(size[0]), int(size[1])
+    c_px = oriented_contour(contour, contour_source)
+    plane_z = _plane_z(template)
+    given = {n: (float(u), float(v)) for n, (u, v) in (joints2d or {}).items()}
+    for name, (u, v) in given.items():
+        if not (0 <= u <= width and 0 <= v <= height):
+            raise InputError(f"joint at ({u:g}, {v:g}) is outside the "
+                             f"{width}x{height} picture", element=name)  # fmt: skip
+    names = list(template.skeleton.names)
+    if given:
+        from usdanim.fit.joints.pose2d import pose_template
+
+        camera = _camera_from_joints(template, joints2d or {}, width, height, plane_z)
+        posed = template
+        for _ in range(2):
+            goal = {names[j]: xy for j, xy in joint_goals(camera, names, given).items()}
+            posed = pose_template(template, goal, stretch=stretch, max_free_turn=max_free_turn)
+            camera = _camera_from_joints(posed, joints2d or {}, width, height, plane_z)
+        goal = {names[j]: xy for j, xy in joint_goals(camera, names, given).items()}
+        template = pose_template(template, goal, stretch=stretch, max_free_turn=max_free_turn)
+    else:
+        pts = np.asarray(template.points, dtype=np.float64)
+        camera = PictureCamera.fit_to_pixels(width, height, c_px, pts[:, :2], plane_z=plane_z)
+    return Placement(camera, template, c_px, camera.pixel_to_world(c_px), given,
+                     joint_goals(camera, names, given), plane_z, posed=bool(given))  # fmt: skip
+
+
+def placed_as(
+    template: Template,
+    contour: np.ndarray,
+    camera: PictureCamera,
+    *,
+    given: Mapping[str, Sequence[float]] | None = None,
+    contour_source: str | None = None,
+) -> Placement:
+    """The step ``place`` of a re-run: the stored ``camera`` and ``template`` as it was
+    posed (``usdanim fit --from``), with the given joints it obeys (``{name: (x, y)
+    picture pixels}``; none are placed or posed from)."""
+    c_px = oriented_contour(contour, contour_source)
+    names = list(template.skeleton.names)
+    g = {n: (float(u), float(v)) for n, (u, v) in (given or {}).items()}
+    return Placement(camera, template, c_px, camera.pixel_to_world(c_px), g,
+                     joint_goals(camera, names, g), _plane_z(template))  # fmt: skip
+
+
+def _camera_from_joints(template: Template, joints2d: Mapping[str, Sequence[float]],
+                        width: int, height: int, plane_z: float) -> PictureCamera:  # fmt: skip
+    names = list(template.skeleton.names)
+    pos = template.joint_positions()
+    src, dst = [], []
+    for name, (u, v) in joints2d.items():
+        if name not in names:
+            raise InputError(f"joint {name!r} is not in the template", element=name)
+        src.append(pos[names.index(name), :2])
+        dst.append((float(u), -float(v)))
+    if len(src) < 2:
+        raise InputError("at least two 2D joints are needed to place the template")
+    sim = similarity_from_points(np.array(src), np.array(dst))
+    s = 1.0 / sim.scale
+    tx, ty = sim.translation
+    return PictureCamera(width, height, s, ((width / 2 - tx) * s, -(ty + height / 2) * s), plane_z)
