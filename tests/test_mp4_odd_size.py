@@ -1,4 +1,4 @@
-"""MP4 of odd-sized pictures: padded to even by repeating the last column / row (README)."""
+"""MP4 of odd-sized pictures: padded to even, repeating the last column / row (docs/COMMANDS.md)."""
 
 from __future__ import annotations
 

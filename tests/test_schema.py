@@ -154,7 +154,7 @@ def test_stage_with_the_schema_opens_with_its_values_without_the_plugin(tmp_path
 
 
 def test_pxr_pluginpath_name_makes_other_usd_apps_see_the_schema(tmp_path):
-    """What the README tells usdview users: PXR_PLUGINPATH_NAME=<usdanim>/usd/plugin."""
+    """What docs/FILES.md tells usdview users: PXR_PLUGINPATH_NAME=<usdanim>/usd/plugin."""
     import os
 
     code = (

@@ -12,7 +12,7 @@ with a ``motion`` variant set and as a point cache, and ``bvh2usd`` of every cap
   ``UsdGeom.Boundable.ComputeExtentFromPlugins`` computes, and a SkelRoot's extent holds
   the mesh as OpenUSD skins it (``UsdSkel.SkinningQuery``) at that time;
 - NVIDIA's validators (``usd-validation-nvidia``) report nothing but the one finding
-  README explains (large arrays in a text ``.usda``);
+  docs/FILES.md explains (large arrays in a text ``.usda``);
 - the defaultPrim holds everything: referencing it brings the camera, plate and record.
 """
 
@@ -252,13 +252,13 @@ def _nvidia_engine():
     return ValidationEngine
 
 
-# The one finding left on text layers (README, "Files every client reads"): arrays of more
+# The one finding left on text layers (docs/FILES.md, "Files every client reads"): arrays of more
 # than a few thousand values in a .usda; write .usdc (or .usdz) where that matters.
 _EXPLAINED = {"UsdAsciiPerformanceChecker"}
 
 
 @pytest.mark.parametrize("label", _labels())
-def test_nvidia_validators_find_only_what_readme_explains(stages, label):
+def test_nvidia_validators_find_only_what_files_md_explains(stages, label):
     engine_type = _nvidia_engine()
     for path in _paths(stages, label):
         results = engine_type().validate(str(path))
