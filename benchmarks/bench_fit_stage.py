@@ -9,9 +9,12 @@ are not fitting steps and are excluded, as the paper's "within a second"
 excludes them):
 
 - the contour loop of the mask at ~1 px spacing (picture side, step 3's input);
-- steps 1-7: ``fit_template`` with the 2D joints (placement, pose, silhouette,
-  correspondences, skin, skeleton, thickness);
-- step 8: ``build_texture`` (atlas + face-varying UVs);
+- the fit's steps ``place`` .. ``thickness``: ``fit_template`` with the 2D joints
+  (placement, pose, silhouette, correspondences, skin, skeleton, thickness);
+- ``texture``: ``build_texture`` (atlas + face-varying UVs);
+- re-runs as an editor makes them (``usdanim.fit.body.pipeline.rerun``, the template
+  prepared once): from ``place`` after a joint moved, and from ``deform`` after a
+  target moved (the skin fit's factorisation reused: the solve alone);
 - then, not a fitting step, writing the stage (``write_fit_stage``, .usda).
 
 Run: ``python tools/bench.py fit_stage`` (or ``python benchmarks/bench_fit_stage.py``).
@@ -31,11 +34,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 def run() -> list[tuple[str, float, str | None, float | None, str]]:
     import json
 
-    import numpy as np
     from fit_cases import picture_camera_for, render_truth, truth_character
 
-    from usdanim.app.fit_run import FittedCharacter, anchor_names, character_texture, fit_contour
-    from usdanim.fit.body.pipeline import fit_template
+    from usdanim.app.fit_run import character_texture, finish_fit, fit_contour
+    from usdanim.fit.body.pipeline import fit_template, rerun, run_fit
+    from usdanim.fit.body.steps import Correspondence, prepare_body
+    from usdanim.fit.character import FitPicture
+    from usdanim.fit.joints.place import place
     from usdanim.image.io import read_picture
     from usdanim.template.builtin import builtin_template
     from usdanim.usd.fit_stage import write_fit_stage
@@ -58,18 +63,39 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
         t_t, atlas = best_with_result(lambda: character_texture(result, picture, mask), 5)
         rows.append((f"contour loop of the mask ({len(loop)} points)", t_c, None, None,
                      "picture side"))  # fmt: skip
-        rows.append((f"steps 1-7 fit_template with 14 2D joints ({what})", t_f, None, None, ""))
-        rows.append((f"step 8 texture ({atlas.size[0]}x{atlas.size[1]} atlas)", t_t, None, None,
+        rows.append((f"fit place..thickness, fit_template with 14 2D joints ({what})", t_f,
+                     None, None, ""))  # fmt: skip
+        rows.append((f"texture ({atlas.size[0]}x{atlas.size[1]} atlas)", t_t, None, None,
                      ""))  # fmt: skip
         total = t_c + t_f + t_t
-        rows.append(("steps 1-8 total, GrabCut and inpainting excluded", total, None, None,
+        rows.append(("fit and texture total, GrabCut and inpainting excluded", total, None, None,
                      "target < 1 s"))  # fmt: skip
-        character = FittedCharacter(
-            result=result, template_rest=np.array(tpl.skeleton.rest_local),
-            material=tpl.materials[0], loops=(loop,), picture=picture, mask=mask,
-            plate=picture, source=str(files["picture"]), original_size=(1024, 1024),
-            texture=atlas, anchor_names=anchor_names(result),
-        )  # fmt: skip
+
+        # re-runs, as an editor makes them: the template prepared once, earlier steps kept
+        body = prepare_body(tpl)
+        run = run_fit(place(tpl, loop.points, (1024, 1024), joints2d=given), body=body)
+        moved = dict(given)
+        name = next(iter(moved))
+        moved[name] = (moved[name][0] + 4.0, moved[name][1])
+
+        def from_place():
+            placed = place(tpl, loop.points, (1024, 1024), joints2d=moved)
+            return rerun(run, "place", placement=placed)
+
+        t_p, _ = best_with_result(from_place, 5)
+        rows.append((f"rerun from place (a joint moved 4 px; {what})", t_p, None, None,
+                     "template prepared once"))  # fmt: skip
+        c = run.correspondence
+        targets = c.targets.copy()
+        targets[0] += 4.0 * camera.meters_per_pixel
+        shifted = Correspondence(c.anchors, c.arcs, targets, c.user)
+        t_d, _ = best_with_result(lambda: rerun(run, "deform", correspondence=shifted), 5)
+        rows.append((f"rerun from deform (a target moved 4 px; {what})", t_d, None, None,
+                     "the skin factorisation reused"))  # fmt: skip
+
+        fitted = FitPicture(rgb=picture, mask=mask, plate=picture, loops=(loop,),
+                            source=str(files["picture"]), original_size=(1024, 1024))  # fmt: skip
+        character = finish_fit(result, tpl, fitted, texture=True, quality=False)
         out = Path(tmp) / "fit.usda"
         assets = {"texture": "t.png", "plate": "p.png", "mask": "m.png"}
         t_w, _ = best_with_result(lambda: write_fit_stage(character, out, assets=assets), 5)

@@ -323,9 +323,10 @@ def capture_motions(bvh_folder, every: int = 10, names=CAPTURES) -> list:
 
 def fit_case(template, mask: np.ndarray, joints2d: dict | None, weights: str, options=None):
     """A :class:`~usdanim.fit.character.FittedCharacter` for an exact mask and 2D joints (working
-    pixels): steps 1-7 without texture, then the weights choice and the quality gate."""
-    from usdanim.app.fit_run import FittedCharacter, finish_fit, fit_contour
+    pixels): the fit without texture, then the steps bind and quality."""
+    from usdanim.app.fit_run import finish_fit, fit_contour
     from usdanim.fit.body.pipeline import fit_template
+    from usdanim.fit.character import FitPicture
 
     loop = fit_contour(mask)
     size = (mask.shape[1], mask.shape[0])
@@ -333,7 +334,6 @@ def fit_case(template, mask: np.ndarray, joints2d: dict | None, weights: str, op
         template, loop.points, size, joints2d=joints2d, options=options, mask=mask
     )
     blank = np.zeros(mask.shape + (3,), np.float32)
-    ch = FittedCharacter(result=result, template_rest=np.array(template.skeleton.rest_local),
-                         material=template.materials[0], loops=(loop,), picture=blank,
-                         mask=mask, plate=blank, source="", original_size=size)  # fmt: skip
-    return finish_fit(ch, template, joints2d, weights=weights)
+    picture = FitPicture(rgb=blank, mask=mask, plate=blank, loops=(loop,), source="",
+                         original_size=size)  # fmt: skip
+    return finish_fit(result, template, picture, texture=False, weights=weights)

@@ -91,7 +91,7 @@ def family_rows(shared_data):
     from fit_family import capture_motions
 
     from usdanim.app.fit_run import builtin
-    from usdanim.fit.quality import fitted_template, mesh_edges, motion_stretch
+    from usdanim.fit.quality import mesh_edges, motion_stretch
 
     tpl = builtin()
     motions = capture_motions(shared_data / "bvh", EVERY)
@@ -99,9 +99,9 @@ def family_rows(shared_data):
     for k in range(56):
         case = family_case(k)
         ch = fit_case(tpl, case.mask, case.joints, "template")
-        fitted = fitted_template(ch, weights=ch.weights)
+        fitted = ch.rig.as_template()
         edges = mesh_edges(fitted.faces)
-        worst = max(float(np.max(motion_stretch(fitted, ch.rest_transforms, m, edges)))
+        worst = max(float(np.max(motion_stretch(fitted, ch.rig.rest_transforms, m, edges)))
                     for m in motions)  # fmt: skip
         rows[case.name] = (ch.quality.iou, ch.quality.joint_residual, worst)
     lines = [f"{n} iou {i:.4f} joints {j:.2g} px worst {w:.3%}" for n, (i, j, w) in rows.items()]

@@ -55,7 +55,7 @@ def test_fit_writes_the_stage_and_its_files(run_cli, picture, small_template, tm
                                 "hero_skeleton.png", "hero_texture.png"]  # fmt: skip
     for name in _files(tmp_path):
         assert f"wrote {tmp_path / name}" in r.out
-    assert "time: " in r.out and "fit (steps 1-7)" in r.out
+    assert "time: " in r.out and "fit (place to thickness)" in r.out
     v = run_cli("validate", out)
     assert v.code == 0, v.out + v.err
     score = iou(seen_through_camera(out), picture["sample"].mask)

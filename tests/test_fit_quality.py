@@ -349,13 +349,13 @@ def test_family_fit_tears_little_under_the_captures(shared_data, k, bar):
     from fit_family import fit_case
 
     from usdanim.app.fit_run import builtin
-    from usdanim.fit.quality import fitted_template, motion_stretch
+    from usdanim.fit.quality import motion_stretch
 
     case = family_case(k)
     ch = fit_case(builtin(), case.mask, case.joints, "template")
-    fitted = fitted_template(ch, weights=ch.weights)
+    fitted = ch.rig.as_template()
     edges = mesh_edges(fitted.faces)
-    worst = [float(motion_stretch(fitted, ch.rest_transforms, m, edges).max())
+    worst = [float(motion_stretch(fitted, ch.rig.rest_transforms, m, edges).max())
              for m in _captures(shared_data)]  # fmt: skip
     print(f"\n{case.name} {case.params}: worst frame " + ", ".join(f"{w:.3%}" for w in worst))
     assert max(worst) <= bar

@@ -73,14 +73,14 @@ def test_rest_equals_bind_equals_the_fit_as_openusd_evaluates_it(case, stage):
     character = case[0]
     query = skeleton_query(stage)
     world = np.array(query.ComputeJointWorldTransforms(UsdGeom.XformCache()), np.float64)
-    np.testing.assert_allclose(world.reshape(-1, 4, 4), character.result.bind_world, atol=1e-9)
+    np.testing.assert_allclose(world.reshape(-1, 4, 4), character.rig.bind_world, atol=1e-9)
     skel = UsdSkel.Skeleton(query.GetPrim())
     bind = np.array(skel.GetBindTransformsAttr().Get()).reshape(-1, 4, 4)
     np.testing.assert_allclose(bind, world.reshape(-1, 4, 4), atol=1e-9)
     rest_world = np.array(query.ComputeJointWorldTransforms(UsdGeom.XformCache(), True))
     np.testing.assert_allclose(rest_world.reshape(-1, 4, 4), bind, atol=1e-9)
     assert list(query.GetPrim().GetAttribute(names.ATTR_ORIGINAL_JOINT_NAMES).Get()) == list(
-        character.template.skeleton.names
+        character.fit.posed.skeleton.names
     )
 
 
@@ -97,10 +97,11 @@ def test_openusd_skins_the_body_to_the_fitted_points(case, stage):
     points = UsdGeom.Mesh(body).GetPointsAttr().Get()
     skinning.ComputeSkinnedPoints(xforms, points, Usd.TimeCode.Default())
     skinned = np.array(points, dtype=np.float64)
-    np.testing.assert_allclose(skinned, character.result.points, atol=1e-5)
-    idx = np.array(skinning.GetJointIndicesPrimvar().Get()).reshape(character.template.n_points, -1)
+    np.testing.assert_allclose(skinned, character.fit.points, atol=1e-5)
+    n_points = character.fit.posed.n_points
+    idx = np.array(skinning.GetJointIndicesPrimvar().Get()).reshape(n_points, -1)
     # the template's weights, helpers' merged onto the joint they sit on (fit.rebind.merge_helpers)
-    want = character.template.joint_indices if character.weights is None else character.weights[0]
+    want = character.rig.joint_indices
     np.testing.assert_array_equal(idx, want)
 
 
@@ -108,7 +109,7 @@ def test_the_camera_sees_the_character_on_its_picture_pixel_for_pixel(case, stag
     from usdanim.fit.coverage import template_mask
 
     character = case[0]
-    cam = character.result.camera
+    cam = character.camera
     usd_cam = UsdGeom.Camera(stage.GetPrimAtPath(f"{names.PICTURE_PATH}/Camera"))
     assert usd_cam.GetProjectionAttr().Get() == UsdGeom.Tokens.orthographic
     assert usd_cam.GetHorizontalApertureAttr().Get() == pytest.approx(
@@ -118,10 +119,10 @@ def test_the_camera_sees_the_character_on_its_picture_pixel_for_pixel(case, stag
         10 * cam.height * cam.meters_per_pixel
     )
     # vertices through OpenUSD's camera land where the fit put them, to 1e-3 px
-    px = project_with_stage_camera(stage, character.result.points)
-    np.testing.assert_allclose(px, cam.world_to_pixel(character.result.points), atol=1e-3)
+    px = project_with_stage_camera(stage, character.fit.points)
+    np.testing.assert_allclose(px, cam.world_to_pixel(character.fit.points), atol=1e-3)
     seen = seen_through_camera(case[1]["stage"])
-    fitted = template_mask(character.result.points, character.template.faces, cam)
+    fitted = template_mask(character.fit.points, character.rig.faces, cam)
     differ = int(np.sum(seen != fitted))
     print(f"rendered through /Picture/Camera vs the fit's own raster: {differ} pixels differ")
     assert differ <= 0.001 * fitted.sum()
@@ -151,22 +152,23 @@ def test_textured_character_shows_the_picture(case, stage):
     from usdanim.color import linear_to_srgb
 
     rgb = linear_to_srgb(np.clip(rgba[..., :3], 0, 1))
-    picture = character.picture
-    inner = cv2.erode(character.mask.astype(np.uint8), np.ones((9, 9), np.uint8)) > 0
+    picture = character.picture.rgb
+    inner = cv2.erode(character.picture.mask.astype(np.uint8), np.ones((9, 9), np.uint8)) > 0
     diff = np.abs(rgb - picture).mean(axis=2)
     print(f"textured render vs picture inside the cut-out: mean {diff[inner].mean():.4f}, "
           f"p95 {np.percentile(diff[inner], 95):.4f}")  # fmt: skip
     assert diff[inner].mean() < 0.02
-    assert np.abs(character.plate - picture).mean(axis=2)[inner].mean() > 0.05  # not the plate
-    outside = cv2.dilate(character.mask.astype(np.uint8), np.ones((9, 9), np.uint8)) == 0
-    assert np.abs(rgb - character.plate).mean(axis=2)[outside].mean() < 0.02  # the plate
+    plate = character.picture.plate
+    assert np.abs(plate - picture).mean(axis=2)[inner].mean() > 0.05  # not the plate
+    outside = cv2.dilate(character.picture.mask.astype(np.uint8), np.ones((9, 9), np.uint8)) == 0
+    assert np.abs(rgb - character.picture.plate).mean(axis=2)[outside].mean() < 0.02  # the plate
 
 
 def test_record_round_trips_through_the_reader(case):
     from usdanim.usd.fit_stage import read_fit_record
 
     character, written, files = case
-    r = character.result
+    r = character.fit
     stored = read_fit_record(written["stage"])
     np.testing.assert_array_equal(stored.template.points, r.posed.points)
     np.testing.assert_array_equal(stored.template.bind_world, r.posed.bind_world)
@@ -177,22 +179,23 @@ def test_record_round_trips_through_the_reader(case):
     np.testing.assert_allclose(stored.targets, r.targets_pixels, atol=1e-3)
     np.testing.assert_array_equal(stored.anchor_vertices, r.silhouette[r.anchors])
     np.testing.assert_allclose(stored.anchor_points, r.anchor_pixels, atol=1e-3)
-    assert stored.anchor_names == character.anchor_names and stored.anchor_source == "auto"
+    assert stored.anchor_names == r.anchor_names and stored.anchor_source == "auto"
     np.testing.assert_array_equal(stored.joint_triangles, r.welded_faces[r.binding.triangles])
     np.testing.assert_allclose(stored.joint_barycentrics, r.binding.barycentric, atol=1e-6)
     measured = np.flatnonzero(r.thickness.measured)
-    assert stored.bone_names == tuple(character.template.skeleton.names[j] for j in measured)
+    assert stored.bone_names == tuple(character.fit.posed.skeleton.names[j] for j in measured)
     np.testing.assert_allclose(stored.bone_before, r.thickness.before[measured], rtol=1e-6)
     np.testing.assert_allclose(stored.bone_ratio * stored.bone_before, stored.bone_after, rtol=1e-5)
     # R: a vertex skinned to one bone only got that bone's ratio
-    single = character.template.joint_weights[:, 0] > 1 - 1e-9
-    bone = character.template.joint_indices[single, 0]
+    single = character.fit.posed.joint_weights[:, 0] > 1 - 1e-9
+    bone = character.fit.posed.joint_indices[single, 0]
     np.testing.assert_allclose(stored.vertex_ratio[single], r.thickness.ratio[bone], rtol=1e-6)
     # the placement maps world to the picture's pixels (z kept)
     h = np.c_[r.joints, np.ones(len(r.joints))] @ stored.placement
     np.testing.assert_allclose(h[:, :2], r.camera.world_to_pixel(r.joints), atol=1e-9)
     assert stored.picture.camera == r.camera
-    np.testing.assert_allclose(stored.picture.loops[0].points, character.loops[0].points, atol=1e-3)
+    loop = character.picture.loops[0].points
+    np.testing.assert_allclose(stored.picture.loops[0].points, loop, atol=1e-3)
     assert stored.source_path == str(files["picture"].resolve())
     assert stored.template_path == str(TEMPLATE.resolve())
     assert stored.mask_path.endswith("character_mask.png")
@@ -246,8 +249,8 @@ def test_template_rest_transforms_are_the_template_pose_with_fitted_bones(case, 
 def test_joints_seen_through_the_camera_match_the_fit(case):
     character = case[0]
     seen = stage_joint_pixels(case[1]["stage"])
-    px = character.result.camera.world_to_pixel(character.result.joints)
-    for j, name in enumerate(character.template.skeleton.names):
+    px = character.camera.world_to_pixel(character.fit.joints)
+    for j, name in enumerate(character.fit.posed.skeleton.names):
         np.testing.assert_allclose(seen[name], px[j], atol=1e-3)
 
 
@@ -260,7 +263,7 @@ def test_invalid_writes_author_nothing(case, tmp_path):
     out = tmp_path / "x.usda"
     with pytest.raises(ValueError, match="assets"):
         write_fit_stage(character, out, assets={"plate": "p.png"})
-    bad = replace(character, anchor_names=("a",))
+    bad = replace(character, fit=replace(character.fit, anchor_names=("a",)))
     with pytest.raises(ValueError, match="anchor name"):
         write_fit_stage(bad, out, assets={"plate": "p.png", "mask": "m.png", "texture": "t.png"})
     assert list(tmp_path.iterdir()) == []

@@ -51,11 +51,10 @@ def test_anchor_names_stay_unique_beside_a_joint_named_like_a_repeat():
 
     import numpy as np
 
-    from usdanim.app.fit_run import anchor_names
+    from usdanim.fit.body.pipeline import anchor_names
 
     skeleton = SimpleNamespace(names=("Hand", "Hand_2", "Head"))
     posed = SimpleNamespace(skeleton=skeleton, joint_indices=np.array([[0], [1], [0], [2], [0]]))
-    result = SimpleNamespace(posed=posed, silhouette=np.arange(5), anchors=np.arange(5))
-    got = anchor_names(result)
+    got = anchor_names(posed, np.arange(5))
     assert got == ("Hand", "Hand_2", "Hand_3", "Head", "Hand_4")
     assert len(set(got)) == len(got)

@@ -63,9 +63,8 @@ def test_binding_weights_are_pelvis_heat_for_the_builtin_and_merged_for_other_te
 
     tpl = builtin_small
     fitted = tpl.points * [0.5, 1.0, 1.0]
-    result = SimpleNamespace(joints=tpl.joint_positions(), points=fitted)
-    character = SimpleNamespace(template=tpl, result=result)
-    idx, w = binding_weights(character, tpl)
+    fit = SimpleNamespace(joints=tpl.joint_positions(), points=fitted, posed=tpl)
+    idx, w = binding_weights(fit, tpl)
     heat = pelvis_heat(tpl)
     height = float(fitted[:, 1].max() - fitted[:, 1].min())
     want = smooth_on_fitted(fitted, tpl.faces, heat, tpl.skeleton.n_joints,
@@ -74,8 +73,9 @@ def test_binding_weights_are_pelvis_heat_for_the_builtin_and_merged_for_other_te
     n = tpl.skeleton.n_joints
     assert np.abs(_dense(idx, w, n) - _dense(*heat, n)).max() > 0.05  # the smoothing acts
     other = replace(tpl, source="artist.usda")
-    got = binding_weights(SimpleNamespace(template=other, result=character.result), other)
-    merged = merge_helpers(SimpleNamespace(template=other, result=character.result))
+    other_fit = SimpleNamespace(joints=fit.joints, points=fitted, posed=other)
+    got = binding_weights(other_fit, other)
+    merged = merge_helpers(other_fit)
     assert merged is not None
     assert np.array_equal(got[0], merged[0]) and np.array_equal(got[1], merged[1])
     assert not np.allclose(

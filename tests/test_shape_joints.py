@@ -118,7 +118,7 @@ def _fit_score(template, picture, mask_path, mask, truth_names):
     from usdanim.fit.coverage import template_mask
 
     ch = fit_picture(picture, template=template, mask=mask_path, texture=False)
-    r = ch.result
+    r = ch.fit
     fitted = template_mask(r.points, template.faces, r.camera)
     iou = float(np.sum(fitted & mask) / np.sum(fitted | mask))
     names = list(template.skeleton.names)

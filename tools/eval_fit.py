@@ -76,12 +76,12 @@ def real_cases():
 
 
 def _row(name, ch, motions, seconds, methods=("lbs",)):
-    from usdanim.fit.quality import fitted_template, mesh_edges, motion_stretch
+    from usdanim.fit.quality import mesh_edges, motion_stretch
 
     q = ch.quality
-    fitted = fitted_template(ch, weights=ch.weights)
+    fitted = ch.rig.as_template()
     edges = mesh_edges(fitted.faces)
-    caps = {how: [float(np.max(motion_stretch(fitted, ch.rest_transforms, m, edges,
+    caps = {how: [float(np.max(motion_stretch(fitted, ch.rig.rest_transforms, m, edges,
                                               method=how))) for m in motions]
             for how in methods}  # fmt: skip
     first = caps[methods[0]]

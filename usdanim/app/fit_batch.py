@@ -307,10 +307,10 @@ def _fit_one(
     if done is None:
         return failed(error, detail)
     character, files = done
-    r = character.result
+    r = character.fit
     summary = (
         f"{r.posed.n_points} vertices, {r.posed.n_joints} joints, {len(r.silhouette)} "
-        f"silhouette vertices, {len(r.anchors)} {character.anchor_source} correspondences"
+        f"silhouette vertices, {len(r.anchors)} {r.anchor_source} correspondences"
     )
     return FitBatchResult(
         item.index,

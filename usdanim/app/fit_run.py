@@ -3,10 +3,11 @@
 :func:`fit_picture` runs the whole fit for a picture file: the cut-out, its
 contour loop and the inpainted plate (:func:`usdanim.app.cutout.prepare_picture`),
 the template (a file, or the built-in one, built once per process), the 2D
-joints (:mod:`usdanim.fit.joints.joints2d`), steps 1-7
-(:func:`usdanim.fit.body.pipeline.fit_template`)
-and the texture (step 8, :func:`usdanim.fit.body.texture.build_texture`).
-:func:`refit` re-runs steps 3-8 from a fitted stage: its stored contour, its
+joints (:mod:`usdanim.fit.joints.joints2d`), the body's fit from ``place`` to
+``thickness`` (:func:`usdanim.fit.body.pipeline.fit_template`), then
+:func:`finish_fit`: ``texture`` (:func:`usdanim.fit.body.texture.build_texture`),
+``bind`` (:mod:`usdanim.fit.rebind`), the rig, and ``quality``.
+:func:`refit` re-runs from ``outline`` on a fitted stage: its stored contour, its
 camera, the template as the fit started from (``usdanim:fit:templatePoints``)
 and its - possibly edited - correspondences (``usdanim:fit:anchors:*``).
 :func:`write_fitted` writes the stage and the files beside it.
@@ -34,27 +35,24 @@ import logging
 import os
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from usdanim.errors import InputError
 from usdanim.fit.body.options import FitOptions
-from usdanim.fit.body.pipeline import FitResult, correspondences_of, fit_template, run_fit
-from usdanim.fit.character import FittedCharacter, bind_local, fitted_rest_transforms
+from usdanim.fit.body.pipeline import BodyFit, correspondences_of, fit_template, run_fit
+from usdanim.fit.character import FitPicture, FittedCharacter
 from usdanim.fit.joints.place import placed_as
+from usdanim.fit.rig import make_rig
 from usdanim.image.contour import ContourLoop, contour_loop, loop_length
-from usdanim.names import unique_name
 from usdanim.template.model import Template
 
 __all__ = [
-    "FittedCharacter",
     "builtin",
     "load_fit_template",
     "read_correspondences",
-    "fitted_rest_transforms",
-    "bind_local",
-    "anchor_names",
     "fit_contour",
     "character_texture",
     "fit_picture",
@@ -132,15 +130,6 @@ def read_correspondences(
     return out, names
 
 
-def anchor_names(result: FitResult) -> tuple[str, ...]:
-    """A name per anchor: the joint its vertex is skinned to most (``_2``... on repeats)."""
-    t = result.posed
-    verts = result.silhouette[result.anchors]
-    joints = t.joint_indices[verts, 0]
-    taken: set[str] = set()
-    return tuple(unique_name(t.skeleton.names[int(j)], taken) for j in joints)
-
-
 def fit_contour(mask: np.ndarray, part: str = "body") -> ContourLoop:
     """The contour loop the fit uses: the outline of ``mask`` (bool, or a soft matte
     in [0, 1]: :func:`usdanim.image.contour.contour_loop`) at about 1-pixel spacing."""
@@ -161,8 +150,9 @@ class _Clock:
         self._t = now
 
 
-def character_texture(result: FitResult, picture: np.ndarray, mask: np.ndarray):
-    """Step 8 for a fit: :func:`usdanim.fit.body.texture.build_texture` with the head panel."""
+def character_texture(result: BodyFit, picture: np.ndarray, mask: np.ndarray):
+    """The step ``texture`` (paper 4.5) for a body's fit:
+    :func:`usdanim.fit.body.texture.build_texture` with the head panel."""
     from usdanim.fit.body.texture import build_texture, head_vertex_mask
 
     t = result.posed
@@ -307,7 +297,7 @@ def fit_picture(
     correspondences
         Optional correspondences JSON (module notes) replacing the automatic ones.
     texture
-        Build the texture (step 8); without it the character keeps its colour.
+        Build the texture (the step ``texture``); without it the character keeps its colour.
     template_source
         The file a :class:`Template` given as ``template`` was loaded from (the
         stage records it, as for a ``template`` file); ignored otherwise.
@@ -359,77 +349,76 @@ def fit_picture(
         mask=np.asarray(prepared.cutout.mask, dtype=bool),
         contour_source=str(image if mask is None else mask),
     )
-    clock.lap("fit (steps 1-7)")
-    atlas = character_texture(result, pic.rgb, prepared.cutout.mask) if texture else None
-    if texture:
-        clock.lap("texture (step 8)")
-    loops = (loop,) + tuple(lp for lp in prepared.loops if lp.part != loop.part)
+    clock.lap("fit (place to thickness)")
     cut = prepared.cutout
-    character = FittedCharacter(
-        result=result,
-        template_rest=np.array(tpl.skeleton.rest_local),
-        material=tpl.materials[0],
-        loops=loops,
-        picture=np.asarray(pic.rgb),
+    picture = FitPicture(
+        rgb=np.asarray(pic.rgb),
         mask=np.asarray(cut.mask, dtype=bool),
         plate=np.asarray(prepared.plate),
+        loops=(loop,) + tuple(lp for lp in prepared.loops if lp.part != loop.part),
         source=str(Path(image).resolve()),
         original_size=pic.original_size,
         working_scale=float(pic.scale),
         kind=cut.kind,
         method=cut.method,
         rect=cut.rect,
-        texture=atlas,
-        anchor_names=tuple(names) if names is not None else anchor_names(result),
-        anchor_source="user" if given is not None else "auto",
-        template_source=tpl_source,
-        timings=tuple(clock.rows),
-        given_joints=joints2d,
     )
-    return finish_fit(character, tpl, joints2d, weights=weights, quality=quality, clock=clock)
+    return finish_fit(result, tpl, picture, texture=texture, weights=weights, quality=quality,
+                      template_source=tpl_source, clock=clock)  # fmt: skip
 
 
-def finish_fit(character: FittedCharacter, template: Template, joints2d=None, *,
-               weights: str = "template", quality: bool = True,
-               clock: _Clock | None = None) -> FittedCharacter:  # fmt: skip
-    """The weights choice and the quality gate for a fitted character.
+def finish_fit(
+    fit: BodyFit,
+    template: Template,
+    picture: FitPicture,
+    *,
+    texture: bool = True,
+    weights: str = "template",
+    quality: bool = True,
+    template_source: str | None = None,
+    clock: _Clock | None = None,
+) -> FittedCharacter:
+    """The steps after the body's fit: ``texture`` (4.5, when asked), ``bind`` (the
+    weights the rig is bound with, :mod:`usdanim.fit.rebind`) and ``quality`` (the
+    figures and the gate, :func:`judge`), and the character they make.
 
-    ``template`` is the unposed template the fit started from, ``joints2d`` the
-    given 2D joints (working pixels) or None.
+    ``template`` is the unposed template the fit started from, ``picture`` the
+    picture side, ``weights`` ``"template"`` or ``"fitted"``.
     """
-    from dataclasses import replace
-
     from usdanim.fit.rebind import WEIGHTS, binding_weights, blend_binding, fitted_weights
 
+    clock = clock or _Clock()
+    atlas = character_texture(fit, picture.rgb, picture.mask) if texture else None
+    if texture:
+        clock.lap("texture")
     if weights not in WEIGHTS:
         raise ValueError(f"weights must be one of {WEIGHTS}, got {weights!r}")
+    drivers: tuple[str, ...] = ()
+    fractions: tuple[float, ...] = ()
     if weights == "fitted":
-        character = replace(character, weights=fitted_weights(character, template),
-                            weights_source="fitted")  # fmt: skip
-        if clock is not None:
-            clock.lap("weights on the fitted shape")
+        bound = fitted_weights(fit, template)
+        clock.lap("weights on the fitted shape")
     else:  # the template's, with the helpers' weight on the joint they sit on
-        character = replace(character, weights=binding_weights(character, template))
-        character = blend_binding(character, template)
+        bound, drivers, fractions = blend_binding(fit, template, binding_weights(fit, template))
+    rig = make_rig(fit.posed, fit.points, fit.bind_world, weights=bound,
+                   blend_drivers=drivers, blend_fractions=fractions)  # fmt: skip
+    character = FittedCharacter(rig, fit, picture, texture=atlas, weights_source=weights,
+                                template_source=template_source)  # fmt: skip
     if quality:
-        character = judge(character, joints2d)
-        if clock is not None:
-            clock.lap("quality")
-    if clock is not None:
-        character = replace(character, timings=tuple(clock.rows))
-    return character
+        character = judge(character)
+        clock.lap("quality")
+    return replace(character, timings=tuple(clock.rows))
 
 
-def judge(character: FittedCharacter, joints2d=None) -> FittedCharacter:
+def judge(character: FittedCharacter) -> FittedCharacter:
     """``character`` with its measured quality and the gate's verdict (``refusal``, None
-    when it passes; :mod:`usdanim.fit.quality`). ``joints2d``: the given 2D joints
-    (working pixels) or None."""
-    from dataclasses import replace
-
+    when it passes; :mod:`usdanim.fit.quality`), against the joints its fit was given."""
     from usdanim.fit.quality import count_legs, gate, measure_quality
 
-    q = measure_quality(character, character.mask, joints2d)
-    return replace(character, quality=q, refusal=gate(q, n_legs=count_legs(character.mask)))
+    mask = character.picture.mask
+    given = character.fit.given_joints or None
+    q = measure_quality(character.rig, character.fit.posed.points, character.camera, mask, given)
+    return replace(character, quality=q, refusal=gate(q, n_legs=count_legs(mask)))
 
 
 def refit(
@@ -440,7 +429,7 @@ def refit(
     texture: bool = True,
     quality: bool = True,
 ) -> FittedCharacter:
-    """Re-run steps 3-8 from a fitted stage (``usdanim fit --from``).
+    """Re-run the fit from ``outline`` on a fitted stage (``usdanim fit --from``).
 
     Reuses the stage's contour loop, camera, the template as the fit started
     from and its correspondences (``usdanim:fit:anchors:vertices`` and
@@ -504,41 +493,25 @@ def refit(
     assert original_size is not None  # PictureRecord.__post_init__ fills it in
     placement = placed_as(stored.template, loop.points, cam, given=stored.given_joints,
                           contour_source=where)  # fmt: skip
-    result = run_fit(
-        placement,
-        options=options,
-        correspondences=correspondences_of(given, labels, c_path),
-        mask=np.asarray(mask, dtype=bool),
-    ).result()
-    clock.lap("fit (steps 3-7)")
-    atlas = character_texture(result, pic.rgb, mask) if texture else None
-    if texture:
-        clock.lap("texture (step 8)")
-    character = FittedCharacter(
-        result=result,
-        template_rest=stored.template_rest,
-        material=stored.material,
-        loops=rec.loops,
-        picture=np.asarray(pic.rgb),
+    user = correspondences_of(given, names, c_path, labels=labels, source=source)
+    result = run_fit(placement, options=options, correspondences=user,
+                     mask=np.asarray(mask, dtype=bool)).result()  # fmt: skip
+    clock.lap("fit (outline to thickness)")
+    picture = FitPicture(
+        rgb=np.asarray(pic.rgb),
         mask=mask,
         plate=np.asarray(plate.rgb),
+        loops=rec.loops,
         source=source_path,
         original_size=original_size,
         working_scale=rec.working_scale,
         kind=rec.kind,
         method=rec.method,
         rect=rec.rect,
-        texture=atlas,
-        anchor_names=tuple(names),
-        anchor_source=source,
-        template_source=stored.template_path,
-        timings=tuple(clock.rows),
-        given_joints=stored.given_joints or None,
     )
-    start = _start_template(stored, where)
-    return finish_fit(character, start, stored.given_joints or None,
+    return finish_fit(result, _start_template(stored, where), picture, texture=texture,
                       weights=stored.weights_source, quality=quality,
-                      clock=clock)  # fmt: skip
+                      template_source=stored.template_path, clock=clock)  # fmt: skip
 
 
 def _start_template(stored, where: str) -> Template:
@@ -599,12 +572,12 @@ def write_fitted(
     files["skeleton"] = folder / f"{out.stem}_skeleton.png"
     if usdz and suffix != ".usdz":
         files["usdz"] = folder / f"{out.stem}.usdz"
-    protected = [*inputs, character.source]
+    protected = [*inputs, character.picture.source]
     if character.template_source:
         protected.append(character.template_source)
     for path in files.values():
         check_not_input(path, protected)
-    images = {"plate": character.plate, "mask": character.mask}
+    images = {"plate": character.picture.plate, "mask": character.picture.mask}
     if character.texture is not None:
         images["texture"] = character.texture.image
     images["overlay"] = fit_overlay(character)

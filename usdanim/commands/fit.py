@@ -247,11 +247,11 @@ def run(args: argparse.Namespace) -> int:
 
         make_arkit_packages(files.values())
     if not args.quiet:
-        r = character.result
+        r = character.fit
         print(
             f"wrote {files['stage']}: {r.posed.n_points} vertices, {r.posed.n_joints} joints, "
             f"{len(r.silhouette)} silhouette vertices, {len(r.anchors)} "
-            f"{character.anchor_source} correspondences"
+            f"{r.anchor_source} correspondences"
         )
         for key, path in files.items():
             if key != "stage":

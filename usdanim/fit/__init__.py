@@ -15,7 +15,7 @@ Numerical core on plain numpy arrays. What both shapes share is at the top
 - :mod:`~usdanim.fit.body.skeleton_fit` - step 6 (4.3), joints by barycentric coordinates;
 - :mod:`~usdanim.fit.body.thickness` - step 7 (4.4), depth scaled by D'/D;
 - :mod:`~usdanim.fit.polyline` - closed 2D polylines (arc length, foot points);
-- :mod:`~usdanim.fit.body.pipeline` - steps 1-7 on a Template and a contour (``fit_template``).
+- :mod:`~usdanim.fit.body.pipeline` - the steps in order, re-runs from any step (``fit_template``).
 
 Frames: world metres, y up, the picture camera orthographic looking down -z;
 2D quantities are the projection ``(x, y)``.

@@ -55,10 +55,10 @@ def fit_overlay(character: FittedCharacter) -> np.ndarray:
     """
     import cv2
 
-    r = character.result
-    out = _base(character.picture)
+    r = character.fit
+    out = _base(character.picture.rgb)
     th = _thickness(out.shape)
-    contour = _fixed(character.loops[0].points).reshape(-1, 1, 2)
+    contour = _fixed(character.picture.loops[0].points).reshape(-1, 1, 2)
     cv2.polylines(out, [contour], True, YELLOW, th, cv2.LINE_AA, shift=_SHIFT)
     sil_px = r.camera.world_to_pixel(r.posed.points[r.silhouette])
     cv2.polylines(
@@ -112,15 +112,16 @@ def skeleton_overlay(character: FittedCharacter) -> np.ndarray:
 
     from usdanim.fit.coverage import template_mask
 
-    r = character.result
+    r = character.fit
     cam, t = r.camera, r.posed
     parents = t.skeleton.parents
-    th = _thickness(character.picture.shape)
-    before = _base(character.picture, 0.7)
+    rgb = character.picture.rgb
+    th = _thickness(rgb.shape)
+    before = _base(rgb, 0.7)
     covered = template_mask(t.points, t.faces, cam)
     before[covered] = (0.5 * before[covered] + 0.5 * np.array([150, 150, 150])).astype(np.uint8)
     draw_skeleton(before, cam.world_to_pixel(t.joint_positions()), parents, _CYAN, th)
-    after = _base(character.picture, 0.2)
+    after = _base(rgb, 0.2)
     fitted = template_mask(r.points, t.faces, cam).astype(np.uint8)
     outline, _ = cv2.findContours(fitted, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     cv2.drawContours(after, outline, -1, BLUE, th, cv2.LINE_AA)

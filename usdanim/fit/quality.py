@@ -36,7 +36,7 @@ import numpy as np
 
 if TYPE_CHECKING:
     from usdanim.camera import PictureCamera
-    from usdanim.fit.character import FittedCharacter
+    from usdanim.fit.rig import CharacterRig
     from usdanim.skeleton import Motion
     from usdanim.template.model import Template
 
@@ -47,7 +47,6 @@ __all__ = [
     "fit_distortion",
     "mesh_iou",
     "joint_residual",
-    "fitted_template",
     "motion_stretch",
     "walk_stretch",
     "count_legs",
@@ -141,28 +140,13 @@ def joint_residual(joints: np.ndarray, names: Sequence[str], camera: PictureCame
     return float(np.max(np.linalg.norm(px[idx] - want, axis=1)))
 
 
-def fitted_template(
-    character: FittedCharacter, *, weights: tuple[np.ndarray, np.ndarray] | None = None
-) -> Template:
-    """The fitted character as a :class:`~usdanim.template.Template` (bind = picture pose).
-
-    ``weights`` ``(joint_indices, joint_weights)`` replace the posed template's.
-    """
-    from dataclasses import replace
-
-    r = character.result
-    t = character.template
-    idx, wts = weights if weights is not None else (t.joint_indices, t.joint_weights)
-    return replace(t, points=r.points, bind_world=character.bind_world, skeleton=character.skeleton,
-                   joint_indices=idx, joint_weights=wts, bone_tails=None)  # fmt: skip
-
-
 def motion_stretch(fitted: Template, rest_transforms: np.ndarray, source: Motion,
                    edges: np.ndarray | None = None, *, every: int = 1,
                    method: str = "lbs") -> np.ndarray:  # fmt: skip
     """(T,) share of torn edges per frame of ``source`` (a Motion) retargeted onto ``fitted``.
 
-    ``fitted`` is :func:`fitted_template`'s result, ``rest_transforms`` the fitted
+    ``fitted`` is the fitted rig as a template
+    (:meth:`usdanim.fit.rig.CharacterRig.as_template`), ``rest_transforms`` the fitted
     character's template-rest local transforms (what ``usdanim animate`` retargets
     from). Frames are skinned with :mod:`usdanim.skinning` as UsdSkel does, by
     ``method`` (``"lbs"`` or ``"dq"``, :data:`usdanim.skinning.SKINNING_METHODS`).
@@ -195,21 +179,24 @@ def walk_stretch(
 
 
 def measure_quality(
-    character: FittedCharacter,
+    rig: CharacterRig,
+    before: np.ndarray,
+    camera: PictureCamera,
     mask: np.ndarray,
     joints2d: Mapping[str, Sequence[float]] | None = None,
 ) -> FitQuality:
-    """The :class:`FitQuality` of a :class:`~usdanim.fit.character.FittedCharacter`."""
-    r = character.result
-    t = character.template
-    faces = np.asarray(t.faces)
+    """The :class:`FitQuality` of a fitted rig (:class:`~usdanim.fit.rig.CharacterRig`):
+    ``before`` (V, 3) its mesh before the fit (the template as posed), ``camera`` the
+    picture camera, ``mask`` the (H, W) bool cut-out, ``joints2d`` the given 2D joints
+    (working pixels) or None."""
+    faces = np.asarray(rig.faces)
     edges = mesh_edges(faces)
-    fitted = fitted_template(character, weights=character.weights)
+    joints = np.asarray(rig.bind_world)[:, 3, :3]
     return FitQuality(
-        iou=mesh_iou(r.points, faces, r.camera, mask),
-        joint_residual=joint_residual(r.joints, t.skeleton.names, r.camera, joints2d),
-        distortion=fit_distortion(t.points, r.points, faces),
-        stretch=walk_stretch(fitted, character.rest_transforms, edges),
+        iou=mesh_iou(rig.points, faces, camera, mask),
+        joint_residual=joint_residual(joints, rig.skeleton.names, camera, joints2d),
+        distortion=fit_distortion(before, rig.points, faces),
+        stretch=walk_stretch(rig.as_template(), rig.rest_transforms, edges),
     )
 
 

@@ -133,11 +133,11 @@ def fitted_tails(template, posed_world: np.ndarray, fitted_world: np.ndarray) ->
     return out
 
 
-def fitted_weights(character, template=None, *,
+def fitted_weights(fit, template=None, *,
                    pelvis_to_root: bool = True) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """Bone-heat ``(joint_indices, joint_weights)`` (V, 4) on the fitted mesh and skeleton.
 
-    ``character`` is a :class:`~usdanim.fit.character.FittedCharacter`; ``template`` the
+    ``fit`` is a :class:`~usdanim.fit.body.pipeline.BodyFit`; ``template`` the
     unposed template it was fitted from (for the bone tails; None: no tails, the
     leaves continue their parent bone). With ``pelvis_to_root`` the bones of
     zero-length helpers belong to the joint they sit on (:func:`helper_owner`).
@@ -147,8 +147,8 @@ def fitted_weights(character, template=None, *,
     from usdanim.template.model import bones
     from usdanim.template.weights import heat_weights
 
-    r = character.result
-    t = character.template
+    r = fit
+    t = fit.posed
     tails = None
     if template is not None:
         tails = fitted_tails(template, t.bind_world, r.bind_world)
@@ -179,7 +179,7 @@ def helper_owner(joints: np.ndarray, parents: np.ndarray) -> np.ndarray:
     return out
 
 
-def merge_helpers(character) -> tuple[np.ndarray, np.ndarray] | None:
+def merge_helpers(fit) -> tuple[np.ndarray, np.ndarray] | None:
     """The template's weights with each zero-length helper's weight moved to the joint it
     sits on (:func:`helper_owner`), or None when the template has no weighted helper.
 
@@ -193,8 +193,8 @@ def merge_helpers(character) -> tuple[np.ndarray, np.ndarray] | None:
     """
     from usdanim.template.weights import limit_influences
 
-    r = character.result
-    t = character.template
+    r = fit
+    t = fit.posed
     idx = np.asarray(t.joint_indices, dtype=np.int64)
     w = np.asarray(t.joint_weights, dtype=np.float64)
     owner = helper_owner(r.joints, t.skeleton.parents)
@@ -246,9 +246,9 @@ def pelvis_heat(template, *, heat: float | None = None,
     return out
 
 
-def binding_weights(character, template) -> tuple[np.ndarray, np.ndarray] | None:
-    """The weights a character fitted with the template's weights is bound with, or None
-    for the posed template's own.
+def binding_weights(fit, template) -> tuple[np.ndarray, np.ndarray] | None:
+    """The weights a fit (a :class:`~usdanim.fit.body.pipeline.BodyFit`) made with the
+    template's weights is bound with, or None for the posed template's own.
 
     ``template`` is the unposed template the fit started from. For the built-in template
     (bone heat, ``template.source == "builtin"``): :func:`output_binding`, the heat with
@@ -260,44 +260,45 @@ def binding_weights(character, template) -> tuple[np.ndarray, np.ndarray] | None
     weights with the helpers merged (:func:`merge_helpers`). Measured on the family with
     ``tools/eval_fit.py`` (BENCHMARKS.md, "Stretch: skinning and weights").
     """
-    if _builtin(character, template):
-        return output_binding(template, character.result.points)
-    return merge_helpers(character)
+    if _builtin(fit, template):
+        return output_binding(template, fit.points)
+    return merge_helpers(fit)
 
 
-def _builtin(character, template) -> bool:
-    """Whether ``character`` was fitted from the built-in template ``template`` (bone heat,
+def _builtin(fit, template) -> bool:
+    """Whether ``fit`` was made from the built-in template ``template`` (bone heat,
     ``template.source == "builtin"``, the same points): what gets the output binding and
     its blend joints."""
-    n = len(np.asarray(character.template.points))
+    n = len(np.asarray(fit.posed.points))
     return getattr(template, "source", None) == "builtin" and len(np.asarray(template.points)) == n
 
 
-def blend_binding(character, template):
-    """``character`` (a :class:`~usdanim.fit.character.FittedCharacter` bound by
-    :func:`binding_weights`) with blend joints for the built-in template's shoulders,
-    elbows, hips and knees (:data:`BLEND_DRIVERS` at :data:`BLEND_FRACTIONS`) and its
-    weights spread over them (:func:`blend_weights`, length :data:`BLEND_SMOOTH` times the
-    mesh height); ``character`` itself for any other template (the same test as
+def blend_binding(fit, template, weights):
+    """Blend joints for the built-in template's shoulders, elbows, hips and knees
+    (:data:`BLEND_DRIVERS` at :data:`BLEND_FRACTIONS`) of a fit (a
+    :class:`~usdanim.fit.body.pipeline.BodyFit`) bound with ``weights`` by
+    :func:`binding_weights`, and those weights spread over them (:func:`blend_weights`,
+    length :data:`BLEND_SMOOTH` times the mesh height): ``(weights, drivers, fractions)``;
+    ``(weights, (), ())`` for any other template (the same test as
     :func:`binding_weights`') or when a driver is missing."""
-    from dataclasses import replace
+    from usdanim.fit.rig import make_rig
 
     drivers, fractions, length = tuple(BLEND_DRIVERS), tuple(BLEND_FRACTIONS), BLEND_SMOOTH
-    names = set(character.template.skeleton.names)
+    names = set(fit.posed.skeleton.names)
     if (
-        not _builtin(character, template)
-        or character.weights is None
+        not _builtin(fit, template)
+        or weights is None
         or not drivers
         or not fractions
         or not set(drivers) <= names
     ):
-        return character
-    out = replace(character, blend_drivers=drivers, blend_fractions=fractions)
-    p = np.asarray(character.result.points, dtype=np.float64)
+        return weights, (), ()
+    skeleton = make_rig(fit.posed, fit.points, fit.bind_world, weights=weights,
+                        blend_drivers=drivers, blend_fractions=fractions).skeleton  # fmt: skip
+    p = np.asarray(fit.points, dtype=np.float64)
     height = float(np.ptp(p[:, 1])) if len(p) else 0.0
-    weights = blend_weights(p, character.template.faces, character.weights, out.skeleton,
-                            length * height)  # fmt: skip
-    return replace(out, weights=weights)
+    out = blend_weights(p, fit.posed.faces, weights, skeleton, length * height)
+    return out, drivers, fractions
 
 
 def smooth_on_fitted(points: np.ndarray, faces: np.ndarray, weights: tuple[np.ndarray, np.ndarray],

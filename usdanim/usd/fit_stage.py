@@ -9,7 +9,7 @@ Layout (docs/DESIGN.md, "USD layout")::
                             restTransforms = the same pose (local)
       Body                  Mesh + SkelBindingAPI: the fitted points, the template's
                             jointIndices/jointWeights, geomBindTransform identity,
-                            primvars:st (face-varying, step 8) when textured
+                            primvars:st (face-varying, the texture step) when textured
       Looks/<material>      UsdPreviewSurface (+ UsdUVTexture of the texture file)
       Picture               Xform (names.PICTURE_PATH)
         Camera              the picture camera (orthographic, aperture = the picture)
@@ -85,7 +85,10 @@ from usdanim.usd.skel import (
 )
 
 if TYPE_CHECKING:
+    from usdanim.fit.body.pipeline import BodyFit
+    from usdanim.fit.body.texture import TextureAtlas
     from usdanim.fit.character import FittedCharacter
+    from usdanim.fit.rig import CharacterRig
 
 __all__ = ["StoredFit", "placement_matrix", "write_fit_stage", "read_fit_record"]
 
@@ -117,18 +120,21 @@ def _set(prim: Usd.Prim, name: str, type_name, value) -> None:
 
 
 def _check(character: FittedCharacter) -> None:
-    r = character.result
-    t = character.template
-    n_v, n_j = t.n_points, t.n_joints
-    if r.points.shape != (n_v, 3) or not np.all(np.isfinite(r.points)):
-        raise ValueError("the fitted points must be finite and one per template point")
-    if r.bind_world.shape != (n_j, 4, 4) or character.template_rest.shape != (n_j, 4, 4):
+    rig, r = character.rig, character.fit
+    n_v, n_j = len(rig.points), rig.skeleton.n_joints
+    if rig.points.shape != (n_v, 3) or not np.all(np.isfinite(rig.points)):
+        raise ValueError("the fitted points must be finite")
+    if rig.bind_world.shape != (n_j, 4, 4) or rig.rest_transforms.shape != (n_j, 4, 4):
         raise ValueError("bind and rest transforms must be (J, 4, 4)")
-    if len(r.anchors) != len(character.anchor_names):
+    if len(rig.joint_indices) != n_v or rig.joint_indices.shape != rig.joint_weights.shape:
+        raise ValueError("one row of joint indices and weights per point")
+    if r.posed.n_points != n_v or r.posed.n_joints != rig.n_core_joints:
+        raise ValueError("the fit record's template must have the rig's points and joints")
+    if len(r.anchors) != len(r.anchor_names):
         raise ValueError("one anchor name per anchor")
-    if character.anchor_source not in ("auto", "user"):
+    if r.anchor_source not in ("auto", "user"):
         raise ValueError("anchor_source must be 'auto' or 'user'")
-    if not character.loops:
+    if not character.picture.loops:
         raise ValueError("no contour loop")
 
 
@@ -145,40 +151,39 @@ def _guide_curve(stage, path: str, world: np.ndarray, width: float, colour) -> N
     curves.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(*colour)]))
 
 
-def _author_character(
-    stage, character: FittedCharacter, assets
+def _author_rig(
+    stage, rig: CharacterRig, atlas: TextureAtlas | None, assets
 ) -> tuple[UsdSkel.Skeleton, UsdGeom.Mesh]:
+    """The rig under the SkelRoot: Skeleton, Body (textured by ``atlas``) and Looks."""
     from usdanim.usd.template_io import define_character_mesh, define_material
 
-    t, r = character.template, character.result
     root = define_skel_root(stage, names.CHARACTER_PATH)
     stage.SetDefaultPrim(root.GetPrim())
     skel = define_skeleton(
         stage,
         f"{names.CHARACTER_PATH}/{names.SKELETON_NAME}",
-        character.skeleton,
-        bind_world=character.bind_world,
+        rig.skeleton,
+        bind_world=rig.bind_world,
     )
-    atlas = character.texture
     mesh = define_character_mesh(
         stage,
         f"{names.CHARACTER_PATH}/{names.BODY_NAME}",
-        r.points,
-        t.faces,
-        t.joint_indices if character.weights is None else character.weights[0],
-        t.joint_weights if character.weights is None else character.weights[1],
+        rig.points,
+        rig.faces,
+        rig.joint_indices,
+        rig.joint_weights,
         skel,
         uv=None if atlas is None else atlas.uv,
         uv_indices=None if atlas is None else atlas.uv_indices,
-        display_color=None if atlas is not None else character.material.diffuse_color,
+        display_color=None if atlas is not None else rig.material.diffuse_color,
     )
     looks = f"{names.CHARACTER_PATH}/{names.LOOKS_NAME}"
     UsdGeom.Scope.Define(stage, Sdf.Path(looks))
-    name = names.sanitize_name(character.material.name or "Material")
+    name = names.sanitize_name(rig.material.name or "Material")
     mat = define_material(
         stage,
         f"{looks}/{name}",
-        character.material,
+        rig.material,
         texture_asset=None if atlas is None else assets["texture"],
     )
     UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(mat)
@@ -188,9 +193,9 @@ def _author_character(
 def _write_record(
     stage, character: FittedCharacter, skel, mesh, template_asset: str | None
 ) -> Usd.Prim:
-    r, t = character.result, character.template
-    cam = r.camera
-    mpu = float(UsdGeom.GetStageMetersPerUnit(stage))
+    """The fitting record on ``names.FIT_PATH``: what every shape has (the placement,
+    the given joints, the weights' source, the quality), then the shape's own."""
+    cam = character.camera
     prim = stage.GetPrimAtPath(names.FIT_PATH)
     prim.AddAppliedSchema(names.FIT_API)
     v = Sdf.ValueTypeNames
@@ -199,12 +204,35 @@ def _write_record(
     prim.CreateRelationship(names.REL_FIT_SKELETON, custom=False).SetTargets([skel.GetPath()])
     prim.CreateRelationship(names.REL_FIT_MESH, custom=False).SetTargets([mesh.GetPath()])
     _set(prim, names.ATTR_FIT_PLACEMENT, v.Matrix4d, Gf.Matrix4d(placement_matrix(cam).tolist()))
-    _set(
-        prim,
-        names.ATTR_FIT_TEMPLATE_REST,
-        v.Matrix4dArray,
-        matrices_to_vt(character.core_rest_transforms),
-    )
+    _write_body_record(stage, prim, character.fit, character.rig, character.picture.loops[0].part)
+    _set(prim, names.ATTR_WEIGHTS_SOURCE, v.Token, character.weights_source)
+    given = character.fit.given_joints
+    if given:
+        _set(prim, names.ATTR_GIVEN_JOINT_NAMES, v.TokenArray, Vt.TokenArray(list(given)))
+        pts = np.array([given[n] for n in given], dtype=np.float32).reshape(-1, 2)
+        _set(prim, names.ATTR_GIVEN_JOINT_POINTS, v.Float2Array, Vt.Vec2fArray.FromNumpy(pts))
+    quality = character.quality
+    if quality is not None:
+        for name, value in (
+            (names.ATTR_QUALITY_IOU, quality.iou),
+            (names.ATTR_QUALITY_JOINT_RESIDUAL, quality.joint_residual),
+            (names.ATTR_QUALITY_DISTORTION, quality.distortion),
+            (names.ATTR_QUALITY_STRETCH, quality.stretch),
+        ):
+            _set(prim, name, v.Float, float(value))
+        _set(prim, names.ATTR_QUALITY_FORCED, v.String, character.refusal or "")
+    _write_body_guides(stage, prim, character.fit, character.picture.loops[0].part)
+    return prim
+
+
+def _write_body_record(stage, prim: Usd.Prim, r: BodyFit, rig: CharacterRig, part: str) -> None:
+    """The inflated body's record (paper 4.1-4.4): the template as the fit started, the
+    silhouette loop, the correspondences, the joints' triangles, the thickness ratios,
+    and the template's own weights when the rig is bound with others (for ``--from``)."""
+    t = r.posed
+    mpu = float(UsdGeom.GetStageMetersPerUnit(stage))
+    v = Sdf.ValueTypeNames
+    _set(prim, names.ATTR_FIT_TEMPLATE_REST, v.Matrix4dArray, matrices_to_vt(r.rest_transforms))
     _set(
         prim,
         names.ATTR_FIT_TEMPLATE_POINTS,
@@ -212,7 +240,6 @@ def _write_record(
         Vt.Vec3dArray.FromNumpy(np.ascontiguousarray(t.points, dtype=np.float64)),
     )
     _set(prim, names.ATTR_FIT_TEMPLATE_BIND, v.Matrix4dArray, matrices_to_vt(t.bind_world))
-    part = character.loops[0].part
     loop = np.asarray(r.silhouette, dtype=np.int32)
     _set(prim, names.ATTR_SILHOUETTE_INDICES, v.IntArray, Vt.IntArray.FromNumpy(loop))
     _set(prim, names.ATTR_SILHOUETTE_COUNTS, v.IntArray, Vt.IntArray([len(loop)]))
@@ -231,8 +258,8 @@ def _write_record(
         v.Float2Array,
         Vt.Vec2fArray.FromNumpy(r.anchor_pixels.astype(np.float32)),
     )
-    _set(prim, names.ATTR_ANCHOR_NAMES, v.TokenArray, Vt.TokenArray(list(character.anchor_names)))
-    _set(prim, names.ATTR_ANCHOR_SOURCE, v.Token, character.anchor_source)
+    _set(prim, names.ATTR_ANCHOR_NAMES, v.TokenArray, Vt.TokenArray(list(r.anchor_names)))
+    _set(prim, names.ATTR_ANCHOR_SOURCE, v.Token, r.anchor_source)
     tri = r.welded_faces[r.binding.triangles].astype(np.int32)
     _set(prim, names.ATTR_JOINT_TRIANGLES, v.Int3Array, Vt.Vec3iArray.FromNumpy(tri))
     _set(
@@ -264,35 +291,29 @@ def _write_record(
         prim,
         names.ATTR_VERTEX_THICKNESS_RATIO,
         v.FloatArray,
-        Vt.FloatArray.FromNumpy(character.vertex_ratio.astype(np.float32)),
+        Vt.FloatArray.FromNumpy(r.vertex_ratio.astype(np.float32)),
     )
-
-    _set(prim, names.ATTR_WEIGHTS_SOURCE, v.Token, character.weights_source)
-    if character.given_joints:
-        given = character.given_joints
-        _set(prim, names.ATTR_GIVEN_JOINT_NAMES, v.TokenArray, Vt.TokenArray(list(given)))
-        pts = np.array([given[n] for n in given], dtype=np.float32).reshape(-1, 2)
-        _set(prim, names.ATTR_GIVEN_JOINT_POINTS, v.Float2Array, Vt.Vec2fArray.FromNumpy(pts))
-    if character.weights is not None:  # the template's own, for --from
-        k = np.asarray(t.joint_indices).shape[1]
-        ti = np.zeros((len(t.points), max(k, character.weights[0].shape[1])), np.int32)
+    own = np.asarray(t.joint_indices), np.asarray(t.joint_weights)
+    bound = rig.joint_indices, rig.joint_weights
+    same = (a.shape == b.shape and np.array_equal(a, b) for a, b in zip(own, bound, strict=True))
+    if not all(same):
+        # the rig is bound with other weights than the template's: keep these for --from
+        k = own[0].shape[1]
+        ti = np.zeros((len(t.points), max(k, bound[0].shape[1])), np.int32)
         tw = np.zeros(ti.shape, np.float32)
         ti[:, :k], tw[:, :k] = t.joint_indices, t.joint_weights
         _set(prim, names.ATTR_FIT_TEMPLATE_JOINT_INDICES, v.IntArray,
              Vt.IntArray.FromNumpy(ti.ravel()))  # fmt: skip
         _set(prim, names.ATTR_FIT_TEMPLATE_JOINT_WEIGHTS, v.FloatArray,
              Vt.FloatArray.FromNumpy(tw.ravel()))  # fmt: skip
-    quality = character.quality
-    if quality is not None:
-        for name, value in (
-            (names.ATTR_QUALITY_IOU, quality.iou),
-            (names.ATTR_QUALITY_JOINT_RESIDUAL, quality.joint_residual),
-            (names.ATTR_QUALITY_DISTORTION, quality.distortion),
-            (names.ATTR_QUALITY_STRETCH, quality.stretch),
-        ):
-            _set(prim, name, v.Float, float(value))
-        _set(prim, names.ATTR_QUALITY_FORCED, v.String, character.refusal or "")
 
+
+def _write_body_guides(stage, prim: Usd.Prim, r: BodyFit, part: str) -> None:
+    """Guide prims of the body's record: the silhouette loop before the fit (blue) and
+    the correspondences on the contour (red)."""
+    t, cam = r.posed, r.camera
+    mpu = float(UsdGeom.GetStageMetersPerUnit(stage))
+    loop = np.asarray(r.silhouette, dtype=np.int32)
     width = 2.0 * cam.meters_per_pixel / mpu
     group = UsdGeom.Scope.Define(stage, prim.GetPath().AppendChild(names.SILHOUETTES_NAME))
     sil = cam.pixel_to_world(cam.world_to_pixel(t.points[loop]), z=cam.plane_z) / mpu
@@ -308,7 +329,6 @@ def _write_record(
     set_computed_extent(pts)
     pts.CreatePurposeAttr(UsdGeom.Tokens.guide)
     pts.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(*_RED)]))
-    return prim
 
 
 def write_fit_stage(
@@ -332,23 +352,24 @@ def write_fit_stage(
     folder = Path(path).parent
     packaged = suffix == ".usdz"
     stage = new_stage(up_axis="Y", meters_per_unit=1.0)
-    skel, mesh = _author_character(stage, character, assets)
+    skel, mesh = _author_rig(stage, character.rig, character.texture, assets)
     UsdGeom.Xform.Define(stage, Sdf.Path(names.PICTURE_PATH))
-    cam = character.result.camera
+    cam = character.camera
     define_picture_camera(stage, cam)
     define_plate(stage, cam, assets["plate"])
-    width, height = character.original_size
+    pic = character.picture
+    width, height = pic.original_size
     record = PictureRecord(
         camera=cam,
-        loops=character.loops,
-        source=None if packaged else _relative(character.source, folder),
+        loops=pic.loops,
+        source=None if packaged else _relative(pic.source, folder),
         mask=assets["mask"],
         plate=assets["plate"],
         original_size=(width, height),
-        working_scale=character.working_scale,
-        kind=character.kind,
-        method=character.method,
-        rect=character.rect,
+        working_scale=pic.working_scale,
+        kind=pic.kind,
+        method=pic.method,
+        rect=pic.rect,
     )
     write_picture_record(stage, record)
     template_asset = None

@@ -61,14 +61,25 @@ from usdanim.fit.body.steps import (
     outline,
     prepare_body,
 )
-from usdanim.fit.body.thickness import Thickness
+from usdanim.fit.body.thickness import Thickness, vertex_ratios
 from usdanim.fit.joints.place import Placement, place
 from usdanim.fit.polyline import points_at
+from usdanim.fit.rig import fitted_rest_transforms
+from usdanim.names import unique_name
 
 if TYPE_CHECKING:
     from usdanim.template.model import Template
 
-__all__ = ["STEPS", "FitResult", "FitRun", "run_fit", "rerun", "fit_template"]
+__all__ = [
+    "STEPS",
+    "BodyFit",
+    "FitRun",
+    "run_fit",
+    "rerun",
+    "fit_template",
+    "anchor_names",
+    "correspondences_of",
+]
 
 log = logging.getLogger(__name__)
 
@@ -77,8 +88,8 @@ STEPS = ("place", "outline", "correspond", "deform", "skeleton", "thickness")
 
 
 @dataclass(frozen=True, eq=False)
-class FitResult:
-    """Everything the fit produced (world metres unless said otherwise).
+class BodyFit:
+    """The inflated body's fit as its record keeps it (world metres unless said otherwise).
 
     Attributes
     ----------
@@ -108,6 +119,11 @@ class FitResult:
         Per-bone D, D' and the ratios.
     welded_faces : (F', 3) int64
         The welded mesh's triangles, in original vertex indices (representatives).
+    anchor_names, anchor_source
+        A name per anchor (a user's, else the joint its vertex is skinned to most,
+        ``_2``... on repeats) and ``"auto"`` or ``"user"``.
+    given_joints
+        The given 2D joints the fit obeyed, ``{name: (x, y) picture pixels}``.
     """
 
     camera: PictureCamera
@@ -122,6 +138,23 @@ class FitResult:
     binding: JointBinding
     thickness: Thickness
     welded_faces: np.ndarray
+    anchor_names: tuple[str, ...] = ()
+    anchor_source: str = "auto"
+    given_joints: Mapping[str, tuple[float, float]] = dataclasses.field(default_factory=dict)
+
+    @property
+    def rest_transforms(self) -> np.ndarray:
+        """(J, 4, 4) ``usdanim:fit:templateRestTransforms``: the template's joints in its
+        rest pose with the fitted bone offsets
+        (:func:`usdanim.fit.rig.fitted_rest_transforms`)."""
+        sk = self.posed.skeleton
+        return fitted_rest_transforms(self.bind_world, sk.parents, sk.rest_local)
+
+    @property
+    def vertex_ratio(self) -> np.ndarray:
+        """(V,) R per vertex (equation 3): what scaled each vertex's depth offset."""
+        t = self.posed
+        return vertex_ratios(t.joint_indices, t.joint_weights, self.thickness.ratio)
 
 
 @dataclass(frozen=True, eq=False)
@@ -144,13 +177,19 @@ class FitRun:
     skeleton: SkeletonFit
     depth: DepthFit
 
-    def result(self) -> FitResult:
-        """The fit as the record keeps it (:class:`FitResult`)."""
+    def result(self) -> BodyFit:
+        """The fit as the record keeps it (:class:`BodyFit`)."""
         p, o, c, d = self.placement, self.outline, self.correspondence, self.depth
         rep = o.welded.rep
         log.info("fit: %d silhouette vertices, %d anchors, camera %.4g m/px",
                  len(o.loop), len(c.anchors), p.camera.meters_per_pixel)  # fmt: skip
-        return FitResult(
+        user = self.correspondences
+        if user is not None:
+            names = user.names or tuple(f"correspondence {k}" for k in range(len(user.entries)))
+        else:
+            names = anchor_names(p.template, rep[o.loop][c.anchors])
+        source = "auto" if user is None else user.source
+        return BodyFit(
             camera=p.camera,
             points=d.points,
             posed=p.template,
@@ -163,6 +202,9 @@ class FitRun:
             binding=self.skeleton.binding,
             thickness=d.thickness,
             welded_faces=rep[o.welded.faces],
+            anchor_names=tuple(names),
+            anchor_source=source,
+            given_joints=dict(p.given),
         )
 
 
@@ -256,7 +298,7 @@ def fit_template(
     mask: np.ndarray | None = None,
     contour_source: str | None = None,
     body: BodyTemplate | None = None,
-) -> FitResult:
+) -> BodyFit:
     """A whole fresh fit of ``template`` (a :class:`usdanim.template.Template`) to a
     contour loop: ``place``, then :func:`run_fit`.
 
@@ -297,14 +339,25 @@ def fit_template(
     return run.result()
 
 
+def anchor_names(template: Template, vertices: np.ndarray) -> tuple[str, ...]:
+    """A name per anchor vertex: the joint it is skinned to most (``_2``... on repeats)."""
+    joints = np.asarray(template.joint_indices)[np.asarray(vertices, dtype=np.int64), 0]
+    taken: set[str] = set()
+    return tuple(unique_name(template.skeleton.names[int(j)], taken) for j in joints)
+
+
 def correspondences_of(
     entries: Sequence[tuple[int, Sequence[float]]] | None,
     names: Sequence[str] | None = None,
     path: str | None = None,
+    *,
+    labels: Sequence[str] | None = None,
+    source: str = "user",
 ) -> Correspondences | None:
     """A :class:`~usdanim.fit.body.steps.Correspondences` of ``[(vertex, (x, y) pixels)]``
     (None for None: automatic correspondences)."""
     if entries is None:
         return None
     pairs = tuple((int(v), (float(x), float(y))) for v, (x, y) in entries)
-    return Correspondences(pairs, None if names is None else tuple(names), path)
+    return Correspondences(pairs, None if names is None else tuple(names), path,
+                           None if labels is None else tuple(labels), source)  # fmt: skip

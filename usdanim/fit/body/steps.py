@@ -327,13 +327,27 @@ def traced_outline(
 
 @dataclass(frozen=True)
 class Correspondences:
-    """A user's correspondences: ``entries`` ``((template vertex, (x, y) picture pixels),
-    ...)`` in loop order, a name per entry for errors and the record (None: numbered),
-    and the file they came from."""
+    """Given correspondences: ``entries`` ``((template vertex, (x, y) picture pixels),
+    ...)`` in loop order, a name per entry for the record (None: numbered), the file
+    they came from, how errors name the entries (None: by ``names``), and where they
+    came from for the record (``"user"``, or ``"auto"`` for a re-run of stored
+    automatic ones)."""
 
     entries: tuple[tuple[int, tuple[float, float]], ...]
     names: tuple[str, ...] | None = None
     path: str | None = None
+    labels: tuple[str, ...] | None = None
+    source: str = "user"
+
+    @property
+    def error_labels(self) -> tuple[str, ...]:
+        """How errors name each entry."""
+        given = self.labels if self.labels is not None else self.names
+        return (
+            given
+            if given is not None
+            else tuple(f"correspondence {k}" for k in range(len(self.entries)))
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -368,10 +382,11 @@ def correspond(
     rep, loop, s_xy = shape.welded.rep, shape.loop, shape.silhouette_xy
     if user is not None:
         n_points = len(shape.welded.inverse)
+        labels = user.error_labels
         verts = []
         for k, (v, _) in enumerate(user.entries):
             if not 0 <= int(v) < n_points:
-                label = user.names[k] if user.names else f"correspondence {k}"
+                label = labels[k]
                 raise InputError(f"vertex {v} does not exist (the template has {n_points})",
                                  path=user.path, element=label)  # fmt: skip
             verts.append(int(rep[shape.welded.inverse[int(v)]]))  # a welded duplicate: its group
@@ -380,7 +395,8 @@ def correspond(
         where = np.array([p for _, p in user.entries], dtype=float)
         pos, arcs_px = user_anchors(
             rep[loop], c_px, verts, where, tolerance=options.correspondence_tolerance,
-            names=None if user.names is None else list(user.names), path=user.path,
+            names=None if user.labels is None and user.names is None else list(labels),
+            path=user.path,
         )  # fmt: skip
         arcs = arcs_px * camera.meters_per_pixel
     else:
