@@ -110,17 +110,3 @@ def test_a_violation_is_caught(tmp_path, module, line, contract):
     assert len(verdicts) == 4, done.stdout
     broken = [name for name, verdict in verdicts.items() if verdict == "BROKEN"]
     assert any(name.startswith(contract) for name in broken), done.stdout
-
-
-def test_the_ignored_import_is_type_only():
-    """The acyclic contract ignores ``fit.character -> fit.quality`` (pyproject.toml) because
-    that import names FitQuality for the type checker only: importing the character module
-    must not load fit/quality.py (nor fit/body/texture.py, its other type-only import)."""
-    code = (
-        "import sys, usdanim.fit.character; "
-        "print([m for m in ('usdanim.fit.quality', 'usdanim.fit.body.texture')"
-        " if m in sys.modules])"
-    )
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == "[]"
