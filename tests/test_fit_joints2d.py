@@ -1,4 +1,4 @@
-"""2D joint files (usdanim.fit.joints.joints2d): our JSON, AnimatedDrawings char_cfg.yaml, COCO.
+"""2D joint files (usdanim.app.inputs, fit.joints.joints2d): our JSON, char_cfg.yaml, COCO.
 
 Real files from ../shared/data/pictures (ad_char1, ad_char2, ad_char5, COCO image
 785 and 40083) are checked against values read from them here with yaml/json,
@@ -18,13 +18,14 @@ import pytest
 import yaml
 from conftest import REPO
 
-import usdanim.fit.joints.joints2d as j2d
+import usdanim.app.inputs as j2d
+from usdanim.app.inputs import COCO_KEYPOINTS, read_joints
 from usdanim.errors import InputError
-from usdanim.fit.joints.joints2d import COCO_KEYPOINTS, FileJoints, joints_to_template, read_joints
+from usdanim.fit.joints.joints2d import FileJoints, joints_to_template
 from usdanim.skeleton import Skeleton
 
 AD_CHARS = ("ad_char1", "ad_char2")
-LOGGER = "usdanim.fit.joints.joints2d"
+LOGGER = "usdanim"  # the readers (usdanim.app.inputs) and joints_to_template
 
 
 @pytest.fixture(scope="module")

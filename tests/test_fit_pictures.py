@@ -1,7 +1,7 @@
 """Fitting the built-in template to the real pictures in ../shared/data/pictures.
 
 Each case: the picture's mask -> contour loop (usdanim.image.contour), its 2D
-joints (char_cfg.yaml or COCO keypoints, usdanim.fit.joints.joints2d) -> placement
+joints (char_cfg.yaml or COCO keypoints, usdanim.app.inputs) -> placement
 and pose, then steps 3-7. Scores: IoU of the fitted mesh seen through the
 stage's camera against the mask, and the mean distance of the fitted joints
 to the annotated ones, as a fraction of the figure's height in the mask.
@@ -14,8 +14,9 @@ import pytest
 from conftest import REPO
 from fit_cases import coco_skier
 
+from usdanim.app.inputs import read_joints
 from usdanim.fit.body.pipeline import fit_template, template_mask
-from usdanim.fit.joints.joints2d import joints_to_template, read_joints
+from usdanim.fit.joints.joints2d import joints_to_template
 from usdanim.image.contour import contour_loop
 
 # Regression bars about two points below the IoU measured (comment) with `pytest -s`;

@@ -22,7 +22,8 @@ from fit_cases import (
     stage_joint_pixels,
 )
 
-from usdanim.fit.joints.joints2d import joints_to_template, read_joints
+from usdanim.app.inputs import read_joints
+from usdanim.fit.joints.joints2d import joints_to_template
 
 # Regression bars about two points below the IoU measured (comment) with `pytest -s`;
 # the given joints are obeyed exactly (mean error measured 0.00 % of the height).

@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 from conftest import REPO
 
-from usdanim.fit.joints.joints2d import joints_to_template, read_joints
+from usdanim.app.inputs import read_joints
+from usdanim.fit.joints.joints2d import joints_to_template
 from usdanim.fit.joints.shape_joints import BodyRatios, ratios_from_template, shape_joints
 from usdanim.image.sample import SampleParams, render_sample
 

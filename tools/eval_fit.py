@@ -56,7 +56,8 @@ HARD = ("ad_rokoko_jesse_dance.bvh", "bvhpython_test_mocapbank.bvh")
 def real_cases():
     """(name, mask, joints2d in working pixels) of the real pictures with joint files."""
     from usdanim.app.fit_run import builtin
-    from usdanim.fit.joints.joints2d import joints_to_template, read_joints
+    from usdanim.app.inputs import read_joints
+    from usdanim.fit.joints.joints2d import joints_to_template
     from usdanim.image.io import read_mask
 
     skel = builtin().skeleton

@@ -3,7 +3,7 @@
 :func:`fit_picture` runs the whole fit for a picture file: the cut-out, its
 contour loop and the inpainted plate (:func:`usdanim.app.cutout.prepare_picture`),
 the template (a file, or the built-in one, built once per process), the 2D
-joints (:mod:`usdanim.fit.joints.joints2d`), steps 1-7
+joints (:mod:`usdanim.app.inputs`), steps 1-7
 (:func:`usdanim.fit.body.pipeline.fit_template`)
 and the texture (step 8, :func:`usdanim.fit.body.texture.build_texture`).
 :func:`refit` re-runs steps 3-8 from a fitted stage: its stored contour, its
@@ -16,20 +16,12 @@ file's pixels (x right, y down, origin at the top-left corner, pixel centres
 at +0.5); they are scaled to the working picture when the picture was
 reduced (``max_side``). Everything stored in the stage is in working pixels.
 
-Correspondences JSON (``--correspondences``)::
-
-    {"correspondences": [{"name": "headTop", "vertex": 1234, "point": [x, y]}, ...]}
-
-``vertex`` is a template vertex on the silhouette loop (the stage's
-``usdanim:fit:silhouette:indices`` lists them), ``point`` where it goes on the
-character's outline; ``name`` is optional. They must run round both loops in
-the same order.
+The joints and correspondences files are read by :mod:`usdanim.app.inputs`.
 """
 
 from __future__ import annotations
 
 import functools
-import json
 import logging
 import os
 import time
@@ -38,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from usdanim.app.inputs import read_correspondences, read_template_joints
 from usdanim.errors import InputError
 from usdanim.fit.body.pipeline import FitOptions, FitResult, fit_template
 from usdanim.fit.character import FittedCharacter, bind_local, fitted_rest_transforms
@@ -49,7 +42,6 @@ __all__ = [
     "FittedCharacter",
     "builtin",
     "load_fit_template",
-    "read_correspondences",
     "fitted_rest_transforms",
     "bind_local",
     "anchor_names",
@@ -84,50 +76,6 @@ def load_fit_template(path: str | os.PathLike[str] | None) -> tuple[Template, st
     from usdanim.app.template import load_template
 
     return load_template(path), str(Path(path).resolve())
-
-
-def read_correspondences(
-    path: str | os.PathLike[str], *, scale: float = 1.0
-) -> tuple[list[tuple[int, tuple[float, float]]], list[str]]:
-    """Read a correspondences JSON (see the module notes).
-
-    Returns ``[(vertex, (x, y) working pixels)]`` and a name per entry.
-    Raises :class:`InputError` naming the file and the entry.
-    """
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise InputError(f"cannot read the correspondences ({exc.strerror})", path=p) from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise InputError(f"not valid JSON ({exc.msg})", path=p, line=exc.lineno) from None
-    items = data.get("correspondences") if isinstance(data, dict) else None
-    if not isinstance(items, list) or not items:
-        raise InputError(
-            'expected {"correspondences": [{"vertex": N, "point": [x, y]}, ...]}', path=p
-        )
-    out, names = [], []
-    for k, item in enumerate(items):
-        label = f"correspondences[{k}]"
-        if not isinstance(item, dict) or "vertex" not in item or "point" not in item:
-            raise InputError('each entry needs "vertex" and "point"', path=p, element=label)
-        name = str(item.get("name") or label)
-        v = item["vertex"]
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise InputError(f"vertex must be a whole number, got {v!r}", path=p, element=name)
-        try:
-            x, y = (float(c) for c in item["point"])
-        except (TypeError, ValueError):
-            raise InputError("point must be [x, y]", path=p, element=name) from None
-        if not (np.isfinite(x) and np.isfinite(y)):
-            raise InputError("point must be finite", path=p, element=name)
-        out.append((int(v), (x * scale, y * scale)))
-        names.append(name)
-    if len(set(names)) != len(names):
-        raise InputError("correspondence names must be unique", path=p)
-    return out, names
 
 
 def anchor_names(result: FitResult) -> tuple[str, ...]:
@@ -175,41 +123,6 @@ def character_texture(result: FitResult, picture: np.ndarray, mask: np.ndarray):
     return build_texture(
         result.points, t.faces, picture, mask, camera=result.camera, head=head, parts=parts
     )
-
-
-def _checked_joints(
-    joints_path,
-    template: Template,
-    picture_name: str,
-    scale: float,
-    size: tuple[int, int],
-    original: tuple[int, int],
-    person: int | None = None,
-    rect: tuple[int, int, int, int] | None = None,
-) -> dict[str, tuple[float, float]]:
-    from usdanim.fit.joints.joints2d import joints_to_template, read_joints
-
-    kind, raw = read_joints(joints_path, picture=picture_name, size=original, person=person,
-                            rect=rect)  # fmt: skip
-    joints = joints_to_template(kind, raw, template.skeleton, path=joints_path)
-    if len(joints) < 2:
-        raise InputError(
-            f"only {len(joints)} of the file's joints map to the template's joints; "
-            "at least two are needed",
-            path=joints_path,
-        )
-    out = {}
-    for name, (x, y) in joints.items():
-        wx, wy = float(x) * scale, float(y) * scale
-        if not (0 <= wx <= size[0] and 0 <= wy <= size[1]):
-            raise InputError(
-                f"joint at ({float(x):g}, {float(y):g}) is outside the picture "
-                f"({size[0] / scale:.0f}x{size[1] / scale:.0f} pixels)",
-                path=joints_path,
-                element=name,
-            )
-        out[name] = (wx, wy)
-    return out
 
 
 #: Joints found from the shape re-pose the template only when they lie farther than this
@@ -332,7 +245,7 @@ def fit_picture(
     loop = fit_contour(prepared.cutout.outline_source)
     joints2d = None
     if joints is not None:
-        joints2d = _checked_joints(
+        joints2d = read_template_joints(
             joints, tpl, Path(image).name, pic.scale, size, pic.original_size,
             person=person, rect=rect,
         )  # fmt: skip

@@ -1,6 +1,6 @@
 """``usdanim joints`` as functions: a picture -> joints found from its shape -> JSON + overlay.
 
-The JSON is ours (:mod:`usdanim.fit.joints.joints2d`), with a confidence per joint::
+The JSON is ours (:mod:`usdanim.app.inputs`), with a confidence per joint::
 
     {"joints": {"Head": [x, y], ...}, "confidence": {"Head": 0.8, ...}}
 

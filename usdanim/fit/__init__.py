@@ -8,7 +8,7 @@ Numerical core on plain numpy arrays. What both shapes share is at the top
 
 - :mod:`~usdanim.fit.joints.place` - step 1, similarity between template and picture;
 - :mod:`~usdanim.fit.joints.pose2d` - step 2, 2D IK in the view plane to given joints (LBS);
-- :mod:`~usdanim.fit.joints.joints2d` - reading 2D joints (our JSON, char_cfg.yaml, COCO);
+- :mod:`~usdanim.fit.joints.joints2d` - 2D joints of a file mapped to the template's joints;
 - :mod:`~usdanim.fit.body.silhouette` - step 3, the outer silhouette loop (Hertzmann);
 - :mod:`~usdanim.fit.body.correspond` - step 4 (4.1), anchors S' and the spreading rule;
 - :mod:`~usdanim.fit.body.skin` - step 5 (4.2), the T ⇒ I step of Igarashi et al.;

@@ -34,7 +34,7 @@ joint. The method is geometric:
    straight down the body's side from the top of the torso, with a low
    confidence (0.2).
 
-Left and right follow :mod:`usdanim.fit.joints.joints2d`: the figure faces the
+Left and right follow the joints files (:mod:`usdanim.app.inputs`): the figure faces the
 viewer, so its left (``.L``) is on the picture's right.
 """
 
