@@ -44,6 +44,7 @@ from usdanim.errors import InputError
 from usdanim.fileio import check_readable
 from usdanim.skeleton import Skeleton
 from usdanim.template.model import Conversion, Template
+from usdanim.template.polygons import fan_triangles
 
 __all__ = ["read_mesh_template", "read_obj", "DROPPED_GROUP_PREFIXES"]
 
@@ -116,17 +117,6 @@ def read_obj(path: Path) -> dict:
     }
 
 
-def _fan(faces: list[list[int]]) -> tuple[np.ndarray, np.ndarray]:
-    """Triangulate polygons: (T, 3) indices into the corner list and (T,) source face."""
-    counts = np.array([len(f) for f in faces], dtype=np.int64)
-    starts = np.cumsum(counts) - counts
-    n_tri = np.maximum(counts - 2, 0)
-    face = np.repeat(np.arange(len(faces)), n_tri)
-    k = np.arange(n_tri.sum()) - np.repeat(np.cumsum(n_tri) - n_tri, n_tri)
-    base = starts[face]
-    return np.stack([base, base + k + 1, base + k + 2], axis=1), face
-
-
 def _load_mesh(path: Path) -> dict:
     suffix = path.suffix.lower()
     if suffix == ".obj":
@@ -143,7 +133,7 @@ def _load_mesh(path: Path) -> dict:
             raise InputError("every face is in a helper-*/joint-* group", path=path)
         corners = np.concatenate([np.asarray(f) for f in faces])
         corner_uv = np.concatenate([np.asarray(f) for f in face_uv])
-        tri, _ = _fan(faces)
+        tri, _ = fan_triangles([len(f) for f in faces])
         obj["tri"] = corners[tri]
         if obj["uv"] is not None and np.all(corner_uv >= 0):
             obj["tri_uv"] = corner_uv[tri]

@@ -52,6 +52,7 @@ from usdanim.render.bones import BONE_COLOR, bone_faces, bone_pairs, bone_points
 from usdanim.render.color import srgb_to_linear
 from usdanim.render.raster import vertex_normals
 from usdanim.render.shade import RasterMesh
+from usdanim.template.polygons import fan_triangles
 
 __all__ = [
     "SurfaceInfo",
@@ -195,15 +196,11 @@ def triangulate(
             path=source or None,
             element=path or None,
         )
-    start = np.cumsum(counts) - counts
-    keep = counts >= 3
+    corners, polygon = fan_triangles(counts)
     if len(holes):
+        keep = np.ones(len(counts), dtype=bool)
         keep[np.asarray(holes, dtype=np.int64)[np.asarray(holes) < len(counts)]] = False
-    ntri = np.where(keep, counts - 2, 0)
-    polygon = np.repeat(np.arange(len(counts)), ntri)
-    k = np.arange(int(ntri.sum())) - np.repeat(np.cumsum(ntri) - ntri, ntri)
-    first = start[polygon]
-    corners = np.stack([first, first + k + 1, first + k + 2], axis=1)
+        corners, polygon = corners[keep[polygon]], polygon[keep[polygon]]
     if left_handed:
         corners = corners[:, [0, 2, 1]]
     return indices[corners], corners, polygon

@@ -24,6 +24,7 @@ from pxr import Sdf, Usd, UsdGeom, UsdShade, UsdSkel
 from usdanim.errors import InputError
 from usdanim.names import ATTR_BONE_TAIL_JOINTS, ATTR_BONE_TAILS
 from usdanim.template.model import Material, Template
+from usdanim.template.polygons import fan_triangles
 
 if TYPE_CHECKING:
     from usdanim.template.repair import RawTemplate
@@ -170,17 +171,6 @@ def _read_skeleton(skel: UsdSkel.Skeleton, source: str, time):
     return skeleton, bind[order], {tokens[j]: int(inverse[j]) for j in range(len(tokens))}
 
 
-def _fan(counts: np.ndarray, corner_values: np.ndarray) -> np.ndarray:
-    """Triangulate polygons (fan from each face's first corner): (T, 3) corner values."""
-    starts = np.cumsum(counts) - counts
-    n_tri = np.maximum(counts - 2, 0)
-    face = np.repeat(np.arange(len(counts)), n_tri)
-    k = np.arange(n_tri.sum()) - np.repeat(np.cumsum(n_tri) - n_tri, n_tri)
-    base = starts[face]
-    tri = np.stack([base, base + k + 1, base + k + 2], axis=1)
-    return corner_values[tri]
-
-
 def _material_of(mat: UsdShade.Material | None, fallback_color) -> Material:
     if not mat:
         return Material(name="Default", diffuse_color=fallback_color)
@@ -275,9 +265,8 @@ def read_raw_template(stage: Usd.Stage, *, source: str = "") -> RawTemplate:
         holes = np.array(mesh.GetHoleIndicesAttr().Get(time) or [], dtype=np.int64)
         keep_face = np.ones(len(counts), dtype=bool)
         keep_face[holes[(holes >= 0) & (holes < len(counts))]] = False
-        tri_face = np.repeat(np.arange(len(counts)), np.maximum(counts - 2, 0))
-        tri = _fan(counts, corners)
-        corner_tri = _fan(counts, np.arange(len(corners)))
+        corner_tri, tri_face = fan_triangles(counts)
+        tri = corners[corner_tri]
         sel = keep_face[tri_face]
         tri, corner_tri, tri_face = tri[sel], corner_tri[sel], tri_face[sel]
         geom_bind = np.array(query.GetGeomBindTransform(time), dtype=np.float64)
