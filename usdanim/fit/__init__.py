@@ -2,7 +2,7 @@
 
 Numerical core on plain numpy arrays. What both shapes share is at the top
 (:mod:`~usdanim.fit.character`, :mod:`~usdanim.fit.rebind`, :mod:`~usdanim.fit.quality`,
-:mod:`~usdanim.fit.overlay`, :mod:`~usdanim.fit.polyline`, :mod:`~usdanim.fit.coverage`);
+:mod:`~usdanim.fit.overlay`, :mod:`~usdanim.fit.polyline`, :mod:`~usdanim.fit.raster`);
 :mod:`usdanim.fit.joints` places and poses the template on the picture's joints and
 :mod:`usdanim.fit.body` fits the inflated body, one module per step:
 

@@ -110,7 +110,7 @@ def skeleton_overlay(character: FittedCharacter) -> np.ndarray:
     """(H, 2W, 3) uint8: the skeleton before (left) and after (right) the fit (Figure 4)."""
     import cv2
 
-    from usdanim.fit.coverage import template_mask
+    from usdanim.fit.raster import template_mask
 
     r = character.result
     cam, t = r.camera, r.posed

@@ -122,7 +122,7 @@ def mesh_iou(
     points: np.ndarray, faces: np.ndarray, camera: PictureCamera, mask: np.ndarray
 ) -> float:
     """IoU of the mesh's projection through ``camera`` with ``mask`` (H, W) bool."""
-    from usdanim.fit.coverage import template_mask
+    from usdanim.fit.raster import template_mask
 
     seen = template_mask(points, faces, camera)
     m = np.asarray(mask, dtype=bool)

@@ -132,7 +132,7 @@ def gap_handles(
     area = int(np.count_nonzero(m))
     if area == 0:
         return empty
-    from usdanim.fit.coverage import template_mask
+    from usdanim.fit.raster import template_mask
 
     f = np.asarray(faces, dtype=np.int64)
     covered = template_mask(xy, f, camera)

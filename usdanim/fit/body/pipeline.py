@@ -63,9 +63,9 @@ from usdanim.fit.body.thickness import (
     round_head,
     thickness_ratios,
 )
-from usdanim.fit.coverage import template_mask
 from usdanim.fit.joints.place import similarity_from_points
 from usdanim.fit.polyline import as_loop, points_at, signed_area
+from usdanim.fit.raster import template_mask
 
 if TYPE_CHECKING:
     from usdanim.template.model import Template

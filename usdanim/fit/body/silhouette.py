@@ -17,12 +17,12 @@ A silhouette edge separates a front-facing and a back-facing triangle (or is a
 boundary edge of an open mesh). Such edges also run inside the projected
 shape - under the chin, along the armpits, between the legs - so the *outer*
 loop is taken as the silhouette vertices lying on the outer boundary of the
-projection: the projection is rasterised (one ``cv2.fillConvexPoly`` per
-triangle, since ``cv2.fillPoly`` fills overlapping polygons even-odd), its
-outer boundary traced with ``cv2.findContours``, and the silhouette vertices
-within ``tolerance`` pixels of that boundary are ordered by where they project
-onto it. The result has each vertex once and is closed implicitly (the last
-vertex is followed by the first).
+projection: the projection is rasterised (every pixel a triangle touches,
+:func:`usdanim.fit.raster.triangle_mask`), its outer boundary traced with
+``cv2.findContours``, and the silhouette vertices within ``tolerance`` pixels
+of that boundary are ordered by where they project onto it. The result has
+each vertex once and is closed implicitly (the last vertex is followed by the
+first).
 """
 
 from __future__ import annotations
@@ -33,12 +33,12 @@ import numpy as np
 
 from usdanim.errors import InputError
 from usdanim.fit.polyline import signed_area
+from usdanim.fit.raster import triangle_mask
 
 __all__ = [
     "projected_signed_areas",
     "silhouette_edges",
     "outer_silhouette_loop",
-    "rasterize_projection",
 ]
 
 log = logging.getLogger(__name__)
@@ -96,29 +96,6 @@ def silhouette_edges(points: np.ndarray, faces: np.ndarray, *, edge_on: float = 
     n_back = np.add.reduceat((sd < 0).astype(np.int64), starts)
     keep = (n_front < count) & (n_back < count) | (count == 1)
     return e[starts[keep]]
-
-
-def rasterize_projection(
-    points: np.ndarray, faces: np.ndarray, pixel: float, origin: np.ndarray, shape: tuple[int, int]
-) -> np.ndarray:
-    """Binary mask (uint8, 255 inside) of the union of the projected triangles.
-
-    Raster frame: column ``(x - origin[0]) / pixel``, row ``(origin[1] - y) / pixel``
-    (rows grow downwards), pixel centres at integers (OpenCV's convention).
-    """
-    import cv2
-
-    p, f = _check_mesh(points, faces)
-    shift = 4
-    col = (p[:, 0] - origin[0]) / pixel
-    row = (origin[1] - p[:, 1]) / pixel
-    fixed = np.round(np.stack([col, row], axis=1) * (1 << shift)).astype(np.int32)
-    tris = fixed[f]
-    mask = np.zeros(shape, dtype=np.uint8)
-    # One call per triangle: cv2.fillPoly would fill overlapping triangles even-odd.
-    for tri in tris:
-        cv2.fillConvexPoly(mask, tri, 255, lineType=cv2.LINE_8, shift=shift)
-    return mask
 
 
 def _outer_contour(mask: np.ndarray) -> np.ndarray:
@@ -295,8 +272,11 @@ def outer_silhouette_loop(
         int(np.ceil((hi[1] - lo[1]) / pixel)) + 2 * margin + 1,
         int(np.ceil((hi[0] - lo[0]) / pixel)) + 2 * margin + 1,
     )
-    mask = rasterize_projection(p, f, pixel, origin, shape)
-    contour_px = _outer_contour(mask)
+    # raster frame: column (x - origin x) / pixel, row (origin y - y) / pixel, centres at integers
+    col = (p[:, 0] - origin[0]) / pixel
+    row = (origin[1] - p[:, 1]) / pixel
+    mask = triangle_mask(np.stack([col, row], axis=1), f, shape, touched=True, centre=0.0)
+    contour_px = _outer_contour(mask.astype(np.uint8))
     if len(contour_px) < 3:
         raise InputError("the template's projection is too small to trace", element="points")
     # back to world x, y (the raster's rows grow downwards)

@@ -133,6 +133,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from usdanim.camera import PictureCamera
+from usdanim.fit.raster import triangle_mask
 from usdanim.skeleton import Skeleton
 
 __all__ = [
@@ -523,19 +524,6 @@ def extend_interior(rgb: np.ndarray, mask: np.ndarray, band: float) -> np.ndarra
     return out
 
 
-def _rasterize_faces(pixels: np.ndarray, faces: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    """(h, w) bool union of the triangles ``pixels[faces]`` (pixel coordinates, corner origin)."""
-    import cv2
-
-    out = np.zeros(shape, dtype=np.uint8)
-    shift = 4  # sub-pixel vertex precision (1/16 px) for OpenCV's fixed-point filler
-    # pixel centres sit at +0.5: OpenCV's integer coordinate i is a pixel centre
-    tri = np.round((pixels[faces] - 0.5) * (1 << shift)).astype(np.int32)
-    for t in tri:  # fillPoly XORs overlapping polygons, so one convex fill per triangle
-        cv2.fillConvexPoly(out, t, 1, lineType=cv2.LINE_8, shift=shift)
-    return out.astype(bool)
-
-
 def _face_parts(faces: np.ndarray, n_vert: int, parts: np.ndarray | None) -> np.ndarray:
     """(F,) int part of each face: its first corner's entry of ``parts`` (V,), or
     without it the mesh's connected component (scipy)."""
@@ -727,7 +715,7 @@ def build_texture(
     if is_head is not None:
         head_faces = is_head[tri].sum(axis=1) >= 2
         if head_faces.any():
-            region = _rasterize_faces(local, tri[head_faces], (ch, cw))
+            region = triangle_mask(local, tri[head_faces], (ch, cw), touched=True)
             if region.any():
                 area = _drawn_head(region, crop_mask)
                 hx0, hy0, hx1, hy1 = _bbox(area)
