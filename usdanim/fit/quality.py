@@ -3,7 +3,7 @@
 Figures (:class:`FitQuality`), all measured on the fitted character itself:
 
 - ``iou``: the fitted mesh's coverage through the picture camera (pixel centres
-  inside a projected triangle, :func:`usdanim.fit.body.pipeline.template_mask`)
+  inside a projected triangle, :func:`usdanim.fit.raster.template_mask`)
   against the cut-out mask.
 - ``joint_residual``: the largest distance (working pixels) between a given 2D
   joint and the fitted joint seen through the camera (0 without given joints).
