@@ -14,7 +14,7 @@ import pytest
 
 from usdanim.camera import PictureCamera
 from usdanim.fit.body.holes import gap_handles, joint_depths, spill_handles
-from usdanim.fit.coverage import template_mask
+from usdanim.fit.raster import template_mask
 
 
 def _pillow(x0: float, x1: float, y0: float, y1: float, n: int = 8):

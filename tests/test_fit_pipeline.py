@@ -17,7 +17,7 @@ from usdanim.errors import InputError
 from usdanim.fit.body.options import FitOptions
 from usdanim.fit.body.pipeline import fit_template
 from usdanim.fit.body.silhouette import outer_silhouette_loop, projected_signed_areas
-from usdanim.fit.coverage import template_mask
+from usdanim.fit.raster import template_mask
 from usdanim.image.contour import contour_loop
 
 W, H = 1024, 768

@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 from conftest import REPO
 
-from usdanim.fit.joints.joints2d import joints_to_template, read_joints
+from usdanim.app.inputs import read_joints
+from usdanim.fit.joints.joints2d import joints_to_template
 from usdanim.fit.joints.shape_joints import BodyRatios, ratios_from_template, shape_joints
 from usdanim.image.sample import SampleParams, render_sample
 
@@ -115,7 +116,7 @@ def template():
 
 def _fit_score(template, picture, mask_path, mask, truth_names):
     from usdanim.app.fit_run import fit_picture
-    from usdanim.fit.coverage import template_mask
+    from usdanim.fit.raster import template_mask
 
     ch = fit_picture(picture, template=template, mask=mask_path, texture=False)
     r = ch.fit

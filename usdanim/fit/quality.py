@@ -3,7 +3,7 @@
 Figures (:class:`FitQuality`), all measured on the fitted character itself:
 
 - ``iou``: the fitted mesh's coverage through the picture camera (pixel centres
-  inside a projected triangle, :func:`usdanim.fit.coverage.template_mask`)
+  inside a projected triangle, :func:`usdanim.fit.raster.template_mask`)
   against the cut-out mask.
 - ``joint_residual``: the largest distance (working pixels) between a given 2D
   joint and the fitted joint seen through the camera (0 without given joints).
@@ -121,7 +121,7 @@ def mesh_iou(
     points: np.ndarray, faces: np.ndarray, camera: PictureCamera, mask: np.ndarray
 ) -> float:
     """IoU of the mesh's projection through ``camera`` with ``mask`` (H, W) bool."""
-    from usdanim.fit.coverage import template_mask
+    from usdanim.fit.raster import template_mask
 
     seen = template_mask(points, faces, camera)
     m = np.asarray(mask, dtype=bool)

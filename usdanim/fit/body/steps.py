@@ -55,9 +55,9 @@ from usdanim.fit.body.thickness import (
     round_head,
     thickness_ratios,
 )
-from usdanim.fit.coverage import template_mask
 from usdanim.fit.joints.place import Placement
 from usdanim.fit.polyline import signed_area
+from usdanim.fit.raster import template_mask
 
 if TYPE_CHECKING:
     from usdanim.fit.body.options import FitOptions
