@@ -36,9 +36,10 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
 
     from fit_cases import picture_camera_for, render_truth, truth_character
 
-    from usdanim.app.fit_run import character_texture, finish_fit, fit_contour
+    from usdanim.app.fit_run import finish_fit, fit_contour
     from usdanim.fit.body.pipeline import fit_template, rerun, run_fit
     from usdanim.fit.body.steps import Correspondence, prepare_body
+    from usdanim.fit.body.texture import body_texture
     from usdanim.fit.character import FitPicture
     from usdanim.fit.joints.place import place
     from usdanim.image.io import read_picture
@@ -60,7 +61,9 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
         t_f, result = best_with_result(
             lambda: fit_template(tpl, loop.points, (1024, 1024), joints2d=given), 5
         )
-        t_t, atlas = best_with_result(lambda: character_texture(result, picture, mask), 5)
+        t_t, atlas = best_with_result(
+            lambda: body_texture(result.posed, result.points, result.camera, picture, mask), 5
+        )
         rows.append((f"contour loop of the mask ({len(loop)} points)", t_c, None, None,
                      "picture side"))  # fmt: skip
         rows.append((f"fit place..thickness, fit_template with 14 2D joints ({what})", t_f,

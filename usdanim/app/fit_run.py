@@ -37,6 +37,7 @@ from usdanim.errors import InputError
 from usdanim.fit.body.options import FitOptions
 from usdanim.fit.body.pipeline import BodyFit, correspondences_of, fit_template, run_fit
 from usdanim.fit.character import FitPicture, FittedCharacter
+from usdanim.fit.joints.auto import automatic_joints
 from usdanim.fit.joints.place import placed_as
 from usdanim.fit.rig import make_rig
 from usdanim.image.contour import ContourLoop, contour_loop, loop_length
@@ -46,7 +47,6 @@ __all__ = [
     "builtin",
     "load_fit_template",
     "fit_contour",
-    "character_texture",
     "fit_picture",
     "finish_fit",
     "judge",
@@ -98,82 +98,6 @@ class _Clock:
         self._t = now
 
 
-def character_texture(result: BodyFit, picture: np.ndarray, mask: np.ndarray):
-    """The step ``texture`` (paper 4.5) for a body's fit:
-    :func:`usdanim.fit.body.texture.build_texture` with the head panel."""
-    from usdanim.fit.body.texture import build_texture, head_vertex_mask
-
-    t = result.posed
-    try:
-        head = head_vertex_mask(t.skeleton, t.joint_indices, t.joint_weights)
-    except ValueError:  # no head joint: the back of the head is mirrored like the rest
-        head = None
-    # body parts (a face hidden behind another part in the picture is filled from its own):
-    # each vertex's dominant skin joint
-    rows = np.arange(len(t.joint_indices))
-    parts = np.asarray(t.joint_indices)[rows, np.argmax(np.asarray(t.joint_weights), axis=1)]
-    return build_texture(
-        result.points, t.faces, picture, mask, camera=result.camera, head=head, parts=parts
-    )
-
-
-#: Joints found from the shape re-pose the template only when they lie farther than this
-#: (mean, fraction of the outline's height) from the template's own joints placed by the
-#: outline's bounds: its own projection deviates 2.1 %, the nearest generated pose that
-#: differs (the sample figure in a T-pose, tests/test_shape_joints.py) 4.2 %.
-POSE_TOLERANCE = 0.03
-
-
-def _pose_deviation(template: Template, contour: np.ndarray, size, joints2d: dict) -> float:
-    """Mean distance of ``joints2d`` (pixels) from the template's joints placed by the
-    contour's bounds (step 1 without joints), over the contour's height."""
-    from usdanim.camera import PictureCamera
-
-    pts = np.asarray(template.points, dtype=np.float64)
-    joints = template.joint_positions()
-    root = int(np.flatnonzero(template.skeleton.parents < 0)[0])
-    cam = PictureCamera.fit_to_pixels(int(size[0]), int(size[1]), np.asarray(contour),
-                                      pts[:, :2], plane_z=float(joints[root, 2]))  # fmt: skip
-    px = cam.world_to_pixel(joints)
-    names = list(template.skeleton.names)
-    d = [np.linalg.norm(px[names.index(n)] - np.asarray(xy)) for n, xy in joints2d.items()]
-    return float(np.mean(d)) / max(float(np.ptp(np.asarray(contour)[:, 1])), 1.0)
-
-
-def shape_joints_for(mask: np.ndarray, template: Template, *, source: str = "") -> dict:
-    """``{template joint: (x, y) mask pixels}`` found from the cut-out's shape
-    (:func:`usdanim.fit.joints.shape_joints.shape_joints`, the template's bone ratios);
-    {} (the fit then places by the bounds) when the shape has no head and feet."""
-    from usdanim.fit.joints.shape_joints import (
-        NEEDED_ROLES,
-        ratios_from_template,
-        roles_to_names,
-        shape_joints,
-    )
-    from usdanim.motion.joint_map import joint_roles
-
-    missing = sorted(set(NEEDED_ROLES) - set(joint_roles(template.skeleton).values()))
-    if missing:  # not a humanoid template: nothing to match a figure's joints to
-        log.info("%s: the template has no %s joint; placing by the outline's bounds",
-                 source, ", ".join(missing))  # fmt: skip
-        return {}
-    try:
-        found = shape_joints(mask, ratios_from_template(template))
-    except ValueError as exc:
-        say = log.info if "too small" in str(exc) else log.warning  # tiny: the fit says so
-        say("%s: no --joints, and none found from the cut-out's shape (%s); "
-            "placing by the outline's bounds", source, exc)  # fmt: skip
-        return {}
-    names = roles_to_names(found.joints, template.skeleton)
-    low = sorted(k for k, c in found.confidence.items() if c < 0.5)
-    log.info(
-        "%s: no --joints given; %d 2D joints found from the cut-out's shape%s "
-        "(see them with `usdanim joints`, correct and pass them back with --joints)",
-        source, len(names), f", guessed: {', '.join(low)}" if low else "",
-    )  # fmt: skip
-    return names
-
-
 def fit_picture(
     image: str | os.PathLike[str],
     *,
@@ -204,7 +128,7 @@ def fit_picture(
     joints
         Optional 2D joints file (our JSON, char_cfg.yaml, COCO keypoints).
         Without it (and with ``auto_joints``) they are found from the cut-out's
-        shape (:func:`shape_joints_for`; ``usdanim fit`` says so).
+        shape (:func:`usdanim.fit.joints.auto.automatic_joints`; ``usdanim fit`` says so).
     person
         A COCO file's person by annotation id (else the one under ``rect``).
     correspondences
@@ -242,10 +166,8 @@ def fit_picture(
             person=person, rect=rect,
         )  # fmt: skip
     elif auto_joints:
-        joints2d = shape_joints_for(prepared.cutout.mask, tpl, source=str(image))
-        if joints2d and _pose_deviation(tpl, loop.points, size, joints2d) < POSE_TOLERANCE:
-            log.info("%s: the joints found match the template's own pose; not re-posed", image)
-            joints2d = None
+        joints2d = automatic_joints(prepared.cutout.mask, tpl, loop.points, size,
+                                    source=str(image))  # fmt: skip
     given = names = None
     if correspondences is not None:
         given, names = read_correspondences(correspondences, scale=pic.scale)
@@ -298,11 +220,13 @@ def finish_fit(
     ``template`` is the unposed template the fit started from, ``picture`` the
     picture side, ``weights`` ``"template"`` or ``"fitted"``.
     """
+    from usdanim.fit.body.texture import body_texture
     from usdanim.fit.rebind import WEIGHTS, binding_weights, blend_binding, fitted_weights
 
     clock = clock or _Clock()
-    atlas = character_texture(fit, picture.rgb, picture.mask) if texture else None
+    atlas = None
     if texture:
+        atlas = body_texture(fit.posed, fit.points, fit.camera, picture.rgb, picture.mask)
         clock.lap("texture")
     if weights not in WEIGHTS:
         raise ValueError(f"weights must be one of {WEIGHTS}, got {weights!r}")
@@ -326,12 +250,12 @@ def finish_fit(
 def judge(character: FittedCharacter) -> FittedCharacter:
     """``character`` with its measured quality and the gate's verdict (``refusal``, None
     when it passes; :mod:`usdanim.fit.quality`), against the joints its fit was given."""
-    from usdanim.fit.quality import count_legs, gate, measure_quality
+    from usdanim.fit.quality import assess
 
-    mask = character.picture.mask
-    given = character.fit.given_joints or None
-    q = measure_quality(character.rig, character.fit.posed.points, character.camera, mask, given)
-    return replace(character, quality=q, refusal=gate(q, n_legs=count_legs(mask)))
+    fit = character.fit
+    q, refusal = assess(character.rig, fit.posed.points, character.camera, character.picture.mask,
+                        fit.given_joints or None)  # fmt: skip
+    return replace(character, quality=q, refusal=refusal)
 
 
 def refit(

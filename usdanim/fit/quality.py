@@ -51,6 +51,7 @@ __all__ = [
     "walk_stretch",
     "count_legs",
     "measure_quality",
+    "assess",
     "gate",
     "MIN_IOU",
     "MAX_WALK_STRETCH",
@@ -242,3 +243,16 @@ def gate(quality: FitQuality, *, n_legs: int | None = None) -> str | None:
             "the character (--template), or --force to write it anyway"
         )
     return None
+
+
+def assess(
+    rig: CharacterRig,
+    before: np.ndarray,
+    camera: PictureCamera,
+    mask: np.ndarray,
+    joints2d: Mapping[str, Sequence[float]] | None = None,
+) -> tuple[FitQuality, str | None]:
+    """The step ``quality``: the rig's figures (:func:`measure_quality`) and the gate's
+    verdict on them (:func:`gate`, with the legs counted in ``mask``; None: it passes)."""
+    q = measure_quality(rig, before, camera, mask, joints2d)
+    return q, gate(q, n_legs=count_legs(mask))

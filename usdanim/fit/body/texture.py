@@ -129,6 +129,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -136,7 +137,11 @@ from usdanim.camera import PictureCamera
 from usdanim.fit.raster import triangle_mask
 from usdanim.skeleton import Skeleton
 
+if TYPE_CHECKING:
+    from usdanim.template.model import Template
+
 __all__ = [
+    "body_texture",
     "FRONT",
     "BACK",
     "HEAD_BACK",
@@ -815,3 +820,24 @@ def build_texture(
         crop=crop,
         band=band,
     )
+
+
+def body_texture(
+    posed: Template,
+    points: np.ndarray,
+    camera: PictureCamera,
+    picture: np.ndarray,
+    mask: np.ndarray,
+) -> TextureAtlas:
+    """The step ``texture`` (paper 4.5) for a body's fit: :func:`build_texture` of the
+    fitted ``points`` (V, 3) on ``posed``'s faces, with the head panel (the vertices
+    weighted to the head) and each vertex's dominant skin joint as its part (a face
+    hidden behind another part in the picture is filled from its own part)."""
+    try:
+        head = head_vertex_mask(posed.skeleton, posed.joint_indices, posed.joint_weights)
+    except ValueError:  # no head joint: the back of the head is mirrored like the rest
+        head = None
+    rows = np.arange(len(posed.joint_indices))
+    dominant = np.argmax(np.asarray(posed.joint_weights), axis=1)
+    parts = np.asarray(posed.joint_indices)[rows, dominant]
+    return build_texture(points, posed.faces, picture, mask, camera=camera, head=head, parts=parts)
