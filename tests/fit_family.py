@@ -321,9 +321,13 @@ def capture_motions(bvh_folder, every: int = 10, names=CAPTURES) -> list:
     return out
 
 
-def fit_case(template, mask: np.ndarray, joints2d: dict | None, weights: str, options=None):
+def fit_case(template, mask: np.ndarray, joints2d: dict | None, weights: str, options=None,
+             binding=None, heat=None):  # fmt: skip
     """A :class:`~usdanim.fit.character.FittedCharacter` for an exact mask and 2D joints (working
-    pixels): steps 1-7 without texture, then the weights choice and the quality gate."""
+    pixels): steps 1-7 without texture, then the binding and the quality gate. ``binding``:
+    :class:`~usdanim.fit.bind.BindingOptions` (None: chosen from the template, with
+    ``weights``), ``heat`` the template's :func:`~usdanim.fit.bind.pelvis_heat` for them."""
+    from usdanim.app.binding import binding_options
     from usdanim.app.fit_run import FittedCharacter, finish_fit, fit_contour
     from usdanim.fit.body.pipeline import fit_template
 
@@ -336,4 +340,6 @@ def fit_case(template, mask: np.ndarray, joints2d: dict | None, weights: str, op
     ch = FittedCharacter(result=result, template_rest=np.array(template.skeleton.rest_local),
                          material=template.materials[0], loops=(loop,), picture=blank,
                          mask=mask, plate=blank, source="", original_size=size)  # fmt: skip
-    return finish_fit(ch, template, joints2d, weights=weights)
+    if binding is None:
+        binding = binding_options(template, weights)
+    return finish_fit(ch, template, joints2d, binding=binding, heat=heat)

@@ -1,4 +1,4 @@
-"""Blend joints (usdanim.motion.blend, usdanim.fit.rebind.blend_weights): each turns its
+"""Blend joints (usdanim.motion.blend, usdanim.fit.bind.blend_weights): each turns its
 share of its driver's turn about the driver's pivot, as OpenUSD evaluates the written
 skeleton; the weights spread a bend over them; a stage keeps them through a round trip."""
 
@@ -9,7 +9,7 @@ import pytest
 from pxr import Gf, Sdf, Usd, UsdSkel, Vt
 from scipy.spatial.transform import Rotation
 
-from usdanim.fit.rebind import blend_weights
+from usdanim.fit.bind import blend_weights
 from usdanim.motion.blend import (
     add_blend_joints,
     blend_name,
@@ -214,10 +214,11 @@ def _blend_record(stage):
 
 def test_a_fitted_stage_records_its_blend_joints(fitted_stage):
     from usdanim.app.fit_run import builtin
-    from usdanim.fit.rebind import BLEND_DRIVERS, BLEND_FRACTIONS
+    from usdanim.fit.bind import BindingOptions
     from usdanim.usd.fit_stage import read_fit_record
     from usdanim.usd.template_io import read_template
 
+    BLEND_DRIVERS, BLEND_FRACTIONS = BindingOptions.blend_drivers, BindingOptions.blend_fractions
     stage = Usd.Stage.Open(str(fitted_stage))
     skel, drivers, fractions, names = _blend_record(stage)
     n_core = builtin().skeleton.n_joints

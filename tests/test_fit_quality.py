@@ -290,33 +290,30 @@ def test_builtin_template_itself_tears_little_under_the_captures(shared_data):
 
 
 def test_builtin_output_binding_tears_less_than_the_template_weights(shared_data):
-    """The unfitted built-in template bound as a fitted character is (fit.rebind.output_binding:
+    """The unfitted built-in template bound as a fitted character is (fit.bind.output_binding:
     Hips owns its helpers' bones, heat 1.5, 8 influences, smoothed over the mesh, here the
     template's own) under the three captures, every 10th frame: 0.43 %, 0.42 %, 0.08 % of
     its edges torn in the worst frame (its own weights 0.48 %, 0.50 %, 0.24 %; session 5's
     first binding, heat 1.0 unsmoothed, 0.47 %, 0.39 %, 0.09 %); dual-quaternion skinning
     of it 0.25 %, 0.21 %, 0.05 %; with the blend joints of the shoulders, elbows, hips
-    and knees (fit.rebind.blend_binding) 0.04 %, 0.04 %, 0.00 %. Bars: the measured values + about
+    and knees (fit.bind.bind) 0.04 %, 0.04 %, 0.00 %. Bars: the measured values + about
     0.03 %."""
     from dataclasses import replace
 
     from usdanim.app.fit_run import builtin
+    from usdanim.fit.bind import BindingOptions, blend_weights, output_binding, pelvis_heat
     from usdanim.fit.quality import motion_stretch
-    from usdanim.fit.rebind import (
-        BLEND_DRIVERS,
-        BLEND_FRACTIONS,
-        BLEND_SMOOTH,
-        blend_weights,
-        output_binding,
-    )
     from usdanim.motion.blend import add_blend_joints
 
     tpl = builtin()
-    idx, w = output_binding(tpl, tpl.points)
+    o = BindingOptions()
+    idx, w = output_binding(tpl.faces, tpl.points, pelvis_heat(tpl, o.heat, o.influences),
+                            tpl.skeleton.n_joints, o.smooth)  # fmt: skip
     bound = replace(tpl, joint_indices=idx, joint_weights=w)
-    skel, bind = add_blend_joints(tpl.skeleton, tpl.bind_world, BLEND_DRIVERS, BLEND_FRACTIONS)
+    skel, bind = add_blend_joints(tpl.skeleton, tpl.bind_world, o.blend_drivers,
+                                  o.blend_fractions)  # fmt: skip
     bi, bw = blend_weights(tpl.points, tpl.faces, (idx, w), skel,
-                           BLEND_SMOOTH * float(np.ptp(tpl.points[:, 1])))  # fmt: skip
+                           o.blend_smooth * float(np.ptp(tpl.points[:, 1])))  # fmt: skip
     blended = replace(tpl, skeleton=skel, bind_world=bind, joint_indices=bi, joint_weights=bw,
                       bone_tails=None)  # fmt: skip
     edges = mesh_edges(tpl.faces)
@@ -339,8 +336,8 @@ def test_builtin_output_binding_tears_less_than_the_template_weights(shared_data
 def test_family_fit_tears_little_under_the_captures(shared_data, k, bar):
     """Worst-frame torn-edge share over the three captures (every 10th frame) of two family
     fits with their given joints, bound with the built-in template's output binding
-    (fit.rebind.binding_weights, smoothed over the fitted mesh, with the blend joints of
-    fit.rebind.blend_binding): family004 (a neckless cone, arms out of its middle) 0.12 %
+    (fit.bind.output_binding, smoothed over the fitted mesh, with the blend joints of
+    fit.bind.bind): family004 (a neckless cone, arms out of its middle) 0.12 %
     (0.38 % without the blend joints; 0.45 % unsmoothed at heat 1.0; 0.69 % with the
     template's weights merged; 2.60 % before settle_free_joints: the clavicles aimed down
     the cone and the zero-length neck along the view axis turned 72-90 degrees in every

@@ -30,9 +30,9 @@ def case(tmp_path_factory):
 
     folder = tmp_path_factory.mktemp("fit_stage")
     files = write_sample(folder)
-    character = fit_picture(files["picture"], template=TEMPLATE, mask=files["mask"],
-                            joints=files["joints"])  # fmt: skip
-    written = write_fitted(character, folder / "character.usda")
+    character, binding = fit_picture(files["picture"], template=TEMPLATE, mask=files["mask"],
+                                     joints=files["joints"])  # fmt: skip
+    written = write_fitted(character, folder / "character.usda", binding=binding)
     return character, written, files
 
 
@@ -73,14 +73,16 @@ def test_rest_equals_bind_equals_the_fit_as_openusd_evaluates_it(case, stage):
     character = case[0]
     query = skeleton_query(stage)
     world = np.array(query.ComputeJointWorldTransforms(UsdGeom.XformCache()), np.float64)
-    np.testing.assert_allclose(world.reshape(-1, 4, 4), character.result.bind_world, atol=1e-9)
+    # the blend joints after the template's (a template file gets them too) at their drivers'
+    np.testing.assert_allclose(world.reshape(-1, 4, 4), character.bind_world, atol=1e-9)
+    assert len(world) > character.template.n_joints
     skel = UsdSkel.Skeleton(query.GetPrim())
     bind = np.array(skel.GetBindTransformsAttr().Get()).reshape(-1, 4, 4)
     np.testing.assert_allclose(bind, world.reshape(-1, 4, 4), atol=1e-9)
     rest_world = np.array(query.ComputeJointWorldTransforms(UsdGeom.XformCache(), True))
     np.testing.assert_allclose(rest_world.reshape(-1, 4, 4), bind, atol=1e-9)
     assert list(query.GetPrim().GetAttribute(names.ATTR_ORIGINAL_JOINT_NAMES).Get()) == list(
-        character.template.skeleton.names
+        character.skeleton.names
     )
 
 
@@ -99,7 +101,7 @@ def test_openusd_skins_the_body_to_the_fitted_points(case, stage):
     skinned = np.array(points, dtype=np.float64)
     np.testing.assert_allclose(skinned, character.result.points, atol=1e-5)
     idx = np.array(skinning.GetJointIndicesPrimvar().Get()).reshape(character.template.n_points, -1)
-    # the template's weights, helpers' merged onto the joint they sit on (fit.rebind.merge_helpers)
+    # the template's weights, helpers' merged onto the joint they sit on (fit.bind.merge_helpers)
     want = character.template.joint_indices if character.weights is None else character.weights[0]
     np.testing.assert_array_equal(idx, want)
 
@@ -211,7 +213,7 @@ def test_template_rest_transforms_are_the_template_pose_with_fitted_bones(case, 
     )
     np.testing.assert_allclose(rest[:, :3, :3], tpl.skeleton.rest_local[:, :3, :3], atol=1e-12)
     skel = UsdSkel.Skeleton(stage.GetPrimAtPath("/Character/Skeleton"))
-    own = vt_to_matrices(skel.GetRestTransformsAttr().Get())
+    own = vt_to_matrices(skel.GetRestTransformsAttr().Get())[: tpl.n_joints]  # no blend joints
     np.testing.assert_allclose(rest[:, 3, :3], own[:, 3, :3], atol=1e-12)  # fitted offsets
     # FK of it: every joint turned back to the template's rest orientation (the
     # built-in's T-pose has identity rotations), the fitted bones rigidly kept
@@ -238,9 +240,12 @@ def test_template_rest_transforms_are_the_template_pose_with_fitted_bones(case, 
     # and H2b's reader accepts it as the rest pose to retarget from
     from usdanim.usd.template_io import read_template
 
+    from usdanim.motion.blend import with_blend_rows
+
     fitted_template = read_template(case[1]["stage"])
-    used = rest_skeleton(fitted_template, rest)
-    np.testing.assert_allclose(used.rest_local, rest)
+    full = with_blend_rows(fitted_template.skeleton, rest)  # as usd.animated_stage does
+    used = rest_skeleton(fitted_template, full)
+    np.testing.assert_allclose(used.rest_local, full)
 
 
 def test_joints_seen_through_the_camera_match_the_fit(case):

@@ -117,7 +117,7 @@ def _fit_score(template, picture, mask_path, mask, truth_names):
     from usdanim.app.fit_run import fit_picture
     from usdanim.fit.body.pipeline import template_mask
 
-    ch = fit_picture(picture, template=template, mask=mask_path, texture=False)
+    ch, _ = fit_picture(picture, template=template, mask=mask_path, texture=False)
     r = ch.result
     fitted = template_mask(r.points, template.faces, r.camera)
     iou = float(np.sum(fitted & mask) / np.sum(fitted | mask))

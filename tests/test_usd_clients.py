@@ -189,7 +189,7 @@ def test_every_extent_is_what_openusd_computes(stages, label):
 # UsdSkel's SkelRoot bound (the joints padded by the points' reach in the bind pose) is
 # not exact: the skinned body leaves it by up to 0.113 % of the character's height
 # (measured: 0.113 % on the animated sample walk, 0.061 % with variants; 0.049 % before
-# the pelvis was weighed rigidly with Hips, fit.rebind.merge_helpers, which moves it
+# the pelvis was weighed rigidly with Hips, fit.bind.merge_helpers, which moves it
 # farther from the helper joints the bound pads). We author OpenUSD's value (what
 # validators compare) and hold it to 0.15 % of the height here.
 _SKEL_BOUND_SLACK = 1.5e-3

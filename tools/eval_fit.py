@@ -24,10 +24,10 @@ With ``--iou-only`` only steps 1-7 run (no weights, walk or captures: ``iou``,
 with; ``--option NAME=VALUE`` sets a :class:`~usdanim.fit.body.pipeline.FitOptions`
 field (e.g. ``notch_skip_cost=0.1``) for every fit, ``--girth NAME=VALUE`` a
 keyword of :func:`usdanim.fit.body.girth.girth_ratios` (e.g. ``threshold=1.3``),
-``--binding heat=C`` / ``influences=K`` / ``smooth=S`` the built-in template's output
-binding (:func:`usdanim.fit.rebind.binding_weights`), ``--blend drivers=A,B`` /
-``fractions=F,G`` / ``smooth=S`` its blend joints (:func:`usdanim.fit.rebind.blend_binding`;
-``drivers=`` none);
+``--binding heat=C`` / ``influences=K`` / ``smooth=S`` the output binding and
+``--blend drivers=A,B`` / ``fractions=F,G`` / ``smooth=S`` its blend joints (``drivers=``
+none): fields of the :class:`~usdanim.fit.bind.BindingOptions` every fit is bound with
+(the rest as :func:`usdanim.app.binding.binding_options` chooses for the template);
 ``--list K ...`` fits those cases only.
 
 Then the distribution (min, 10 %, median, 90 %, max) of each column and the
@@ -162,19 +162,18 @@ def _options(pairs):
     return FitOptions(**values)
 
 
-def _set_constants(module, flag: str, pairs: list[str], table: dict) -> None:
-    """``NAME=VALUE`` pairs of ``flag`` set ``module``'s constants per ``table``
-    (name -> (constant, parse)), and the constants are printed."""
-    if not pairs:
-        return
+def _binding_fields(flag: str, pairs: list[str], table: dict) -> dict:
+    """``NAME=VALUE`` pairs of ``flag`` as :class:`~usdanim.fit.bind.BindingOptions` fields
+    per ``table`` (name -> (field, parse))."""
+    out = {}
     for pair in pairs:
         name, _, value = pair.partition("=")
         if name not in table:
             takes = ", ".join(f"{k}=" for k in table)
             raise SystemExit(f"eval_fit: error: {flag} takes {takes}, not {name!r}")
-        constant, parse = table[name]
-        setattr(module, constant, parse(value))
-    print(f"{flag}: " + ", ".join(f"{c} {getattr(module, c)}" for c, _ in table.values()))
+        field, parse = table[name]
+        out[field] = parse(value)
+    return out
 
 
 def main(argv=None) -> int:
@@ -212,8 +211,8 @@ def main(argv=None) -> int:
         action="append",
         default=[],
         metavar="NAME=VALUE",
-        help="heat=C, influences=K or smooth=S of the built-in template's output binding "
-        "(usdanim.fit.rebind.BINDING_HEAT / BINDING_INFLUENCES / BINDING_SMOOTH)",
+        help="heat=C, influences=K or smooth=S of the output binding "
+        "(usdanim.fit.bind.BindingOptions.heat / influences / smooth)",
     )
     parser.add_argument(
         "--blend",
@@ -221,7 +220,8 @@ def main(argv=None) -> int:
         default=[],
         metavar="NAME=VALUE",
         help="drivers=A,B (empty: no blend joints), fractions=F,G or smooth=S of the output "
-        "binding's blend joints (usdanim.fit.rebind.BLEND_DRIVERS / _FRACTIONS / _SMOOTH)",
+        "binding's blend joints (usdanim.fit.bind.BindingOptions.blend_drivers / "
+        "blend_fractions / blend_smooth)",
     )
     parser.add_argument(
         "--girth",
@@ -240,7 +240,6 @@ def main(argv=None) -> int:
         kw = {k: float(v) for k, v in (g.split("=") for g in args.girth)}
         pipeline.girth_ratios = functools.partial(pipeline.girth_ratios, **kw)
         print("girth_ratios:", kw)
-    import usdanim.fit.rebind as rebind
 
     def floats(value):
         return tuple(float(v) for v in value.split(",") if v)
@@ -248,12 +247,14 @@ def main(argv=None) -> int:
     def names(value):
         return tuple(v for v in value.split(",") if v)
 
-    _set_constants(rebind, "--binding", args.binding, {
-        "heat": ("BINDING_HEAT", float), "influences": ("BINDING_INFLUENCES", int),
-        "smooth": ("BINDING_SMOOTH", float)})  # fmt: skip
-    _set_constants(rebind, "--blend", args.blend, {
-        "drivers": ("BLEND_DRIVERS", names), "fractions": ("BLEND_FRACTIONS", floats),
-        "smooth": ("BLEND_SMOOTH", float)})  # fmt: skip
+    overrides = _binding_fields(
+        "--binding",
+        args.binding,
+        {"heat": ("heat", float), "influences": ("influences", int), "smooth": ("smooth", float)},
+    )
+    overrides.update(_binding_fields("--blend", args.blend, {
+        "drivers": ("blend_drivers", names), "fractions": ("blend_fractions", floats),
+        "smooth": ("blend_smooth", float)}))  # fmt: skip
     import logging
 
     logging.disable(logging.WARNING)
@@ -262,7 +263,25 @@ def main(argv=None) -> int:
     from usdanim.app.fit_run import builtin
 
     tpl = builtin()
+    from dataclasses import replace
+
     from fit_family import FAMILY_SIZE
+
+    from usdanim.app.binding import binding_options
+    from usdanim.fit.bind import pelvis_heat
+
+    heats: dict = {}  # (heat, influences) -> the template's pelvis heat: once per run
+
+    def bound(weights):
+        """The binding options for ``weights`` and the template's pelvis heat for them."""
+        b = replace(binding_options(tpl, weights), **overrides)
+        key = (b.heat, b.influences)
+        if b.output and b.weights == "template" and key not in heats:
+            heats[key] = pelvis_heat(tpl, *key)
+        return b, heats.get(key)
+
+    if overrides:
+        print("binding:", bound("template")[0])
 
     n = FAMILY_SIZE - args.start if args.cases is None else args.cases
     ks = args.list if args.list else range(args.start, args.start + n)
@@ -291,7 +310,7 @@ def main(argv=None) -> int:
         for k in ks:
             case = family_case(k)
             t0 = time.perf_counter()
-            ch = fit_case(tpl, case.mask, case.joints, weights, options)
+            ch = fit_case(tpl, case.mask, case.joints, weights, options, *bound(weights))
             rows.append(_row(case.name, ch, motions, time.perf_counter() - t0, methods))
             more = "".join(f" {k} {v:.4f}" for k, v in rows[-1].items() if k.startswith("worst_"))
             print(f"  {case.name} {case.params} iou {rows[-1]['iou']:.4f} "
@@ -302,13 +321,13 @@ def main(argv=None) -> int:
             real = []
             for name, mask, joints in real_cases():
                 t0 = time.perf_counter()
-                ch = fit_case(tpl, mask, joints, weights, options)
+                ch = fit_case(tpl, mask, joints, weights, options, *bound(weights))
                 real.append(_row(name, ch, motions, time.perf_counter() - t0, methods))
             _print_rows(real, f"real pictures, weights={weights}")
     refused = 0
     for k in range(args.quadrupeds):
         q = quadruped_case(k)
-        ch = fit_case(tpl, q.mask, None, "template", options)
+        ch = fit_case(tpl, q.mask, None, "template", options, *bound("template"))
         refused += ch.refusal is not None
         print(f"{q.name}: {'refused: ' + ch.refusal if ch.refusal else 'NOT refused'}")
     print(f"quadrupeds refused: {refused} of {args.quadrupeds}")

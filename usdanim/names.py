@@ -85,6 +85,14 @@ __all__ = [
     "ATTR_QUALITY_STRETCH",
     "ATTR_QUALITY_FORCED",
     "ATTR_WEIGHTS_SOURCE",
+    "ATTR_BINDING_BUILTIN_TEMPLATE",
+    "ATTR_BINDING_OUTPUT",
+    "ATTR_BINDING_HEAT",
+    "ATTR_BINDING_INFLUENCES",
+    "ATTR_BINDING_SMOOTH",
+    "ATTR_BINDING_BLEND_DRIVERS",
+    "ATTR_BINDING_BLEND_FRACTIONS",
+    "ATTR_BINDING_BLEND_SMOOTH",
     "ATTR_GIVEN_JOINT_NAMES",
     "ATTR_GIVEN_JOINT_POINTS",
     "ATTR_FIT_TEMPLATE_JOINT_INDICES",
@@ -187,6 +195,14 @@ ATTR_QUALITY_DISTORTION = "usdanim:fit:quality:distortion"
 ATTR_QUALITY_STRETCH = "usdanim:fit:quality:stretch"
 ATTR_QUALITY_FORCED = "usdanim:fit:quality:refusal"
 ATTR_WEIGHTS_SOURCE = "usdanim:fit:weights"
+ATTR_BINDING_BUILTIN_TEMPLATE = "usdanim:fit:binding:builtinTemplate"
+ATTR_BINDING_OUTPUT = "usdanim:fit:binding:output"
+ATTR_BINDING_HEAT = "usdanim:fit:binding:heat"
+ATTR_BINDING_INFLUENCES = "usdanim:fit:binding:influences"
+ATTR_BINDING_SMOOTH = "usdanim:fit:binding:smooth"
+ATTR_BINDING_BLEND_DRIVERS = "usdanim:fit:binding:blendDrivers"
+ATTR_BINDING_BLEND_FRACTIONS = "usdanim:fit:binding:blendFractions"
+ATTR_BINDING_BLEND_SMOOTH = "usdanim:fit:binding:blendSmooth"
 ATTR_GIVEN_JOINT_NAMES = "usdanim:fit:givenJoints:names"
 ATTR_GIVEN_JOINT_POINTS = "usdanim:fit:givenJoints:points"
 ATTR_FIT_TEMPLATE_JOINT_INDICES = "usdanim:fit:templateJointIndices"

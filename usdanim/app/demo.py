@@ -143,13 +143,13 @@ def run_demo(
     done("sample picture", t0, path["picture"], path["picture_mask"], path["picture_joints"])
 
     t0 = time.perf_counter()
-    character = fit_picture(
+    character, binding = fit_picture(
         path["picture"],
         template=template,
         rect=_sample_rect(sample.mask),
         joints=path["picture_joints"],
     )
-    written = write_fitted(character, path["character"])
+    written = write_fitted(character, path["character"], binding=binding)
     files.update({f"character_{k}" if k != "stage" else "character": v for k, v in written.items()})
     steps = ", ".join(f"{step} {s:.2f} s" for step, s in character.timings)
     done("cut-out and fit (4.1-4.5)", t0, *written.values())

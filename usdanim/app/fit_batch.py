@@ -288,7 +288,7 @@ def _fit_one(
         for path in item.inputs:
             check_readable(path)
         check_not_input(item.output, inputs)
-        character = fit_picture(
+        character, binding = fit_picture(
             item.image,
             template=template,
             template_source=template_source,
@@ -301,7 +301,8 @@ def _fit_one(
             if not force:
                 raise InputError(character.refusal, path=item.image)
             log.warning("%s: written anyway (--force): %s", item.image, character.refusal)
-        return character, write_fitted(character, item.output, inputs=inputs, usdz=usdz)
+        return character, write_fitted(character, item.output, inputs=inputs, usdz=usdz,
+                                       binding=binding)
 
     done, error, detail = guarded(work, item.image, lambda exc: _error_line(exc, item.image))
     if done is None:
@@ -376,7 +377,7 @@ def fit_many(
     """
     from usdanim.app.batch import check_jobs, in_process, run_batch
     from usdanim.app.fit_run import load_fit_template
-    from usdanim.fit.rebind import WEIGHTS
+    from usdanim.fit.bind import WEIGHTS
 
     check_jobs(jobs)
     if weights not in WEIGHTS:

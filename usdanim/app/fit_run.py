@@ -38,7 +38,9 @@ from pathlib import Path
 
 import numpy as np
 
+from usdanim.app.binding import FitBinding, binding_options
 from usdanim.errors import InputError
+from usdanim.fit.bind import WEIGHTS, BindingOptions, bind
 from usdanim.fit.body.pipeline import FitOptions, FitResult, fit_template
 from usdanim.fit.character import FittedCharacter, bind_local, fitted_rest_transforms
 from usdanim.image.contour import ContourLoop, contour_loop, loop_length
@@ -285,8 +287,9 @@ def fit_picture(
     quality: bool = True,
     auto_joints: bool = True,
     person: int | None = None,
-) -> FittedCharacter:
-    """Fit a template to the character in ``image`` (the whole ``usdanim fit``, no writing).
+) -> tuple[FittedCharacter, FitBinding]:
+    """Fit a template to the character in ``image`` (the whole ``usdanim fit``, no writing):
+    the fitted character and what its stage records of its binding (:func:`write_fitted`).
 
     Parameters
     ----------
@@ -311,7 +314,9 @@ def fit_picture(
         stage records it, as for a ``template`` file); ignored otherwise.
     weights
         ``"template"`` (the paper: the template's weights) or ``"fitted"``
-        (bone heat on the fitted mesh and skeleton, :mod:`usdanim.fit.rebind`).
+        (bone heat on the fitted mesh and skeleton, :mod:`usdanim.fit.bind`); the rest
+        of the binding is chosen from the template's content
+        (:func:`usdanim.app.binding.binding_options`).
     quality
         Measure the fit's quality and apply the gate (``refusal``,
         :mod:`usdanim.fit.quality`).
@@ -322,9 +327,15 @@ def fit_picture(
     if isinstance(template, Template):
         tpl = template
         tpl_source = None if template_source is None else str(Path(template_source).resolve())
+        # the built-in template's identity is the object builtin() returns, not its content
+        is_builtin = tpl_source is None and tpl.source == "builtin" and tpl is builtin()
     else:
         tpl, tpl_source = load_fit_template(template)
+        is_builtin = tpl_source is None
         clock.lap("template")
+    if weights not in WEIGHTS:
+        raise ValueError(f"weights must be one of {WEIGHTS}, got {weights!r}")
+    chosen = binding_options(tpl, weights)
     prepared = prepare_picture(image, mask=mask, rect=rect, kind=kind)
     clock.lap("cut-out, contour and inpainting")
     pic = prepared.picture
@@ -384,31 +395,37 @@ def fit_picture(
         timings=tuple(clock.rows),
         given_joints=joints2d,
     )
-    return finish_fit(character, tpl, joints2d, weights=weights, quality=quality, clock=clock)
+    character = finish_fit(character, tpl, joints2d, binding=chosen, quality=quality,
+                           clock=clock)  # fmt: skip
+    return character, FitBinding(chosen, builtin_template=is_builtin)
 
 
 def finish_fit(character: FittedCharacter, template: Template, joints2d=None, *,
-               weights: str = "template", quality: bool = True,
-               clock: _Clock | None = None) -> FittedCharacter:  # fmt: skip
-    """The weights choice and the quality gate for a fitted character.
+               binding: BindingOptions, heat: tuple[np.ndarray, np.ndarray] | None = None,
+               quality: bool = True, clock: _Clock | None = None) -> FittedCharacter:  # fmt: skip
+    """The binding (:func:`usdanim.fit.bind.bind` with ``binding``) and the quality gate
+    for a fitted character.
 
     ``template`` is the unposed template the fit started from, ``joints2d`` the
-    given 2D joints (working pixels) or None.
+    given 2D joints (working pixels) or None, ``heat`` the template's
+    :func:`usdanim.fit.bind.pelvis_heat` when the caller has it.
     """
     from dataclasses import replace
 
-    from usdanim.fit.rebind import WEIGHTS, binding_weights, blend_binding, fitted_weights
-
-    if weights not in WEIGHTS:
-        raise ValueError(f"weights must be one of {WEIGHTS}, got {weights!r}")
-    if weights == "fitted":
-        character = replace(character, weights=fitted_weights(character, template),
-                            weights_source="fitted")  # fmt: skip
-        if clock is not None:
-            clock.lap("weights on the fitted shape")
-    else:  # the template's, with the helpers' weight on the joint they sit on
-        character = replace(character, weights=binding_weights(character, template))
-        character = blend_binding(character, template)
+    r = character.result
+    b = bind(template, character.template, r.points, r.bind_world, r.joints, binding, heat=heat)
+    weights = None
+    if b.joint_indices is not None and b.joint_weights is not None:
+        weights = (b.joint_indices, b.joint_weights)
+    character = replace(
+        character,
+        weights=weights,
+        weights_source=binding.weights,
+        blend_drivers=b.blend_drivers,
+        blend_fractions=b.blend_fractions,
+    )
+    if binding.weights == "fitted" and clock is not None:
+        clock.lap("weights on the fitted shape")
     if quality:
         character = judge(character, joints2d)
         if clock is not None:
@@ -437,15 +454,17 @@ def refit(
     options: FitOptions | None = None,
     texture: bool = True,
     quality: bool = True,
-) -> FittedCharacter:
-    """Re-run steps 3-8 from a fitted stage (``usdanim fit --from``).
+) -> tuple[FittedCharacter, FitBinding]:
+    """Re-run steps 3-8 from a fitted stage (``usdanim fit --from``); the refitted
+    character and what its stage records of its binding (:func:`write_fitted`).
 
     Reuses the stage's contour loop, camera, the template as the fit started
     from and its correspondences (``usdanim:fit:anchors:vertices`` and
     ``:points``, edited or not; a ``correspondences`` file replaces them).
     The picture, mask and plate are read from the files the record names.
     ``quality`` measures the refitted character and applies the gate (``refusal``)
-    as :func:`fit_picture` does.
+    as :func:`fit_picture` does. It is bound as the record says (``usdanim:fit:binding:*``)
+    against the template the record names (:func:`_start_template`).
     """
     from usdanim.image.io import read_mask, read_picture
     from usdanim.usd.fit_stage import read_fit_record
@@ -538,30 +557,46 @@ def refit(
         timings=tuple(clock.rows),
         given_joints=stored.given_joints or None,
     )
-    start = _start_template(stored, where)
-    return finish_fit(character, start, stored.given_joints or None,
-                      weights=stored.weights_source, quality=quality,
-                      clock=clock)  # fmt: skip
+    start, is_builtin = _start_template(stored, where)
+    recorded = stored.binding
+    if recorded is None:
+        # A stage written before usdanim:fit:binding:* was recorded: the rule of then, the
+        # output binding and blend joints for the built-in template only.
+        recorded = BindingOptions(weights=stored.weights_source)
+        if not is_builtin:
+            recorded = BindingOptions(weights=stored.weights_source, output=False,
+                                     blend_drivers=())  # fmt: skip
+    character = finish_fit(character, start, stored.given_joints or None, binding=recorded,
+                           quality=quality, clock=clock)  # fmt: skip
+    return character, FitBinding(recorded, builtin_template=is_builtin)
 
 
-def _start_template(stored, where: str) -> Template:
-    """The unposed template a stored fit started from, for its binding (:func:`finish_fit`):
-    the template file the record names, else the built-in one when the record's mesh is
-    its mesh (same faces and joints), else the record's own template (placed and posed;
-    its weights are the template's, so the helpers' merge still applies)."""
+def _start_template(stored, where: str) -> tuple[Template, bool]:
+    """The unposed template a stored fit started from, for its binding (:func:`finish_fit`),
+    and whether it is the built-in one: the template file the record names (while it still
+    has the record's topology), else the built-in one when the record says the fit
+    started from it, else the record's own template (placed and posed)."""
     if stored.template_path is not None:
         try:
             tpl, _ = load_fit_template(stored.template_path)
         except InputError:
             log.warning("%s: the template file could not be read; bound with the record's", where)
-        else:
-            if np.array_equal(tpl.faces, stored.template.faces):
-                return tpl
-        return stored.template
-    tpl = builtin()
-    names = tuple(stored.template.skeleton.names)
-    same = np.array_equal(tpl.faces, stored.template.faces) and tpl.skeleton.names == names
-    return tpl if same else stored.template
+            return stored.template, False
+        same = np.array_equal(tpl.faces, stored.template.faces)
+        if same and tpl.skeleton.names == stored.template.skeleton.names:
+            return tpl, False
+        log.warning("%s: the template file changed since the fit; bound with the record's", where)
+        return stored.template, False
+    if stored.builtin_template:
+        return builtin(), True
+    if stored.binding is None:
+        # Written before the built-in template's identity was recorded: it is recognised
+        # by its mesh and joints, as then.
+        tpl = builtin()
+        names = tuple(stored.template.skeleton.names)
+        if np.array_equal(tpl.faces, stored.template.faces) and tpl.skeleton.names == names:
+            return tpl, True
+    return stored.template, False
 
 
 def write_fitted(
@@ -570,6 +605,7 @@ def write_fitted(
     *,
     inputs: Sequence[str | os.PathLike[str]] = (),
     usdz: bool = False,
+    binding: FitBinding | None = None,
 ) -> dict[str, Path]:
     """Write the fitted stage and its files; returns what was written, by role.
 
@@ -577,8 +613,9 @@ def write_fitted(
     (the atlas, when there is one), ``<stem>_plate.png``, ``<stem>_mask.png``
     (assets the stage references by relative path), the overlays
     ``<stem>_fit.png`` (paper Figure 2) and ``<stem>_skeleton.png`` (Figure 4),
-    and with ``usdz`` a packaged ``<stem>.usdz`` too. For a ``.usdz`` output
-    the assets are only inside the package. ``inputs`` are never overwritten.
+    and with ``usdz`` a packaged ``<stem>.usdz`` too. ``binding``: what the record says
+    of the character's binding (from :func:`fit_picture` or :func:`refit`; None: nothing).
+    For a ``.usdz`` output the assets are only inside the package. ``inputs`` are never overwritten.
     Everything is computed before the first file is written; the files go
     into place together, or (if any fails) none does (:mod:`usdanim.fileio`).
     """
@@ -616,9 +653,11 @@ def write_fitted(
     with transaction():  # all the files, or (on any error) none of them
         for key, image in images.items():
             write_image(files[key], image)
-        write_fit_stage(character, out, assets=assets)
-        if "usdz" in files:
-            write_fit_stage(character, files["usdz"], assets=assets)
+        options = None if binding is None else binding.options
+        builtin_template = binding is not None and binding.builtin_template
+        for key in ("stage", "usdz") if "usdz" in files else ("stage",):
+            write_fit_stage(character, files[key], assets=assets, binding=options,
+                            builtin_template=builtin_template)  # fmt: skip
         if suffix == ".usdz":  # packaged: the loose assets are not needed beside it
             for key in assets:
                 discard(files.pop(key))

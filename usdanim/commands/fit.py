@@ -223,9 +223,9 @@ def run(args: argparse.Namespace) -> int:
         check_readable(path)
     check_not_input(args.output, inputs)
     if args.from_stage is not None:
-        character = refit(args.from_stage, correspondences=args.correspondences)
+        character, binding = refit(args.from_stage, correspondences=args.correspondences)
     else:
-        character = fit_picture(
+        character, binding = fit_picture(
             args.image,
             template=args.template,
             mask=args.mask,
@@ -241,7 +241,7 @@ def run(args: argparse.Namespace) -> int:
         if not args.force:
             raise InputError(character.refusal, path=where)
         log.warning("%s: written anyway (--force): %s", where, character.refusal)
-    files = write_fitted(character, args.output, inputs=inputs, usdz=args.usdz)
+    files = write_fitted(character, args.output, inputs=inputs, usdz=args.usdz, binding=binding)
     if args.arkit:
         from usdanim.usd.arkit import make_arkit_packages
 

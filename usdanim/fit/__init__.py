@@ -1,7 +1,7 @@
 """Fitting the template to the picture (paper sections 3 and 4.1-4.4).
 
 Numerical core on plain numpy arrays. What both shapes share is at the top
-(:mod:`~usdanim.fit.character`, :mod:`~usdanim.fit.rebind`, :mod:`~usdanim.fit.quality`,
+(:mod:`~usdanim.fit.character`, :mod:`~usdanim.fit.bind`, :mod:`~usdanim.fit.quality`,
 :mod:`~usdanim.fit.overlay`, :mod:`~usdanim.fit.polyline`, :mod:`~usdanim.fit.coverage`);
 :mod:`usdanim.fit.joints` places and poses the template on the picture's joints and
 :mod:`usdanim.fit.body` fits the inflated body, one module per step:

@@ -65,7 +65,7 @@ class FittedCharacter:
     weights
         ``(joint_indices, joint_weights)`` (V, K) the stage binds the fitted mesh
         with, None for the template's (``weights_source`` says which:
-        ``"template"`` or ``"fitted"``, :mod:`usdanim.fit.rebind`).
+        ``"template"`` or ``"fitted"``, :mod:`usdanim.fit.bind`).
     blend_drivers, blend_fractions
         The joints given blend joints (:mod:`usdanim.motion.blend`) and the shares of
         their turn those take (the same for every driver); ``weights`` then weigh them.

@@ -13,7 +13,7 @@ needs. A blend joint ``h`` beside a driver ``c`` (same parent ``p``) turns a sha
 (``q_b, t_b`` the driver's bind-local rotation and translation, column-vector
 quaternions as :mod:`usdanim.motion.quat`), so a skin ring weighted between
 ``p`` and ``c`` can follow a chain ``p, h_1 .. h_n, c`` whose neighbours differ by
-a fraction of the turn (:func:`usdanim.fit.rebind.blend_weights` spreads the
+a fraction of the turn (:func:`usdanim.fit.bind.blend_weights` spreads the
 weights over it). This is the game-rig "half joint" (Blender's B-Bone segments do
 the same along one bone); it is written here because UsdSkel has no constraints:
 the blend joints are ordinary joints of the Skeleton whose SkelAnimation values

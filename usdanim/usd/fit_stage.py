@@ -65,6 +65,7 @@ from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
 from usdanim import names
 from usdanim.camera import PictureCamera
 from usdanim.errors import InputError
+from usdanim.fit.bind import BindingOptions
 from usdanim.skeleton import Skeleton
 from usdanim.template.model import Material, Template
 from usdanim.usd.geometry import set_computed_extent
@@ -186,7 +187,13 @@ def _author_character(
 
 
 def _write_record(
-    stage, character: FittedCharacter, skel, mesh, template_asset: str | None
+    stage,
+    character: FittedCharacter,
+    skel,
+    mesh,
+    template_asset: str | None,
+    binding: BindingOptions | None,
+    builtin_template: bool,
 ) -> Usd.Prim:
     r, t = character.result, character.template
     cam = r.camera
@@ -268,6 +275,10 @@ def _write_record(
     )
 
     _set(prim, names.ATTR_WEIGHTS_SOURCE, v.Token, character.weights_source)
+    if builtin_template:
+        _set(prim, names.ATTR_BINDING_BUILTIN_TEMPLATE, v.Bool, True)
+    if binding is not None:
+        _write_binding(prim, binding)
     if character.given_joints:
         given = character.given_joints
         _set(prim, names.ATTR_GIVEN_JOINT_NAMES, v.TokenArray, Vt.TokenArray(list(given)))
@@ -311,11 +322,63 @@ def _write_record(
     return prim
 
 
+def _write_binding(prim: Usd.Prim, binding: BindingOptions) -> None:
+    """``usdanim:fit:binding:*``: the options the character was bound with."""
+    v = Sdf.ValueTypeNames
+    _set(prim, names.ATTR_BINDING_OUTPUT, v.Bool, bool(binding.output))
+    _set(prim, names.ATTR_BINDING_HEAT, v.Double, float(binding.heat))
+    _set(prim, names.ATTR_BINDING_INFLUENCES, v.Int, int(binding.influences))
+    _set(prim, names.ATTR_BINDING_SMOOTH, v.Double, float(binding.smooth))
+    _set(prim, names.ATTR_BINDING_BLEND_DRIVERS, v.TokenArray,
+         Vt.TokenArray(list(binding.blend_drivers)))  # fmt: skip
+    _set(prim, names.ATTR_BINDING_BLEND_FRACTIONS, v.DoubleArray,
+         Vt.DoubleArray(list(binding.blend_fractions)))  # fmt: skip
+    _set(prim, names.ATTR_BINDING_BLEND_SMOOTH, v.Double, float(binding.blend_smooth))
+
+
+def _read_binding(prim: Usd.Prim, weights: str, where: str) -> BindingOptions | None:
+    """The options ``usdanim:fit:binding:*`` record, None on a stage written before them."""
+    attr = prim.GetAttribute(names.ATTR_BINDING_OUTPUT)
+    if not (attr and attr.HasAuthoredValue()):
+        return None
+    defaults = BindingOptions()
+
+    def get(name, default):
+        a = prim.GetAttribute(name)
+        return a.Get() if a and a.HasAuthoredValue() else default
+
+    try:
+        return BindingOptions(
+            weights=weights,
+            output=bool(attr.Get()),
+            heat=float(get(names.ATTR_BINDING_HEAT, defaults.heat)),
+            influences=int(get(names.ATTR_BINDING_INFLUENCES, defaults.influences)),
+            smooth=float(get(names.ATTR_BINDING_SMOOTH, defaults.smooth)),
+            blend_drivers=tuple(str(d) for d in get(names.ATTR_BINDING_BLEND_DRIVERS, ())),
+            blend_fractions=tuple(float(f) for f in get(names.ATTR_BINDING_BLEND_FRACTIONS, ())),
+            blend_smooth=float(get(names.ATTR_BINDING_BLEND_SMOOTH, defaults.blend_smooth)),
+        )
+    except ValueError as exc:
+        raise InputError(
+            f"the recorded binding is not usable: {exc}; fit from the picture again",
+            path=where,
+            element=str(prim.GetPath()),
+        ) from None
+
+
 def write_fit_stage(
-    character: FittedCharacter, path: str | os.PathLike[str], *, assets: dict[str, str]
+    character: FittedCharacter,
+    path: str | os.PathLike[str],
+    *,
+    assets: dict[str, str],
+    binding: BindingOptions | None = None,
+    builtin_template: bool = False,
 ) -> Path:
     """Write a :class:`usdanim.fit.character.FittedCharacter` as a stage (atomically).
 
+    ``binding``: the options the character was bound with (``usdanim:fit:binding:*``, what
+    ``--from`` re-binds with; None: not recorded), ``builtin_template``: whether the fit
+    started from the built-in template (recorded for ``--from``).
     ``assets`` names the files beside the stage (paths relative to it):
     ``"plate"`` and ``"mask"`` (required) and ``"texture"`` (when the character
     has one). The picture and template files are referenced relative to the
@@ -354,7 +417,7 @@ def write_fit_stage(
     template_asset = None
     if character.template_source and not packaged:
         template_asset = _relative(character.template_source, folder)
-    _write_record(stage, character, skel, mesh, template_asset)
+    _write_record(stage, character, skel, mesh, template_asset, binding, builtin_template)
     set_computed_extent(stage.GetPrimAtPath(names.CHARACTER_PATH))
     return save_stage(stage, path)
 
@@ -390,6 +453,11 @@ class StoredFit:
     weights_source
         ``usdanim:fit:weights``, the ``--weights`` the fit was bound with
         (``"template"`` where not authored).
+    binding
+        The options the fit was bound with (``usdanim:fit:binding:*``), None on a stage
+        written before they were recorded.
+    builtin_template
+        ``usdanim:fit:binding:builtinTemplate``: the fit started from the built-in template.
     """
 
     picture: PictureRecord
@@ -417,6 +485,8 @@ class StoredFit:
     plate_path: str | None
     template_path: str | None
     weights_source: str
+    binding: BindingOptions | None = None
+    builtin_template: bool = False
 
 
 def _read_material(stage: Usd.Stage, mesh: Usd.Prim) -> Material:
@@ -510,6 +580,9 @@ def read_fit_record(path: str | os.PathLike[str]) -> StoredFit:
         tw = np.asarray(own_w.Get(), dtype=np.float64)
         if len(ti) == len(tw) == k * len(fitted):  # the Body has fitted weights
             idx, wts = ti.reshape(-1, k), tw.reshape(-1, k)
+            # zero-padded to the Body's width: the template's own are as wide as they were
+            used = max(1, int(np.flatnonzero(wts.any(axis=0)).max(initial=0)) + 1)
+            idx, wts = idx[:, :used], wts[:, :used]
 
     rest = vt_to_matrices(get(names.ATTR_FIT_TEMPLATE_REST))
     bind = vt_to_matrices(get(names.ATTR_FIT_TEMPLATE_BIND))
@@ -582,6 +655,7 @@ def read_fit_record(path: str | os.PathLike[str]) -> StoredFit:
             element=names.ATTR_ANCHOR_POINTS,
         )
     bone_names = tuple(str(s) for s in get(names.ATTR_BONE_NAMES, False) or [])
+    weights_source = str(get(names.ATTR_WEIGHTS_SOURCE, False) or "template")
     return StoredFit(
         picture=picture,
         template=template,
@@ -607,5 +681,7 @@ def read_fit_record(path: str | os.PathLike[str]) -> StoredFit:
         mask_path=resolved(prim, names.ATTR_PICTURE_MASK),
         plate_path=resolved(prim, names.ATTR_PICTURE_PLATE),
         template_path=resolved(prim, names.ATTR_FIT_TEMPLATE),
-        weights_source=str(get(names.ATTR_WEIGHTS_SOURCE, False) or "template"),
+        weights_source=weights_source,
+        binding=_read_binding(prim, weights_source, where),
+        builtin_template=bool(get(names.ATTR_BINDING_BUILTIN_TEMPLATE, False)),
     )

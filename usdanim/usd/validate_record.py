@@ -111,6 +111,12 @@ RECORD_RULES: tuple[Rule, ...] = (
     Rule("ratio", (n.ATTR_BONE_DISTANCE_BEFORE, n.ATTR_BONE_DISTANCE_AFTER, n.ATTR_BONE_RATIO)),
     Rule("per_vertex", (n.ATTR_VERTEX_THICKNESS_RATIO,)),
     Rule("positive", (n.ATTR_VERTEX_THICKNESS_RATIO,)),
+    Rule("positive", (n.ATTR_BINDING_HEAT,)),
+    Rule("positive", (n.ATTR_BINDING_INFLUENCES,)),
+    Rule("finite", (n.ATTR_BINDING_SMOOTH,)),
+    Rule("finite", (n.ATTR_BINDING_BLEND_FRACTIONS,)),
+    Rule("finite", (n.ATTR_BINDING_BLEND_SMOOTH,)),
+    Rule("joint_names", (n.ATTR_BINDING_BLEND_DRIVERS,)),
 )
 
 #: Properties a complete record has, per applied schema (what its readers need).

@@ -1,7 +1,6 @@
-"""The output binding of the built-in template (usdanim.fit.rebind.binding_weights)."""
+"""Binding a fitted character (usdanim.fit.bind): the output binding, its smoothing, --from."""
 
 from dataclasses import replace
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -17,7 +16,7 @@ def test_pelvis_heat_is_the_template_heat_merged_before_truncation(builtin_small
     """Heat is linear in the bones' owners: the heat with the helpers' bones given to Hips
     equals the heat with the template's own bones, kept for every joint, with each
     helper's weight added to Hips and only then cut to the strongest K."""
-    from usdanim.fit.rebind import BINDING_HEAT, BINDING_INFLUENCES, helper_owner, pelvis_heat
+    from usdanim.fit.bind import BindingOptions, helper_owner, pelvis_heat
     from usdanim.template.model import bones
     from usdanim.template.weights import heat_weights, limit_influences
 
@@ -27,8 +26,8 @@ def test_pelvis_heat_is_the_template_heat_merged_before_truncation(builtin_small
     helpers = [names.index(h) for h in ("LHipJoint", "RHipJoint", "LowerBack")]
     owner = helper_owner(tpl.joint_positions(), tpl.skeleton.parents)
     assert set(np.flatnonzero(owner != np.arange(n))) == set(helpers)
-    for heat, k in ((BINDING_HEAT, BINDING_INFLUENCES), (4.0, 4)):
-        idx, w = pelvis_heat(tpl, heat=heat, influences=k)
+    for heat, k in ((BindingOptions.heat, BindingOptions.influences), (4.0, 4)):
+        idx, w = pelvis_heat(tpl, heat, k)
         assert idx.shape == (tpl.n_points, k)
         dense = _dense(idx, w, n)
         assert np.all(dense[:, helpers] == 0)
@@ -39,7 +38,7 @@ def test_pelvis_heat_is_the_template_heat_merged_before_truncation(builtin_small
         np.add.at(merged.T, owner, full.T)
         assert np.abs(dense - _dense(*limit_influences(merged, k), n)).max() < 1e-6
     # At the template's own constants the pelvis keeps more joints than the template's
-    # weights merged after their cut to 4 (fit.rebind.merge_helpers).
+    # weights merged after their cut to 4 (fit.bind.merge_helpers).
     hips = names.index("Hips")
     after = _dense(tpl.joint_indices, tpl.joint_weights, n)
     after[:, hips] += after[:, helpers].sum(axis=1)
@@ -48,39 +47,36 @@ def test_pelvis_heat_is_the_template_heat_merged_before_truncation(builtin_small
     assert (dense[pelvis] > 0).sum(axis=1).mean() > (after[pelvis] > 0).sum(axis=1).mean()
 
 
-def test_binding_weights_are_pelvis_heat_for_the_builtin_and_merged_for_other_templates(
+def test_the_output_binding_is_pelvis_heat_smoothed_and_without_it_the_weights_merged(
     builtin_small,
 ):
-    """The built-in template: pelvis_heat smoothed over the fitted mesh (output_binding),
-    here a fitted mesh squeezed to half the template's width; other templates: merged."""
-    from usdanim.fit.rebind import (
-        BINDING_SMOOTH,
-        binding_weights,
-        merge_helpers,
-        pelvis_heat,
-        smooth_on_fitted,
-    )
+    """With ``output``: pelvis_heat smoothed over the fitted mesh (smooth_on_fitted), here
+    a fitted mesh squeezed to half the template's width; without: the template's weights
+    with the helpers' merged (merge_helpers). Whatever the template's ``source``."""
+    from usdanim.fit.bind import BindingOptions, bind, merge_helpers, pelvis_heat, smooth_on_fitted
 
-    tpl = builtin_small
+    tpl = replace(builtin_small, source="artist.usda")
     fitted = tpl.points * [0.5, 1.0, 1.0]
-    result = SimpleNamespace(joints=tpl.joint_positions(), points=fitted)
-    character = SimpleNamespace(template=tpl, result=result)
-    idx, w = binding_weights(character, tpl)
-    heat = pelvis_heat(tpl)
+    joints = tpl.joint_positions()
+    opts = BindingOptions(blend_drivers=())
+    b = bind(tpl, tpl, fitted, tpl.bind_world, joints, opts)
+    heat = pelvis_heat(tpl, opts.heat, opts.influences)
     height = float(fitted[:, 1].max() - fitted[:, 1].min())
     want = smooth_on_fitted(fitted, tpl.faces, heat, tpl.skeleton.n_joints,
-                            BINDING_SMOOTH * height)  # fmt: skip
-    assert np.array_equal(idx, want[0]) and np.array_equal(w, want[1])
+                            opts.smooth * height)  # fmt: skip
+    assert np.array_equal(b.joint_indices, want[0]) and np.array_equal(b.joint_weights, want[1])
+    assert b.blend_drivers == () and b.options is opts
+    given = bind(tpl, tpl, fitted, tpl.bind_world, joints, opts, heat=heat)
+    assert np.array_equal(given.joint_weights, b.joint_weights)
     n = tpl.skeleton.n_joints
-    assert np.abs(_dense(idx, w, n) - _dense(*heat, n)).max() > 0.05  # the smoothing acts
-    other = replace(tpl, source="artist.usda")
-    got = binding_weights(SimpleNamespace(template=other, result=character.result), other)
-    merged = merge_helpers(SimpleNamespace(template=other, result=character.result))
+    assert np.abs(_dense(b.joint_indices, b.joint_weights, n) - _dense(*heat, n)).max() > 0.05
+    got = bind(tpl, tpl, fitted, tpl.bind_world, joints, replace(opts, output=False))
+    merged = merge_helpers(tpl, joints)
     assert merged is not None
-    assert np.array_equal(got[0], merged[0]) and np.array_equal(got[1], merged[1])
-    assert not np.allclose(
-        _dense(*got, tpl.skeleton.n_joints), _dense(idx, w, tpl.skeleton.n_joints)
-    )
+    assert np.array_equal(got.joint_indices, merged[0])
+    assert np.array_equal(got.joint_weights, merged[1])
+    assert not np.allclose(_dense(got.joint_indices, got.joint_weights, n),
+                           _dense(b.joint_indices, b.joint_weights, n))  # fmt: skip
 
 
 def _body_weights(stage_path):
@@ -105,9 +101,9 @@ def _body_weights(stage_path):
 @pytest.mark.parametrize("which", ["builtin", "template file", "fitted weights"])
 def test_a_refit_binds_as_the_fresh_fit(which, builtin_stage, tmp_path):
     """``usdanim fit --from`` of an unchanged record binds the Body exactly as the fit it
-    re-runs: the built-in template's output binding (``binding_weights``: bone heat with
-    the helpers' bones for Hips, 8 influences), a template file's weights with the helpers
-    merged, or ``--weights fitted``; not the template's raw weights."""
+    re-runs: the output binding (bone heat with the helpers' bones for Hips, 8 influences)
+    of the built-in template and of the built-in template written as a file, or
+    ``--weights fitted``; not the template's raw weights."""
     from fit_cases import write_sample
 
     from usdanim.cli import main
@@ -126,7 +122,7 @@ def test_a_refit_binds_as_the_fresh_fit(which, builtin_stage, tmp_path):
     print(f"{which}: {(a > 0).sum(axis=1).max()} influences, refit differs by "
           f"{np.abs(a - b).max():.2e}")  # fmt: skip
     assert np.abs(a - b).max() < 1e-6
-    if which == "builtin":  # the output binding, not the shipped 4-influence weights
+    if which != "fitted weights":  # the output binding, not the shipped 4-influence weights
         assert (a > 0).sum(axis=1).max() > 4
 
 
@@ -146,8 +142,8 @@ def test_smoothing_on_the_fitted_mesh_ties_the_ends_of_squeezed_edges():
     to a tenth of that width, with the same length, the squeezed strip's cross edges end
     up with nearly equal weights at both ends (the coupling is (length / l_e)^2), the
     weights stay a partition of unity, and length 0 leaves them as they were."""
+    from usdanim.fit.bind import smooth_on_fitted
     from usdanim.fit.quality import mesh_edges
-    from usdanim.fit.rebind import smooth_on_fitted
 
     pts, faces = _strip()
     far = pts[:, 1] > 0.2
