@@ -236,3 +236,32 @@ def test_openusd_plays_a_renamed_templates_blend_joints_as_ours(builtin_small, s
     height = np.ptp(template.points[:, 1])
     print(f"UsdSkel vs ours: {np.abs(ours - theirs).max() / height:.2e} of the height")
     assert np.abs(ours - theirs).max() < 1e-5 * height
+
+
+@pytest.mark.parametrize(
+    ("attr", "value", "says"),
+    [
+        (names.ATTR_BINDING_BLEND_FRACTIONS, [0.7, 0.2], "blend_fractions must increase"),
+        (names.ATTR_BINDING_BLEND_DRIVERS, ["Tail"], "blend driver 'Tail' is not a joint"),
+        (names.ATTR_BINDING_HEAT, -1.0, "heat must be > 0"),
+    ],
+)
+def test_a_broken_recorded_binding_is_one_error_line(fits, tmp_path, run_cli, attr, value, says):
+    """``fit --from`` of a record whose binding options cannot be used: exit 1, one line
+    naming the stage and what is wrong, nothing written; ``usdanim validate`` flags a
+    non-positive heat."""
+    from usdanim.usd.validate import errors_only, validate_file
+
+    broken = fits / "broken.usda"
+    shutil.copy(fits / "file.usda", broken)
+    stage = Usd.Stage.Open(str(broken))
+    stage.GetPrimAtPath(names.FIT_PATH).GetAttribute(attr).Set(value)
+    stage.Save()
+    r = run_cli("fit", "--from", broken, "-o", tmp_path / "out.usda")
+    assert r.code == 1 and "Traceback" not in r.err
+    lines = r.err.strip().splitlines()
+    assert len(lines) == 1 and str(broken) in lines[0] and says in lines[0], r.err
+    assert not list(tmp_path.iterdir())
+    if attr == names.ATTR_BINDING_HEAT:
+        found = [f.format() for f in errors_only(validate_file(broken))]
+        assert any(attr in f and "positive" in f for f in found), found

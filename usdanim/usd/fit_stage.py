@@ -336,8 +336,11 @@ def _write_binding(prim: Usd.Prim, binding: BindingOptions) -> None:
     _set(prim, names.ATTR_BINDING_BLEND_SMOOTH, v.Double, float(binding.blend_smooth))
 
 
-def _read_binding(prim: Usd.Prim, weights: str, where: str) -> BindingOptions | None:
-    """The options ``usdanim:fit:binding:*`` record, None on a stage written before them."""
+def _read_binding(
+    prim: Usd.Prim, weights: str, where: str, skeleton: Skeleton
+) -> BindingOptions | None:
+    """The options ``usdanim:fit:binding:*`` record, None on a stage written before them;
+    their blend drivers must be joints of ``skeleton`` (the template's) with a parent."""
     attr = prim.GetAttribute(names.ATTR_BINDING_OUTPUT)
     if not (attr and attr.HasAuthoredValue()):
         return None
@@ -348,7 +351,7 @@ def _read_binding(prim: Usd.Prim, weights: str, where: str) -> BindingOptions | 
         return a.Get() if a and a.HasAuthoredValue() else default
 
     try:
-        return BindingOptions(
+        out = BindingOptions(
             weights=weights,
             output=bool(attr.Get()),
             heat=float(get(names.ATTR_BINDING_HEAT, defaults.heat)),
@@ -358,6 +361,9 @@ def _read_binding(prim: Usd.Prim, weights: str, where: str) -> BindingOptions | 
             blend_fractions=tuple(float(f) for f in get(names.ATTR_BINDING_BLEND_FRACTIONS, ())),
             blend_smooth=float(get(names.ATTR_BINDING_BLEND_SMOOTH, defaults.blend_smooth)),
         )
+        for d in out.blend_drivers:
+            if d not in skeleton.names or skeleton.parents[skeleton.index(d)] < 0:
+                raise ValueError(f"blend driver {d!r} is not a joint of the template with a parent")
     except ValueError as exc:
         raise InputError(
             f"the recorded binding is not usable: {exc}; fit from the picture again",
@@ -682,6 +688,6 @@ def read_fit_record(path: str | os.PathLike[str]) -> StoredFit:
         plate_path=resolved(prim, names.ATTR_PICTURE_PLATE),
         template_path=resolved(prim, names.ATTR_FIT_TEMPLATE),
         weights_source=weights_source,
-        binding=_read_binding(prim, weights_source, where),
+        binding=_read_binding(prim, weights_source, where, template.skeleton),
         builtin_template=bool(get(names.ATTR_BINDING_BUILTIN_TEMPLATE, False)),
     )
