@@ -321,10 +321,15 @@ def capture_motions(bvh_folder, every: int = 10, names=CAPTURES) -> list:
     return out
 
 
-def fit_case(template, mask: np.ndarray, joints2d: dict | None, weights: str, options=None):
+def fit_case(template, mask: np.ndarray, joints2d: dict | None, weights: str, options=None,
+             binding=None, heat=None):  # fmt: skip
     """A :class:`~usdanim.fit.character.FittedCharacter` for an exact mask and 2D joints (working
-    pixels): the fit without texture, then the steps bind and quality."""
+    pixels): the fit without texture, then the steps bind and quality. ``binding``:
+    :class:`~usdanim.fit.bind.BindingOptions` (None: chosen from the template, with
+    ``weights``), ``heat`` the template's :func:`~usdanim.fit.bind.pelvis_heat` for them."""
+    from usdanim.app.binding import binding_options
     from usdanim.app.fit_run import finish_fit, fit_contour
+    from usdanim.fit.bind import FitBinding
     from usdanim.fit.body.pipeline import fit_template
     from usdanim.fit.character import FitPicture
 
@@ -336,4 +341,7 @@ def fit_case(template, mask: np.ndarray, joints2d: dict | None, weights: str, op
     blank = np.zeros(mask.shape + (3,), np.float32)
     picture = FitPicture(rgb=blank, mask=mask, plate=blank, loops=(loop,), source="",
                          original_size=size)  # fmt: skip
-    return finish_fit(result, template, picture, texture=False, weights=weights)
+    if binding is None:
+        binding = binding_options(template, weights)
+    return finish_fit(result, template, picture, texture=False, binding=FitBinding(binding),
+                      heat=heat)  # fmt: skip

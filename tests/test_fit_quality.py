@@ -197,6 +197,7 @@ def test_stretch_measure_agrees_with_usdskel_bakeskinning(run_cli, tmp_path, sha
     from usdanim.app.animate import AnimateOptions, animate
     from usdanim.bvh import read_bvh
     from usdanim.fit.quality import motion_stretch
+    from usdanim.motion.blend import with_blend_rows
     from usdanim.skeleton import Motion
     from usdanim.usd.fit_stage import read_fit_record
     from usdanim.usd.template_io import read_template
@@ -214,7 +215,7 @@ def test_stretch_measure_agrees_with_usdskel_bakeskinning(run_cli, tmp_path, sha
     edges = mesh_edges(fitted.faces)
     motion = read_bvh(bvh).to_motion()
     body_path = f"{names.CHARACTER_PATH}/{names.BODY_NAME}"
-    worst = {}
+    baked_by = {}
     for method in ("lbs", "dq"):
         # an in-memory copy, so the LBS bake does not leave points in the file's layer
         stage = Usd.Stage.Open(Usd.Stage.Open(str(anim)).Flatten())
@@ -230,13 +231,17 @@ def test_stretch_measure_agrees_with_usdskel_bakeskinning(run_cli, tmp_path, sha
         frames = times.astype(np.int64)  # time code N is BVH frame N (calibration frame 0 dropped)
         clip = Motion(motion.skeleton, motion.rotations[frames],
                       motion.translations[frames], motion.frame_time)  # fmt: skip
-        ours = motion_stretch(fitted, read_fit_record(out).template_rest, clip, edges,
-                              method=method)  # fmt: skip
+        # the record's rest is the template's joints', the blend joints filled from their
+        # drivers as usd.animated_stage does
+        rest = with_blend_rows(fitted.skeleton, read_fit_record(out).template_rest)
+        ours = motion_stretch(fitted, rest, clip, edges, method=method)
         print(f"\n{method} worst frame: ours {ours.max():.4%}, BakeSkinning {theirs.max():.4%}")
         assert len(ours) == len(theirs)
         assert np.abs(ours - theirs).max() <= 2e-4  # a few edges at the 2x line, of ~30k
-        worst[method] = theirs
-    assert np.abs(worst["lbs"] - worst["dq"]).max() > 5e-4  # the method was honoured
+        baked_by[method] = baked
+    # the method was honoured: dual quaternions keep a bent limb's volume, LBS does not
+    height = float(np.ptp(fitted.points[:, 1]))
+    assert np.abs(baked_by["lbs"] - baked_by["dq"]).max() > 1e-3 * height
 
 
 def test_family_subset_meets_the_iou_and_joint_bars():
@@ -290,33 +295,30 @@ def test_builtin_template_itself_tears_little_under_the_captures(shared_data):
 
 
 def test_builtin_output_binding_tears_less_than_the_template_weights(shared_data):
-    """The unfitted built-in template bound as a fitted character is (fit.rebind.output_binding:
+    """The unfitted built-in template bound as a fitted character is (fit.bind.output_binding:
     Hips owns its helpers' bones, heat 1.5, 8 influences, smoothed over the mesh, here the
     template's own) under the three captures, every 10th frame: 0.43 %, 0.42 %, 0.08 % of
     its edges torn in the worst frame (its own weights 0.48 %, 0.50 %, 0.24 %; session 5's
     first binding, heat 1.0 unsmoothed, 0.47 %, 0.39 %, 0.09 %); dual-quaternion skinning
     of it 0.25 %, 0.21 %, 0.05 %; with the blend joints of the shoulders, elbows, hips
-    and knees (fit.rebind.blend_binding) 0.04 %, 0.04 %, 0.00 %. Bars: the measured values + about
+    and knees (fit.bind.bind) 0.04 %, 0.04 %, 0.00 %. Bars: the measured values + about
     0.03 %."""
     from dataclasses import replace
 
     from usdanim.app.fit_run import builtin
+    from usdanim.fit.bind import BindingOptions, blend_weights, output_binding, pelvis_heat
     from usdanim.fit.quality import motion_stretch
-    from usdanim.fit.rebind import (
-        BLEND_DRIVERS,
-        BLEND_FRACTIONS,
-        BLEND_SMOOTH,
-        blend_weights,
-        output_binding,
-    )
     from usdanim.motion.blend import add_blend_joints
 
     tpl = builtin()
-    idx, w = output_binding(tpl, tpl.points)
+    o = BindingOptions()
+    idx, w = output_binding(tpl.faces, tpl.points, pelvis_heat(tpl, o.heat, o.influences),
+                            tpl.skeleton.n_joints, o.smooth)  # fmt: skip
     bound = replace(tpl, joint_indices=idx, joint_weights=w)
-    skel, bind = add_blend_joints(tpl.skeleton, tpl.bind_world, BLEND_DRIVERS, BLEND_FRACTIONS)
+    skel, bind = add_blend_joints(tpl.skeleton, tpl.bind_world, o.blend_drivers,
+                                  o.blend_fractions)  # fmt: skip
     bi, bw = blend_weights(tpl.points, tpl.faces, (idx, w), skel,
-                           BLEND_SMOOTH * float(np.ptp(tpl.points[:, 1])))  # fmt: skip
+                           o.blend_smooth * float(np.ptp(tpl.points[:, 1])))  # fmt: skip
     blended = replace(tpl, skeleton=skel, bind_world=bind, joint_indices=bi, joint_weights=bw,
                       bone_tails=None)  # fmt: skip
     edges = mesh_edges(tpl.faces)
@@ -339,8 +341,8 @@ def test_builtin_output_binding_tears_less_than_the_template_weights(shared_data
 def test_family_fit_tears_little_under_the_captures(shared_data, k, bar):
     """Worst-frame torn-edge share over the three captures (every 10th frame) of two family
     fits with their given joints, bound with the built-in template's output binding
-    (fit.rebind.binding_weights, smoothed over the fitted mesh, with the blend joints of
-    fit.rebind.blend_binding): family004 (a neckless cone, arms out of its middle) 0.12 %
+    (fit.bind.output_binding, smoothed over the fitted mesh, with the blend joints of
+    fit.bind.bind): family004 (a neckless cone, arms out of its middle) 0.12 %
     (0.38 % without the blend joints; 0.45 % unsmoothed at heat 1.0; 0.69 % with the
     template's weights merged; 2.60 % before settle_free_joints: the clavicles aimed down
     the cone and the zero-length neck along the view axis turned 72-90 degrees in every
@@ -380,7 +382,7 @@ def test_eval_fit_gives_its_fit_options_to_every_fit(monkeypatch):
     class StopError(Exception):
         pass
 
-    def fake_fit_case(template, mask, joints2d, weights, options=None):
+    def fake_fit_case(template, mask, joints2d, weights, options=None, binding=None, heat=None):
         seen.append(options)
         raise StopError
 

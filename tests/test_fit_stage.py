@@ -73,14 +73,16 @@ def test_rest_equals_bind_equals_the_fit_as_openusd_evaluates_it(case, stage):
     character = case[0]
     query = skeleton_query(stage)
     world = np.array(query.ComputeJointWorldTransforms(UsdGeom.XformCache()), np.float64)
+    # the blend joints after the template's (a template file gets them too) at their drivers'
     np.testing.assert_allclose(world.reshape(-1, 4, 4), character.rig.bind_world, atol=1e-9)
+    assert len(world) > character.rig.n_core_joints
     skel = UsdSkel.Skeleton(query.GetPrim())
     bind = np.array(skel.GetBindTransformsAttr().Get()).reshape(-1, 4, 4)
     np.testing.assert_allclose(bind, world.reshape(-1, 4, 4), atol=1e-9)
     rest_world = np.array(query.ComputeJointWorldTransforms(UsdGeom.XformCache(), True))
     np.testing.assert_allclose(rest_world.reshape(-1, 4, 4), bind, atol=1e-9)
     assert list(query.GetPrim().GetAttribute(names.ATTR_ORIGINAL_JOINT_NAMES).Get()) == list(
-        character.fit.posed.skeleton.names
+        character.rig.skeleton.names
     )
 
 
@@ -100,7 +102,7 @@ def test_openusd_skins_the_body_to_the_fitted_points(case, stage):
     np.testing.assert_allclose(skinned, character.fit.points, atol=1e-5)
     n_points = character.fit.posed.n_points
     idx = np.array(skinning.GetJointIndicesPrimvar().Get()).reshape(n_points, -1)
-    # the template's weights, helpers' merged onto the joint they sit on (fit.rebind.merge_helpers)
+    # the template's weights, helpers' merged onto the joint they sit on (fit.bind.merge_helpers)
     want = character.rig.joint_indices
     np.testing.assert_array_equal(idx, want)
 
@@ -214,7 +216,7 @@ def test_template_rest_transforms_are_the_template_pose_with_fitted_bones(case, 
     )
     np.testing.assert_allclose(rest[:, :3, :3], tpl.skeleton.rest_local[:, :3, :3], atol=1e-12)
     skel = UsdSkel.Skeleton(stage.GetPrimAtPath("/Character/Skeleton"))
-    own = vt_to_matrices(skel.GetRestTransformsAttr().Get())
+    own = vt_to_matrices(skel.GetRestTransformsAttr().Get())[: tpl.n_joints]  # no blend joints
     np.testing.assert_allclose(rest[:, 3, :3], own[:, 3, :3], atol=1e-12)  # fitted offsets
     # FK of it: every joint turned back to the template's rest orientation (the
     # built-in's T-pose has identity rotations), the fitted bones rigidly kept
@@ -239,11 +241,13 @@ def test_template_rest_transforms_are_the_template_pose_with_fitted_bones(case, 
     fitted_len = np.linalg.norm(own[:, 3, :3], axis=1)
     np.testing.assert_allclose(np.linalg.norm(rest[:, 3, :3], axis=1), fitted_len, rtol=1e-12)
     # and H2b's reader accepts it as the rest pose to retarget from
+    from usdanim.motion.blend import with_blend_rows
     from usdanim.usd.template_io import read_template
 
     fitted_template = read_template(case[1]["stage"])
-    used = rest_skeleton(fitted_template, rest)
-    np.testing.assert_allclose(used.rest_local, rest)
+    full = with_blend_rows(fitted_template.skeleton, rest)  # as usd.animated_stage does
+    used = rest_skeleton(fitted_template, full)
+    np.testing.assert_allclose(used.rest_local, full)
 
 
 def test_joints_seen_through_the_camera_match_the_fit(case):

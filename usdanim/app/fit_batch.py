@@ -41,6 +41,7 @@ from usdanim.logtag import tagged_log
 from usdanim.names import USD_SUFFIXES
 
 if TYPE_CHECKING:
+    from usdanim.fit.prepared import PreparedTemplate
     from usdanim.template.model import Template
 
 __all__ = [
@@ -240,7 +241,7 @@ def _error_line(exc: Exception, image: Path) -> str:
 
 def fit_one(
     item: PlannedCharacter,
-    template: Template,
+    template: Template | PreparedTemplate,
     template_source: str | None,
     *,
     kind: str = "auto",
@@ -251,7 +252,8 @@ def fit_one(
     """Fit and write one planned character; never raises for a bad character.
 
     ``template`` is the :class:`~usdanim.template.model.Template` every
-    character is fitted to (loaded once), ``template_source`` its file
+    character is fitted to (loaded once; a :class:`~usdanim.fit.prepared.PreparedTemplate`
+    keeps its template-only work from one character to the next), ``template_source`` its file
     (None: the built-in one); ``weights`` as for
     :func:`usdanim.app.fit_run.fit_picture`. Returns the files written, or the error. A
     character the quality gate refuses (:func:`usdanim.fit.quality.gate`) is
@@ -322,18 +324,20 @@ def _fit_one(
     )
 
 
-# The template of a worker process, loaded once by _init_worker: (template,
-# source) or the error message of loading it.
-_worker_template: tuple[Template, str | None] | str | None = None
+# The template of a worker process, loaded and prepared once by _init_worker:
+# (template, source) or the error message of loading it.
+_worker_template: tuple[PreparedTemplate, str | None] | str | None = None
 
 
 def _init_worker(template: str | None) -> None:
     """Worker set-up (after :func:`usdanim.app.workers.log_to_stderr`): load the template once."""
     from usdanim.app.fit_run import load_fit_template
+    from usdanim.fit.prepared import PreparedTemplate
 
     global _worker_template
     try:
-        _worker_template = load_fit_template(template)
+        tpl, source = load_fit_template(template)
+        _worker_template = PreparedTemplate(tpl), source
     except UsdanimError as exc:  # checked by the caller first; kept, not raised, to be safe
         _worker_template = str(exc)
 
@@ -376,7 +380,7 @@ def fit_many(
     """
     from usdanim.app.batch import check_jobs, in_process, run_batch
     from usdanim.app.fit_run import load_fit_template
-    from usdanim.fit.rebind import WEIGHTS
+    from usdanim.fit.bind import WEIGHTS
 
     check_jobs(jobs)
     if weights not in WEIGHTS:
@@ -384,10 +388,15 @@ def fit_many(
     path = None if template is None else str(template)
     calls = [(item, kind, usdz, force, weights) for item in plan]
     if in_process(jobs, len(plan)):
+        from usdanim.fit.prepared import PreparedTemplate
+
         tpl, source = load_fit_template(path)
+        prepared = PreparedTemplate(tpl)
 
         def local(item, kind, usdz, force, weights):
-            return fit_one(item, tpl, source, kind=kind, usdz=usdz, force=force, weights=weights)
+            return fit_one(
+                item, prepared, source, kind=kind, usdz=usdz, force=force, weights=weights
+            )
 
         return run_batch(_fit_in_worker, calls, jobs=jobs, local=local)
     if path is not None:

@@ -6,7 +6,8 @@ the template (a file, or the built-in one, built once per process), the 2D
 joints (:mod:`usdanim.app.inputs`), the body's fit from ``place`` to
 ``thickness`` (:func:`usdanim.fit.body.pipeline.fit_template`), then
 :func:`finish_fit`: ``texture`` (:func:`usdanim.fit.body.texture.build_texture`),
-``bind`` (:mod:`usdanim.fit.rebind`), the rig, and ``quality``.
+``bind`` (:mod:`usdanim.fit.bind`, the options chosen by
+:func:`usdanim.app.binding.binding_options`), the rig, and ``quality``.
 :func:`refit` re-runs from ``outline`` on a fitted stage: its stored contour, its
 camera, the template as the fit started from (``usdanim:fit:templatePoints``)
 and its - possibly edited - correspondences (``usdanim:fit:anchors:*``).
@@ -32,13 +33,16 @@ from pathlib import Path
 
 import numpy as np
 
+from usdanim.app.binding import binding_options
 from usdanim.app.inputs import read_correspondences, read_template_joints
 from usdanim.errors import InputError
+from usdanim.fit.bind import WEIGHTS, BindingOptions, FitBinding, bind
 from usdanim.fit.body.options import FitOptions
 from usdanim.fit.body.pipeline import BodyFit, correspondences_of, fit_template, run_fit
 from usdanim.fit.character import FitPicture, FittedCharacter
 from usdanim.fit.joints.auto import automatic_joints
 from usdanim.fit.joints.place import placed_as
+from usdanim.fit.prepared import PreparedTemplate
 from usdanim.fit.rig import make_rig
 from usdanim.image.contour import ContourLoop, contour_loop, loop_length
 from usdanim.template.model import Template
@@ -101,7 +105,7 @@ class _Clock:
 def fit_picture(
     image: str | os.PathLike[str],
     *,
-    template: str | os.PathLike[str] | Template | None = None,
+    template: str | os.PathLike[str] | Template | PreparedTemplate | None = None,
     mask: str | os.PathLike[str] | None = None,
     rect: tuple[int, int, int, int] | None = None,
     kind: str = "auto",
@@ -122,7 +126,9 @@ def fit_picture(
     image
         The picture file.
     template
-        A template file, a :class:`Template`, or None for the built-in one.
+        A template file, a :class:`Template`, a
+        :class:`~usdanim.fit.prepared.PreparedTemplate` (its template-only work kept
+        by a caller fitting many pictures), or None for the built-in one.
     mask, rect, kind
         The cut-out (see :func:`usdanim.app.cutout.prepare_picture`).
     joints
@@ -136,11 +142,13 @@ def fit_picture(
     texture
         Build the texture (the step ``texture``); without it the character keeps its colour.
     template_source
-        The file a :class:`Template` given as ``template`` was loaded from (the
+        The file a template given as an object was loaded from (the
         stage records it, as for a ``template`` file); ignored otherwise.
     weights
         ``"template"`` (the paper: the template's weights) or ``"fitted"``
-        (bone heat on the fitted mesh and skeleton, :mod:`usdanim.fit.rebind`).
+        (bone heat on the fitted mesh and skeleton, :mod:`usdanim.fit.bind`); the rest
+        of the binding is chosen from the template's content
+        (:func:`usdanim.app.binding.binding_options`).
     quality
         Measure the fit's quality and apply the gate (``refusal``,
         :mod:`usdanim.fit.quality`).
@@ -148,12 +156,22 @@ def fit_picture(
     from usdanim.app.cutout import prepare_picture
 
     clock = _Clock()
+    prep = None
+    if isinstance(template, PreparedTemplate):
+        prep, template = template, template.template
     if isinstance(template, Template):
         tpl = template
         tpl_source = None if template_source is None else str(Path(template_source).resolve())
+        # the built-in template's identity is the object builtin() returns, not its content
+        is_builtin = tpl_source is None and tpl.source == "builtin" and tpl is builtin()
     else:
         tpl, tpl_source = load_fit_template(template)
+        is_builtin = tpl_source is None
         clock.lap("template")
+    if weights not in WEIGHTS:
+        raise ValueError(f"weights must be one of {WEIGHTS}, got {weights!r}")
+    chosen = binding_options(tpl, weights)
+    prep = prep or PreparedTemplate(tpl)
     prepared = prepare_picture(image, mask=mask, rect=rect, kind=kind)
     clock.lap("cut-out, contour and inpainting")
     pic = prepared.picture
@@ -183,6 +201,7 @@ def fit_picture(
         options=options,
         mask=np.asarray(prepared.cutout.mask, dtype=bool),
         contour_source=str(image if mask is None else mask),
+        body=prep.body(),
     )
     clock.lap("fit (place to thickness)")
     cut = prepared.cutout
@@ -198,8 +217,10 @@ def fit_picture(
         method=cut.method,
         rect=cut.rect,
     )
-    return finish_fit(result, tpl, picture, texture=texture, weights=weights, quality=quality,
-                      template_source=tpl_source, clock=clock)  # fmt: skip
+    return finish_fit(result, tpl, picture, texture=texture,
+                      binding=FitBinding(chosen, builtin_template=is_builtin),
+                      heat=prep.heat(chosen), quality=quality, template_source=tpl_source,
+                      clock=clock)  # fmt: skip
 
 
 def finish_fit(
@@ -207,40 +228,38 @@ def finish_fit(
     template: Template,
     picture: FitPicture,
     *,
+    binding: FitBinding,
     texture: bool = True,
-    weights: str = "template",
+    heat: tuple[np.ndarray, np.ndarray] | None = None,
     quality: bool = True,
     template_source: str | None = None,
     clock: _Clock | None = None,
 ) -> FittedCharacter:
-    """The steps after the body's fit: ``texture`` (4.5, when asked), ``bind`` (the
-    weights the rig is bound with, :mod:`usdanim.fit.rebind`) and ``quality`` (the
+    """The steps after the body's fit: ``texture`` (4.5, when asked), ``bind``
+    (:func:`usdanim.fit.bind.bind` with ``binding.options``) and ``quality`` (the
     figures and the gate, :func:`judge`), and the character they make.
 
     ``template`` is the unposed template the fit started from, ``picture`` the
-    picture side, ``weights`` ``"template"`` or ``"fitted"``.
+    picture side, ``heat`` the template's :func:`usdanim.fit.bind.pelvis_heat` when the
+    caller has it (a caller fitting many pictures to one template).
     """
     from usdanim.fit.body.texture import body_texture
-    from usdanim.fit.rebind import WEIGHTS, binding_weights, blend_binding, fitted_weights
 
     clock = clock or _Clock()
     atlas = None
     if texture:
         atlas = body_texture(fit.posed, fit.points, fit.camera, picture.rgb, picture.mask)
         clock.lap("texture")
-    if weights not in WEIGHTS:
-        raise ValueError(f"weights must be one of {WEIGHTS}, got {weights!r}")
-    drivers: tuple[str, ...] = ()
-    fractions: tuple[float, ...] = ()
-    if weights == "fitted":
-        bound = fitted_weights(fit, template)
-        clock.lap("weights on the fitted shape")
-    else:  # the template's, with the helpers' weight on the joint they sit on
-        bound, drivers, fractions = blend_binding(fit, template, binding_weights(fit, template))
+    options = binding.options
+    b = bind(template, fit.posed, fit.points, fit.bind_world, fit.joints, options, heat=heat)
+    bound = None
+    if b.joint_indices is not None and b.joint_weights is not None:
+        bound = (b.joint_indices, b.joint_weights)
+    clock.lap("bind")
     rig = make_rig(fit.posed, fit.points, fit.bind_world, weights=bound,
-                   blend_drivers=drivers, blend_fractions=fractions)  # fmt: skip
-    character = FittedCharacter(rig, fit, picture, texture=atlas, weights_source=weights,
-                                template_source=template_source)  # fmt: skip
+                   blend_drivers=b.blend_drivers, blend_fractions=b.blend_fractions)  # fmt: skip
+    character = FittedCharacter(rig, fit, picture, texture=atlas, weights_source=options.weights,
+                                binding=binding, template_source=template_source)  # fmt: skip
     if quality:
         character = judge(character)
         clock.lap("quality")
@@ -273,7 +292,8 @@ def refit(
     ``:points``, edited or not; a ``correspondences`` file replaces them).
     The picture, mask and plate are read from the files the record names.
     ``quality`` measures the refitted character and applies the gate (``refusal``)
-    as :func:`fit_picture` does.
+    as :func:`fit_picture` does. It is bound as the record says (``usdanim:fit:binding:*``)
+    against the template the record names (:func:`_start_template`).
     """
     from usdanim.image.io import read_mask, read_picture
     from usdanim.usd.fit_stage import read_fit_record
@@ -346,29 +366,47 @@ def refit(
         method=rec.method,
         rect=rec.rect,
     )
-    return finish_fit(result, _start_template(stored, where), picture, texture=texture,
-                      weights=stored.weights_source, quality=quality,
-                      template_source=stored.template_path, clock=clock)  # fmt: skip
+    start, is_builtin = _start_template(stored, where)
+    recorded = stored.binding
+    if recorded is None:
+        # A stage written before usdanim:fit:binding:* was recorded: the rule of then, the
+        # output binding and blend joints for the built-in template only.
+        recorded = BindingOptions(weights=stored.weights_source)
+        if not is_builtin:
+            recorded = BindingOptions(weights=stored.weights_source, output=False,
+                                     blend_drivers=())  # fmt: skip
+    return finish_fit(result, start, picture, texture=texture,
+                      binding=FitBinding(recorded, builtin_template=is_builtin),
+                      quality=quality, template_source=stored.template_path,
+                      clock=clock)  # fmt: skip
 
 
-def _start_template(stored, where: str) -> Template:
-    """The unposed template a stored fit started from, for its binding (:func:`finish_fit`):
-    the template file the record names, else the built-in one when the record's mesh is
-    its mesh (same faces and joints), else the record's own template (placed and posed;
-    its weights are the template's, so the helpers' merge still applies)."""
+def _start_template(stored, where: str) -> tuple[Template, bool]:
+    """The unposed template a stored fit started from, for its binding (:func:`finish_fit`),
+    and whether it is the built-in one: the template file the record names (while it still
+    has the record's topology), else the built-in one when the record says the fit
+    started from it, else the record's own template (placed and posed)."""
     if stored.template_path is not None:
         try:
             tpl, _ = load_fit_template(stored.template_path)
         except InputError:
             log.warning("%s: the template file could not be read; bound with the record's", where)
-        else:
-            if np.array_equal(tpl.faces, stored.template.faces):
-                return tpl
-        return stored.template
-    tpl = builtin()
-    names = tuple(stored.template.skeleton.names)
-    same = np.array_equal(tpl.faces, stored.template.faces) and tpl.skeleton.names == names
-    return tpl if same else stored.template
+            return stored.template, False
+        same = np.array_equal(tpl.faces, stored.template.faces)
+        if same and tpl.skeleton.names == stored.template.skeleton.names:
+            return tpl, False
+        log.warning("%s: the template file changed since the fit; bound with the record's", where)
+        return stored.template, False
+    if stored.builtin_template:
+        return builtin(), True
+    if stored.binding is None:
+        # Written before the built-in template's identity was recorded: it is recognised
+        # by its mesh and joints, as then.
+        tpl = builtin()
+        names = tuple(stored.template.skeleton.names)
+        if np.array_equal(tpl.faces, stored.template.faces) and tpl.skeleton.names == names:
+            return tpl, True
+    return stored.template, False
 
 
 def write_fitted(
@@ -423,9 +461,8 @@ def write_fitted(
     with transaction():  # all the files, or (on any error) none of them
         for key, image in images.items():
             write_image(files[key], image)
-        write_fit_stage(character, out, assets=assets)
-        if "usdz" in files:
-            write_fit_stage(character, files["usdz"], assets=assets)
+        for key in ("stage", "usdz") if "usdz" in files else ("stage",):
+            write_fit_stage(character, files[key], assets=assets)
         if suffix == ".usdz":  # packaged: the loose assets are not needed beside it
             for key in assets:
                 discard(files.pop(key))

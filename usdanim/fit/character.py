@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from usdanim.camera import PictureCamera
+from usdanim.fit.bind import FitBinding
 from usdanim.fit.body.pipeline import BodyFit
 from usdanim.fit.quality import FitQuality
 from usdanim.fit.rig import CharacterRig
@@ -79,7 +80,11 @@ class FittedCharacter:
     weights_source
         Which weights the rig is bound with: ``"template"`` (the template's, or the
         output binding made from the template) or ``"fitted"``
-        (:mod:`usdanim.fit.rebind`).
+        (:mod:`usdanim.fit.bind`).
+    binding
+        What the stage records of the rig's binding (:class:`~usdanim.fit.bind.FitBinding`:
+        the options it was bound with, whether against the built-in template), None when
+        it was not bound here.
     template_source
         The template file (absolute path), None for the built-in template.
     quality
@@ -96,6 +101,7 @@ class FittedCharacter:
     picture: FitPicture
     texture: TextureAtlas | None = None
     weights_source: str = "template"
+    binding: FitBinding | None = None
     template_source: str | None = None
     quality: FitQuality | None = None
     refusal: str | None = None

@@ -65,6 +65,7 @@ from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
 from usdanim import names
 from usdanim.camera import PictureCamera
 from usdanim.errors import InputError
+from usdanim.fit.bind import BindingOptions
 from usdanim.skeleton import Skeleton
 from usdanim.template.model import Material, Template
 from usdanim.usd.geometry import set_computed_extent
@@ -191,10 +192,14 @@ def _author_rig(
 
 
 def _write_record(
-    stage, character: FittedCharacter, skel, mesh, template_asset: str | None
+    stage,
+    character: FittedCharacter,
+    skel,
+    mesh,
+    template_asset: str | None,
 ) -> Usd.Prim:
     """The fitting record on ``names.FIT_PATH``: what every shape has (the placement,
-    the given joints, the weights' source, the quality), then the shape's own."""
+    the given joints, the binding, the quality), then the shape's own."""
     cam = character.camera
     prim = stage.GetPrimAtPath(names.FIT_PATH)
     prim.AddAppliedSchema(names.FIT_API)
@@ -206,6 +211,10 @@ def _write_record(
     _set(prim, names.ATTR_FIT_PLACEMENT, v.Matrix4d, Gf.Matrix4d(placement_matrix(cam).tolist()))
     _write_body_record(stage, prim, character.fit, character.rig, character.picture.loops[0].part)
     _set(prim, names.ATTR_WEIGHTS_SOURCE, v.Token, character.weights_source)
+    if character.binding is not None:
+        if character.binding.builtin_template:
+            _set(prim, names.ATTR_BINDING_BUILTIN_TEMPLATE, v.Bool, True)
+        _write_binding(prim, character.binding.options)
     given = character.fit.given_joints
     if given:
         _set(prim, names.ATTR_GIVEN_JOINT_NAMES, v.TokenArray, Vt.TokenArray(list(given)))
@@ -331,11 +340,67 @@ def _write_body_guides(stage, prim: Usd.Prim, r: BodyFit, part: str) -> None:
     pts.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(*_RED)]))
 
 
+def _write_binding(prim: Usd.Prim, binding: BindingOptions) -> None:
+    """``usdanim:fit:binding:*``: the options the character was bound with."""
+    v = Sdf.ValueTypeNames
+    _set(prim, names.ATTR_BINDING_OUTPUT, v.Bool, bool(binding.output))
+    _set(prim, names.ATTR_BINDING_HEAT, v.Double, float(binding.heat))
+    _set(prim, names.ATTR_BINDING_INFLUENCES, v.Int, int(binding.influences))
+    _set(prim, names.ATTR_BINDING_SMOOTH, v.Double, float(binding.smooth))
+    _set(prim, names.ATTR_BINDING_BLEND_DRIVERS, v.TokenArray,
+         Vt.TokenArray(list(binding.blend_drivers)))  # fmt: skip
+    _set(prim, names.ATTR_BINDING_BLEND_FRACTIONS, v.DoubleArray,
+         Vt.DoubleArray(list(binding.blend_fractions)))  # fmt: skip
+    _set(prim, names.ATTR_BINDING_BLEND_SMOOTH, v.Double, float(binding.blend_smooth))
+
+
+def _read_binding(
+    prim: Usd.Prim, weights: str, where: str, skeleton: Skeleton
+) -> BindingOptions | None:
+    """The options ``usdanim:fit:binding:*`` record, None on a stage written before them;
+    their blend drivers must be joints of ``skeleton`` (the template's) with a parent."""
+    attr = prim.GetAttribute(names.ATTR_BINDING_OUTPUT)
+    if not (attr and attr.HasAuthoredValue()):
+        return None
+    defaults = BindingOptions()
+
+    def get(name, default):
+        a = prim.GetAttribute(name)
+        return a.Get() if a and a.HasAuthoredValue() else default
+
+    try:
+        out = BindingOptions(
+            weights=weights,
+            output=bool(attr.Get()),
+            heat=float(get(names.ATTR_BINDING_HEAT, defaults.heat)),
+            influences=int(get(names.ATTR_BINDING_INFLUENCES, defaults.influences)),
+            smooth=float(get(names.ATTR_BINDING_SMOOTH, defaults.smooth)),
+            blend_drivers=tuple(str(d) for d in get(names.ATTR_BINDING_BLEND_DRIVERS, ())),
+            blend_fractions=tuple(float(f) for f in get(names.ATTR_BINDING_BLEND_FRACTIONS, ())),
+            blend_smooth=float(get(names.ATTR_BINDING_BLEND_SMOOTH, defaults.blend_smooth)),
+        )
+        for d in out.blend_drivers:
+            if d not in skeleton.names or skeleton.parents[skeleton.index(d)] < 0:
+                raise ValueError(f"blend driver {d!r} is not a joint of the template with a parent")
+    except ValueError as exc:
+        raise InputError(
+            f"the recorded binding is not usable: {exc}; fit from the picture again",
+            path=where,
+            element=str(prim.GetPath()),
+        ) from None
+    return out
+
+
 def write_fit_stage(
-    character: FittedCharacter, path: str | os.PathLike[str], *, assets: dict[str, str]
+    character: FittedCharacter,
+    path: str | os.PathLike[str],
+    *,
+    assets: dict[str, str],
 ) -> Path:
     """Write a :class:`usdanim.fit.character.FittedCharacter` as a stage (atomically).
 
+    The character's :attr:`~usdanim.fit.character.FittedCharacter.binding` is recorded
+    under ``usdanim:fit:binding:*`` (what ``--from`` re-binds with).
     ``assets`` names the files beside the stage (paths relative to it):
     ``"plate"`` and ``"mask"`` (required) and ``"texture"`` (when the character
     has one). The picture and template files are referenced relative to the
@@ -411,6 +476,11 @@ class StoredFit:
     weights_source
         ``usdanim:fit:weights``, the ``--weights`` the fit was bound with
         (``"template"`` where not authored).
+    binding
+        The options the fit was bound with (``usdanim:fit:binding:*``), None on a stage
+        written before they were recorded.
+    builtin_template
+        ``usdanim:fit:binding:builtinTemplate``: the fit started from the built-in template.
     """
 
     picture: PictureRecord
@@ -438,6 +508,8 @@ class StoredFit:
     plate_path: str | None
     template_path: str | None
     weights_source: str
+    binding: BindingOptions | None = None
+    builtin_template: bool = False
 
 
 def _read_material(stage: Usd.Stage, mesh: Usd.Prim) -> Material:
@@ -531,6 +603,9 @@ def read_fit_record(path: str | os.PathLike[str]) -> StoredFit:
         tw = np.asarray(own_w.Get(), dtype=np.float64)
         if len(ti) == len(tw) == k * len(fitted):  # the Body has fitted weights
             idx, wts = ti.reshape(-1, k), tw.reshape(-1, k)
+            # zero-padded to the Body's width: the template's own are as wide as they were
+            used = max(1, int(np.flatnonzero(wts.any(axis=0)).max(initial=0)) + 1)
+            idx, wts = idx[:, :used], wts[:, :used]
 
     rest = vt_to_matrices(get(names.ATTR_FIT_TEMPLATE_REST))
     bind = vt_to_matrices(get(names.ATTR_FIT_TEMPLATE_BIND))
@@ -603,6 +678,7 @@ def read_fit_record(path: str | os.PathLike[str]) -> StoredFit:
             element=names.ATTR_ANCHOR_POINTS,
         )
     bone_names = tuple(str(s) for s in get(names.ATTR_BONE_NAMES, False) or [])
+    weights_source = str(get(names.ATTR_WEIGHTS_SOURCE, False) or "template")
     return StoredFit(
         picture=picture,
         template=template,
@@ -628,5 +704,7 @@ def read_fit_record(path: str | os.PathLike[str]) -> StoredFit:
         mask_path=resolved(prim, names.ATTR_PICTURE_MASK),
         plate_path=resolved(prim, names.ATTR_PICTURE_PLATE),
         template_path=resolved(prim, names.ATTR_FIT_TEMPLATE),
-        weights_source=str(get(names.ATTR_WEIGHTS_SOURCE, False) or "template"),
+        weights_source=weights_source,
+        binding=_read_binding(prim, weights_source, where, template.skeleton),
+        builtin_template=bool(get(names.ATTR_BINDING_BUILTIN_TEMPLATE, False)),
     )
