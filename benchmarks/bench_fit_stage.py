@@ -36,7 +36,9 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
 
     from fit_cases import picture_camera_for, render_truth, truth_character
 
+    from usdanim.app.binding import binding_options
     from usdanim.app.fit_run import finish_fit, fit_contour
+    from usdanim.fit.bind import FitBinding
     from usdanim.fit.body.pipeline import fit_template, rerun, run_fit
     from usdanim.fit.body.steps import Correspondence, prepare_body
     from usdanim.fit.body.texture import body_texture
@@ -98,7 +100,8 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
 
         fitted = FitPicture(rgb=picture, mask=mask, plate=picture, loops=(loop,),
                             source=str(files["picture"]), original_size=(1024, 1024))  # fmt: skip
-        character = finish_fit(result, tpl, fitted, texture=True, quality=False)
+        binding = FitBinding(binding_options(tpl))
+        character = finish_fit(result, tpl, fitted, texture=True, quality=False, binding=binding)
         out = Path(tmp) / "fit.usda"
         assets = {"texture": "t.png", "plate": "p.png", "mask": "m.png"}
         t_w, _ = best_with_result(lambda: write_fit_stage(character, out, assets=assets), 5)
