@@ -75,9 +75,9 @@ def run_cli(capsys):
 
 @pytest.fixture(scope="session")
 def builtin_small():
-    """The built-in template at 3000 vertices (built once per test session, and shared with
-    the in-process ``usdanim template --vertices 3000`` runs)."""
-    from usdanim.template.shipped import builtin_template
+    """The built-in template at 3000 vertices (built once per test session, in a child
+    process, and shared with the in-process ``usdanim template --vertices 3000`` runs)."""
+    from usdanim.app.template import builtin_template
 
     return builtin_template(3000)
 

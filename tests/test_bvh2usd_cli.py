@@ -165,7 +165,8 @@ def test_usd2bvh_errors(run_cli, tmp_path):
     Usd.Stage.CreateNew(str(empty)).Save()
     _one_error_line(run_cli("usd2bvh", empty, "-o", out), str(empty), "no Skeleton")
     _one_error_line(run_cli("usd2bvh", empty, "-o", tmp_path / "out.txt"), "use .bvh")
-    _one_error_line(run_cli("usd2bvh", empty, "-o", out, "--order", "XXY"), "permutation")
+    bad_order = run_cli("usd2bvh", empty, "-o", out, "--order", "XXY")  # a usage error
+    assert bad_order.code == 2 and "argument --order: " in bad_order.err
     assert sorted(os.listdir(tmp_path)) == ["empty.usda", "garbage.usda"]
 
 

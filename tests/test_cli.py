@@ -48,7 +48,7 @@ def test_bad_option_values_are_usage_errors(capsys):
     err = capsys.readouterr().err
     for text in (
         "must be at least 1: '0'",
-        "must be a positive number: '-3'",
+        "a frame rate must be between 1 and 10000 frames per second: '-3'",
         "not a frame number: 'x'",
         "must be between 500 and 200000: '10'",
         "must be 0 (no limit) or at least 64: '12'",

@@ -80,13 +80,18 @@ def test_holes_are_ignored():
     assert np.abs(r - 60).max() < 0.6
 
 
-def test_small_islands_are_dropped_with_a_warning(caplog):
+def test_small_islands_are_dropped_and_recorded_not_logged(caplog):
+    """The loop keeps the islands' areas; the warning is the cut-out's, once per run
+    (tests/test_cli_contract.py), not every tracing's."""
     mask = _disc(200, 200, 80, 100, 50)
     mask[5:9, 180:185] = True
-    with caplog.at_level(logging.WARNING, logger="usdanim"):
+    mask[150:153, 10:13] = True
+    with caplog.at_level(logging.DEBUG, logger="usdanim"):
         loop = contour_loop(mask, part="leftArm")
-    assert "leftArm: 1 island(s)" in caplog.text and "20 px" in caplog.text
+    assert caplog.text == ""
+    assert sorted(loop.islands) == [9, 20]
     assert loop.points[:, 0].max() < 131 and loop.part == "leftArm"
+    assert contour_loop(_disc(200, 200, 80, 100, 50)).islands == ()
 
 
 def test_empty_mask_is_an_input_error():

@@ -14,7 +14,6 @@ from usdanim.image.cutout import (
     cut_out,
     grabcut,
     grow_rect,
-    parse_rect,
 )
 from usdanim.image.io import read_mask, read_picture
 from usdanim.image.sample import SampleParams, render_sample
@@ -160,9 +159,6 @@ def test_mask_and_alpha_sources():
 
 
 def test_bad_inputs():
-    with pytest.raises(InputError, match="four numbers"):
-        parse_rect("1,2,3")
-    assert parse_rect("1, 2, 30, 40") == (1, 2, 30, 40)
     with pytest.raises(InputError, match="outside the 100x80 picture"):
         check_rect((200, 10, 50, 50), (100, 80))
     with pytest.raises(InputError, match="positive"):

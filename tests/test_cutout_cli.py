@@ -163,17 +163,11 @@ def test_empty_or_full_mask(run_cli, pic, tmp_path, fill, match):
                   "--mask", tmp_path / "m.png", match=match)  # fmt: skip
 
 
-@pytest.mark.parametrize("rect", ["300,10,50,50", "-100,-100,50,50", "10,10,0,40"])
+@pytest.mark.parametrize("rect", ["300,10,50,50", "-100,-100,50,50"])
 def test_rectangle_outside_the_picture(run_cli, pic, tmp_path, rect):
     path, _, _ = pic
     _expect_error(run_cli, tmp_path, ["pic.png"], path, "-o", tmp_path / "c.usda", f"--rect={rect}",
                   match="--rect")  # fmt: skip
-
-
-def test_bad_rectangle_syntax(run_cli, pic, tmp_path):
-    path, _, _ = pic
-    _expect_error(run_cli, tmp_path, ["pic.png"], path, "-o", tmp_path / "c.usda", "--rect",
-                  "1,2,three,4", match="four numbers")  # fmt: skip
 
 
 @pytest.mark.parametrize("extra", [[], ["--rect", "20,20,60,80"], ["--kind", "drawing"]])

@@ -92,7 +92,9 @@ def test_obj_face_index_out_of_range(tmp_path, run_cli):
 )  # fmt: skip
 def test_absurd_rectangles(tmp_path, run_cli, argv, message):
     r = run_cli(*[str(a).replace("{tmp}", str(tmp_path)) for a in argv])
-    one_error(r, argv[0], "--rect", message)
+    assert r.code == 2 and "Traceback" not in r.err  # a usage error (tests/test_cli_contract.py)
+    line = r.err.strip().splitlines()[-1]
+    assert line.startswith(f"usdanim {argv[0]}: error: argument --rect: ") and message in line
     assert _files(tmp_path) == []
 
 

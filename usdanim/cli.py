@@ -38,7 +38,7 @@ COMMANDS: tuple[str, ...] = (
     "blender-import",
 )
 
-EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_ERROR, EXIT_USAGE = 1, 2
 
 
 class _Formatter(argparse.RawDescriptionHelpFormatter):

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import logging
 import os
-import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,12 +18,11 @@ import numpy as np
 from usdanim.camera import PictureCamera
 from usdanim.errors import InputError, naming
 from usdanim.image.contour import DEFAULT_COUNT, ContourLoop, contour_loop
-from usdanim.image.cutout import Cutout, check_mask, check_rect, cut_out, parse_rect
+from usdanim.image.cutout import Cutout, check_mask, check_rect, cut_out
 from usdanim.image.io import DEFAULT_MAX_SIDE, Picture, read_mask, read_picture
 
 __all__ = [
     "PreparedPicture",
-    "parse_part",
     "prepare_picture",
     "place_camera",
     "overlay_image",
@@ -48,17 +46,6 @@ class PreparedPicture:
     region: np.ndarray  # (H, W) bool: union of every cut-out (the plate's hole)
     plate: np.ndarray  # (H, W, 3) float32 sRGB
     camera: PictureCamera
-
-
-def parse_part(text: str) -> tuple[str, str | tuple[int, int, int, int]]:
-    """``NAME=MASK.png`` or ``NAME=x,y,w,h`` -> (name, path or rectangle)."""
-    name, sep, value = text.partition("=")
-    if not sep or not name.strip() or not value.strip():
-        raise InputError(f"--parts {text!r}: expected NAME=MASK.png or NAME=x,y,w,h")
-    value = value.strip()
-    if re.fullmatch(r"\s*-?[\d.]+(\s*,\s*-?[\d.]+){3}\s*", value):
-        return name.strip(), parse_rect(value)
-    return name.strip(), value
 
 
 def place_camera(
@@ -144,6 +131,13 @@ def prepare_picture(
                     (name, cut_out(pic.rgb, mask=_checked_soft(value, f"mask of part {name!r}")))
                 )
         loops = tuple(contour_loop(c.outline_source, count=count, part=n) for n, c in cutouts)
+        for loop in loops:  # here, where the cut-out is made, not at every later tracing
+            if loop.islands:
+                log.warning(
+                    "%s: %d island(s) apart from the main outline dropped (%d px in all; "
+                    "the outline encloses %.0f px)",
+                    loop.part, len(loop.islands), sum(loop.islands), loop.area,
+                )  # fmt: skip
         region = np.logical_or.reduce([c.mask for _, c in cutouts])
         if region.all():
             raise InputError("the cut-out covers the whole picture: nothing is left as background")

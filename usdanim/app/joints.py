@@ -79,14 +79,14 @@ def found_joints(
     picture: str | os.PathLike[str],
     *,
     mask: str | os.PathLike[str] | None = None,
-    rect: str | tuple[int, int, int, int] | None = None,
+    rect: tuple[int, int, int, int] | None = None,
     kind: str = "auto",
     template: str | os.PathLike[str] | None = None,
 ) -> FoundJoints:
     """Cut the character out (as ``usdanim cutout`` does) and find its joints from the shape."""
     from usdanim.errors import InputError
     from usdanim.fit.joints.shape_joints import roles_to_names, shape_joints
-    from usdanim.image.cutout import check_mask, check_rect, cut_out, parse_rect
+    from usdanim.image.cutout import check_mask, check_rect, cut_out
     from usdanim.image.io import read_mask, read_picture
 
     pic = read_picture(picture)
@@ -96,9 +96,8 @@ def found_joints(
         main_mask = read_mask(mask, size, original_size=orig, what="mask", soft=True)
         check_mask(main_mask >= 0.5, path=mask)
     if rect is not None:
-        r = parse_rect(rect) if isinstance(rect, str) else rect
-        check_rect(r, orig)
-        x, y, w, h = (int(round(v * pic.scale)) for v in r)
+        check_rect(rect, orig)
+        x, y, w, h = (int(round(v * pic.scale)) for v in rect)
         main_rect = check_rect((x, y, w, h), size)
     alpha = pic.alpha if main_mask is None else None
     cut = cut_out(pic.rgb, mask=main_mask, alpha=alpha, rect=main_rect, kind=kind)

@@ -1,4 +1,5 @@
-"""Read a template from any supported file, chosen by its suffix.
+"""The built-in template (:func:`builtin_template`), or a template read from any
+supported file, chosen by its suffix (:func:`load_template`):
 
 - ``.usda``/``.usdc``/``.usd``/``.usdz``: a UsdSkel asset (:mod:`usdanim.usd.template_io`);
 - ``.gltf``/``.glb``: a rigged glTF 2.0 file (:mod:`usdanim.template.gltf`);
@@ -8,14 +9,41 @@
 
 from __future__ import annotations
 
+import functools
 import os
 from pathlib import Path
+
+import numpy as np
 
 from usdanim.errors import InputError
 from usdanim.template import GLTF_SUFFIXES, MESH_SUFFIXES, USD_SUFFIXES
 from usdanim.template.model import Template
 
-__all__ = ["load_template"]
+__all__ = ["builtin_template", "load_template"]
+
+
+@functools.lru_cache(maxsize=2)
+def builtin_template(vertices: int) -> Template:
+    """The built-in template of about ``vertices`` points: the shipped data at 10,000
+    (:mod:`usdanim.template.shipped`), else built in a child process (10-50 s of C
+    calls) that a signal stops at once (:func:`usdanim.app.workers.run_in_child`);
+    the same arrays as a build here. Kept for the process (Templates are immutable)."""
+    from usdanim.template import shipped
+
+    if vertices == shipped.SHIPPED_VERTICES and shipped.data_is_current():
+        return shipped.builtin_template(vertices)
+    from usdanim.app.workers import run_in_child
+    from usdanim.template.builtin import assemble_builtin
+
+    return assemble_builtin(*run_in_child(_built_arrays, vertices))
+
+
+def _built_arrays(vertices: int) -> tuple[np.ndarray, ...]:
+    """A fresh build's points, faces, joint indices and weights (in the child process)."""
+    from usdanim.template.shipped import builtin_template as shipped_or_built
+
+    t = shipped_or_built(vertices)
+    return t.points, t.faces, t.joint_indices, t.joint_weights
 
 
 def load_template(

@@ -14,7 +14,7 @@ import os
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
-__all__ = ["log_to_stderr", "run_in_workers"]
+__all__ = ["log_to_stderr", "run_in_child", "run_in_workers"]
 
 
 def log_to_stderr(level: int) -> None:
@@ -104,3 +104,41 @@ def run_in_workers(
                 with contextlib.suppress(Exception):  # already gone
                     proc.terminate()
             raise
+
+
+def _start_child(level: int) -> None:
+    import signal
+
+    # Ctrl-C reaches the whole process group: the parent handles it (and kills this child)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    log_to_stderr(level)
+
+
+def run_in_child(task: Callable[..., Any], *args: Any) -> Any:
+    """``task(*args)`` in a spawned process; its result (or exception) comes back.
+
+    For a long computation that writes no file: most of its time is in C calls
+    (pymeshlab, SuperLU), where the process would not see a signal for seconds.
+    Here the parent only waits, so SIGINT / SIGTERM / SIGHUP (the CLI's
+    ``Interrupted``) arrive at once; the child is then killed outright (nothing
+    of its is staged) and the exception goes on. ``task`` must be module-level.
+    """
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    level = logging.getLogger("usdanim").getEffectiveLevel()
+    pool = ProcessPoolExecutor(
+        max_workers=1,
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=_start_child,
+        initargs=(level,),
+    )
+    try:
+        return pool.submit(task, *args).result()
+    except BaseException:
+        for proc in list((getattr(pool, "_processes", None) or {}).values()):
+            with contextlib.suppress(Exception):  # already gone
+                proc.kill()
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)

@@ -4,10 +4,18 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 from collections.abc import Callable
 
 __all__ = [
-    "positive_float",
+    "nonempty_path",
+    "prim_path",
+    "rotation_order",
+    "rectangle",
+    "named_part",
+    "frame_rate",
+    "image_size",
+    "frame_range",
     "bounded_float",
     "frame_number",
     "whole_number",
@@ -24,12 +32,114 @@ def _float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
 
 
-def positive_float(text: str) -> float:
-    """A finite number > 0."""
+def nonempty_path(text: str) -> str:
+    """A file or folder name: not empty (``-o ""`` would mean the current folder)."""
+    if not text:
+        raise argparse.ArgumentTypeError("an empty path; give a file or folder name")
+    return text
+
+
+def prim_path(text: str) -> str:
+    """An absolute USD prim path (``/Character/Skeleton``)."""
+    if not text.startswith("/"):
+        raise argparse.ArgumentTypeError(
+            f"a prim path starts with / (such as /Character/Skeleton): {text!r}"
+        )
+    return text
+
+
+def rotation_order(text: str) -> str:
+    """An Euler rotation order: the letters X, Y and Z once each, upper-cased (``ZXY``)."""
+    if sorted(text.upper()) != ["X", "Y", "Z"]:
+        raise argparse.ArgumentTypeError(
+            f"a rotation order is X, Y and Z once each (such as ZXY): {text!r}"
+        )
+    return text.upper()
+
+
+def rectangle(text: str) -> tuple[int, int, int, int]:
+    """``x,y,w,h`` in a picture's pixels from its top-left corner (rounded), w and h > 0."""
+    try:
+        values = [float(v) for v in re.split(r"[,\s]+", text.strip())]
+    except ValueError:
+        values = []
+    if len(values) != 4:
+        raise argparse.ArgumentTypeError(
+            f"expected four numbers x,y,w,h (pixels from the top-left corner): {text!r}"
+        )
+    if not all(abs(v) < 1e7 for v in values):  # inf, nan, 1e300
+        raise argparse.ArgumentTypeError(f"x,y,w,h must be finite pixel numbers: {text!r}")
+    x, y, w, h = (int(round(v)) for v in values)
+    if w <= 0 or h <= 0:
+        raise argparse.ArgumentTypeError(f"the width and height must be positive: {text!r}")
+    return x, y, w, h
+
+
+def named_part(text: str) -> tuple[str, str | tuple[int, int, int, int]]:
+    """``NAME=MASK.png`` or ``NAME=x,y,w,h`` -> (name, mask path or :func:`rectangle`)."""
+    name, sep, value = (v.strip() for v in text.partition("="))
+    if not sep or not name or not value:
+        raise argparse.ArgumentTypeError(f"expected NAME=MASK.png or NAME=x,y,w,h: {text!r}")
+    if re.fullmatch(r"-?[\d.]+(\s*,\s*-?[\d.]+){3}", value):
+        return name, rectangle(value)
+    return name, value
+
+
+#: Frame rates a command accepts: usdanim.motion.resample.FPS_RANGE, written out here because
+#: importing it loads numpy, which --help does not (tests/test_cli_contract.py checks they agree).
+FPS_RANGE = (1.0, 10_000.0)
+
+
+def frame_rate(text: str) -> float:
+    """Frames per second, in :data:`FPS_RANGE`."""
     value = _float(text)
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be a positive number: {text!r}")
+    low, high = FPS_RANGE
+    if not (math.isfinite(value) and low <= value <= high):
+        raise argparse.ArgumentTypeError(
+            f"a frame rate must be between {low:g} and {high:g} frames per second: {text!r}"
+        )
     return value
+
+
+#: The largest side of a rendered image (px).
+MAX_IMAGE_SIDE = 4096
+_SIZE = re.compile(r"^\s*(\d+)\s*[xX]\s*(\d+)\s*$")
+
+
+def image_size(text: str) -> tuple[int, int]:
+    """``WIDTHxHEIGHT`` in pixels, each 1 to :data:`MAX_IMAGE_SIDE`."""
+    m = _SIZE.match(text)
+    if not m:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT such as 512x512, got {text!r}")
+    w, h = int(m.group(1)), int(m.group(2))
+    if not (1 <= w <= MAX_IMAGE_SIDE and 1 <= h <= MAX_IMAGE_SIDE):
+        raise argparse.ArgumentTypeError(f"width and height must be 1..{MAX_IMAGE_SIDE}: {text!r}")
+    return w, h
+
+
+def frame_range(text: str) -> tuple[float, float | None, float]:
+    """Time codes ``a``, ``a:b`` or ``a:b:step`` (inclusive; ``a:`` to the stage's end) ->
+    (start, end or None, step). Whether they lie in a stage's time range is known only
+    once it is read (usdanim.commands.render)."""
+    parts = text.split(":")
+    try:
+        values = [float(p) if p.strip() else None for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a, a:b or a:b:step, got {text!r}") from None
+    if (
+        len(values) > 3
+        or values[0] is None
+        or not all(v is None or math.isfinite(v) for v in values)
+    ):
+        raise argparse.ArgumentTypeError(f"expected a, a:b or a:b:step, got {text!r}")
+    start = values[0]
+    end = start if len(values) == 1 else values[1]
+    step = values[2] if len(values) == 3 and values[2] is not None else 1.0
+    if step <= 0:
+        raise argparse.ArgumentTypeError(f"the step must be > 0, got {text!r}")
+    if end is not None and end < start:
+        raise argparse.ArgumentTypeError(f"the end comes before the start in {text!r}")
+    return start, end, step
 
 
 def bounded_float(low: float, high: float, what: str) -> Callable[[str], float]:
@@ -123,8 +233,12 @@ def check_arkit(args: argparse.Namespace, folder_usdz: bool = False) -> None:
 def add_cutout_hints(parser: argparse.ArgumentParser) -> None:
     """``--mask`` or ``--rect`` (the cut-out's hint) and ``--kind``, for the picture commands."""
     source = parser.add_mutually_exclusive_group()
-    source.add_argument("--mask", metavar="PNG", help="cut-out mask (white = character)")
-    source.add_argument("--rect", metavar="X,Y,W,H", help="rectangle around the character")
+    source.add_argument(
+        "--mask", type=nonempty_path, metavar="PNG", help="cut-out mask (white = character)"
+    )
+    source.add_argument(
+        "--rect", type=rectangle, metavar="X,Y,W,H", help="rectangle around the character"
+    )
     parser.add_argument(
         "--kind", choices=("auto", "drawing", "photo"), default="auto", help="picture kind"
     )

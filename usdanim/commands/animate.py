@@ -10,7 +10,8 @@ from usdanim.commands._types import (
     bounded_float,
     check_arkit,
     frame_number,
-    positive_float,
+    frame_rate,
+    nonempty_path,
 )
 
 NAME = "animate"
@@ -53,12 +54,16 @@ _AXES = ("auto", "+x", "-x", "+y", "-y", "+z", "-z", "x", "y", "z")
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "character", metavar="CHARACTER", help="character stage (.usda/.usdc/.usdz)"
+        "character",
+        type=nonempty_path,
+        metavar="CHARACTER",
+        help="character stage (.usda/.usdc/.usdz)",
     )
     parser.add_argument(
         "--bvh",
         action="append",
         required=True,
+        type=nonempty_path,
         metavar="BVH",
         help="BVH motion (repeat for several)",
     )
@@ -66,16 +71,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "-o",
         "--output",
         required=True,
+        type=nonempty_path,
         metavar="OUT",
         help="output stage; a folder for several --bvh without --variants",
     )
-    parser.add_argument("--fps", type=positive_float, metavar="F", help="resample to this rate")
+    parser.add_argument(
+        "--fps", type=frame_rate, metavar="F", help="resample to this rate (1 to 10000)"
+    )
     parser.add_argument("--start", type=frame_number, metavar="N", help="first BVH frame (0-based)")
     parser.add_argument("--end", type=frame_number, metavar="N", help="last BVH frame (inclusive)")
     parser.add_argument(
         "--in-place", action="store_true", help="no horizontal root travel (keep the height)"
     )
-    parser.add_argument("--map", metavar="JSON", help="joint map overriding the automatic one")
+    parser.add_argument(
+        "--map", type=nonempty_path, metavar="JSON", help="joint map overriding the automatic one"
+    )
     parser.add_argument(
         "--print-map", action="store_true", help="print the joint map as JSON (for --map)"
     )

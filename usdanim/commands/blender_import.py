@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import logging
 
+from usdanim.commands._types import nonempty_path
+
 NAME = "blender-import"
 HELP = "import a USD stage into Blender (.blend) with the right fps and ortho camera scale"
 EXAMPLES = """\
@@ -24,10 +26,15 @@ log = logging.getLogger("usdanim.commands.blender_import")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("input", metavar="STAGE", help="USD file (.usda, .usdc, .usd, .usdz)")
-    parser.add_argument("-o", "--output", required=True, metavar="OUT.blend", help=".blend file")
+    parser.add_argument(
+        "input", type=nonempty_path, metavar="STAGE", help="USD file (.usda, .usdc, .usd, .usdz)"
+    )
+    parser.add_argument(
+        "-o", "--output", required=True, type=nonempty_path, metavar="OUT.blend", help=".blend file"
+    )
     parser.add_argument(
         "--python",
+        type=nonempty_path,
         metavar="PY",
         help="a Python interpreter that has bpy (default: $USDANIM_BLENDER_PYTHON)",
     )

@@ -13,7 +13,8 @@ from usdanim.commands._types import (
     bounded_float,
     check_arkit,
     frame_number,
-    positive_float,
+    frame_rate,
+    nonempty_path,
 )
 from usdanim.names import USD_SUFFIXES
 
@@ -43,11 +44,14 @@ _UNITS = ("auto", "mm", "cm", "in", "cmu", "ft", "m")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("inputs", nargs="+", metavar="INPUT", help="BVH files or folders")
+    parser.add_argument(
+        "inputs", nargs="+", type=nonempty_path, metavar="INPUT", help="BVH files or folders"
+    )
     parser.add_argument(
         "-o",
         "--output",
         required=True,
+        type=nonempty_path,
         metavar="OUT",
         help="output .usda/.usdc/.usdz file, or a folder for several inputs",
     )
@@ -75,9 +79,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--end", type=frame_number, metavar="N", help="last frame (inclusive)")
     parser.add_argument(
         "--fps",
-        type=positive_float,
+        type=frame_rate,
         metavar="F",
-        help="resample to this frame rate (slerp rotations, lerp translations)",
+        help="resample to this frame rate, 1 to 10000 (slerp rotations, lerp translations)",
     )
     parser.add_argument(
         "--no-root-motion",

@@ -6,7 +6,7 @@ import argparse
 import logging
 from pathlib import Path
 
-from usdanim.commands._types import whole_number
+from usdanim.commands._types import named_part, nonempty_path, rectangle, whole_number
 
 NAME = "cutout"
 HELP = "cut a character out of a picture: camera, inpainted plate and contour loops as USD"
@@ -30,21 +30,35 @@ log = logging.getLogger("usdanim.commands.cutout")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("picture", metavar="PICTURE", help="PNG, JPEG, TIFF, EXR ... picture")
-    parser.add_argument("-o", "--output", required=True, metavar="OUT", help=".usda/.usdc/.usdz")
+    parser.add_argument(
+        "picture", type=nonempty_path, metavar="PICTURE", help="PNG, JPEG, TIFF, EXR ... picture"
+    )
+    parser.add_argument(
+        "-o", "--output", required=True, type=nonempty_path, metavar="OUT", help=".usda/.usdc/.usdz"
+    )
     source = parser.add_mutually_exclusive_group()
-    source.add_argument("--mask", metavar="PNG", help="cut-out mask (white = character)")
-    source.add_argument("--rect", metavar="X,Y,W,H", help="rectangle around the character")
-    parser.add_argument("--fg", metavar="PNG", help="scribbles of certain foreground (white)")
-    parser.add_argument("--bg", metavar="PNG", help="scribbles of certain background (white)")
+    source.add_argument(
+        "--mask", type=nonempty_path, metavar="PNG", help="cut-out mask (white = character)"
+    )
+    source.add_argument(
+        "--rect", type=rectangle, metavar="X,Y,W,H", help="rectangle around the character"
+    )
+    parser.add_argument(
+        "--fg", type=nonempty_path, metavar="PNG", help="scribbles of certain foreground (white)"
+    )
+    parser.add_argument(
+        "--bg", type=nonempty_path, metavar="PNG", help="scribbles of certain background (white)"
+    )
     parser.add_argument(
         "--kind", choices=("auto", "drawing", "photo"), default="auto", help="picture kind"
     )
     parser.add_argument(
-        "--parts", nargs="+", default=[], metavar="NAME=SRC",
+        "--parts", nargs="+", type=named_part, default=[], metavar="NAME=SRC",
         help="named parts (NAME=MASK.png or NAME=x,y,w,h): one contour loop each",
     )  # fmt: skip
-    parser.add_argument("--mask-out", metavar="PNG", help="also write the cut-out matte here")
+    parser.add_argument(
+        "--mask-out", type=nonempty_path, metavar="PNG", help="also write the cut-out matte here"
+    )
     parser.add_argument(
         "--usdz", action="store_true", help="also package OUT (and its images) as OUT_STEM.usdz"
     )
@@ -62,16 +76,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from usdanim.app.cutout import parse_part, prepare_picture, write_outputs
+    from usdanim.app.cutout import prepare_picture, write_outputs
     from usdanim.fileio import check_not_input, check_readable
     from usdanim.image.contour import DEFAULT_COUNT
-    from usdanim.image.cutout import parse_rect
     from usdanim.image.io import DEFAULT_MAX_SIDE
     from usdanim.usd.stage import check_usd_suffix
 
     check_usd_suffix(args.output)
     inputs = [p for p in (args.picture, args.mask, args.fg, args.bg) if p]
-    parts = [parse_part(text) for text in args.parts]
+    parts = args.parts
     inputs += [v for _, v in parts if isinstance(v, str)]
     for path in inputs:
         check_readable(path)
@@ -83,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
     prepared = prepare_picture(
         args.picture,
         mask=args.mask,
-        rect=None if args.rect is None else parse_rect(args.rect),
+        rect=args.rect,
         fg=args.fg,
         bg=args.bg,
         kind=args.kind,

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from usdanim.commands._types import nonempty_path
+
 NAME = "demo"
 HELP = "run the whole pipeline on the built-in template, sample picture and walk"
 EXAMPLES = """\
@@ -25,6 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "-o",
         "--output",
         default="usdanim_demo",
+        type=nonempty_path,
         metavar="DIR",
         help="folder for the outputs (default ./usdanim_demo, created if missing)",
     )

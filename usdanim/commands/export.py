@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import logging
 
+from usdanim.commands._types import nonempty_path
+
 NAME = "export"
 HELP = "export a skinned character stage (fitted, template or animated) as glTF 2.0"
 EXAMPLES = """\
@@ -23,9 +25,16 @@ log = logging.getLogger("usdanim.commands.export")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("input", metavar="STAGE", help="USD file (.usda, .usdc, .usd, .usdz)")
     parser.add_argument(
-        "-o", "--output", required=True, metavar="OUT.glb", help="glTF file (.glb or .gltf)"
+        "input", type=nonempty_path, metavar="STAGE", help="USD file (.usda, .usdc, .usd, .usdz)"
+    )
+    parser.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        type=nonempty_path,
+        metavar="OUT.glb",
+        help="glTF file (.glb or .gltf)",
     )
 
 

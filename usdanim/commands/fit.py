@@ -12,7 +12,13 @@ from __future__ import annotations
 import argparse
 import logging
 
-from usdanim.commands._types import add_arkit, add_cutout_hints, add_jobs, check_arkit
+from usdanim.commands._types import (
+    add_arkit,
+    add_cutout_hints,
+    add_jobs,
+    check_arkit,
+    nonempty_path,
+)
 
 NAME = "fit"
 HELP = "fit a rigged template to the character in a picture: a textured UsdSkel character"
@@ -69,12 +75,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     start = parser.add_mutually_exclusive_group(required=True)
     start.add_argument(
         "--image",
+        type=nonempty_path,
         metavar="PICTURE",
         help="PNG, JPEG, TIFF, EXR ... picture, or a folder of characters",
     )
     start.add_argument(
         "--from",
         dest="from_stage",
+        type=nonempty_path,
         metavar="STAGE",
         help="re-run from a stage written by usdanim fit",
     )
@@ -82,17 +90,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "-o",
         "--output",
         required=True,
+        type=nonempty_path,
         metavar="OUT",
         help=".usda/.usdc/.usdz, or a folder with --image DIR",
     )
     parser.add_argument(
         "--template",
+        type=nonempty_path,
         metavar="FILE",
         help="rigged template (.usda/.usdc/.usdz/.gltf/.glb); default built-in",
     )
     add_cutout_hints(parser)
     parser.add_argument(
-        "--joints", metavar="FILE", help="2D joints: our JSON, char_cfg.yaml or COCO keypoints JSON"
+        "--joints",
+        type=nonempty_path,
+        metavar="FILE",
+        help="2D joints: our JSON, char_cfg.yaml or COCO keypoints JSON",
     )
     parser.add_argument(
         "--person", type=int, metavar="ID",
@@ -100,6 +113,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     parser.add_argument(
         "--correspondences",
+        type=nonempty_path,
         metavar="JSON",
         help="silhouette vertices and their places on the outline",
     )
@@ -182,7 +196,6 @@ def run(args: argparse.Namespace) -> int:
     from usdanim.app.fit_run import fit_picture, refit, write_fitted
     from usdanim.errors import InputError
     from usdanim.fileio import check_not_input, check_readable
-    from usdanim.image.cutout import parse_rect
     from usdanim.usd.stage import check_usd_suffix
 
     check_arkit(args, folder_usdz=args.format == "usdz")
@@ -229,7 +242,7 @@ def run(args: argparse.Namespace) -> int:
             args.image,
             template=args.template,
             mask=args.mask,
-            rect=None if args.rect is None else parse_rect(args.rect),
+            rect=args.rect,
             kind=args.kind,
             joints=args.joints,
             correspondences=args.correspondences,

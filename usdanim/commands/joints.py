@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import logging
 
-from usdanim.commands._types import add_cutout_hints
+from usdanim.commands._types import add_cutout_hints, nonempty_path
 
 NAME = "joints"
 HELP = "find the character's 2D joints from its cut-out's shape: a joints JSON and an overlay"
@@ -26,11 +26,18 @@ log = logging.getLogger("usdanim.commands.joints")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("picture", metavar="PICTURE", help="PNG, JPEG, TIFF, EXR ... picture")
-    parser.add_argument("-o", "--output", required=True, metavar="OUT", help="joints .json")
+    parser.add_argument(
+        "picture", type=nonempty_path, metavar="PICTURE", help="PNG, JPEG, TIFF, EXR ... picture"
+    )
+    parser.add_argument(
+        "-o", "--output", required=True, type=nonempty_path, metavar="OUT", help="joints .json"
+    )
     add_cutout_hints(parser)
     parser.add_argument(
-        "--template", metavar="FILE", help="template whose joint names and bones to use"
+        "--template",
+        type=nonempty_path,
+        metavar="FILE",
+        help="template whose joint names and bones to use",
     )
 
 

@@ -5,10 +5,15 @@ from __future__ import annotations
 import argparse
 import logging
 import math
-import re
 from pathlib import Path
 
-from usdanim.commands._types import whole_number
+from usdanim.commands._types import (
+    frame_range,
+    image_size,
+    nonempty_path,
+    prim_path,
+    whole_number,
+)
 
 NAME = "render"
 HELP = "render a UsdSkel stage (through OpenUSD's skinning) to PNG/EXR frames, MP4, GIF or a sheet"
@@ -31,61 +36,34 @@ filling the view), the plate image is composited directly behind the character;
 (--view front|side|back|three-quarter|orbit) frame the character over all rendered
 frames and leave /Picture out. Frames: time codes a:b:step, inclusive (default: the
 stage's start to end time code, step 1); MP4/GIF play at timeCodesPerSecond / step.
+Frames outside the stage's start to end time code are left out with a warning
+(none inside: an error); a stage without a time range renders any time code.
 Size: --size WxH, default the plate's size, else 512 on the longer side."""
 
 log = logging.getLogger("usdanim.commands.render")
 
-_SIZE = re.compile(r"^\s*(\d+)\s*[xX]\s*(\d+)\s*$")
-_MAX_SIDE = 4096
 #: More frames than this is refused with a hint: 10,000 frames of the raster take about
 #: 30 min at 0.2 s each on a two-core machine.
 _MAX_FRAMES = 10_000
 
 
-def _size(text: str) -> tuple[int, int]:
-    m = _SIZE.match(text)
-    if not m:
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT such as 512x512, got {text!r}")
-    w, h = int(m.group(1)), int(m.group(2))
-    if not (1 <= w <= _MAX_SIDE and 1 <= h <= _MAX_SIDE):
-        raise argparse.ArgumentTypeError(f"width and height must be 1..{_MAX_SIDE}: {text!r}")
-    return w, h
-
-
-def _frames(text: str) -> tuple[float, float | None, float]:
-    parts = text.split(":")
-    try:
-        values = [float(p) if p.strip() else None for p in parts]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a, a:b or a:b:step, got {text!r}") from None
-    if (
-        len(values) > 3
-        or values[0] is None
-        or not all(v is None or math.isfinite(v) for v in values)
-    ):
-        raise argparse.ArgumentTypeError(f"expected a, a:b or a:b:step, got {text!r}")
-    start = values[0]
-    end = start if len(values) == 1 else values[1]
-    step = values[2] if len(values) == 3 and values[2] is not None else 1.0
-    if step <= 0:
-        raise argparse.ArgumentTypeError(f"the step must be > 0, got {text!r}")
-    if end is not None and end < start:
-        raise argparse.ArgumentTypeError(f"the end comes before the start in {text!r}")
-    return start, end, step
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from usdanim.render.views import VIEWS
 
-    parser.add_argument("stage", metavar="STAGE", help="USD stage (.usda/.usdc/.usdz)")
+    parser.add_argument(
+        "stage", type=nonempty_path, metavar="STAGE", help="USD stage (.usda/.usdc/.usdz)"
+    )
     parser.add_argument(
         "-o",
         "--output",
         required=True,
+        type=nonempty_path,
         metavar="OUT",
         help="out.mp4, out.gif, a folder (frames), out.png/.exr (one frame) or a sheet .png",
     )
-    parser.add_argument("--camera", metavar="PATH", help="camera prim to look through")
+    parser.add_argument(
+        "--camera", type=prim_path, metavar="PATH", help="camera prim to look through"
+    )
     parser.add_argument("--view", choices=VIEWS, help="a free camera instead of the stage's")
     parser.add_argument(
         "--frame",
@@ -94,8 +72,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="through a fitted character's cameras: the whole take in view (default) "
         "or the picture's own frame",
     )
-    parser.add_argument("--size", type=_size, metavar="WxH", help="image size in pixels")
-    parser.add_argument("--frames", type=_frames, metavar="A:B:STEP", help="time codes")
+    parser.add_argument("--size", type=image_size, metavar="WxH", help="image size in pixels")
+    parser.add_argument("--frames", type=frame_range, metavar="A:B:STEP", help="time codes")
     parser.add_argument(
         "--contact-sheet", type=whole_number(1), metavar="N", help="write N frames as one .png grid"
     )
@@ -138,6 +116,31 @@ def _output_kind(args) -> str:
     )
 
 
+def _within(frames: tuple[float, float | None, float], first: float, last: float, where: str):
+    """``--frames`` (start, end or None, step) cut to the stage's time codes ``first``..``last``
+    on the same grid of steps: InputError if none is inside, a warning if some are not."""
+    from usdanim.errors import InputError
+
+    start, given_end, step = frames
+    end = last if given_end is None else given_end
+    asked = f"{start:g}" + {None: ":", start: ""}.get(given_end, f":{end:g}")
+    asked += "" if step == 1 else f":{step:g}"
+    lo = start + max(0, math.ceil((first - start) / step - 1e-9)) * step
+    hi = lo + math.floor((min(end, last) - lo) / step + 1e-9) * step
+    if end < first or start > last or hi < lo:
+        raise InputError(
+            f"--frames {asked} lies outside the stage's time codes {first:g} to {last:g}; "
+            "choose frames in that range",
+            path=where,
+        )
+    if lo != start or min(end, last) != end:
+        log.warning(
+            "%s: --frames %s reaches beyond the stage's time codes %g to %g; rendering %g to %g",
+            where, asked, first, last, lo, hi,
+        )  # fmt: skip
+    return lo, hi, step
+
+
 def _times(args, stage) -> list[float]:
     from usdanim.errors import InputError
     from usdanim.usd.evaluate import time_range
@@ -145,8 +148,11 @@ def _times(args, stage) -> list[float]:
     start, end, _ = time_range(stage)
     step = 1.0
     if args.frames is not None:
-        start, given_end, step = args.frames
-        end = end if given_end is None else given_end
+        if stage.HasAuthoredTimeCodeRange():
+            start, end, step = _within(args.frames, start, end, args.stage)
+        else:  # a still stage: every time code shows the same
+            start, given_end, step = args.frames
+            end = end if given_end is None else given_end
     count = int(math.floor((end - start) / step + 1e-9)) + 1
     if count < 1:
         raise InputError(f"no frames between {start:g} and {end:g}", path=args.stage)

@@ -6,7 +6,7 @@ import argparse
 import logging
 from pathlib import Path
 
-from usdanim.commands._types import add_arkit, check_arkit, whole_number
+from usdanim.commands._types import add_arkit, check_arkit, nonempty_path, whole_number
 
 NAME = "template"
 HELP = "write the built-in template character, or import a rigged character, as UsdSkel"
@@ -34,10 +34,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     add_arkit(parser)
     parser.add_argument(
-        "source", nargs="?", metavar="SRC", help="asset to import (default: the built-in)"
+        "source",
+        nargs="?",
+        type=nonempty_path,
+        metavar="SRC",
+        help="asset to import (default: the built-in)",
     )
     parser.add_argument(
-        "-o", "--output", required=True, metavar="OUT", help="output .usda/.usdc/.usdz"
+        "-o",
+        "--output",
+        required=True,
+        type=nonempty_path,
+        metavar="OUT",
+        help="output .usda/.usdc/.usdz",
     )
     parser.add_argument(
         "--vertices",
@@ -46,8 +55,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="vertex count of the built-in template (default 10000)",
     )
-    parser.add_argument("--skeleton", metavar="JSON", help="skeleton for a bare mesh")
-    parser.add_argument("--weights", metavar="JSON", help="skin weights for a bare mesh")
+    parser.add_argument(
+        "--skeleton", type=nonempty_path, metavar="JSON", help="skeleton for a bare mesh"
+    )
+    parser.add_argument(
+        "--weights", type=nonempty_path, metavar="JSON", help="skin weights for a bare mesh"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -64,8 +77,8 @@ def run(args: argparse.Namespace) -> int:
     if args.source is None:
         if args.skeleton or args.weights:
             raise InputError("--skeleton/--weights need a mesh SRC to apply to")
+        from usdanim.app.template import builtin_template
         from usdanim.template.builtin import DEFAULT_VERTICES
-        from usdanim.template.shipped import builtin_template
 
         template = builtin_template(args.vertices or DEFAULT_VERTICES)
     else:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import logging
 
+from usdanim.commands._types import nonempty_path, prim_path, rotation_order
+
 NAME = "usd2bvh"
 HELP = "export a UsdSkel SkelAnimation (any USD file) as a BVH file"
 EXAMPLES = """\
@@ -21,10 +23,15 @@ log = logging.getLogger("usdanim.commands.usd2bvh")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("input", metavar="INPUT", help="USD file (.usda, .usdc, .usd, .usdz)")
-    parser.add_argument("-o", "--output", required=True, metavar="OUT.bvh", help="BVH file")
+    parser.add_argument(
+        "input", type=nonempty_path, metavar="INPUT", help="USD file (.usda, .usdc, .usd, .usdz)"
+    )
+    parser.add_argument(
+        "-o", "--output", required=True, type=nonempty_path, metavar="OUT.bvh", help="BVH file"
+    )
     parser.add_argument(
         "--skeleton",
+        type=prim_path,
         metavar="PATH",
         help="Skeleton prim to export (default: the first with a bound animation)",
     )
@@ -36,6 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--order",
+        type=rotation_order,
         default=None,
         metavar="XYZ",
         help="Euler rotation order of every joint's channels (default: each joint's order "

@@ -9,6 +9,8 @@ import os
 import sys
 import tempfile
 
+from usdanim.commands._types import nonempty_path
+
 NAME = "validate"
 HELP = "check USD files with every OpenUSD validator plus usdanim's UsdSkel and record checks"
 EXAMPLES = """\
@@ -31,7 +33,9 @@ log = logging.getLogger("usdanim.commands.validate")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("inputs", nargs="+", metavar="FILE", help="USD files to check")
+    parser.add_argument(
+        "inputs", nargs="+", type=nonempty_path, metavar="FILE", help="USD files to check"
+    )
     parser.add_argument("--strict", action="store_true", help="warnings count as failures (exit 1)")
 
 

@@ -14,8 +14,9 @@ area, i.e. it is counter-clockwise there too.
 How a loop is traced (:func:`contour_loop`):
 
 1. the mask's connected components (8-connected) are found; the largest is
-   kept and the others ("islands") are dropped with a warning; its holes are
-   filled (only the outer outline matters);
+   kept and the others ("islands") are dropped (their areas are kept on the
+   loop, :attr:`ContourLoop.islands`, for the caller to report once); its holes
+   are filled (only the outer outline matters);
 2. OpenCV's ``findContours`` gives the outline as a chain of boundary-pixel
    centres, which is resampled at 1 px spacing;
 3. each point is moved along its normal to where the lightly blurred mask
@@ -35,7 +36,6 @@ binary path above, unchanged.
 
 from __future__ import annotations
 
-import logging
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,8 +54,6 @@ __all__ = [
     "rasterize_loop",
     "distance_to_loop",
 ]
-
-log = logging.getLogger(__name__)
 
 #: Default number of points of a resampled loop.
 DEFAULT_COUNT = 512
@@ -76,10 +74,14 @@ class ContourLoop:
         :func:`signed_area`), first point topmost; read-only.
     part
         Name of the part the loop outlines (``"body"`` for the whole figure).
+    islands
+        Pixel areas of the mask's other components, left out of the outline (the
+        command that made the mask warns about them, once: usdanim.app.cutout).
     """
 
     points: np.ndarray
     part: str = "body"
+    islands: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         pts = np.array(self.points, dtype=np.float64)
@@ -152,12 +154,10 @@ def _smooth_closed(points: np.ndarray, sigma: float) -> np.ndarray:
     return gaussian_filter1d(points, sigma, axis=0, mode="wrap")
 
 
-def outer_region(mask: np.ndarray, *, part: str = "body") -> np.ndarray:
-    """The largest 8-connected component of ``mask`` with its holes filled, (H, W) bool.
-
-    The other components are dropped with a warning that gives their count
-    and total area. InputError if the mask is empty.
-    """
+def outer_region(mask: np.ndarray, *, part: str = "body") -> tuple[np.ndarray, tuple[int, ...]]:
+    """The largest 8-connected component of ``mask`` with its holes filled, (H, W) bool,
+    and the pixel areas of the other components (dropped). InputError if the mask is
+    empty (``part`` names it)."""
     import cv2
 
     m = np.ascontiguousarray(np.asarray(mask, dtype=bool), dtype=np.uint8)
@@ -173,17 +173,8 @@ def outer_region(mask: np.ndarray, *, part: str = "body") -> np.ndarray:
         filled.append(canvas)
     areas = [int(f.sum()) for f in filled]
     best = int(np.argmax(areas))
-    dropped = [a for i, a in enumerate(areas) if i != best]
-    if dropped:
-        log.warning(
-            "%s: %d island(s) apart from the main outline dropped (%d px in all; "
-            "the main region has %d px)",
-            part,
-            len(dropped),
-            sum(dropped),
-            areas[best],
-        )
-    return filled[best].astype(bool)
+    dropped = tuple(a for i, a in enumerate(areas) if i != best)
+    return filled[best].astype(bool), dropped
 
 
 def _boundary_chain(region: np.ndarray) -> np.ndarray:
@@ -266,7 +257,7 @@ def contour_loop(
         if not np.all(np.isfinite(matte)):
             raise ValueError("the matte must be finite")
         mask = matte >= 0.5
-    region = outer_region(mask, part=part)
+    region, islands = outer_region(mask, part=part)
     if region.sum() < 4:
         raise InputError("the cut-out is too small to outline (under 4 pixels)", element=part)
     # Work on the region's bounding box with a margin: the edge search needs room.
@@ -299,7 +290,7 @@ def contour_loop(
     pts = pts[::-1]  # positive shoelace in y-down coordinates -> counter-clockwise on screen
     top = int(np.lexsort((pts[:, 0], pts[:, 1]))[0])
     pts = np.roll(pts, -top, axis=0) + (x0, y0)
-    return ContourLoop(pts, part)
+    return ContourLoop(pts, part, islands)
 
 
 def _paste(dst: np.ndarray, src: np.ndarray, box: tuple[slice, slice]) -> None:

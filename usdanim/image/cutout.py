@@ -32,7 +32,6 @@ with (x, y) the top-left corner.
 from __future__ import annotations
 
 import logging
-import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,7 +42,6 @@ from usdanim.image.contour import is_soft_matte
 __all__ = [
     "Cutout",
     "KINDS",
-    "parse_rect",
     "check_rect",
     "check_mask",
     "classify_kind",
@@ -96,23 +94,6 @@ class Cutout:
     @property
     def guessed(self) -> bool:
         return self.method == "guess"
-
-
-def parse_rect(text: str) -> tuple[int, int, int, int]:
-    """``"x,y,w,h"`` -> ints; InputError naming the fix otherwise."""
-    parts = re.split(r"[,\s]+", text.strip())
-    try:
-        values = [float(v) for v in parts]
-    except ValueError:
-        values = []
-    if len(values) != 4:
-        raise InputError(
-            f"--rect {text!r}: expected four numbers x,y,w,h (pixels, top-left corner)"
-        )
-    if not all(abs(v) < 1e7 for v in values):  # inf, nan, 1e300
-        raise InputError(f"--rect {text!r}: x,y,w,h must be finite pixel numbers")
-    x, y, w, h = (int(round(v)) for v in values)
-    return x, y, w, h
 
 
 def check_rect(rect: tuple[int, int, int, int], size: tuple[int, int]) -> tuple[int, int, int, int]:

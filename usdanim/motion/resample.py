@@ -32,15 +32,26 @@ def snap_fps(fps: float) -> float:
     return float(fps)
 
 
+#: Frame rates (frames per second) a motion can be resampled to. Below 1 fps a take is
+#: a few stills, not motion: 1e-9 fps turned the 108 frames (3.6 s) of samples/walk.bvh
+#: into one time code that still validated. Above 10,000 fps (beyond any motion
+#: capture: optical systems reach a few thousand) the samples only add size: a minute
+#: is 600,000 frames. The command line accepts the same range
+#: (usdanim.commands._types.FPS_RANGE).
+FPS_RANGE = (1.0, 10_000.0)
+
+
 def check_frame_options(fps: float | None, start: int | None, end: int | None) -> None:
-    """InputError unless ``fps`` is in (0, 10000] and ``start <= end`` are frame numbers >= 0."""
+    """InputError unless ``fps`` is in :data:`FPS_RANGE` and ``start <= end`` are frame
+    numbers >= 0."""
     for name, value in (("start", start), ("end", end)):
         if value is not None and (int(value) != value or value < 0):
             raise InputError(f"{name} must be a frame number >= 0, got {value}", element=name)
     if start is not None and end is not None and end < start:
         raise InputError(f"end ({end}) is before start ({start})", element="end")
-    if fps is not None and not (math.isfinite(fps) and 0 < fps <= 10000):
-        raise InputError(f"fps must be in (0, 10000], got {fps}", element="fps")
+    low, high = FPS_RANGE
+    if fps is not None and not (math.isfinite(fps) and low <= fps <= high):
+        raise InputError(f"fps must be between {low:g} and {high:g}, got {fps}", element="fps")
 
 
 def resample(motion: Motion, times_s: np.ndarray, source_times_s: np.ndarray) -> Motion:
@@ -104,7 +115,8 @@ def resample_to(
     Returns the motion, its time codes and timeCodesPerSecond. Without ``fps``
     (or at the source's own, snapped, rate) the frames are the time codes;
     otherwise the time codes are the whole ticks of ``fps`` inside the source's
-    time span (slerp rotations, lerp translations).
+    time span (slerp rotations, lerp translations). InputError when that leaves
+    fewer than 2 frames of a take of 2 or more (the rate is too low for its length).
     """
     source_fps = snap_fps(1.0 / motion.frame_time)
     if fps is None or math.isclose(snap_fps(fps), source_fps, rel_tol=1e-9):
@@ -114,8 +126,15 @@ def resample_to(
     first = math.ceil(src_s[0] * tcps - 1e-6)
     last = math.floor(src_s[-1] * tcps + 1e-6)
     times = np.arange(first, last + 1, dtype=np.float64)
-    if times.size == 0:
-        raise InputError("the frame range is too short to resample", path=name)
+    if times.size == 0 or (times.size < 2 <= len(frames)):
+        span = float(src_s[-1] - src_s[0])
+        raise InputError(
+            f"resampling {len(frames)} frames ({span:.3g} s) to {tcps:g} fps leaves "
+            f"{times.size} frame{'' if times.size == 1 else 's'}; "
+            + (f"use a rate of at least {2 / span:.3g} fps" if span > 0 else "keep its rate")
+            + " or a longer frame range",
+            path=name,
+        )
     out = replace(resample(motion, times / tcps, src_s), frame_time=1.0 / tcps)
     log.info(
         "%s: resampled %d frames at %.6g fps to %d at %.6g",
