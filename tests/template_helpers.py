@@ -1,7 +1,7 @@
 """Shared helpers for the template tests: OpenUSD as the reference evaluator.
 
 Everything here calls pxr directly (not usdanim's readers), so that the tests
-compare usdanim against OpenUSD's own evaluation.
+compare usdanim against OpenUSD's own evaluation; :func:`dense_weights` is plain numpy.
 """
 
 from __future__ import annotations
@@ -102,3 +102,12 @@ __all__ = [
     "random_pose",
     "Sdf",
 ]
+
+
+def dense_weights(indices: np.ndarray, weights: np.ndarray, n_joints: int) -> np.ndarray:
+    """(V, J) weights from (V, K) joint indices and weights: the same skinning whatever
+    the slot order (nearly tied influences may swap slots between two solves)."""
+    out = np.zeros((len(indices), n_joints))
+    np.add.at(out, (np.repeat(np.arange(len(indices)), indices.shape[1]), indices.ravel()),
+              weights.ravel())  # fmt: skip
+    return out

@@ -4,12 +4,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
-
-def _dense(idx, w, n_joints):
-    out = np.zeros((len(idx), n_joints))
-    np.add.at(out, (np.repeat(np.arange(len(idx)), idx.shape[1]), idx.ravel()), w.ravel())
-    return out
+from template_helpers import dense_weights as _dense
 
 
 def test_pelvis_heat_is_the_template_heat_merged_before_truncation(builtin_small):

@@ -5,6 +5,7 @@ import re
 import numpy as np
 import pymeshlab
 import pytest
+from template_helpers import dense_weights
 
 from usdanim.template.builtin import builtin_mesh, builtin_skeleton, builtin_template
 from usdanim.template.model import bones
@@ -121,22 +122,107 @@ def test_cmu_names_are_valid_identifiers(template):
 # -- the shipped package data (usdanim.template.shipped) ---------------------------------
 
 
-def test_shipped_data_is_a_fresh_build(template, tmp_path):
-    """The committed builtin_10000.npz holds exactly what the builder makes now, and the
-    tool's writer reproduces its bytes (else: python tools/make_sample_template.py)."""
+def _heat_condition(template) -> float:
+    """kappa_1 of the bone-heat system of ``template``'s mesh (SciPy's 1-norm estimates of
+    the matrix and of its inverse through the factorisation the builder uses)."""
+    from unittest import mock
+
+    import scipy.sparse.linalg as sla
+
+    from usdanim.template.weights import heat_weights
+
+    seen = {}
+
+    def spy(matrix, **kw):
+        seen["lu"] = lu = real(matrix, **kw)
+        seen["matrix"] = matrix
+        return lu
+
+    real = sla.splu
+    with mock.patch("scipy.sparse.linalg.splu", spy):
+        heat_weights(template.points, template.faces, bones(template),
+                     n_joints=template.n_joints)  # fmt: skip
+    a, lu = seen["matrix"], seen["lu"]
+    inverse = sla.LinearOperator(a.shape, matvec=lu.solve, rmatvec=lambda x: lu.solve(x, "T"))
+    return float(sla.onenormest(a) * sla.onenormest(inverse))
+
+
+#: How far a fresh build's joint weights may be from the shipped ones (see below).
+WEIGHT_TOLERANCE = 1e-12
+
+
+def test_shipped_data_matches_a_fresh_build(template):
+    """The committed builtin_10000.npz is what the builder makes, on any machine.
+
+    The mesh (marching tetrahedra, pymeshlab's remeshing: no BLAS, no solve), the
+    skeleton and the faces are exact. The weights come from a sparse LU solve
+    (SuperLU over OpenBLAS, whose kernels are chosen per CPU), so another CPU rounds
+    them differently: two backward-stable solves of one system differ by about
+    kappa(A) * eps relative to the solution (weights <= 1). kappa_1 of the 10k system is
+    about 9e2 (estimated here), so 4 * kappa * eps is about 8e-13, under
+    WEIGHT_TOLERANCE (1e-12, asserted: a builder change that makes the system worse
+    conditioned must revisit it); measured, the committed data and a build on an AMD
+    EPYC differ by 3.3e-16 (19,529 weights, one unit in the last place of numbers near
+    1). The weights are compared joint by joint, so two nearly tied influences that
+    swap slots still agree; the joint indices are compared exactly at every vertex
+    whose weights are not near-ties (no two within 1e-9). The shipped file stays the
+    one source: every machine loads it (test_shipped_data_is_what_the_loader_returns).
+    If this fails: python tools/make_sample_template.py.
+    """
     from usdanim.template import shipped
 
     assert shipped.DATA_FILE.is_file() and shipped.data_is_current()
     loaded = shipped._load(shipped.DATA_FILE)
     assert loaded is not None, "stale fingerprint: run python tools/make_sample_template.py"
-    for name in ("points", "faces", "joint_indices", "joint_weights", "bind_world", "bone_tails"):
+    for name in ("points", "faces", "bind_world", "bone_tails"):
         a, b = getattr(loaded, name), getattr(template, name)
         assert a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True), name
     assert loaded.skeleton.names == template.skeleton.names
     assert np.array_equal(loaded.skeleton.parents, template.skeleton.parents)
     assert loaded.materials == template.materials and loaded.source == template.source
-    again = shipped.write_data(template, tmp_path / "again.npz")
-    assert again.read_bytes() == shipped.DATA_FILE.read_bytes()
+    assert loaded.joint_weights.dtype == template.joint_weights.dtype
+    assert loaded.joint_indices.dtype == template.joint_indices.dtype
+    bound = 4 * _heat_condition(template) * np.finfo(np.float64).eps
+    assert bound < WEIGHT_TOLERANCE, bound
+    n = template.n_joints
+    ours = dense_weights(template.joint_indices, template.joint_weights, n)
+    theirs = dense_weights(loaded.joint_indices, loaded.joint_weights, n)
+    difference = float(np.abs(ours - theirs).max())
+    assert difference <= WEIGHT_TOLERANCE, (difference, bound)
+    gaps = np.diff(np.sort(loaded.joint_weights, axis=1), axis=1).min(axis=1)
+    clear = gaps > 1e-9
+    assert clear.mean() > 0.5  # the exact check covers most vertices
+    assert np.array_equal(loaded.joint_indices[clear], template.joint_indices[clear])
+
+
+def test_shipped_data_is_what_the_loader_returns():
+    """Every caller of the built-in 10k template gets the shipped arrays themselves (not
+    a build that may round differently), through the package and the application."""
+    from usdanim.app.template import builtin_template as app_builtin
+    from usdanim.template import shipped
+
+    with np.load(shipped.DATA_FILE, allow_pickle=False) as data:
+        stored = {k: data[k] for k in ("points", "faces", "joint_indices", "joint_weights")}
+    for got in (shipped.builtin_template(), app_builtin(shipped.SHIPPED_VERTICES)):
+        for name, array in stored.items():
+            assert getattr(got, name).tobytes() == array.tobytes(), name
+
+
+def test_shipped_data_writer_is_deterministic(tmp_path):
+    """Same template, same bytes (numpy's zip entries carry a fixed date): a same-machine
+    promise (zlib's output may differ between builds of it), and the file reads back
+    exactly."""
+    from usdanim.template import shipped
+
+    loaded = shipped._load(shipped.DATA_FILE)
+    assert loaded is not None
+    a = shipped.write_data(loaded, tmp_path / "a.npz")
+    b = shipped.write_data(loaded, tmp_path / "b.npz")
+    assert a.read_bytes() == b.read_bytes()
+    again = shipped._load(a)
+    assert again is not None
+    for name in ("points", "faces", "joint_indices", "joint_weights"):
+        assert getattr(again, name).tobytes() == getattr(loaded, name).tobytes(), name
 
 
 def test_shipped_data_from_another_builder_is_not_used(tmp_path, caplog):

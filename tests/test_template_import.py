@@ -6,7 +6,14 @@ import json
 import numpy as np
 import pytest
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
-from template_helpers import author_pose, baked_points, flattened, the_skeleton, validation_errors
+from template_helpers import (
+    author_pose,
+    baked_points,
+    dense_weights,
+    flattened,
+    the_skeleton,
+    validation_errors,
+)
 
 from usdanim.app.template import load_template
 from usdanim.usd.template_io import write_template_stage
@@ -507,6 +514,9 @@ def test_joints_json_with_ply_mesh_and_unit_guess(tmp_path, builtin_small):
     parent_names = [None if p < 0 else ours.names[p] for p in ours.parents]
     for j, p in enumerate(template.skeleton.parents):
         assert parent_names[perm[j]] == (None if p < 0 else template.skeleton.names[p])
-    # Same mesh, same bones: the same automatic weights as the built-in template.
-    assert np.array_equal(perm[template.joint_indices[:, 0]], loaded.joint_indices[:, 0])
-    assert np.allclose(loaded.joint_weights, template.joint_weights, atol=1e-6)
+    # Same mesh (to the rounding of cm -> m), same bones: the same automatic weights as the
+    # built-in template, joint by joint (two solves: nearly tied influences may swap slots).
+    n = template.n_joints
+    theirs = dense_weights(template.joint_indices, template.joint_weights, n)
+    ours = dense_weights(loaded.joint_indices, loaded.joint_weights, n)[:, perm]
+    assert np.abs(ours - theirs).max() < 1e-6

@@ -9,8 +9,10 @@ Writes ``samples/template.usda`` (the built-in template at its default 10k
 vertices, as ``usdanim template -o`` writes it) and
 ``usdanim/template/builtin_10000.npz`` (its arrays and the builder's
 fingerprint, read by :mod:`usdanim.template.shipped` so that no fit rebuilds
-it). Deterministic (same bytes every run); ``tests/test_template_builtin.py``
-checks that a fresh build equals the package data and ``tests/test_template_cli.py``
+it). Deterministic (same bytes every run on one machine);
+``tests/test_template_builtin.py`` checks that a fresh build matches the package
+data (the weights within the rounding of their sparse solve, which differs
+between CPUs) and ``tests/test_template_cli.py``
 that ``usdanim template -o`` writes the committed sample. Run it after any change
 to the builder (:data:`usdanim.template.shipped.BUILDER_MODULES`).
 """

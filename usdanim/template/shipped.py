@@ -6,9 +6,11 @@ machine. Its default 10,000-vertex form is therefore shipped as
 ``builtin_10000.npz`` beside this module, written by
 ``tools/make_sample_template.py``: the builder's exact float64/int64 arrays
 (points, faces, joint indices and weights), so the loaded template is equal
-element for element to a fresh build (``tests/test_template_builtin.py`` checks
-it). The skeleton, its tips and the material are cheap and come from the
-builder's own functions.
+element for element to a fresh build on the machine that wrote it; on another
+CPU a fresh build's weights (a sparse solve) may differ in the last place
+(``tests/test_template_builtin.py`` checks both within the solve's rounding,
+and the shipped file is the one every machine uses). The skeleton, its tips
+and the material are cheap and come from the builder's own functions.
 
 The file records a SHA-256 fingerprint of the builder's source files
 (:data:`BUILDER_MODULES`). When the builder has changed since the data was
@@ -93,7 +95,8 @@ def builtin_template(vertices: int = SHIPPED_VERTICES) -> Template:
     """The built-in template: the shipped data at 10,000 vertices, else a build.
 
     Equal, array for array, to :func:`usdanim.template.builtin.builtin_template`
-    of the same ``vertices``; other counts are built once per process.
+    of the same ``vertices`` (the weights to the last place on another CPU: module
+    notes); other counts are built once per process.
     """
     if vertices == SHIPPED_VERTICES:
         shipped = _load(DATA_FILE)
