@@ -23,7 +23,6 @@ The joints and correspondences files are read by :mod:`usdanim.app.inputs`.
 
 from __future__ import annotations
 
-import functools
 import logging
 import os
 import time
@@ -64,11 +63,11 @@ log = logging.getLogger(__name__)
 BUILTIN_VERTICES = 10_000
 
 
-@functools.lru_cache(maxsize=2)
 def builtin(vertices: int = BUILTIN_VERTICES) -> Template:
-    """The built-in template (the shipped data at 10k vertices; other counts are built
-    once per process, which takes 10-50 s)."""
-    from usdanim.template.shipped import builtin_template
+    """The built-in template (:func:`usdanim.app.template.builtin_template`: the shipped
+    data at 10k vertices; other counts are built once per process, in a child process
+    that a signal stops, which takes 10-50 s); the same object on every call."""
+    from usdanim.app.template import builtin_template
 
     return builtin_template(vertices)
 

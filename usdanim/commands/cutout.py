@@ -17,7 +17,7 @@ EXAMPLES = """\
   usdanim cutout drawing.png -o cut.usda --mask mask.png --mask-out cut_mask.png
   usdanim cutout pic.png -o cut.usda --parts body=body.png leftArm=120,200,80,220
 
-Writes OUT (the picture camera, the plate card, the /Fit record with the
+Writes OUT (the picture camera, the plate card, the /Character/Fit record with the
 UsdanimPictureAPI schema and the loops as guide curves), OUT_STEM_plate.png (the
 inpainted background) and OUT_STEM_overlay.png (the loops over the picture)
 beside it, and with --mask-out the cut-out matte (8-bit, 255 = character).

@@ -32,10 +32,11 @@ EXAMPLES = """\
   usdanim fit --image pictures/ -o characters/ --template tpl.usda --jobs 2
 
 Writes OUT (the character under /Character, the picture camera and plate under
-/Picture, the fitting record under /Fit) and beside it OUT_STEM_texture.png,
-OUT_STEM_plate.png and OUT_STEM_mask.png (the stage's assets), OUT_STEM_fit.png
-(contour yellow, silhouette blue, correspondences red) and OUT_STEM_skeleton.png
-(the skeleton before and after the fit); with --usdz also OUT_STEM.usdz.
+/Character/Picture, the fitting record on /Character/Fit) and beside it
+OUT_STEM_texture.png, OUT_STEM_plate.png and OUT_STEM_mask.png (the stage's
+assets), OUT_STEM_fit.png (contour yellow, silhouette blue, correspondences red)
+and OUT_STEM_skeleton.png (the skeleton before and after the fit); with --usdz
+also OUT_STEM.usdz.
 --arkit makes each .usdz an AR Quick Look / ARKit package (see usdanim animate).
 --joints takes our JSON ({"joints": {"Head": [x, y], ...}}), an AnimatedDrawings
 char_cfg.yaml or a COCO keypoints file; it poses the template to the picture.
@@ -53,7 +54,9 @@ one by annotation id, else the one whose box lies under --rect.
 --correspondences takes {"correspondences": [{"name": "headTop", "vertex": N,
 "point": [x, y]}, ...]} (silhouette vertices and where they go on the outline).
 --from re-runs the fit from a stage written by usdanim fit, reusing its contour,
-camera and correspondences (usdanim:fit:anchors:points, which you may edit).
+camera and correspondences (usdanim:fit:anchors:points, which you may edit), and
+binds as its record says (usdanim:fit:binding:*). Any template gets the output
+binding and blend joints where its content allows them (docs/DESIGN.md).
 Pixel coordinates are the picture's, x right, y down, from its top-left corner.
 
 Folder mode (--image DIR, -o OUTDIR/, created if missing): every character in

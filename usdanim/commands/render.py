@@ -25,17 +25,18 @@ EXAMPLES = """\
   usdanim render walk.usda -o sheet.png --contact-sheet 12 --view three-quarter --shadow
   usdanim render walk.usda -o still.png --frames 10 --view side
 
-Camera: --camera PATH, else the stage's /Picture/ShotCamera (authored by 'usdanim
-animate' on a fitted character: the picture's camera widened to keep the whole
-character in view through the whole take, the plate mirrored beyond the picture),
-else /Picture/Camera or the first camera, else --view front. --frame picture
-looks through /Picture/Camera instead: the picture's own frame.
-Through a stage camera with a picture plate (a textured card under /Picture
-filling the view), the plate image is composited directly behind the character;
---no-plate leaves it out (transparent PNG/EXR, grey MP4/GIF). Free views
-(--view front|side|back|three-quarter|orbit) frame the character over all rendered
-frames and leave /Picture out. Frames: time codes a:b:step, inclusive (default: the
-stage's start to end time code, step 1); MP4/GIF play at timeCodesPerSecond / step.
+Camera: --camera PATH, else the stage's /Character/Picture/ShotCamera (authored
+by 'usdanim animate' on a fitted character: the picture's camera widened to keep
+the whole character in view through the whole take, the plate mirrored beyond
+the picture), else /Character/Picture/Camera or the first camera, else --view
+front. --frame picture looks through /Character/Picture/Camera instead: the
+picture's own frame. Through a stage camera with a picture plate (a textured
+card under /Character/Picture filling the view), the plate image is composited
+directly behind the character; --no-plate leaves it out (transparent PNG/EXR,
+grey MP4/GIF). Free views (--view front|side|back|three-quarter|orbit) frame the
+character over all rendered frames and leave /Character/Picture out. Frames:
+time codes a:b:step, inclusive (default: the stage's start to end time code,
+step 1); MP4/GIF play at timeCodesPerSecond / step.
 Frames outside the stage's start to end time code are left out with a warning
 (none inside: an error); a stage without a time range renders any time code.
 Size: --size WxH, default the plate's size, else 512 on the longer side."""

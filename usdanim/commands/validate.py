@@ -23,7 +23,7 @@ ours: skeleton topology and transform counts, SkelAnimations with
 translations, rotations and scales on the same time samples, skinning
 influences (elementSize x points values, indices in range, weights summing
 to 1), a bound Skeleton with bindTransforms, asset paths that resolve, and the
-fitting record on /Fit (UsdanimPictureAPI, UsdanimFitAPI).
+fitting record on /Character/Fit (UsdanimPictureAPI, UsdanimFitAPI).
 
 One line per finding:  FILE: SEVERITY: PRIM: MESSAGE [CHECK]
 Exit status: 0 no errors, 1 an error (or a warning with --strict) or a file

@@ -5,7 +5,7 @@ Reading (:func:`load_character`): the character is read through
 usdanim's own layout (``/Character`` SkelRoot, its ``Skeleton`` and the skinned
 ``Body``, metres, Y up, no transforms above the skeleton, the mesh exactly as
 the template reads it: every ``usdanim template`` and fitted stage) is
-*flattened* and kept whole, so ``/Picture``, ``/Fit`` and everything else
+*flattened* and kept whole, so ``/Character/Picture``, ``/Character/Fit`` and everything else
 survive. Any other asset is re-authored in that layout from the template
 (:func:`usdanim.usd.template_io.author_template`), in metres, Y up.
 

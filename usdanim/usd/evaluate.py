@@ -112,7 +112,7 @@ class MeshSource:
     skinned : bool
         True when OpenUSD's skinning poses it.
     in_picture : bool
-        True for meshes under ``/Picture`` (the plate card).
+        True for meshes under ``/Character/Picture`` (the plate card).
     subset : str or None
         The material-bind GeomSubset this part is, if any (a mesh with
         several materials has one part per subset, sharing its points).
@@ -543,7 +543,7 @@ class StageScene:
         """:class:`~usdanim.render.shade.RasterMesh` list at ``time``.
 
         Invisible meshes and those whose path is in ``skip`` are left out.
-        Meshes under ``/Picture`` (the plate card) are unlit and cast no shadow.
+        Meshes under ``/Character/Picture`` (the plate card) are unlit and cast no shadow.
         """
         out = []
         normals: dict[str, np.ndarray] = {}  # per prim, over all its parts' faces

@@ -54,7 +54,7 @@ _METHODS = ("mask", "alpha", "grabcut", "drawing", "guess")
 
 @dataclass(frozen=True)
 class PictureRecord:
-    """The picture side of a fitting record, as stored on ``/Fit``.
+    """The picture side of a fitting record, as stored on ``/Character/Fit``.
 
     Attributes
     ----------

@@ -12,23 +12,23 @@
 Choices (documented in ``usdanim render --help``):
 
 - **Camera**: ``camera`` (a prim path), else (``frame="take"``, the default)
-  ``/Picture/ShotCamera`` when the stage has it (``usdanim animate`` authors
+  ``/Character/Picture/ShotCamera`` when the stage has it (``usdanim animate`` authors
   it: the picture's camera framing the whole take, :mod:`usdanim.framing`),
-  else ``/Picture/Camera`` when the stage has it (``frame="picture"``: the
+  else ``/Character/Picture/Camera`` when the stage has it (``frame="picture"``: the
   picture's own frame), else its first camera, else the free ``front`` view.
   Through the shot camera the default size keeps the picture's pixel scale
   and the plate is the extended ``ShotPlate`` card (mirrored beyond the
   picture); through any other camera that card is left out. Free
   views (:mod:`usdanim.render.camera_views`) frame the meshes' points over
-  (up to 60 of) the ``times`` and leave everything under ``/Picture`` out.
+  (up to 60 of) the ``times`` and leave everything under ``/Character/Picture`` out.
 - **Plate**: through a stage camera, the plate is the textured mesh under
-  ``/Picture``. When that card exactly fills the view (its corners project
+  ``/Character/Picture``. When that card exactly fills the view (its corners project
   within half a pixel of the image corners, its ``st`` running from (0, 0)
   at the bottom-left to (1, 1) at the top-right) the card is left out and its
   texture is resized to the image and composited directly behind everything,
   pixel for pixel; otherwise the card is drawn as an unlit mesh. ``plate=False``
   leaves it out. Under a camera that does not move, the meshes under
-  ``/Picture`` whose points and transforms are not animated are drawn once
+  ``/Character/Picture`` whose points and transforms are not animated are drawn once
   (:class:`~usdanim.render.shade.StaticLayer`) and only the character is drawn
   per frame: the same pixels as drawing everything every frame.
 - **Up axis**: a Z-up stage is turned to y up (``(x, y, z) → (x, z, -y)``)
@@ -389,7 +389,7 @@ def _shot_size(stage: Usd.Stage, camera: str, picture_size: tuple[int, int]) -> 
     """The image size through ``camera`` at the picture's pixel scale.
 
     ``picture_size`` is the plate's (the picture's) size, seen whole by
-    ``/Picture/Camera``; the shot camera's apertures are scaled from it (its
+    ``/Character/Picture/Camera``; the shot camera's apertures are scaled from it (its
     long side at most 4096 pixels). Other cameras: ``picture_size``.
     """
     from pxr import UsdGeom

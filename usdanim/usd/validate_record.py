@@ -6,7 +6,7 @@ does not resolve, naming the prim and attribute (OpenUSD's
 UDIM paths (``<UDIM>``) are not resolved tile by tile and are skipped.
 
 :func:`check_fit_records` checks every prim with ``UsdanimPictureAPI`` or
-``UsdanimFitAPI`` applied (normally ``/Fit``). The checks are data: the rule
+``UsdanimFitAPI`` applied (normally ``/Character/Fit``). The checks are data: the rule
 tables below name attributes of :mod:`usdanim.names`, and a rule runs only
 when every attribute it names is a property of the applied schema as
 registered (``schemas/schema.usda``) and is authored; so the record can grow
