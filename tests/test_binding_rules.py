@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 from conftest import REPO
 from pxr import Usd, UsdSkel
-from scipy.spatial.transform import Rotation
 
 from usdanim import names
 from usdanim.cli import main
@@ -175,13 +174,12 @@ def test_openusd_plays_a_renamed_templates_blend_joints_as_ours(builtin_small, s
     blend joints by role (``mixamorig:LeftArm`` ..); animated with the CMU walk, UsdSkel
     turns each blend joint by its share of its driver's turn (scipy's rotation power as
     the reference) and skins the mesh as usdanim does."""
-    from usd_skinned import skinned_points
+    from blend_checks import check_blend_playback
 
     from usdanim.app.animate import AnimateOptions, animate
     from usdanim.app.binding import binding_options
     from usdanim.skeleton import Skeleton
-    from usdanim.skinning import skin_frames, skinning_matrices
-    from usdanim.usd.template_io import read_template, write_template_stage
+    from usdanim.usd.template_io import write_template_stage
 
     sk = builtin_small.skeleton
     renamed = replace(builtin_small, skeleton=Skeleton(tuple(f"mixamorig:{n}" for n in sk.names),
@@ -205,37 +203,7 @@ def test_openusd_plays_a_renamed_templates_blend_joints_as_ours(builtin_small, s
     fractions = np.array(prim.GetAttribute("usdanim:blend:fractions").Get(), dtype=np.float64)
     joint_names = [str(n) for n in prim.GetAttribute(names.ATTR_ORIGINAL_JOINT_NAMES).Get()]
     assert sorted(set(rec_drivers) - {""}) == sorted(drivers)
-    query = UsdSkel.Cache().GetSkelQuery(skel)
-    parents = np.array(query.GetTopology().GetParentIndices())
-    bind = np.array(skel.GetBindTransformsAttr().Get()).reshape(-1, 4, 4)
-
-    def rot(m):
-        return Rotation.from_matrix(np.asarray(m)[:3, :3].T)
-
-    checked = 0
-    for t in clip.times[::10]:
-        local = np.array(query.ComputeJointLocalTransforms(Usd.TimeCode(float(t))))
-        local = local.reshape(-1, 4, 4)
-        for j, d in enumerate(rec_drivers):
-            if not d:
-                continue
-            c = joint_names.index(d)
-            b = rot(bind[c] @ np.linalg.inv(bind[parents[c]]))
-            turn = rot(local[c]) * b.inv()
-            if turn.magnitude() > np.radians(170):  # the shortest way round is ambiguous
-                continue
-            want = (turn ** float(fractions[j])) * b
-            assert (rot(local[j]) * want.inv()).magnitude() < 1e-5, (t, joint_names[j])
-            checked += 1
-    assert checked > 50
-    template = read_template(fitted)
-    ours = skin_frames(template.points, template.joint_indices, template.joint_weights,
-                       skinning_matrices(template.bind_world,
-                                         clip.motion.world_matrices()[::10]))  # fmt: skip
-    theirs = skinned_points(stage, "/Character/Body", clip.times[::10])
-    height = np.ptp(template.points[:, 1])
-    print(f"UsdSkel vs ours: {np.abs(ours - theirs).max() / height:.2e} of the height")
-    assert np.abs(ours - theirs).max() < 1e-5 * height
+    assert check_blend_playback(stage, fitted, clip, rec_drivers, fractions, joint_names) > 50
 
 
 @pytest.mark.parametrize(

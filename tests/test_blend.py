@@ -18,7 +18,7 @@ from usdanim.motion.blend import (
     with_blend_rows,
 )
 from usdanim.skeleton import Motion, Skeleton, compose
-from usdanim.skinning import skin_frames, skin_points, skinning_matrices
+from usdanim.skinning import skin_points, skinning_matrices
 
 FRACTIONS = (0.25, 0.5, 0.75)
 
@@ -248,49 +248,17 @@ def test_openusd_plays_each_blend_joint_as_a_share_of_its_driver(
     """`usdanim animate` on a fitted character: UsdSkel's own joint transforms turn every
     blend joint by its share of its driver's turn from the bind pose (scipy's rotation
     power as the reference), and UsdSkel skins the mesh as usdanim does."""
-    from usd_skinned import skinned_points
+    from blend_checks import check_blend_playback
 
     from usdanim.app.animate import AnimateOptions, animate
-    from usdanim.usd.template_io import read_template
 
     out = tmp_path / "dab.usdc"
     (clip,) = animate(
         fitted_stage, [shared_data / "bvh" / "ad_fair1_dab.bvh"], out, AnimateOptions(end=90)
     ).clips
     stage = Usd.Stage.Open(str(out))
-    skel, drivers, fractions, names = _blend_record(stage)
-    query = UsdSkel.Cache().GetSkelQuery(skel)
-    parents = np.array(query.GetTopology().GetParentIndices())
-    bind = np.array(skel.GetBindTransformsAttr().Get()).reshape(-1, 4, 4)
-
-    def rot(m):
-        return Rotation.from_matrix(np.asarray(m)[:3, :3].T)
-
-    checked = 0
-    for t in clip.times[::10]:
-        local = np.array(query.ComputeJointLocalTransforms(Usd.TimeCode(float(t)))).reshape(
-            -1, 4, 4
-        )
-        for j, d in enumerate(drivers):
-            if not d:
-                continue
-            c = names.index(d)
-            b = rot(bind[c] @ np.linalg.inv(bind[parents[c]]))
-            turn = rot(local[c]) * b.inv()
-            if turn.magnitude() > np.radians(170):  # the shortest way round is ambiguous
-                continue
-            want = (turn ** float(fractions[j])) * b
-            assert (rot(local[j]) * want.inv()).magnitude() < 1e-5, (t, names[j])
-            checked += 1
-    assert checked > 100
-
-    template = read_template(fitted_stage)
-    ours = skin_frames(template.points, template.joint_indices, template.joint_weights,
-                       skinning_matrices(template.bind_world,
-                                         clip.motion.world_matrices()[::10]))  # fmt: skip
-    theirs = skinned_points(stage, "/Character/Body", clip.times[::10])
-    height = np.ptp(template.points[:, 1])
-    assert np.abs(ours - theirs).max() < 1e-5 * height
+    _, drivers, fractions, names = _blend_record(stage)
+    assert check_blend_playback(stage, fitted_stage, clip, drivers, fractions, names) > 100
 
 
 def test_usd2bvh_leaves_the_blend_joints_out(fitted_stage, shared_data, tmp_path):

@@ -326,6 +326,7 @@ def bind(template, posed, points: np.ndarray, bind_world: np.ndarray, joints: np
     template's own); then blend joints for ``options.blend_drivers`` (all must be
     non-root joints of the skeleton) spread by :func:`blend_weights`.
     """
+    from usdanim.fit.rig import bind_local
     from usdanim.motion.blend import add_blend_joints
     from usdanim.skeleton import Skeleton
 
@@ -357,22 +358,12 @@ def bind(template, posed, points: np.ndarray, bind_world: np.ndarray, joints: np
         raise ValueError(f"blend drivers not in the skeleton: {', '.join(missing)}")
     if weights is None:  # the template's own, spread over the blend joints
         weights = (np.asarray(posed.joint_indices), np.asarray(posed.joint_weights))
-    core = Skeleton(sk.names, sk.parents, _local(bind_world, sk.parents))
+    core = Skeleton(sk.names, sk.parents, bind_local(bind_world, sk.parents))
     skeleton = add_blend_joints(core, bind_world, drivers, fractions)[0]
     height = float(np.ptp(p[:, 1])) if len(p) else 0.0
     spread = blend_weights(p, posed.faces, weights, skeleton, options.blend_smooth * height,
                            options.influences)  # fmt: skip
     return Binding(spread[0], spread[1], drivers, fractions, options)
-
-
-def _local(bind_world: np.ndarray, parents: np.ndarray) -> np.ndarray:
-    """(J, 4, 4) local transforms of world transforms: ``W_j @ inv(W_parent)``."""
-    world = np.asarray(bind_world, dtype=np.float64)
-    local = world.copy()
-    for j, par in enumerate(np.asarray(parents)):
-        if par >= 0:
-            local[j] = world[j] @ np.linalg.inv(world[par])
-    return local
 
 
 def smooth_on_fitted(points: np.ndarray, faces: np.ndarray, weights: tuple[np.ndarray, np.ndarray],
