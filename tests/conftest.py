@@ -79,7 +79,7 @@ def builtin_small():
     process, and shared with the in-process ``usdanim template --vertices 3000`` runs)."""
     from usdanim.app.template import builtin_template
 
-    return builtin_template(3000)
+    return builtin_template(3000, child=True)
 
 
 def pytest_configure(config):

@@ -263,9 +263,10 @@ def test_template_build_stops_at_a_signal(tmp_path, signum, status, word):
 
 def test_the_real_template_build_answers_sigterm_at_once(tmp_path):
     """The real ``template --vertices 20000`` (a 9 s build here): SIGTERM 1.5 s in is
-    answered within 2 s (it took 5-7 s when the build ran in the command's own process:
-    the signal waited for pymeshlab's or SuperLU's call to return), 143 with one line,
-    nothing written."""
+    answered within 3.5 s (0.03-0.05 s on a quiet machine; it took 5-7 s when the build
+    ran in the command's own process: the signal waited for pymeshlab's or SuperLU's call
+    to return; the bar leaves room for a loaded machine, where tearing down the child
+    took over 2 s once), 143 with one line, nothing written."""
     out = tmp_path / "out"
     out.mkdir()
     env = {**os.environ, "PYTHONPATH": str(REPO)}
@@ -281,7 +282,7 @@ def test_the_real_template_build_answers_sigterm_at_once(tmp_path):
     took = time.monotonic() - sent
     assert proc.returncode == 143, err
     assert err.strip().splitlines() == ["usdanim template: terminated"], err
-    assert took < 2.0, f"exited {took:.1f} s after SIGTERM"
+    assert took < 3.5, f"exited {took:.1f} s after SIGTERM"
     assert list(out.iterdir()) == []
 
 

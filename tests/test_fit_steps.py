@@ -150,3 +150,21 @@ def test_a_prepared_template_is_made_once_and_changes_nothing(drawn, builtin_sma
     with_prep = fit_template(builtin_small, loop.points, size, joints2d=case.joints,
                              mask=case.mask, body=prep.body())  # fmt: skip
     _same_fit(with_prep, run.result())
+
+
+def test_a_rerun_from_deform_reuses_the_gaps_systems_while_they_hold(drawn):
+    """The gaps between parts get extra skin handles (close_gaps); with the same targets
+    the rerun from ``deform`` finds the same handles and reuses their factorised system
+    and the mask's distance field instead of making them again; a rerun from ``outline``
+    (a new outline) makes them anew."""
+    run = drawn[3]
+    assert run.deformation.gap_fits  # this figure has gaps (its arms against its body)
+    again = rerun(run, "deform", correspondence=run.correspondence)
+    assert again.deformation.gaps is run.deformation.gaps
+    assert all(a is b for a, b in zip(again.deformation.gap_fits, run.deformation.gap_fits,
+                                      strict=True))  # fmt: skip
+    assert np.array_equal(again.deformation.xy, run.deformation.xy)
+    fresh = rerun(run, "outline")
+    assert fresh.deformation.gaps is not run.deformation.gaps
+    assert not any(a is b for a in fresh.deformation.gap_fits for b in run.deformation.gap_fits)
+    assert np.array_equal(fresh.deformation.xy, run.deformation.xy)

@@ -22,15 +22,20 @@ from usdanim.template.model import Template
 __all__ = ["builtin_template", "load_template"]
 
 
-@functools.lru_cache(maxsize=2)
-def builtin_template(vertices: int) -> Template:
+@functools.lru_cache(maxsize=4)
+def builtin_template(vertices: int, *, child: bool = False) -> Template:
     """The built-in template of about ``vertices`` points: the shipped data at 10,000
-    (:mod:`usdanim.template.shipped`), else built in a child process (10-50 s of C
-    calls) that a signal stops at once (:func:`usdanim.app.workers.run_in_child`);
-    the same arrays as a build here. Kept for the process (Templates are immutable)."""
+    (:mod:`usdanim.template.shipped`), else a build (10-50 s of C calls). With
+    ``child`` the build runs in a child process that a signal stops at once
+    (:func:`usdanim.app.workers.run_in_child`; the commands ask for it); a spawned child
+    imports the caller's main module again, so a script calling this at its top level
+    without an ``if __name__ == "__main__":`` guard must leave ``child`` off. The same
+    arrays either way. Kept for the process (Templates are immutable)."""
     from usdanim.template import shipped
 
     if vertices == shipped.SHIPPED_VERTICES and shipped.data_is_current():
+        return shipped.builtin_template(vertices)
+    if not child:
         return shipped.builtin_template(vertices)
     from usdanim.app.workers import run_in_child
     from usdanim.template.builtin import assemble_builtin

@@ -80,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
         from usdanim.app.template import builtin_template
         from usdanim.template.builtin import DEFAULT_VERTICES
 
-        template = builtin_template(args.vertices or DEFAULT_VERTICES)
+        template = builtin_template(args.vertices or DEFAULT_VERTICES, child=True)
     else:
         if args.vertices is not None:
             raise InputError("--vertices applies to the built-in template only (no SRC)")

@@ -208,6 +208,7 @@ def spill_handles(
     inside: np.ndarray,
     *,
     tolerance: float = 1.0,
+    nearest: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Extra skin-fit handles that bring back what the fit pushed out of the outline.
 
@@ -216,13 +217,18 @@ def spill_handles(
     flap by the shoulder). Each free vertex projecting more than ``tolerance``
     pixels outside ``inside`` (the character's mask) is sent to the centre of the
     nearest pixel inside. Returns ``(vertices (K,), targets (K, 2) world x, y)``.
+    ``nearest``: ``inside``'s distance field ``(dist, iy, ix)`` (scipy's
+    ``distance_transform_edt(~inside, return_indices=True)``) when the caller has it.
     """
     from scipy.ndimage import distance_transform_edt
 
     m = np.asarray(inside, dtype=bool)
     px = camera.world_to_pixel(xy)
     h, w = m.shape
-    dist, (iy, ix) = distance_transform_edt(~m, return_indices=True)
+    if nearest is None:
+        dist, (iy, ix) = distance_transform_edt(~m, return_indices=True)
+    else:
+        dist, iy, ix = nearest
     x = np.clip(np.floor(px[:, 0]).astype(np.int64), 0, w - 1)
     y = np.clip(np.floor(px[:, 1]).astype(np.int64), 0, h - 1)
     off_picture = (px[:, 0] < 0) | (px[:, 0] >= w) | (px[:, 1] < 0) | (px[:, 1] >= h)

@@ -228,8 +228,8 @@ def run_fit(
     return _from_deform(body, opts, correspondences, mask, placement, shape, corr, None)
 
 
-def _from_deform(body, opts, user, mask, placement, shape, corr, skin) -> FitRun:
-    deformation = deform(placement, shape, corr, opts, mask=mask, skin=skin)
+def _from_deform(body, opts, user, mask, placement, shape, corr, skin, earlier=None) -> FitRun:
+    deformation = deform(placement, shape, corr, opts, mask=mask, skin=skin, earlier=earlier)
     skel = fit_skeleton(placement, shape, deformation, opts)
     depth = fit_depth(body, placement, shape, deformation, skel, opts)
     return FitRun(body, opts, user, mask, placement, shape, corr, deformation, skel, depth)
@@ -278,8 +278,10 @@ def rerun(
     if k <= 2:
         corr = correspond(run.body, p, shape, opts, user)
     skin = run.deformation.skin if shape is run.outline else None
+    # the gaps' systems and picture side hold for the same outline, placement and mask
+    earlier = run.deformation if shape is run.outline and m is run.mask else None
     if k <= 3:
-        return _from_deform(run.body, opts, user, m, p, shape, corr, skin)
+        return _from_deform(run.body, opts, user, m, p, shape, corr, skin, earlier)
     skel = run.skeleton if k > 4 else fit_skeleton(p, shape, run.deformation, opts)
     depth = fit_depth(run.body, p, shape, run.deformation, skel, opts)
     return dataclasses.replace(run, options=opts, skeleton=skel, depth=depth)

@@ -481,18 +481,36 @@ def joint_rings(
 
 
 @dataclass(frozen=True, eq=False)
+class GapField:
+    """What :func:`close_gaps` reads of the picture alone (one placement, one mask):
+    ``inside`` (H, W) bool, the contour's filled polygon within the mask, and for every
+    pixel the distance to it and its nearest inside pixel (``dist``, ``nearest_y``,
+    ``nearest_x``; :func:`usdanim.fit.body.holes.spill_handles`)."""
+
+    inside: np.ndarray
+    dist: np.ndarray
+    nearest_y: np.ndarray
+    nearest_x: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
 class Deformation:
     """The result of the step ``deform`` (paper 4.2).
 
     ``xy`` (W, 2) world x, y of the welded vertices as fitted (z is kept);
     ``skin`` the factorised system for the loop's handles, which a re-run with new
     targets on the same outline reuses (:meth:`SkinFit.solve`); ``flipped`` how many
-    edge-on triangles the orientation repair left under their area margin.
+    edge-on triangles the orientation repair left under their area margin;
+    ``gap_fits`` the systems :func:`close_gaps` factorised (the loop and the gaps'
+    handles) and ``gaps`` its picture side, which such a re-run reuses too while the
+    gaps' handles come out the same.
     """
 
     xy: np.ndarray
     skin: SkinFit
     flipped: int = 0
+    gap_fits: tuple[SkinFit, ...] = ()
+    gaps: GapField | None = None
 
 
 def deform(
@@ -503,6 +521,7 @@ def deform(
     *,
     mask: np.ndarray | None = None,
     skin: SkinFit | None = None,
+    earlier: Deformation | None = None,
 ) -> Deformation:
     """The step ``deform``: the skin fit (x, y; z kept) with the loop on its targets.
 
@@ -512,55 +531,79 @@ def deform(
     ``skin``: the factorised system of an earlier run on the same ``shape`` (its
     handles must be the loop), else it is factorised here. ``mask``: the character's
     (H, W) bool mask (the gaps are looked for in it and inside the contour).
+    ``earlier``: the deformation of an earlier run on the same ``shape``, placement and
+    mask, whose gap systems and picture side are reused where they apply (the same
+    results, bit for bit, as making them again).
     """
     w, loop, targets = shape.welded, shape.loop, correspondence.targets
     if skin is None or not np.array_equal(skin.handles, loop):
         skin = prepare_skin_fit(w.points, w.faces, loop)
     xy = skin.solve(targets)
     camera = placement.camera
+    gap_fits: tuple[SkinFit, ...] = ()
+    gaps = None
     if options.close_gaps:
-        xy = close_gaps(xy, w, loop, targets, camera, placement.contour, mask,
-                        placement.template.skeleton.parents)  # fmt: skip
+        gaps = earlier.gaps if earlier is not None and earlier.gaps is not None else None
+        gaps = gaps or gap_field(camera, placement.contour, mask)
+        known = () if earlier is None else earlier.gap_fits
+        xy, gap_fits = close_gaps(xy, w, loop, targets, camera, gaps,
+                                  placement.template.skeleton.parents, known=known)  # fmt: skip
     mpp = camera.meters_per_pixel
     xy, flipped = keep_orientation(xy, w.points, w.faces, loop, min_area=0.01 * mpp**2,
                                    max_step=0.25 * mpp, handle_step=0.05 * mpp)  # fmt: skip
     if flipped:
         log.info("fit: %d edge-on triangle(s) left under their area margin (or flipped) "
                  "by the orientation repair", flipped)  # fmt: skip
-    return Deformation(xy, skin, flipped)
+    return Deformation(xy, skin, flipped, gap_fits, gaps)
 
 
-def close_gaps(xy, welded: Welded, loop, targets, camera, c_px, mask, parents, rounds=2,
-               spill=True):  # fmt: skip
-    """Skin fit re-solved with the gaps' border vertices
-    (:func:`usdanim.fit.body.holes.gap_handles`) and, with ``spill``, the free vertices
-    pushed out of the outline (:func:`usdanim.fit.body.holes.spill_handles`) as extra
-    handles, ``rounds`` times on the last result; ``xy`` unchanged when there are none."""
+def gap_field(camera, c_px: np.ndarray, mask: np.ndarray | None) -> GapField:
+    """The picture side of :func:`close_gaps` (:class:`GapField`): the contour ``c_px``
+    (N, 2 pixels) filled, within ``mask`` when it is known, and its distance field."""
     import cv2
-
-    from usdanim.fit.body.holes import gap_handles, joint_depths, spill_handles
+    from scipy.ndimage import distance_transform_edt
 
     inside = np.zeros((camera.height, camera.width), np.uint8)
     cv2.fillPoly(inside, [np.round((c_px - 0.5) * 16).astype(np.int32)], 1, shift=4)
     # the contour's part only (a cut-out's other parts are not this fit's), less the
     # picture's own holes when the mask is known
-    mask = inside > 0 if mask is None else (inside > 0) & np.asarray(mask, dtype=bool)
+    m = inside > 0 if mask is None else (inside > 0) & np.asarray(mask, dtype=bool)
+    dist, (iy, ix) = distance_transform_edt(~m, return_indices=True)
+    return GapField(m, dist, iy, ix)
+
+
+def close_gaps(xy, welded: Welded, loop, targets, camera, gaps: GapField, parents, rounds=2,
+               spill=True, known: tuple[SkinFit, ...] = ()):  # fmt: skip
+    """Skin fit re-solved with the gaps' border vertices
+    (:func:`usdanim.fit.body.holes.gap_handles`) and, with ``spill``, the free vertices
+    pushed out of the outline (:func:`usdanim.fit.body.holes.spill_handles`) as extra
+    handles, ``rounds`` times on the last result; ``xy`` unchanged when there are none.
+    Returns ``(xy, systems)``: the factorised systems it solved with, one a round; a
+    system of ``known`` with the same handles is reused instead of factorised again."""
+    from usdanim.fit.body.holes import gap_handles, joint_depths, spill_handles
+
+    mask = gaps.inside
     idx, wts = welded.joint_indices, welded.joint_weights
     dominant = np.take_along_axis(idx, np.argmax(wts, axis=1)[:, None], axis=1)[:, 0]
     depth = joint_depths(parents)
     extra_v, extra_t = np.zeros(0, np.int64), np.zeros((0, 2))
+    used: list[SkinFit] = []
     for _ in range(rounds):
         v, t = gap_handles(xy, welded.faces, np.r_[loop, extra_v], camera, mask, dominant, depth)
         if spill:
-            sv, st = spill_handles(xy, np.r_[loop, extra_v, v], camera, mask)
+            sv, st = spill_handles(xy, np.r_[loop, extra_v, v], camera, mask,
+                                   nearest=(gaps.dist, gaps.nearest_y, gaps.nearest_x))  # fmt: skip
             v, t = np.r_[v, sv], np.r_[t, st]
         if not len(v):
             break
         extra_v, extra_t = np.r_[extra_v, v], np.r_[extra_t, t]
         handles = np.r_[loop, extra_v]
-        xy = prepare_skin_fit(welded.points, welded.faces, handles).solve(np.r_[targets, extra_t])
+        fit = next((k for k in known if np.array_equal(k.handles, handles)), None)
+        fit = fit or prepare_skin_fit(welded.points, welded.faces, handles)
+        used.append(fit)
+        xy = fit.solve(np.r_[targets, extra_t])
         log.info("fit: %d gap vertices handled", len(v))
-    return xy
+    return xy, tuple(used)
 
 
 # -- skeleton ----------------------------------------------------------------------------
