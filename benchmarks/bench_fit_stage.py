@@ -14,7 +14,9 @@ excludes them):
 - ``texture``: ``build_texture`` (atlas + face-varying UVs);
 - re-runs as an editor makes them (``usdanim.fit.body.pipeline.rerun``, the template
   prepared once): from ``place`` after a joint moved, and from ``deform`` after a
-  target moved (the skin fit's factorisation reused: the solve alone);
+  target moved (the loop's factorisation reused; the gaps' systems too when their
+  handles come out the same, else factorised again: the note says which), and the next
+  drag of that target chained on the last result;
 - then, not a fitting step, writing the stage (``write_fit_stage``, .usda).
 
 Run: ``python tools/bench.py fit_stage`` (or ``python benchmarks/bench_fit_stage.py``).
@@ -94,9 +96,17 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
         targets = c.targets.copy()
         targets[0] += 4.0 * camera.meters_per_pixel
         shifted = Correspondence(c.anchors, c.arcs, targets, c.user)
-        t_d, _ = best_with_result(lambda: rerun(run, "deform", correspondence=shifted), 5)
+        t_d, dragged = best_with_result(lambda: rerun(run, "deform", correspondence=shifted), 5)
+        same = _reused(dragged, run)
         rows.append((f"rerun from deform (a target moved 4 px; {what})", t_d, None, None,
-                     "the skin factorisation reused"))  # fmt: skip
+                     f"loop's factorisation reused; gaps' {same}"))  # fmt: skip
+        # the next drag of the same point, from the last result (as an editor chains them)
+        targets = targets.copy()
+        targets[0] += 0.5 * camera.meters_per_pixel
+        again = Correspondence(c.anchors, c.arcs, targets, c.user)
+        t_n, chained = best_with_result(lambda: rerun(dragged, "deform", correspondence=again), 5)
+        rows.append((f"rerun from deform, the next drag (0.5 px more; {what})", t_n, None, None,
+                     f"gaps' {_reused(chained, dragged)}"))  # fmt: skip
 
         fitted = FitPicture(rgb=picture, mask=mask, plate=picture, loops=(loop,),
                             source=str(files["picture"]), original_size=(1024, 1024))  # fmt: skip
@@ -109,6 +119,14 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
         rows.append((f"write the fitted stage (.usda, {size:.1f} MB)", t_w, None, None,
                      "not a fitting step"))  # fmt: skip
     return rows
+
+
+def _reused(after, before) -> str:
+    """Whether ``after``'s gap systems are ``before``'s (close_gaps found the same handles)."""
+    a, b = after.deformation.gap_fits, before.deformation.gap_fits
+    if a and len(a) == len(b) and all(x is y for x, y in zip(a, b, strict=True)):
+        return "systems reused: the solve alone"
+    return "handles changed: factorised again"
 
 
 if __name__ == "__main__":
