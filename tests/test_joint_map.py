@@ -314,3 +314,23 @@ def test_roles_of_the_walk_skeleton(target):
     for joint, role in expected.items():
         assert roles[joint] == role, joint
     assert not any(name.endswith("_end") for name in roles)  # End Site tips have no role
+
+
+def test_blend_joints_follow_their_drivers_and_are_not_reported_unmapped(target):
+    """A fitted character's blend joints (``LeftArm_blend33`` ..) take no source joint:
+    the map leaves them to their drivers and its report does not call them unmapped
+    (``animate`` printed all 16 of the built-in template's as "unmapped")."""
+    from usdanim.motion.blend import add_blend_joints
+
+    bind = target.rest_world()
+    blended, _ = add_blend_joints(target, bind, ("LeftArm", "RightUpLeg"), (1 / 3, 2 / 3))
+    jmap = map_joints(target, blended)
+    followers = {blended.names[b.joint] for b in blended.blends}
+    assert len(followers) == 4 and set(jmap.followers) == followers
+    assert not followers & set(jmap.as_dict()) and not followers & set(jmap.unmapped_targets)
+    plain = map_joints(target, target)
+    assert jmap.as_dict() == plain.as_dict()
+    report = jmap.report()
+    assert f"of {target.n_joints} target joints mapped" in report
+    assert "4 blend joints follow their drivers" in report
+    assert not any(name in report for name in followers)

@@ -201,6 +201,9 @@ class JointMap:
     target_names, source_names : tuple of str
     overridden : tuple of str
         Target joints whose pair came from an explicit map.
+    followers : tuple of str
+        Target joints that follow other joints instead of a source joint (blend joints,
+        :mod:`usdanim.motion.blend`): never mapped, and not reported as unmapped.
     """
 
     pairs: tuple[tuple[str, str], ...]
@@ -209,6 +212,7 @@ class JointMap:
     target_names: tuple[str, ...]
     source_names: tuple[str, ...]
     overridden: tuple[str, ...] = ()
+    followers: tuple[str, ...] = ()
 
     def as_dict(self) -> dict[str, str]:
         return dict(self.pairs)
@@ -216,7 +220,8 @@ class JointMap:
     @property
     def unmapped_targets(self) -> tuple[str, ...]:
         mapped = self.as_dict()
-        return tuple(n for n in self.target_names if n not in mapped)
+        follow = set(self.followers)
+        return tuple(n for n in self.target_names if n not in mapped and n not in follow)
 
     @property
     def unused_sources(self) -> tuple[str, ...]:
@@ -236,7 +241,10 @@ class JointMap:
             role = self.target_roles.get(target, "")
             mark = "  (from map)" if target in self.overridden else ""
             lines.append(f"{target:{width}s}  {role:14s}  {source}{mark}")
-        lines.append(f"{len(self.pairs)} of {len(self.target_names)} target joints mapped")
+        own = len(self.target_names) - len(self.followers)
+        lines.append(f"{len(self.pairs)} of {own} target joints mapped")
+        if self.followers:
+            lines.append(f"{len(self.followers)} blend joints follow their drivers")
         if self.unmapped_targets:
             lines.append(
                 "unmapped target joints (keep their rest pose): " + ", ".join(self.unmapped_targets)
@@ -323,7 +331,9 @@ def map_joints(
             path=source_label,
         )
     ordered = tuple((n, pairs[n]) for n in target.names if n in pairs)
-    return JointMap(ordered, t_roles, s_roles, target.names, source.names, tuple(overridden))
+    followers = tuple(target.names[b.joint] for b in target.blends)
+    return JointMap(ordered, t_roles, s_roles, target.names, source.names, tuple(overridden),
+                    followers)  # fmt: skip
 
 
 def read_joint_map_json(path: str | os.PathLike[str]) -> dict[str, str | None]:
