@@ -112,3 +112,46 @@ def test_other_bad_arguments(builtin_stage, shared_data, tmp_path, run_cli):
     assert r.code == 1 and "overwrite" in r.err and builtin_stage.read_bytes() == before
     assert run_cli("animate", builtin_stage, "-o", out).code == 2  # --bvh is required
     assert run_cli("animate", builtin_stage, "--bvh", bvh, "-o", out, "--up", "w").code == 2
+
+
+def test_a_fit_with_collapsed_triangles_keeps_its_picture_and_record(fitted_stage, tmp_path,
+                                                                     run_cli, caplog):  # fmt: skip
+    """A fit can squeeze triangles to nothing (a stick figure's limbs): a copy of the
+    fitted stage with one vertex's whole fan collapsed onto it (6 zero-area faces; a
+    repair would drop them and the vertex) animates as written: the take keeps the
+    picture, its cameras, the plate and the record, the Body keeps every vertex, and no
+    repair or re-authoring is reported."""
+    import logging
+    import shutil
+    from pathlib import Path
+
+    import numpy as np
+
+    from usdanim import names
+
+    folder = tmp_path / "fit"
+    shutil.copytree(fitted_stage.parent, folder)
+    path = folder / fitted_stage.name
+    stage = Usd.Stage.Open(str(path))
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath(f"{names.CHARACTER_PATH}/{names.BODY_NAME}"))
+    points = np.array(mesh.GetPointsAttr().Get(), dtype=np.float64)
+    faces = np.array(mesh.GetFaceVertexIndicesAttr().Get(), dtype=np.int64).reshape(-1, 3)
+    v = int(faces[len(faces) // 2, 0])
+    ring = np.unique(faces[(faces == v).any(axis=1)])
+    points[ring] = points[v]  # every face around v has no area
+    mesh.GetPointsAttr().Set(points.astype(np.float32).tolist())
+    stage.Save()
+    n_collapsed = int((faces == v).any(axis=1).sum())
+    assert n_collapsed >= 3
+    out = tmp_path / "take.usda"
+    with caplog.at_level(logging.INFO, logger="usdanim"):
+        walk = Path(__file__).resolve().parent.parent / "samples" / "walk.bvh"
+        r = run_cli("animate", path, "--bvh", walk, "-o", out, "--end", "20", "-v")
+    assert r.code == 0, r.err
+    said = r.err + caplog.text
+    assert "repaired" not in said and "re-authoring" not in said, said
+    take = Usd.Stage.Open(str(out))
+    for prim in (names.PICTURE_PATH, f"{names.PICTURE_PATH}/Camera", names.FIT_PATH):
+        assert take.GetPrimAtPath(prim), prim
+    body = UsdGeom.Mesh(take.GetPrimAtPath(f"{names.CHARACTER_PATH}/{names.BODY_NAME}"))
+    assert len(body.GetPointsAttr().Get()) == len(points)

@@ -230,14 +230,18 @@ def _repair_weights(raw: RawTemplate) -> tuple[np.ndarray, np.ndarray]:
     return np.take_along_axis(idx, order, axis=1), np.take_along_axis(wts, order, axis=1)
 
 
-def finish(raw: RawTemplate, *, max_influences: int = 4) -> Template:
+def finish(raw: RawTemplate, *, max_influences: int = 4, repair_faces: bool = True) -> Template:
     """Check and repair ``raw`` (see the module docstring) and build the Template.
 
     Without weights (``raw.joint_indices is None``) bone-heat weights with at
     most ``max_influences`` joints per vertex are computed on the repaired mesh.
+    Without ``repair_faces`` the faces and vertices are kept as given (degenerate,
+    duplicate, non-manifold and all; for a stage usdanim wrote itself, whose mesh must
+    stay vertex for vertex the one its record describes).
     """
     _check_arrays(raw)
-    _repair_faces(raw)
+    if repair_faces:
+        _repair_faces(raw)
     if raw.joint_indices is None:
         from usdanim.template.model import bones
         from usdanim.template.weights import heat_weights

@@ -214,8 +214,14 @@ def load_character(path: str | os.PathLike[str]) -> CharacterStage:
             "animate the character stage it was made from",
             path=source,
         )
-    template = read_template(source)
+    # A stage in our layout is animated as written, its mesh vertex for vertex (a fit can
+    # squeeze triangles to nothing; repairing them would drop vertices and, with them,
+    # the layout: the picture, its cameras and the record); any other is repaired.
+    template = read_template(source, repair_faces=False)
     tokens = _is_our_layout(stage, template)
+    if tokens is None:
+        template = read_template(source)
+        tokens = _is_our_layout(stage, template)
     template_rest = None
     if tokens is not None:
         flat = Usd.Stage.Open(stage.Flatten())

@@ -37,19 +37,20 @@ _PREDICATE = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
 _UV_NAMES = ("st", "st0", "st_0", "UVMap", "map1", "uv", "texcoord0")
 
 
-def read_template(path: str | os.PathLike[str]) -> Template:
+def read_template(path: str | os.PathLike[str], *, repair_faces: bool = True) -> Template:
     """Read a Template from a UsdSkel asset (see the module docstring).
 
     Raises InputError (naming the file and prim) when the stage has no
     Skeleton, no SkelRoot, several skinned Skeletons, or a Skeleton with no
     skinned mesh; defects in the mesh or weights are repaired or reported by
-    :func:`usdanim.template.repair.finish`.
+    :func:`usdanim.template.repair.finish` (the faces kept as they are without
+    ``repair_faces``).
     """
     from usdanim.template.repair import finish
     from usdanim.usd.stage import open_stage
 
     stage = open_stage(path)
-    return finish(read_raw_template(stage, source=str(path)))
+    return finish(read_raw_template(stage, source=str(path)), repair_faces=repair_faces)
 
 
 def _conversion(stage: Usd.Stage):
