@@ -35,6 +35,7 @@ COMMANDS: tuple[str, ...] = (
     "render",
     "validate",
     "export",
+    "batch",
     "blender-import",
 )
 
