@@ -2,13 +2,17 @@
 
 Every output of a run (stage, textures, plate, overlays, media, frame folders,
 usdz staging) is written under its own name into a hidden staging folder
-(``.usdanim.XXXX/``) inside the target's folder, so files that refer to each
+(``.usdanim.<host>-<pid>.XXXX/``) inside the target's folder, so files that refer to each
 other by relative path (a stage and its textures) still find each other, and
 writers that choose a format by suffix still do. Only when every writer has
 finished and closed without error are the files renamed into place (one
 ``os.replace`` each, on the same file system); on any error or signal the
 staging folders are removed and no existing file is touched. An input is
-never overwritten (:func:`check_not_input`).
+never overwritten (:func:`check_not_input`). A staging folder that a killed run
+(SIGKILL, a lost machine) could not remove is removed by the next run that writes
+into the same folder on the same machine (:func:`sweep_dead_staging`), and an output
+folder a run made goes again if the run stops before writing in it
+(:func:`output_folder`).
 
 Use :func:`transaction` around a run (the CLI does), :func:`atomic_output` for
 each file, :func:`staged_folder` for a folder of files, :func:`resolve` to
@@ -39,9 +43,76 @@ __all__ = [
     "transaction",
     "Transaction",
     "STAGING_PREFIX",
+    "output_folder",
+    "sweep_dead_staging",
 ]
 
 STAGING_PREFIX = ".usdanim."
+
+
+def _owner_prefix(pid: int | None = None) -> str:
+    """``.usdanim.<host>-<pid>.``: whose staging folder it is (for :func:`sweep_dead_staging`)."""
+    import socket
+
+    host = "".join(c if c.isalnum() or c in "-_" else "_" for c in socket.gethostname()) or "host"
+    return f"{STAGING_PREFIX}{host}-{os.getpid() if pid is None else pid}."
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # someone else's process
+        return True
+    return True
+
+
+def sweep_dead_staging(folder: str | os.PathLike[str]) -> int:
+    """Remove the staging folders in ``folder`` that a run on this machine left when it
+    was killed (its process is gone); how many. Other machines' (a shared folder) and
+    live runs' are left alone."""
+    mine = _owner_prefix(0)[: -len("0.")]  # .usdanim.<host>-
+    removed = 0
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return 0
+    for entry in entries:
+        if not entry.name.startswith(mine):
+            continue
+        pid_text = entry.name[len(mine) :].split(".", 1)[0]
+        if not pid_text.isdigit() or int(pid_text) == os.getpid() or _alive(int(pid_text)):
+            continue
+        if entry.is_dir(follow_symlinks=False):
+            shutil.rmtree(entry.path, ignore_errors=True)
+            removed += 1
+    return removed
+
+
+@contextlib.contextmanager
+def output_folder(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """Create the folder ``path`` (and its parents) if missing; if the block fails or is
+    interrupted and the folders it created are still empty, remove them again."""
+    target = Path(path)
+    created = []
+    p = target.absolute()
+    while not p.exists():
+        created.append(p)
+        p = p.parent
+    try:
+        target.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError.from_os(target, exc) from None
+    try:
+        yield target
+    except BaseException:
+        for folder in created:  # the deepest first
+            try:
+                folder.rmdir()  # only when empty
+            except OSError:
+                break
+        raise
 
 
 def check_readable(path: str | os.PathLike[str], what: str = "file") -> Path:
@@ -72,6 +143,9 @@ def _folder_of(target: Path) -> Path:
     return target.parent if str(target.parent) else Path(".")
 
 
+_SWEPT: set[Path] = set()  # folders swept by this process
+
+
 class Transaction:
     """The files of one run: staged in hidden folders, renamed into place by :meth:`commit`."""
 
@@ -88,8 +162,11 @@ class Transaction:
             raise InputError("output folder does not exist; create it first", path=folder)
         if not folder.is_dir():
             raise OutputError(target, "the folder it goes in is a file, not a folder")
+        if key not in _SWEPT:  # a killed run's staging folders go on the next run's first write
+            _SWEPT.add(key)
+            sweep_dead_staging(folder)
         try:
-            staging = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=folder))
+            staging = Path(tempfile.mkdtemp(prefix=_owner_prefix(), dir=folder))
         except OSError as exc:
             raise OutputError.from_os(target, exc) from None
         self._staging[key] = staging

@@ -102,10 +102,15 @@ def _template(path: Path | None) -> tuple[PreparedTemplate, str | None]:
 def _log_once(level: int) -> None:
     if _LOGGING and _LOGGING[0] == level:
         return
+    import cv2
+
     from usdanim.app.workers import log_to_stderr
 
     log_to_stderr(level)
     _LOGGING[:] = [level]
+    # one job at a time per worker, and one worker per core: OpenCV's own pool of a
+    # thread per core would make two workers on two cores four threads
+    cv2.setNumThreads(1)
 
 
 # -- the steps ---------------------------------------------------------------------

@@ -121,6 +121,7 @@ def run(args: argparse.Namespace) -> int:
     from usdanim.app.batch import collect, report_failures
     from usdanim.app.convert import ConvertOptions, bvh_to_usd, convert_many, plan_batch
     from usdanim.errors import InputError
+    from usdanim.fileio import output_folder
     from usdanim.render.memory import keep_freed_memory
 
     # the conversion's multi-megabyte arrays come and go: reusing their pages saves about
@@ -156,7 +157,6 @@ def run(args: argparse.Namespace) -> int:
     if out.suffix.lower() in USD_SUFFIXES or out.is_file():
         raise InputError("with several inputs or a folder, -o must be a folder", path=out)
     pairs = plan_batch(inputs, out, "." + args.format)
-    out.mkdir(parents=True, exist_ok=True)
     order = {str(src): i for i, (src, _) in enumerate(pairs)}
 
     def done(result) -> None:
@@ -167,8 +167,9 @@ def run(args: argparse.Namespace) -> int:
 
             make_arkit_packages(written)
 
-    results = collect(convert_many(pairs, options, jobs=args.jobs), total=len(pairs), desc=NAME,
-                      order=lambda r: order[r.src], done=done)  # fmt: skip
+    with output_folder(out):  # removed again if a signal stops the run before a file
+        results = collect(convert_many(pairs, options, jobs=args.jobs), total=len(pairs),
+                          desc=NAME, order=lambda r: order[r.src], done=done)  # fmt: skip
     status = report_failures(results, NAME)
     if not args.quiet:
         converted = sum(r.error is None for r in results)

@@ -158,7 +158,7 @@ def _run_folder(args: argparse.Namespace) -> int:
     from usdanim.app.batch import collect, report_failures
     from usdanim.app.fit_batch import fit_many, plan_fit_batch
     from usdanim.errors import InputError
-    from usdanim.fileio import check_readable
+    from usdanim.fileio import check_readable, output_folder
 
     given = [(flag, sidecar) for attr, flag, sidecar in _PER_PICTURE if getattr(args, attr)]
     if given:
@@ -176,12 +176,15 @@ def _run_folder(args: argparse.Namespace) -> int:
     plan = plan_fit_batch(args.image, out, "." + (args.format or "usda"))
     pending = fit_many(plan, args.template, kind=args.kind, usdz=args.usdz, jobs=args.jobs,
                        force=args.force, weights=args.weights)  # fmt: skip
-    out.mkdir(parents=True, exist_ok=True)  # only once the plan and template are good
 
     def done(result) -> None:
         log.info("wrote %s: %s", result.output, result.summary)
 
-    results = collect(pending, total=len(plan), desc=NAME, order=lambda r: r.index, done=done)
+    # made only once the plan and template are good; removed again if a signal stops the
+    # run before a character is written
+    with output_folder(out):
+        results = collect(pending, total=len(plan), desc=NAME, order=lambda r: r.index,
+                          done=done)  # fmt: skip
     if args.arkit:
         from usdanim.usd.arkit import make_arkit_packages
 
