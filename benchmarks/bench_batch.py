@@ -11,6 +11,10 @@ the ratio and the overhead):
 - the engine's overhead per job: (the 1-worker batch's wall time - the sum of the
   jobs' own times on the worker) / 8, i.e. cluster start, submitting, scheduling,
   pickling and the manifests, shared out over the jobs;
+- a job's own time on its worker (fit and animate, no engine) with 1 and with 2
+  workers: equal when the machine has a free core per worker; on this shared VM the
+  kernel gives each session one share of the CPU (``sched_autogroup``), so under
+  other sessions' load two workers each run at about half speed (BENCHMARKS.md);
 - a rerun with every job done (the keys hashed, every output's hash checked; no
   cluster is started), per job.
 
@@ -19,6 +23,7 @@ Run: ``python tools/bench.py batch`` (or ``python benchmarks/bench_batch.py``).
 
 from __future__ import annotations
 
+import os
 import shutil
 import tempfile
 import time
@@ -63,22 +68,30 @@ def run() -> list[tuple[str, float, str | None, float | None, str]]:
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         jobs = _jobs(root)
+        load = [os.getloadavg()[0]]
         one, results = _batch(jobs, root / "out1", 1)
         own = sum(r.seconds for r in results)
-        two, _ = _batch(jobs, root / "out2", 2)
+        load.append(os.getloadavg()[0])
+        two, results2 = _batch(jobs, root / "out2", 2)
+        own2 = sum(r.seconds for r in results2)
+        load.append(os.getloadavg()[0])
         t = time.perf_counter()
         again, reused = _batch(jobs, root / "out2", 2)
         assert all(r.reused for r in reused)
         what = f"{N_JOBS} jobs fit;animate (sample picture, built-in template, walk 25 frames)"
-        rows.append((f"batch, 1 worker: {what}", one, None, None, ""))
-        rows.append((f"batch, 2 workers: {what}", two, "1 worker", one, "target >= 1.6x"))
+        rows.append((f"batch, 1 worker: {what}", one, None, None,
+                     f"load {load[0]:.1f} -> {load[1]:.1f}"))  # fmt: skip
+        rows.append((f"batch, 2 workers: {what}", two, "1 worker", one,
+                     f"target >= 1.6x; load {load[1]:.1f} -> {load[2]:.1f}"))  # fmt: skip
+        rows.append(("  a job's own time on its worker, 1 worker / 2 workers", own / N_JOBS,
+                     "2 workers", own2 / N_JOBS, ""))  # fmt: skip
         rows.append(
             (
                 "  engine overhead per job (1 worker: wall - jobs' own time) / 8",
                 (one - own) / N_JOBS,
                 None,
                 None,
-                f"jobs' own time {own / N_JOBS:.2f} s each",
+                "",
             )
         )
         rows.append(("  rerun, all done: per job (keys, output hashes)", again / N_JOBS,

@@ -305,6 +305,25 @@ def test_bad_jobs_files_are_one_line_and_write_nothing(run_cli, tmp_path):
     assert not out.exists()
 
 
+def test_an_unreachable_scheduler_or_a_missing_dashboard_writes_nothing(run_cli, tmp_path,
+                                                                        monkeypatch):  # fmt: skip
+    import importlib.util
+
+    shutil.copy(SAMPLES / "picture.png", tmp_path / "p.png")
+    (tmp_path / "jobs.csv").write_text("picture,steps\np.png,fit\n")
+    out = tmp_path / "out"
+    r = run_cli("batch", tmp_path / "jobs.csv", "-o", out, "--scheduler", "tcp://127.0.0.1:9")
+    one_error(r, "batch", "tcp://127.0.0.1:9: cannot reach the Dask scheduler")
+    monkeypatch.setenv("DASK_SCHEDULER_ADDRESS", "tcp://127.0.0.1:9")
+    r = run_cli("batch", tmp_path / "jobs.csv", "-o", out, "--workers", "2")
+    one_error(r, "batch", "with DASK_SCHEDULER_ADDRESS leave it out")
+    monkeypatch.delenv("DASK_SCHEDULER_ADDRESS")
+    if importlib.util.find_spec("bokeh") is None:
+        r = run_cli("batch", tmp_path / "jobs.csv", "-o", out, "--dashboard")
+        one_error(r, "batch", "the dashboard needs bokeh")
+    assert not out.exists()
+
+
 def test_yaml_and_csv_give_the_same_jobs_and_keys(tmp_path):
     from usdanim.app.jobs import job_key, read_jobs
 

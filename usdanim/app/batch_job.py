@@ -125,7 +125,8 @@ def _cutout(job: Job, work: Path) -> None:
     write_outputs(prepared, work / "cutout.usda", source=job.picture)
 
 
-def _fit(job: Job, work: Path) -> dict[str, Any]:
+def _fit(job: Job, work: Path, quality: dict[str, Any]) -> None:
+    """The fit, written into ``work``; ``quality`` gets its record (also when refused)."""
     from usdanim.app.fit_run import fit_picture, write_fitted
 
     prepared, source = _template(job.template)
@@ -140,22 +141,23 @@ def _fit(job: Job, work: Path) -> dict[str, Any]:
         weights=job.options.get("weights", "template"),
     )
     q = character.quality
-    quality: dict[str, Any] = {}
     if q is not None:
-        quality = {
-            "iou": round(float(q.iou), 4),
-            "stretch": round(float(q.stretch), 4),
-            "joint_residual": round(float(q.joint_residual), 4),
-            "distortion": round(float(q.distortion), 4),
-        }
+        quality.update(
+            iou=round(float(q.iou), 4),
+            stretch=round(float(q.stretch), 4),
+            joint_residual=round(float(q.joint_residual), 4),
+            distortion=round(float(q.distortion), 4),
+        )
     quality["gate"] = "pass"
     if character.refusal is not None:
         if not job.options.get("force", False):
-            raise InputError(character.refusal, path=job.picture)
+            quality["gate"] = "refused"
+            why = character.refusal.replace("--force", "force=true in the jobs file")
+            raise InputError(why.replace("--joints", "joints").replace("--template", "template"),
+                             path=job.picture)  # fmt: skip
         log.warning("%s: written anyway (force): %s", job.picture, character.refusal)
         quality["gate"] = "forced"
     write_fitted(character, work / "character.usda", inputs=job.inputs)
-    return quality
 
 
 def _animate(job: Job, work: Path) -> list[Path]:
@@ -302,7 +304,7 @@ def run_job(
                 if step == "cutout":
                     _cutout(job, work)
                 elif step == "fit":
-                    quality = _fit(job, work)
+                    _fit(job, work, quality)
                 elif step == "animate":
                     stages = _animate(job, work)
                 elif step == "render":

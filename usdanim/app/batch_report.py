@@ -48,8 +48,6 @@ def rows(jobs: Sequence[Job], results: Sequence[JobResult]) -> list[dict[str, An
         r = by_name.get(job.name)
         q = r.quality if r is not None else {}
         gate = q.get("gate")
-        if r is not None and gate is None and r.error and "--force" in r.error:
-            gate = "refused"
         out.append(
             {
                 "job": job.name,

@@ -70,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
 
     from usdanim import __version__
     from usdanim.app.batch_report import rows, summary, write_report
-    from usdanim.app.dask_batch import Outcome, run_jobs
+    from usdanim.app.dask_batch import Outcome, run_jobs, scheduler_address
     from usdanim.app.jobs import read_jobs
     from usdanim.errors import InputError
     from usdanim.progress import progress
@@ -79,8 +79,10 @@ def run(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise InputError("-o must be a folder, not a file", path=out)
     jobs = read_jobs(args.jobs)
-    if args.workers is not None and args.scheduler:
-        raise InputError("--workers sizes the local cluster; with --scheduler leave it out")
+    address = scheduler_address(args.scheduler)
+    if args.workers is not None and address:
+        given = "--scheduler" if args.scheduler else "DASK_SCHEDULER_ADDRESS"
+        raise InputError(f"--workers sizes the local cluster; with {given} leave it out")
     workers = args.workers or max(1, min(os.cpu_count() or 1, len(jobs)))
     outcome = Outcome()
     running: list[bool] = []
@@ -92,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
         if outcome.dashboard:
             print(f"batch: Dask dashboard at {outcome.dashboard}")
 
-    results = run_jobs(jobs, out, __version__, workers=workers, scheduler=args.scheduler,
+    results = run_jobs(jobs, out, __version__, workers=workers, scheduler=address,
                        dashboard=args.dashboard, outcome=outcome, started=started)  # fmt: skip
     interrupted = True
     files = {"html": out / "report.html"}
