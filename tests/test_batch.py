@@ -366,3 +366,51 @@ def test_batch_does_not_load_dask_for_other_commands():
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           cwd=REPO, check=True)  # fmt: skip
     assert done.stdout.strip().splitlines()[-1] == "[]"
+
+
+# -- the other steps and the gate, one job at a time (run_job in this process) ----------
+
+
+def test_the_other_steps_and_the_gate(builtin_stage, tmp_path):
+    from fit_family import quadruped_case
+
+    from usdanim import __version__
+    from usdanim.app.batch_job import manifest_problem, run_job
+    from usdanim.app.jobs import job_key, read_jobs
+
+    for name in ("picture.png", "picture_mask.png", "picture_joints.json", "walk.bvh"):
+        shutil.copy(SAMPLES / name, tmp_path / name)
+    shutil.copy(builtin_stage, tmp_path / "template.usda")
+    animal = quadruped_case(0).save(tmp_path)
+    (tmp_path / "jobs.yaml").write_text(
+        "- {name: still, picture: picture.png, mask: picture_mask.png, "
+        "joints: picture_joints.json, template: template.usda, "
+        "steps: cutout;fit;render;export, size: 64x64}\n"
+        "- {name: movie, picture: picture.png, mask: picture_mask.png, "
+        "joints: picture_joints.json, template: template.usda, bvh: walk.bvh, "
+        "steps: fit;animate;render, render: gif, size: 64x64, end: 3}\n"
+        f"- {{name: animal, picture: {animal['picture'].name}, mask: {animal['mask'].name}, "
+        "template: template.usda, steps: fit}\n"
+        f"- {{name: forced, picture: {animal['picture'].name}, mask: {animal['mask'].name}, "
+        "template: template.usda, steps: fit, force: true}\n"
+    )
+    out = tmp_path / "out"
+    out.mkdir()
+    results = {}
+    for job in read_jobs(tmp_path / "jobs.yaml"):
+        key = job_key(job, __version__)
+        results[job.name] = run_job(job, key, str(out), __version__)
+        if results[job.name].status == "done":
+            assert manifest_problem(out / job.name, key) is None
+    files = sorted(p.name for p in (out / "still").iterdir())
+    assert {"cutout.usda", "cutout_plate.png", "character.usda", "character_still.png",
+            "character.glb", "job.json"} <= set(files)  # fmt: skip
+    assert results["still"].thumbnail == "still/character_still.png"
+    assert (out / "movie" / "walk.gif").stat().st_size > 0
+    refused = results["animal"]
+    assert refused.status == "failed" and refused.quality["gate"] == "refused"
+    assert refused.error.startswith(f"fit: {animal['picture']}: ")
+    assert "force=true in the jobs file" in refused.error and "--force" not in refused.error
+    assert not (out / "animal").exists()
+    assert results["forced"].status == "done" and results["forced"].quality["gate"] == "forced"
+    assert not list(out.glob(".usdanim.*"))
