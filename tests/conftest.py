@@ -187,3 +187,24 @@ def fitted_stage(tmp_path_factory):
         return path
 
     return once_per_run(tmp_path_factory, "fitted", build)
+
+
+@pytest.fixture(scope="session")
+def flat_stage(tmp_path_factory):
+    """The sample picture fitted by ``usdanim fit --shape flat`` (the built-in template)."""
+    from usdanim.cli import main
+
+    def build(folder: Path) -> Path:
+        samples = REPO / "samples"
+        path = folder / "flat.usda"
+        argv = [
+            "fit",
+            *("--image", str(samples / "picture.png")),
+            *("--mask", str(samples / "picture_mask.png")),
+            *("--joints", str(samples / "picture_joints.json")),
+            *("--shape", "flat", "-o", str(path), "-q"),
+        ]
+        assert main(argv) == 0
+        return path
+
+    return once_per_run(tmp_path_factory, "flat", build)

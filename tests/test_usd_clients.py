@@ -1,7 +1,7 @@
 """Every kind of stage we write reads right in every client (issue 14, item 1).
 
 The stages are made here: the built-in template, a cut-out picture stage, a fitted
-character, that character animated (``.usda`` and ``.usdz``), the template animated
+character (inflated and flat), those animated (``.usda`` and ``.usdz``), the template animated
 with a ``motion`` variant set and as a point cache, and ``bvh2usd`` of every capture in
 ``../shared/data/bvh``. On each:
 
@@ -34,7 +34,7 @@ CI = os.environ.get("CI") == "true"
 
 
 @pytest.fixture(scope="module")
-def stages(builtin_stage, fitted_stage, shared_data, tmp_path_factory):
+def stages(builtin_stage, fitted_stage, flat_stage, shared_data, tmp_path_factory):
     """{label: path} of every kind of stage we write."""
     from usdanim.camera import PictureCamera
     from usdanim.cli import main
@@ -43,7 +43,7 @@ def stages(builtin_stage, fitted_stage, shared_data, tmp_path_factory):
 
     out = tmp_path_factory.mktemp("clients")
     walk = REPO / "samples" / "walk.bvh"
-    made = {"template": builtin_stage, "fitted": fitted_stage}
+    made = {"template": builtin_stage, "fitted": fitted_stage, "flat": flat_stage}
     loop = ContourLoop(np.array([[10.0, 5.0], [5.0, 20.0], [20.0, 20.0]]), "body")
     record = PictureRecord(
         camera=PictureCamera(40, 30, 0.01), loops=(loop,), source="pic.png", plate="plate.png"
@@ -56,6 +56,7 @@ def stages(builtin_stage, fitted_stage, shared_data, tmp_path_factory):
     runs = {
         "animated": [fitted_stage, "--bvh", walk, "--end", "24", "-o", out / "walk.usda"],
         "animated_usdz": [fitted_stage, "--bvh", walk, "--end", "24", "-o", out / "walk.usdz"],
+        "flat_animated": [flat_stage, "--bvh", walk, "--end", "24", "-o", out / "flat_walk.usda"],
         "variants": [
             builtin_stage,
             *("--bvh", walk, "--bvh", shared_data / "bvh" / "cmu_12_01_walk.bvh"),
@@ -82,8 +83,10 @@ def _labels():
     return [
         "template",
         "fitted",
+        "flat",
         "cutout",
         "animated",
+        "flat_animated",
         "animated_usdz",
         "variants",
         "baked",
@@ -195,7 +198,7 @@ def test_every_extent_is_what_openusd_computes(stages, label):
 _SKEL_BOUND_SLACK = 1.5e-3
 
 
-@pytest.mark.parametrize("label", ["fitted", "animated", "variants"])
+@pytest.mark.parametrize("label", ["fitted", "animated", "variants", "flat_animated"])
 def test_skel_root_extent_holds_the_mesh_openusd_skins(stages, label):
     worst = np.inf
     for path in _paths(stages, label):

@@ -85,6 +85,9 @@ __all__ = [
     "ATTR_QUALITY_STRETCH",
     "ATTR_QUALITY_FORCED",
     "ATTR_WEIGHTS_SOURCE",
+    "ATTR_FIT_SHAPE",
+    "SHAPE_INFLATED",
+    "SHAPE_FLAT",
     "ATTR_BINDING_BUILTIN_TEMPLATE",
     "ATTR_BINDING_OUTPUT",
     "ATTR_BINDING_HEAT",
@@ -195,6 +198,9 @@ ATTR_QUALITY_DISTORTION = "usdanim:fit:quality:distortion"
 ATTR_QUALITY_STRETCH = "usdanim:fit:quality:stretch"
 ATTR_QUALITY_FORCED = "usdanim:fit:quality:refusal"
 ATTR_WEIGHTS_SOURCE = "usdanim:fit:weights"
+ATTR_FIT_SHAPE = "usdanim:fit:shape"
+SHAPE_INFLATED = "inflated"
+SHAPE_FLAT = "flat"
 ATTR_BINDING_BUILTIN_TEMPLATE = "usdanim:fit:binding:builtinTemplate"
 ATTR_BINDING_OUTPUT = "usdanim:fit:binding:output"
 ATTR_BINDING_HEAT = "usdanim:fit:binding:heat"

@@ -361,11 +361,15 @@ def prepare_clip(
     options: AnimateOptions | None = None,
     *,
     fps: float | None = None,
+    flat_plane: float | None = None,
 ) -> AnimatedClip:
     """Read ``bvh_path`` and retarget it onto the character (see the module notes).
 
     ``rest`` is :func:`rest_skeleton`'s result; ``fps`` the rate to resample to
-    when ``options.fps`` is None (None: keep the BVH's).
+    when ``options.fps`` is None (None: keep the BVH's). ``flat_plane``, a flat
+    character's picture plane (world z, metres), keeps every bone in that plane and
+    orders the limbs front to back by the capture's depth
+    (:func:`usdanim.motion.flat.flatten_motion`), before the feet go on the ground.
     """
     from usdanim.bvh import read_bvh
     from usdanim.motion.joint_map import map_joints
@@ -392,6 +396,14 @@ def prepare_clip(
         replace(options.retarget_options(), in_place=False),
         rest_lowest=float(rest_points[:, 1].min()),
     )
+    if flat_plane is not None:
+        from usdanim.motion.flat import flatten_motion, follow_joints, layer_of
+
+        driven = {t for t, s in joint_map.pairs if s is not None}
+        flat = flatten_motion(result.motion, template.bind_world, flat_plane,
+                              layer_of(template.skeleton),
+                              follow_joints(template.skeleton, driven))  # fmt: skip
+        result = replace(result, motion=flat)
     root = 0 if rest.parents[0] < 0 else int(np.flatnonzero(rest.parents < 0)[0])
     contact = None
     if options.ground_mode == "contact" and result.feet:
@@ -492,7 +504,8 @@ def animate(
     clips: list[AnimatedClip] = []
     for path in bvh_paths:
         fps = clips[0].time_codes_per_second if (clips and not several) else None
-        clips.append(prepare_clip(template, rest, path, options, fps=fps))
+        clips.append(prepare_clip(template, rest, path, options, fps=fps,
+                                  flat_plane=loaded.flat_plane))  # fmt: skip
     if variants:
         seen: set[str] = set()
         for i, clip in enumerate(clips):

@@ -248,13 +248,14 @@ def fit_one(
     usdz: bool = False,
     force: bool = False,
     weights: str = "template",
+    shape: str = "inflated",
 ) -> FitBatchResult:
     """Fit and write one planned character; never raises for a bad character.
 
     ``template`` is the :class:`~usdanim.template.model.Template` every
     character is fitted to (loaded once; a :class:`~usdanim.fit.prepared.PreparedTemplate`
     keeps its template-only work from one character to the next), ``template_source`` its file
-    (None: the built-in one); ``weights`` as for
+    (None: the built-in one); ``weights`` and ``shape`` as for
     :func:`usdanim.app.fit_run.fit_picture`. Returns the files written, or the error. A
     character the quality gate refuses (:func:`usdanim.fit.quality.gate`) is
     an error naming its picture, with nothing written, unless ``force``: then
@@ -271,11 +272,11 @@ def fit_one(
     # the fit's own warnings (e.g. a clamped thickness ratio) name the character
     with tagged_log(item.name):
         return _fit_one(item, template, template_source, kind=kind, usdz=usdz, force=force,
-                        weights=weights, failed=failed)  # fmt: skip
+                        weights=weights, shape=shape, failed=failed)  # fmt: skip
 
 
 def _fit_one(
-    item, template, template_source, *, kind, usdz, force, weights, failed
+    item, template, template_source, *, kind, usdz, force, weights, shape, failed
 ) -> FitBatchResult:
     from usdanim.app.batch import guarded
     from usdanim.app.fit_run import fit_picture, write_fitted
@@ -298,6 +299,7 @@ def _fit_one(
             kind=kind,
             joints=item.joints,
             weights=weights,
+            shape=shape,
         )
         if character.refusal is not None:  # the quality gate, as for one picture
             if not force:
@@ -309,11 +311,16 @@ def _fit_one(
     if done is None:
         return failed(error, detail)
     character, files = done
+    from usdanim.fit.body.pipeline import BodyFit
+
     r = character.fit
-    summary = (
-        f"{r.posed.n_points} vertices, {r.posed.n_joints} joints, {len(r.silhouette)} "
-        f"silhouette vertices, {len(r.anchors)} {r.anchor_source} correspondences"
-    )
+    if isinstance(r, BodyFit):
+        summary = (
+            f"{r.posed.n_points} vertices, {r.posed.n_joints} joints, {len(r.silhouette)} "
+            f"silhouette vertices, {len(r.anchors)} {r.anchor_source} correspondences"
+        )
+    else:
+        summary = f"a flat character, {len(r.points)} vertices, {r.posed.n_joints} joints"
     return FitBatchResult(
         item.index,
         item.name,
@@ -343,7 +350,7 @@ def _init_worker(template: str | None) -> None:
 
 
 def _fit_in_worker(
-    item: PlannedCharacter, kind: str, usdz: bool, force: bool, weights: str
+    item: PlannedCharacter, kind: str, usdz: bool, force: bool, weights: str, shape: str
 ) -> FitBatchResult:
     loaded = _worker_template
     if not isinstance(loaded, tuple):
@@ -351,7 +358,8 @@ def _fit_in_worker(
         return FitBatchResult(
             item.index, item.name, str(item.image), str(item.output), error=message
         )
-    return fit_one(item, loaded[0], loaded[1], kind=kind, usdz=usdz, force=force, weights=weights)
+    return fit_one(item, loaded[0], loaded[1], kind=kind, usdz=usdz, force=force,
+                   weights=weights, shape=shape)  # fmt: skip
 
 
 def fit_many(
@@ -363,6 +371,7 @@ def fit_many(
     jobs: int = 1,
     force: bool = False,
     weights: str = "template",
+    shape: str = "inflated",
 ) -> Iterator[FitBatchResult]:
     """Fit every planned character; returns an iterator of results as characters finish.
 
@@ -376,7 +385,7 @@ def fit_many(
     ``jobs``. The output folders must exist when iteration starts. ``force``
     writes the characters the quality gate refuses (see :func:`fit_one`);
     ``weights`` (``"template"`` or ``"fitted"``) binds every character as
-    ``usdanim fit --weights`` does.
+    ``usdanim fit --weights`` does, ``shape`` makes each as ``--shape`` does.
     """
     from usdanim.app.batch import check_jobs, in_process, run_batch
     from usdanim.app.fit_run import load_fit_template
@@ -386,17 +395,20 @@ def fit_many(
     if weights not in WEIGHTS:
         raise ValueError(f"weights must be one of {WEIGHTS}, got {weights!r}")
     path = None if template is None else str(template)
-    calls = [(item, kind, usdz, force, weights) for item in plan]
+    from usdanim.fit.flat.pipeline import SHAPES
+
+    if shape not in SHAPES:
+        raise ValueError(f"shape must be one of {SHAPES}, got {shape!r}")
+    calls = [(item, kind, usdz, force, weights, shape) for item in plan]
     if in_process(jobs, len(plan)):
         from usdanim.fit.prepared import PreparedTemplate
 
         tpl, source = load_fit_template(path)
         prepared = PreparedTemplate(tpl)
 
-        def local(item, kind, usdz, force, weights):
-            return fit_one(
-                item, prepared, source, kind=kind, usdz=usdz, force=force, weights=weights
-            )
+        def local(item, kind, usdz, force, weights, shape):
+            return fit_one(item, prepared, source, kind=kind, usdz=usdz, force=force,
+                           weights=weights, shape=shape)  # fmt: skip
 
         return run_batch(_fit_in_worker, calls, jobs=jobs, local=local)
     if path is not None:

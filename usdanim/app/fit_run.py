@@ -51,6 +51,7 @@ __all__ = [
     "load_fit_template",
     "fit_contour",
     "fit_picture",
+    "fit_flat_picture",
     "finish_fit",
     "judge",
     "refit",
@@ -117,6 +118,7 @@ def fit_picture(
     quality: bool = True,
     auto_joints: bool = True,
     person: int | None = None,
+    shape: str = "inflated",
 ) -> FittedCharacter:
     """Fit a template to the character in ``image`` (the whole ``usdanim fit``, no writing).
 
@@ -151,8 +153,16 @@ def fit_picture(
     quality
         Measure the fit's quality and apply the gate (``refusal``,
         :mod:`usdanim.fit.quality`).
+    shape
+        ``"inflated"`` (the paper's body, :mod:`usdanim.fit.body`) or ``"flat"`` (the
+        cut-out on a sheet in the picture plane, :mod:`usdanim.fit.flat`; ``weights``,
+        ``options``, ``correspondences`` and ``texture`` are the body's and ignored).
     """
     from usdanim.app.cutout import prepare_picture
+    from usdanim.fit.flat.pipeline import SHAPES
+
+    if shape not in SHAPES:
+        raise InputError(f"shape must be one of {', '.join(SHAPES)}, got {shape!r}")
 
     clock = _Clock()
     prep = None
@@ -189,6 +199,23 @@ def fit_picture(
     if correspondences is not None:
         given, names = read_correspondences(correspondences, scale=pic.scale)
     clock.lap("contour loop and inputs")
+    cut = prepared.cutout
+    picture = FitPicture(
+        rgb=np.asarray(pic.rgb),
+        mask=np.asarray(cut.mask, dtype=bool),
+        plate=np.asarray(prepared.plate),
+        loops=(loop,) + tuple(lp for lp in prepared.loops if lp.part != loop.part),
+        source=str(Path(image).resolve()),
+        original_size=pic.original_size,
+        working_scale=float(pic.scale),
+        kind=cut.kind,
+        method=cut.method,
+        rect=cut.rect,
+    )
+    if shape == "flat":
+        return fit_flat_picture(tpl, picture, joints2d, quality=quality, clock=clock,
+                                template_source=tpl_source,
+                                contour_source=str(image if mask is None else mask))  # fmt: skip
     result = fit_template(
         tpl,
         loop.points,
@@ -203,23 +230,47 @@ def fit_picture(
         body=prep.body(),
     )
     clock.lap("fit (place to thickness)")
-    cut = prepared.cutout
-    picture = FitPicture(
-        rgb=np.asarray(pic.rgb),
-        mask=np.asarray(cut.mask, dtype=bool),
-        plate=np.asarray(prepared.plate),
-        loops=(loop,) + tuple(lp for lp in prepared.loops if lp.part != loop.part),
-        source=str(Path(image).resolve()),
-        original_size=pic.original_size,
-        working_scale=float(pic.scale),
-        kind=cut.kind,
-        method=cut.method,
-        rect=cut.rect,
-    )
     return finish_fit(result, tpl, picture, texture=texture,
                       binding=FitBinding(chosen, builtin_template=is_builtin),
                       heat=prep.heat(chosen), quality=quality, template_source=tpl_source,
                       clock=clock)  # fmt: skip
+
+
+def fit_flat_picture(
+    template: Template,
+    picture: FitPicture,
+    joints2d,
+    *,
+    quality: bool = True,
+    template_source: str | None = None,
+    contour_source: str | None = None,
+    clock: _Clock | None = None,
+) -> FittedCharacter:
+    """The flat character (``usdanim fit --shape flat``): ``place`` (the camera, the
+    template posed to ``joints2d``), the sheet, its weights and texture (the picture,
+    :mod:`usdanim.fit.flat.pipeline`), the rig and ``quality``
+    (:func:`usdanim.fit.flat.pipeline.flat_quality`)."""
+    from usdanim.fit.flat.pipeline import fit_flat, flat_texture
+    from usdanim.fit.joints.place import place
+
+    clock = clock or _Clock()
+    loop = picture.loops[0]
+    placement = place(template, loop.points, (picture.rgb.shape[1], picture.rgb.shape[0]),
+                      joints2d=joints2d, contour_source=contour_source)  # fmt: skip
+    clock.lap("place")
+    fit = fit_flat(placement, [lp.points for lp in picture.loops])
+    clock.lap("sheet and weights")
+    atlas = flat_texture(fit, picture.rgb, picture.mask)
+    rig = make_rig(fit.posed, fit.points, fit.bind_world, faces=fit.mesh.faces,
+                   weights=(fit.joint_indices, fit.joint_weights))  # fmt: skip
+    character = FittedCharacter(
+        rig, fit, picture, texture=atlas, weights_source="fitted",
+        binding=None, template_source=template_source,
+    )  # fmt: skip
+    if quality:
+        character = judge(character)
+        clock.lap("quality")
+    return replace(character, timings=tuple(clock.rows))
 
 
 def finish_fit(
@@ -268,9 +319,14 @@ def finish_fit(
 def judge(character: FittedCharacter) -> FittedCharacter:
     """``character`` with its measured quality and the gate's verdict (``refusal``, None
     when it passes; :mod:`usdanim.fit.quality`), against the joints its fit was given."""
+    from usdanim.fit.flat.pipeline import FlatFit, flat_quality
     from usdanim.fit.quality import assess
 
     fit = character.fit
+    if isinstance(fit, FlatFit):
+        q, refusal = flat_quality(character.rig, fit, character.picture.mask,
+                                  fit.given_joints or None)  # fmt: skip
+        return replace(character, quality=q, refusal=refusal)
     q, refusal = assess(character.rig, fit.posed.points, character.camera, character.picture.mask,
                         fit.given_joints or None)  # fmt: skip
     return replace(character, quality=q, refusal=refusal)

@@ -28,6 +28,7 @@ EXAMPLES = """\
   usdanim fit --image drawing.png --rect 40,20,300,560 --joints char_cfg.yaml -o c.usda
   usdanim fit --image photo.jpg --mask m.png --joints coco.json -o c.usda --usdz
   usdanim fit --image pic.png -o c.usda --correspondences c.json
+  usdanim fit --image pic.png --joints joints.json --shape flat -o flat.usda
   usdanim fit --from character.usda -o refit.usda               # after editing the record
   usdanim fit --image pictures/ -o characters/ --template tpl.usda --jobs 2
 
@@ -48,6 +49,11 @@ template, IoU far below the usual); --force writes it anyway with a warning.
 The gate applies to --from and to every character of a folder too.
 --weights fitted binds the mesh with bone heat computed on the fitted shape
 instead of the template's weights.
+--shape flat makes a flat character instead of the inflated body: the cut-out
+triangulated in the picture plane, textured by the picture exactly, bound to the
+same fitted skeleton by bone heat on the sheet; usdanim animate keeps its bones
+in the picture plane and orders its limbs front to back as the motion does
+(--weights, --correspondences are the body's and do not apply).
 Without --joints they are found from the cut-out's shape (as usdanim joints
 does; a note says so). With a COCO file of several people, --person ID picks
 one by annotation id, else the one whose box lies under --rect.
@@ -121,6 +127,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="silhouette vertices and their places on the outline",
     )
     parser.add_argument(
+        "--shape",
+        choices=("inflated", "flat"),
+        default="inflated",
+        help="inflated (default): the paper's 3D body; flat: the cut-out on a sheet in "
+        "the picture plane, textured by the picture, bones kept in the plane by animate",
+    )
+    parser.add_argument(
         "--weights",
         choices=("template", "fitted"),
         default="template",
@@ -175,7 +188,7 @@ def _run_folder(args: argparse.Namespace) -> int:
     out = Path(args.output)
     plan = plan_fit_batch(args.image, out, "." + (args.format or "usda"))
     pending = fit_many(plan, args.template, kind=args.kind, usdz=args.usdz, jobs=args.jobs,
-                       force=args.force, weights=args.weights)  # fmt: skip
+                       force=args.force, weights=args.weights, shape=args.shape)  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)  # only once the plan and template are good
 
     def done(result) -> None:
@@ -219,6 +232,8 @@ def run(args: argparse.Namespace) -> int:
     folder = Path(args.output).parent
     if not folder.is_dir():  # before the fit, not after it
         raise InputError("output folder does not exist; create it first", path=folder)
+    if args.from_stage is not None and args.shape != "inflated":
+        raise InputError("--shape cannot be used with --from: the stage's record is reused")
     if args.from_stage is not None:
         extra = [
             f"--{n}" for n in ("template", "mask", "rect", "joints") if getattr(args, n) is not None
@@ -251,6 +266,7 @@ def run(args: argparse.Namespace) -> int:
             correspondences=args.correspondences,
             weights=args.weights,
             person=args.person,
+            shape=args.shape,
         )
     if character.refusal is not None:  # the quality gate, for a fit and a refit alike
         where = args.from_stage if args.from_stage is not None else args.image
@@ -263,12 +279,20 @@ def run(args: argparse.Namespace) -> int:
 
         make_arkit_packages(files.values())
     if not args.quiet:
+        from usdanim.fit.body.pipeline import BodyFit
+
         r = character.fit
-        print(
-            f"wrote {files['stage']}: {r.posed.n_points} vertices, {r.posed.n_joints} joints, "
-            f"{len(r.silhouette)} silhouette vertices, {len(r.anchors)} "
-            f"{r.anchor_source} correspondences"
-        )
+        if isinstance(r, BodyFit):
+            print(
+                f"wrote {files['stage']}: {r.posed.n_points} vertices, {r.posed.n_joints} "
+                f"joints, {len(r.silhouette)} silhouette vertices, {len(r.anchors)} "
+                f"{r.anchor_source} correspondences"
+            )
+        else:
+            print(
+                f"wrote {files['stage']}: a flat character, {len(r.points)} vertices, "
+                f"{len(r.mesh.faces)} triangles, {r.posed.n_joints} joints"
+            )
         for key, path in files.items():
             if key != "stage":
                 print(f"wrote {path}")

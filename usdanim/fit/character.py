@@ -3,7 +3,8 @@
 Three parts, kept apart so that each shape writes only what it has: the rig both
 shapes share (:class:`~usdanim.fit.rig.CharacterRig`), the picture it was fitted
 to (:class:`FitPicture`), and the shape's own fit record (for the inflated body
-:class:`~usdanim.fit.body.pipeline.BodyFit`). Made by :mod:`usdanim.app.fit_run`
+:class:`~usdanim.fit.body.pipeline.BodyFit`, for the flat one
+:class:`~usdanim.fit.flat.pipeline.FlatFit`). Made by :mod:`usdanim.app.fit_run`
 (a fit, a refit), written by :mod:`usdanim.usd.fit_stage`, drawn by
 :mod:`usdanim.fit.overlay`. Pictures in working pixels.
 """
@@ -18,6 +19,7 @@ import numpy as np
 from usdanim.camera import PictureCamera
 from usdanim.fit.bind import FitBinding
 from usdanim.fit.body.pipeline import BodyFit
+from usdanim.fit.flat.pipeline import FlatFit, FlatTexture
 from usdanim.fit.quality import FitQuality
 from usdanim.fit.rig import CharacterRig
 from usdanim.image.contour import ContourLoop
@@ -72,11 +74,13 @@ class FittedCharacter:
         The skinned character (:class:`~usdanim.fit.rig.CharacterRig`).
     fit
         The shape's fit record: :class:`~usdanim.fit.body.pipeline.BodyFit` for the
-        inflated body (``fit.posed`` the template as the fit started).
+        inflated body, :class:`~usdanim.fit.flat.pipeline.FlatFit` for the flat one
+        (``fit.posed`` the template as the fit started, placed and posed).
     picture
         The picture side (:class:`FitPicture`).
     texture
-        The texture step's :class:`~usdanim.fit.body.texture.TextureAtlas` or None.
+        The texture step's :class:`~usdanim.fit.body.texture.TextureAtlas` (the flat
+        shape's :class:`~usdanim.fit.flat.pipeline.FlatTexture`: the picture) or None.
     weights_source
         Which weights the rig is bound with: ``"template"`` (the template's, or the
         output binding made from the template) or ``"fitted"``
@@ -97,15 +101,20 @@ class FittedCharacter:
     """
 
     rig: CharacterRig
-    fit: BodyFit
+    fit: BodyFit | FlatFit
     picture: FitPicture
-    texture: TextureAtlas | None = None
+    texture: TextureAtlas | FlatTexture | None = None
     weights_source: str = "template"
     binding: FitBinding | None = None
     template_source: str | None = None
     quality: FitQuality | None = None
     refusal: str | None = None
     timings: tuple[tuple[str, float], ...] = field(default=())
+
+    @property
+    def shape(self) -> str:
+        """``"inflated"`` or ``"flat"`` (:data:`usdanim.fit.flat.pipeline.SHAPES`)."""
+        return "flat" if isinstance(self.fit, FlatFit) else "inflated"
 
     @property
     def camera(self) -> PictureCamera:

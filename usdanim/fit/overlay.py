@@ -55,10 +55,17 @@ def fit_overlay(character: FittedCharacter) -> np.ndarray:
     """
     import cv2
 
+    from usdanim.fit.flat.pipeline import FlatFit
+
     r = character.fit
     out = _base(character.picture.rgb)
     th = _thickness(out.shape)
     contour = _fixed(character.picture.loops[0].points).reshape(-1, 1, 2)
+    if isinstance(r, FlatFit):  # the sheet's triangles (blue) inside the contour
+        tris = _fixed(r.mesh.pixels)[r.mesh.faces].reshape(-1, 3, 1, 2)
+        cv2.polylines(out, list(tris), True, BLUE, 1, cv2.LINE_AA, shift=_SHIFT)
+        cv2.polylines(out, [contour], True, YELLOW, th, cv2.LINE_AA, shift=_SHIFT)
+        return out
     cv2.polylines(out, [contour], True, YELLOW, th, cv2.LINE_AA, shift=_SHIFT)
     sil_px = r.camera.world_to_pixel(r.posed.points[r.silhouette])
     cv2.polylines(
@@ -110,10 +117,12 @@ def skeleton_overlay(character: FittedCharacter) -> np.ndarray:
     """(H, 2W, 3) uint8: the skeleton before (left) and after (right) the fit (Figure 4)."""
     import cv2
 
+    from usdanim.fit.flat.pipeline import FlatFit
     from usdanim.fit.raster import template_mask
 
     r = character.fit
     cam, t = r.camera, r.posed
+    faces = r.mesh.faces if isinstance(r, FlatFit) else t.faces
     parents = t.skeleton.parents
     rgb = character.picture.rgb
     th = _thickness(rgb.shape)
@@ -122,7 +131,7 @@ def skeleton_overlay(character: FittedCharacter) -> np.ndarray:
     before[covered] = (0.5 * before[covered] + 0.5 * np.array([150, 150, 150])).astype(np.uint8)
     draw_skeleton(before, cam.world_to_pixel(t.joint_positions()), parents, _CYAN, th)
     after = _base(rgb, 0.2)
-    fitted = template_mask(r.points, t.faces, cam).astype(np.uint8)
+    fitted = template_mask(r.points, faces, cam).astype(np.uint8)
     outline, _ = cv2.findContours(fitted, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     cv2.drawContours(after, outline, -1, BLUE, th, cv2.LINE_AA)
     draw_skeleton(after, cam.world_to_pixel(r.joints), parents, _GREEN, th)

@@ -78,12 +78,14 @@ def make_rig(
     blend_drivers: Sequence[str] = (),
     blend_fractions: Sequence[float] = (),
     material: Material | None = None,
+    faces: np.ndarray | None = None,
 ) -> CharacterRig:
     """The rig of a fit: ``posed`` the template as the fit started (its faces, skeleton
     topology, rest rotations and weights), ``points`` (V, 3) and ``bind_world``
     (J, 4, 4) the fitted mesh and joints, ``weights`` ``(joint_indices,
     joint_weights)`` replacing the template's, and blend joints for ``blend_drivers``
-    at ``blend_fractions`` (the weights then weigh them)."""
+    at ``blend_fractions`` (the weights then weigh them); ``faces`` the mesh's triangles
+    when they are not the template's (the flat shape's sheet)."""
     sk = posed.skeleton
     world = np.asarray(bind_world, dtype=np.float64)
     core = Skeleton(sk.names, sk.parents, bind_local(world, sk.parents))
@@ -96,7 +98,7 @@ def make_rig(
     idx, wts = weights if weights is not None else (posed.joint_indices, posed.joint_weights)
     return CharacterRig(
         points=np.asarray(points, dtype=np.float64),
-        faces=np.asarray(posed.faces),
+        faces=np.asarray(posed.faces if faces is None else faces),
         skeleton=skeleton,
         bind_world=bind,
         joint_indices=np.asarray(idx),

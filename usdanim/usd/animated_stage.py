@@ -121,6 +121,9 @@ class CharacterStage:
     template_rest : (J, 4, 4) float64 or None
         The template's own rest pose from a fitting record
         (``usdanim:fit:templateRestTransforms``), in template joint order.
+    flat_plane : float or None
+        A flat character's picture plane (world z, metres: ``usdanim:camera:planeZ`` of a
+        record with ``usdanim:fit:shape = flat``), None for any other character.
     """
 
     template: Template
@@ -129,6 +132,7 @@ class CharacterStage:
     tokens: list[str]
     rebuilt: bool
     template_rest: np.ndarray | None = None
+    flat_plane: float | None = None
 
 
 def _skeleton_prim(stage: Usd.Stage, source: Path) -> Usd.Prim:
@@ -235,7 +239,8 @@ def load_character(path: str | os.PathLike[str]) -> CharacterStage:
                     .Get()
                 ]
                 template_rest = rest[[usd_tokens.index(t) for t in tokens]]
-        return CharacterStage(template, flat, source, tokens, False, template_rest)
+        return CharacterStage(template, flat, source, tokens, False, template_rest,
+                              _flat_plane(fit))  # fmt: skip
     log.info(
         "%s is not in usdanim's layout (%s); re-authoring it from its template",
         source,
@@ -247,6 +252,19 @@ def load_character(path: str | os.PathLike[str]) -> CharacterStage:
     from usdanim.skeleton import joint_paths
 
     return CharacterStage(template, out, source, joint_paths(template.skeleton), True)
+
+
+def _flat_plane(fit: Usd.Prim) -> float | None:
+    """The picture plane's world z (metres) of a flat character's record, else None."""
+    if not fit:
+        return None
+    shape = fit.GetAttribute(names.ATTR_FIT_SHAPE)
+    if not (shape and shape.HasAuthoredValue() and shape.Get() == names.SHAPE_FLAT):
+        return None
+    plane = fit.GetAttribute(names.ATTR_CAMERA_PLANE_Z)
+    value = plane.Get() if plane and plane.HasAuthoredValue() else 0.0
+    mpu = float(UsdGeom.GetStageMetersPerUnit(fit.GetStage()))
+    return float(value) * mpu
 
 
 def _relocate_assets(flat: Usd.Stage, composed: Usd.Stage) -> None:

@@ -66,6 +66,8 @@ from usdanim import names
 from usdanim.camera import PictureCamera
 from usdanim.errors import InputError
 from usdanim.fit.bind import BindingOptions
+from usdanim.fit.body.pipeline import BodyFit
+from usdanim.fit.flat.pipeline import FlatFit
 from usdanim.skeleton import Skeleton
 from usdanim.template.model import Material, Template
 from usdanim.usd.geometry import set_computed_extent
@@ -86,9 +88,9 @@ from usdanim.usd.skel import (
 )
 
 if TYPE_CHECKING:
-    from usdanim.fit.body.pipeline import BodyFit
     from usdanim.fit.body.texture import TextureAtlas
     from usdanim.fit.character import FittedCharacter
+    from usdanim.fit.flat.pipeline import FlatTexture
     from usdanim.fit.rig import CharacterRig
 
 __all__ = ["StoredFit", "placement_matrix", "write_fit_stage", "read_fit_record"]
@@ -129,6 +131,12 @@ def _check(character: FittedCharacter) -> None:
         raise ValueError("bind and rest transforms must be (J, 4, 4)")
     if len(rig.joint_indices) != n_v or rig.joint_indices.shape != rig.joint_weights.shape:
         raise ValueError("one row of joint indices and weights per point")
+    if isinstance(r, FlatFit):
+        if len(r.points) != n_v or r.posed.n_joints != rig.n_core_joints:
+            raise ValueError("the flat fit must have the rig's points and joints")
+        if not character.picture.loops:
+            raise ValueError("no contour loop")
+        return
     if r.posed.n_points != n_v or r.posed.n_joints != rig.n_core_joints:
         raise ValueError("the fit record's template must have the rig's points and joints")
     if len(r.anchors) != len(r.anchor_names):
@@ -153,7 +161,7 @@ def _guide_curve(stage, path: str, world: np.ndarray, width: float, colour) -> N
 
 
 def _author_rig(
-    stage, rig: CharacterRig, atlas: TextureAtlas | None, assets
+    stage, rig: CharacterRig, atlas: TextureAtlas | FlatTexture | None, assets
 ) -> tuple[UsdSkel.Skeleton, UsdGeom.Mesh]:
     """The rig under the SkelRoot: Skeleton, Body (textured by ``atlas``) and Looks."""
     from usdanim.usd.template_io import define_character_mesh, define_material
@@ -209,7 +217,12 @@ def _write_record(
     prim.CreateRelationship(names.REL_FIT_SKELETON, custom=False).SetTargets([skel.GetPath()])
     prim.CreateRelationship(names.REL_FIT_MESH, custom=False).SetTargets([mesh.GetPath()])
     _set(prim, names.ATTR_FIT_PLACEMENT, v.Matrix4d, Gf.Matrix4d(placement_matrix(cam).tolist()))
-    _write_body_record(stage, prim, character.fit, character.rig, character.picture.loops[0].part)
+    _set(prim, names.ATTR_FIT_SHAPE, v.Token, character.shape)
+    fit = character.fit
+    if isinstance(fit, BodyFit):
+        _write_body_record(stage, prim, fit, character.rig, character.picture.loops[0].part)
+    else:
+        _write_flat_record(stage, prim, fit)
     _set(prim, names.ATTR_WEIGHTS_SOURCE, v.Token, character.weights_source)
     if character.binding is not None:
         if character.binding.builtin_template:
@@ -230,8 +243,19 @@ def _write_record(
         ):
             _set(prim, name, v.Float, float(value))
         _set(prim, names.ATTR_QUALITY_FORCED, v.String, character.refusal or "")
-    _write_body_guides(stage, prim, character.fit, character.picture.loops[0].part)
+    if isinstance(fit, BodyFit):
+        _write_body_guides(stage, prim, fit, character.picture.loops[0].part)
     return prim
+
+
+def _write_flat_record(stage, prim: Usd.Prim, r: FlatFit) -> None:
+    """The flat character's record: the template's rest transforms with the flat
+    skeleton's bone offsets (what ``animate`` retargets from), the template as placed and
+    posed (its bind transforms). The picture plane's depth is the camera's
+    (``usdanim:camera:planeZ``)."""
+    v = Sdf.ValueTypeNames
+    _set(prim, names.ATTR_FIT_TEMPLATE_REST, v.Matrix4dArray, matrices_to_vt(r.rest_transforms))
+    _set(prim, names.ATTR_FIT_TEMPLATE_BIND, v.Matrix4dArray, matrices_to_vt(r.posed.bind_world))
 
 
 def _write_body_record(stage, prim: Usd.Prim, r: BodyFit, rig: CharacterRig, part: str) -> None:
@@ -560,6 +584,14 @@ def read_fit_record(path: str | os.PathLike[str]) -> StoredFit:
         if value is None and required:
             raise InputError(f"the fitting record lacks {name}", path=where, element=elem)
         return value
+
+    if str(get(names.ATTR_FIT_SHAPE, False) or names.SHAPE_INFLATED) == names.SHAPE_FLAT:
+        raise InputError(
+            "this stage holds a flat character (usdanim:fit:shape = flat); --from re-runs "
+            "the inflated body's fit only: fit the picture again with --shape flat",
+            path=where,
+            element=elem,
+        )
 
     def target(rel: str, kind) -> Usd.Prim:
         targets = (
