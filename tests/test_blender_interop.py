@@ -52,13 +52,17 @@ def _dump(path: Path, frames, tmp_path: Path) -> dict:
 
 
 @pytest.fixture(scope="module")
-def files(builtin_stage, fitted_stage, shared_data, tmp_path_factory):
+def files(builtin_stage, fitted_stage, flat_stage, shared_data, tmp_path_factory):
     _python()
     from usdanim.cli import main
 
     out = tmp_path_factory.mktemp("blender")
     walk = REPO / "samples" / "walk.bvh"
-    made = {"template": builtin_stage, "fitted": fitted_stage}
+    made = {"template": builtin_stage, "fitted": fitted_stage, "flat": flat_stage}
+    target = out / "flat_walk.usdc"
+    assert main(["animate", str(flat_stage), "--bvh", str(walk), "--end", "20",
+                 "-o", str(target), "-q"]) == 0  # fmt: skip
+    made["flat_animated"] = target
     for suffix in (".usda", ".usdc", ".usdz"):
         target = out / f"walk{suffix}"
         assert main(["animate", str(fitted_stage), "--bvh", str(walk), "--end", "20",
@@ -72,7 +76,17 @@ def files(builtin_stage, fitted_stage, shared_data, tmp_path_factory):
 
 
 @pytest.mark.parametrize(
-    "label", ["template", "fitted", "animated.usda", "animated.usdc", "animated.usdz", "bvh2usd"]
+    "label",
+    [
+        "template",
+        "fitted",
+        "animated.usda",
+        "animated.usdc",
+        "animated.usdz",
+        "bvh2usd",
+        "flat",
+        "flat_animated",
+    ],  # fmt: skip
 )
 def test_blender_deforms_the_vertices_openusd_does(files, tmp_path, label):
     path = files[label]

@@ -60,7 +60,7 @@ def _need(ok: bool, why: str) -> None:
 
 
 @pytest.fixture(scope="module")
-def exported(builtin_stage, fitted_stage, shared_data, tmp_path_factory):
+def exported(builtin_stage, fitted_stage, flat_stage, shared_data, tmp_path_factory):
     """{label: (stage, glb)} exported by the CLI."""
     from usdanim.cli import main
 
@@ -69,6 +69,9 @@ def exported(builtin_stage, fitted_stage, shared_data, tmp_path_factory):
     animated = out / "walk.usdc"
     assert main(["animate", str(fitted_stage), "--bvh", str(walk), "--end", "30",
                  "-o", str(animated), "-q"]) == 0  # fmt: skip
+    flat_animated = out / "flat_walk.usdc"
+    assert main(["animate", str(flat_stage), "--bvh", str(walk), "--end", "30",
+                 "-o", str(flat_animated), "-q"]) == 0  # fmt: skip
     variants = out / "variants.usdc"
     cmu = shared_data / "bvh" / "cmu_12_01_walk.bvh"
     assert main(["animate", str(builtin_stage), "--bvh", str(walk), "--bvh", str(cmu),
@@ -81,6 +84,8 @@ def exported(builtin_stage, fitted_stage, shared_data, tmp_path_factory):
         ("fitted_gltf", fitted_stage, ".gltf"),
         ("animated", animated, ".glb"),
         ("variants", variants, ".glb"),
+        ("flat", flat_stage, ".glb"),
+        ("flat_animated", flat_animated, ".glb"),
     ):
         target = out / f"{label}{suffix}"
         assert main(["export", str(stage), "-o", str(target), "-q"]) == 0, label
@@ -109,7 +114,9 @@ def _gltf(path: Path):
     return doc, read
 
 
-@pytest.mark.parametrize("label", ["template", "fitted", "fitted_gltf", "animated", "variants"])
+@pytest.mark.parametrize(
+    "label", ["template", "fitted", "fitted_gltf", "animated", "variants", "flat", "flat_animated"]
+)
 def test_khronos_validator_finds_no_error_or_warning(exported, label):
     _need(shutil.which("node") is not None, "node is not installed")
     _need((JS / "node_modules" / "gltf-validator").is_dir(), "run 'npm ci' in tests/js")
@@ -124,7 +131,9 @@ def test_khronos_validator_finds_no_error_or_warning(exported, label):
     assert issues["numErrors"] == 0 and issues["numWarnings"] == 0, shown
 
 
-@pytest.mark.parametrize("label", ["fitted", "fitted_gltf", "animated", "variants"])
+@pytest.mark.parametrize(
+    "label", ["fitted", "fitted_gltf", "animated", "variants", "flat", "flat_animated"]
+)
 def test_skin_and_animation_are_openusds(exported, label):
     stage_path, target = exported[label]
     doc, read = _gltf(target)
@@ -142,7 +151,7 @@ def test_skin_and_animation_are_openusds(exported, label):
     joints = read(prim.attributes.JOINTS_0)
     assert weights.shape[1] == 4 and np.allclose(weights.sum(axis=1), 1.0, atol=1e-6)
     assert joints.max() < len(skin.joints)
-    if label.startswith("fitted"):
+    if label.startswith("fitted") or label == "flat":  # no motion
         assert not doc.animations
         return
     vset = stage.GetPrimAtPath(names.CHARACTER_PATH).GetVariantSets().GetVariantSet("motion")
@@ -238,7 +247,7 @@ def _with_gltf_influences(stage: Usd.Stage) -> tuple[Usd.Stage, int]:
     return copy, k
 
 
-@pytest.mark.parametrize("label", ["animated", "fitted"])
+@pytest.mark.parametrize("label", ["animated", "fitted", "flat_animated"])
 def test_threejs_skins_the_vertices_openusd_does(exported, tmp_path, label):
     """three.js skins the exported vertices where OpenUSD skins the stage's (its four
     strongest influences per point: all of them for a template's four, glTF's JOINTS_0

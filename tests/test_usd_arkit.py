@@ -88,6 +88,16 @@ def test_arkit_packages_pass_and_plain_ones_do_not(fitted_stage, builtin_stage, 
     ]
 
 
+def test_flat_arkit_package_passes(flat_stage, tmp_path, run_cli):
+    """A flat character animated into an ARKit package passes the rules too."""
+    _checker()
+    ar = tmp_path / "flat.usdz"
+    r = run_cli("animate", flat_stage, "--bvh", REPO / "samples" / "walk.bvh", "--end", "12",
+                "-o", ar, "--arkit", "-q")  # fmt: skip
+    assert r.code == 0, r.err
+    assert _failures(ar) == []
+
+
 def _root_member(package: Path) -> str:
     import zipfile
 
