@@ -353,3 +353,22 @@ def test_cli_errors_are_one_line(flat_stage, tmp_path, run_cli):
     lines = refit.err.strip().splitlines()
     assert len(lines) == 1 and "flat character" in lines[0] and "--shape flat" in lines[0]
     assert not (tmp_path / "y.usda").exists()
+
+
+def test_folder_mode_makes_flat_characters(tmp_path, run_cli):
+    """``fit --image DIR --shape flat``: each character of the folder is flat."""
+    from pxr import Usd
+
+    from usdanim import names
+
+    pictures = tmp_path / "in"
+    pictures.mkdir()
+    samples = REPO / "samples"
+    for name, to in (("picture.png", "pic.png"), ("picture_mask.png", "pic_mask.png"),
+                     ("picture_joints.json", "pic_joints.json")):  # fmt: skip
+        (pictures / to).write_bytes((samples / name).read_bytes())
+    r = run_cli("fit", "--image", pictures, "-o", tmp_path / "out", "--shape", "flat")
+    assert r.code == 0, r.err
+    stage = Usd.Stage.Open(str(tmp_path / "out" / "pic.usda"))
+    assert stage.GetPrimAtPath(names.FIT_PATH).GetAttribute(names.ATTR_FIT_SHAPE).Get() == "flat"
+    assert "fitted 1 of 1" in r.out
