@@ -7,7 +7,10 @@ joints (:mod:`usdanim.app.inputs`), the body's fit from ``place`` to
 ``thickness`` (:func:`usdanim.fit.body.pipeline.fit_template`), then
 :func:`finish_fit`: ``texture`` (:func:`usdanim.fit.body.texture.build_texture`),
 ``bind`` (:mod:`usdanim.fit.bind`, the options chosen by
-:func:`usdanim.app.binding.binding_options`), the rig, and ``quality``.
+:func:`usdanim.app.binding.binding_options`), the rig, and ``quality``. With
+``shape="flat"`` (``--shape flat``) the steps after the cut-out are
+:func:`fit_flat_picture`'s instead: ``place``, the sheet and its weights
+(:mod:`usdanim.fit.flat`), the picture as texture, the rig and ``quality``.
 :func:`refit` re-runs from ``outline`` on a fitted stage: its stored contour, its
 camera, the template as the fit started from (``usdanim:fit:templatePoints``)
 and its - possibly edited - correspondences (``usdanim:fit:anchors:*``).
