@@ -9,9 +9,10 @@ unlit with no plate through the take's own camera and from three-quarter, and me
 each frame's palette distance to the picture (:mod:`usdanim.image.palette`: the picture's
 cut-out in 6 colours, the total variation distance of the colour shares among the
 character's pixels; 0 = the picture's shares). Prints, per capture and view, the median
-and worst frame, and the worst-frame share of edges past 2x or under 0.5x their bind
-length (:func:`usdanim.fit.quality.motion_stretch`). A first row measures the fitted
-character at rest through the picture's own camera (where it should be the picture).
+and worst frame, and the worst measured frame's share of edges past 2x or under 0.5x
+their bind length as OpenUSD skins the take (:func:`usdanim.fit.quality.edge_stretch`).
+A first row measures the fitted character at rest through the picture's own camera
+(where it should be the picture).
 ``--sheet`` writes a contact sheet: the picture and the character at rest, then rows of
 frames through the take's camera and from three-quarter.
 """
@@ -45,6 +46,30 @@ def _frames(stage, times, view: str, size: int):
         rgb = linear_to_srgb8(rgba[..., :3]).astype(np.float32) / 255.0
         out.append(np.concatenate([rgb, rgba[..., 3:]], axis=-1))
     return out
+
+
+def _take_stretch(stage, times, edges: np.ndarray) -> float:
+    """Worst share of torn edges (:func:`usdanim.fit.quality.edge_stretch`) over ``times``
+    of the take as OpenUSD skins it (UsdSkel's skinning query of the Body)."""
+    from pxr import Usd, UsdGeom, UsdSkel
+
+    from usdanim import names
+    from usdanim.fit.quality import edge_stretch
+
+    body = stage.GetPrimAtPath(f"{names.CHARACTER_PATH}/{names.BODY_NAME}")
+    cache = UsdSkel.Cache()
+    cache.Populate(UsdSkel.Root(stage.GetPrimAtPath(names.CHARACTER_PATH)),
+                   Usd.PrimDefaultPredicate)  # fmt: skip
+    skinning = cache.GetSkinningQuery(body)
+    query = cache.GetSkelQuery(UsdSkel.BindingAPI(body).GetInheritedSkeleton())
+    bind = np.array(UsdGeom.Mesh(body).GetPointsAttr().Get(), dtype=np.float64)
+    worst = 0.0
+    for t in times:
+        code = Usd.TimeCode(float(t))
+        points = UsdGeom.Mesh(body).GetPointsAttr().Get(code)
+        skinning.ComputeSkinnedPoints(query.ComputeSkinningTransforms(code), points, code)
+        worst = max(worst, float(edge_stretch(bind, np.array(points, dtype=np.float64), edges)))
+    return worst
 
 
 def _row(images, height: int) -> np.ndarray:
@@ -81,8 +106,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from usdanim.app.animate import AnimateOptions, animate
     from usdanim.app.fit_run import fit_picture, write_fitted
-    from usdanim.bvh import read_bvh
-    from usdanim.fit.quality import mesh_edges, motion_stretch
+    from usdanim.fit.quality import mesh_edges
     from usdanim.image.io import write_image
     from usdanim.image.palette import palette_distance, picture_palette
 
@@ -99,8 +123,7 @@ def main(argv: list[str] | None = None) -> int:
           + " ".join(f"{s:.2f}" for s in sorted(palette.shares, reverse=True)))  # fmt: skip
     rows: list[np.ndarray] = []
     first = [pic.rgb]
-    fitted = character.rig.as_template()
-    edges = mesh_edges(fitted.faces)
+    edges = mesh_edges(character.rig.faces)
     with tempfile.TemporaryDirectory() as tmp:
         stage_path = Path(tmp) / "character.usda"
         write_fitted(character, stage_path)
@@ -115,15 +138,13 @@ def main(argv: list[str] | None = None) -> int:
             (clip,) = animate(stage_path, [bvh], take, AnimateOptions()).clips
             times = [float(t) for t in clip.times[:: args.every]]
             stage = Usd.Stage.Open(str(take))
-            source = read_bvh(bvh).to_motion()
-            stretch = motion_stretch(fitted, character.rig.rest_transforms, source, edges,
-                                     every=args.every)  # fmt: skip
+            stretch = _take_stretch(stage, times, edges)
             for view in VIEWS:
                 frames = _frames(stage, times, view, args.size)
                 d = np.array([palette_distance(palette, f[..., :3], f[..., 3] > 0.5)
                               for f in frames])  # fmt: skip
                 print(f"{Path(bvh).name:34s} {view:14s} {np.median(d):7.3f} {d.max():7.3f} "
-                      f"{stretch.max():8.3%}")  # fmt: skip
+                      f"{stretch:8.3%}")  # fmt: skip
                 pick = np.linspace(0, len(frames) - 1, min(6, len(frames))).round().astype(int)
                 rows.append(_row([frames[k] for k in pick], 256))
     if args.sheet:
