@@ -99,9 +99,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--shape", default="inflated", help="the fit's shape, where it has one")
     args = parser.parse_args(argv)
 
-    import logging
-
-    logging.disable(logging.WARNING)
     from pxr import Usd
 
     from usdanim.app.animate import AnimateOptions, animate
@@ -160,4 +157,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+    import logging
+
+    logging.disable(logging.WARNING)  # the fit's and animate's notes; the table is the output
     sys.exit(main())
