@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 import pytest
+import slow_write
 from conftest import REPO, one_error
 
 SAMPLES = REPO / "samples"
@@ -328,26 +329,10 @@ def test_batch_names_the_output_on_a_full_disk(tmp_path, tmpfs, run_cli):
 
 # -- signals ---------------------------------------------------------------------------
 
-_SLOW_WRITE = """
-import sys, time
-import usdanim.fileio as fileio
-def slowed(real):
-    def stage(self, path):
-        staged = real(self, path)
-        print("STAGED", flush=True)
-        time.sleep(30)  # the signal arrives here, mid-write
-        return staged
-    return stage
-fileio.Transaction.stage = slowed(fileio.Transaction.stage)
-fileio.Transaction.stage_folder = slowed(fileio.Transaction.stage_folder)
-from usdanim.cli import main
-sys.exit(main(sys.argv[1:]))
-"""
-
 
 def _signal_mid_write(argv, folder: Path, signum: int) -> subprocess.CompletedProcess:
     proc = subprocess.Popen(
-        [sys.executable, "-c", _SLOW_WRITE, *map(str, argv)],
+        [sys.executable, "-c", slow_write.MAIN, *map(str, argv)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -454,7 +439,7 @@ def test_sigterm_stops_a_batch_and_its_workers(tmp_path):
     the output folder empty (the items queued behind them are not started either)."""
     hook = tmp_path / "hook"
     hook.mkdir()
-    (hook / "sitecustomize.py").write_text(_SLOW_WRITE.split("from usdanim.cli")[0])
+    (hook / "sitecustomize.py").write_text(slow_write.HOOK)
     src, out = tmp_path / "in", tmp_path / "out"
     src.mkdir()
     out.mkdir()

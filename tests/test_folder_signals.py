@@ -14,23 +14,10 @@ import time
 from pathlib import Path
 
 import pytest
+import slow_write
 
 REPO = Path(__file__).resolve().parent.parent
 SAMPLES = REPO / "samples"
-
-_SLOW_WRITE = """
-import time
-import usdanim.fileio as fileio
-def slowed(real):
-    def stage(self, path):
-        staged = real(self, path)
-        print("STAGED", flush=True)
-        time.sleep(30)  # the signal arrives here, mid-write
-        return staged
-    return stage
-fileio.Transaction.stage = slowed(fileio.Transaction.stage)
-fileio.Transaction.stage_folder = slowed(fileio.Transaction.stage_folder)
-"""
 
 
 def _inputs(tmp_path: Path, kind: str) -> Path:
@@ -57,7 +44,7 @@ def test_a_folder_run_stopped_mid_write_exits_and_leaves_nothing(tmp_path, comma
 
     hook = tmp_path / "hook"
     hook.mkdir()
-    (hook / "sitecustomize.py").write_text(_SLOW_WRITE)
+    (hook / "sitecustomize.py").write_text(slow_write.HOOK)
     src = _inputs(tmp_path, "bvh" if command == "bvh2usd" else "picture")
     out = tmp_path / "made" / "out"  # neither exists: the command makes both
     argv = [sys.executable, "-m", "usdanim", command, str(src), "-o", f"{out}/", "-j", "2"]

@@ -20,7 +20,15 @@ import numpy as np
 
 from usdanim.skeleton import Skeleton
 
-__all__ = ["Conversion", "Material", "Template", "Bones", "bones", "WEIGHT_TOLERANCE"]
+__all__ = [
+    "Conversion",
+    "Material",
+    "Template",
+    "Bones",
+    "bones",
+    "joint_bones",
+    "WEIGHT_TOLERANCE",
+]
 
 #: How far a vertex's weights may sum away from 1 (and still count as normalised).
 WEIGHT_TOLERANCE = 1e-5
@@ -259,18 +267,27 @@ class Bones:
 
 
 def bones(template: Template, *, min_length: float = 1e-6) -> Bones:
-    """The bone segments of a template, each owned by the joint that rotates it.
+    """The bone segments of a template, each owned by the joint that rotates it
+    (:func:`joint_bones` of its joints, parents and ``bone_tails``)."""
+    return joint_bones(template.joint_positions(), template.skeleton.parents,
+                       template.bone_tails, min_length=min_length)  # fmt: skip
 
-    A joint with a known tail (``template.bone_tails``) has one bone, joint ->
-    tail. Otherwise it has one bone to each child; a leaf without a tail
+
+def joint_bones(joints: np.ndarray, parents: np.ndarray, tails: np.ndarray | None = None,
+                *, min_length: float = 1e-6) -> Bones:  # fmt: skip
+    """The bone segments of joints (J, 3) with ``parents`` (J,), each owned by the joint
+    that rotates it.
+
+    A joint with a known tail (a finite row of ``tails`` (J, 3), or None) has one bone,
+    joint -> tail. Otherwise it has one bone to each child; a leaf without a tail
     continues its parent's bone direction for half that bone's length.
     Segments shorter than ``min_length`` (metres) are dropped: a joint whose
     children all sit on it (the CMU ``LHipJoint``-style helpers) has no bone.
     """
-    pos = template.joint_positions()
-    parents = template.skeleton.parents
+    pos = np.asarray(joints, dtype=np.float64)
+    parents = np.asarray(parents)
     n = len(parents)
-    tails = template.bone_tails if template.bone_tails is not None else np.full((n, 3), np.nan)
+    tails = np.full((n, 3), np.nan) if tails is None else np.asarray(tails, dtype=np.float64)
     has_tail = np.all(np.isfinite(tails), axis=1)
     starts, ends, owner = [], [], []
     for j in range(n):

@@ -27,7 +27,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from usdanim.template.model import Bones
+from usdanim.template.model import Bones, joint_bones
 from usdanim.template.weights import (
     cotangent_laplacian,
     limit_influences,
@@ -47,23 +47,7 @@ INFLUENCES = 4
 def plane_bones(joints: np.ndarray, parents: np.ndarray, *, min_length: float = 1e-6) -> Bones:
     """The bone segments of joints (J, 3) with ``parents`` (J,), as
     :func:`usdanim.template.model.bones` makes them for a template without bone tails."""
-    pos = np.asarray(joints, dtype=np.float64)
-    par = np.asarray(parents)
-    starts, ends, owner = [], [], []
-    for j in range(len(par)):
-        kids = np.flatnonzero(par == j)
-        for c in kids:
-            starts.append(pos[j])
-            ends.append(pos[c])
-            owner.append(j)
-        if not len(kids) and par[j] >= 0:
-            starts.append(pos[j])
-            ends.append(pos[j] + 0.5 * (pos[j] - pos[par[j]]))
-            owner.append(j)
-    start = np.array(starts, dtype=np.float64).reshape(-1, 3)
-    end = np.array(ends, dtype=np.float64).reshape(-1, 3)
-    keep = np.linalg.norm(end - start, axis=1) >= min_length
-    return Bones(start[keep], end[keep], np.array(owner, dtype=np.int64)[keep])
+    return joint_bones(joints, parents, min_length=min_length)
 
 
 def bone_widths(bone_set: Bones, width_at: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
