@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from usdanim import user_values
 from usdanim.errors import InputError
 
 __all__ = [
@@ -68,7 +69,6 @@ _INPUT_COLUMNS = ("picture", "mask", "rect", "joints", "template", "bvh", "steps
 COLUMNS = _INPUT_COLUMNS + tuple(OPTION_COLUMNS)
 _KINDS = ("auto", "photo", "drawing")
 _TRUE, _FALSE = ("true", "yes", "1", "on"), ("false", "no", "0", "off")
-MAX_IMAGE_SIDE = 4096  # as usdanim render --size
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 
 
@@ -249,22 +249,15 @@ def _bool(text: str, fail) -> bool:
     raise fail("expected true or false")
 
 
-def _rectangle(text: str, fail) -> tuple[int, int, int, int]:
+def _value(parse, text: str, fail):
+    """``parse(text)`` (:mod:`usdanim.user_values`), its ValueError the cell's error."""
     try:
-        values = [float(v) for v in re.split(r"[,\s]+", text.strip())]
-    except ValueError:
-        values = []
-    if len(values) != 4 or not all(abs(v) < 1e7 for v in values):
-        raise fail("expected four numbers x,y,w,h (pixels from the top-left corner)")
-    x, y, w, h = (int(round(v)) for v in values)
-    if w <= 0 or h <= 0:
-        raise fail("the width and height must be positive")
-    return x, y, w, h
+        return parse(text)
+    except ValueError as exc:
+        raise fail(str(exc)) from None
 
 
 def _option(name: str, text: str, fail) -> Any:
-    from usdanim.motion.resample import FPS_RANGE
-
     if name in ("force", "in_place"):
         return _bool(text, fail)
     if name == "kind":
@@ -293,18 +286,10 @@ def _option(name: str, text: str, fail) -> Any:
             raise fail(f"expected a whole number from {low}")
         return value
     if name == "fps":
-        try:
-            rate = float(text)
-        except ValueError:
-            raise fail("expected a number of frames per second") from None
-        if not (FPS_RANGE[0] <= rate <= FPS_RANGE[1]):
-            raise fail(f"a frame rate must be between {FPS_RANGE[0]:g} and {FPS_RANGE[1]:g}")
-        return rate
+        return _value(user_values.frame_rate, text, fail)
     if name == "size":
-        m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text)
-        if not m or not all(1 <= int(v) <= MAX_IMAGE_SIDE for v in m.groups()):
-            raise fail(f"expected WIDTHxHEIGHT such as 256x256 (sides 1..{MAX_IMAGE_SIDE})")
-        return f"{int(m.group(1))}x{int(m.group(2))}"
+        w, h = _value(user_values.image_size, text, fail)
+        return f"{w}x{h}"
     raise AssertionError(name)  # pragma: no cover - COLUMNS lists every option
 
 
@@ -355,7 +340,7 @@ def _job(path: Path, index: int, line: int, cells: dict[str, tuple[int, str]]) -
         raise fail_at("bvh")("two motions have the same file name; rename one")
     rect = None
     if "rect" in given:
-        rect = _rectangle(given["rect"], fail_at("rect"))
+        rect = _value(user_values.rectangle, given["rect"], fail_at("rect"))
     if "mask" in given and rect is not None:
         raise fail_at("rect")("give mask or rect, not both")
     options = {}

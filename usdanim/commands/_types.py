@@ -7,6 +7,8 @@ import math
 import re
 from collections.abc import Callable
 
+from usdanim import user_values
+
 __all__ = [
     "nonempty_path",
     "prim_path",
@@ -57,22 +59,19 @@ def rotation_order(text: str) -> str:
     return text.upper()
 
 
-def rectangle(text: str) -> tuple[int, int, int, int]:
-    """``x,y,w,h`` in a picture's pixels from its top-left corner (rounded), w and h > 0."""
+def _parsed(parse: Callable, text: str):
+    """``parse(text)`` (:mod:`usdanim.user_values`); its ValueError a usage error that
+    names ``text``."""
     try:
-        values = [float(v) for v in re.split(r"[,\s]+", text.strip())]
-    except ValueError:
-        values = []
-    if len(values) != 4:
-        raise argparse.ArgumentTypeError(
-            f"expected four numbers x,y,w,h (pixels from the top-left corner): {text!r}"
-        )
-    if not all(abs(v) < 1e7 for v in values):  # inf, nan, 1e300
-        raise argparse.ArgumentTypeError(f"x,y,w,h must be finite pixel numbers: {text!r}")
-    x, y, w, h = (int(round(v)) for v in values)
-    if w <= 0 or h <= 0:
-        raise argparse.ArgumentTypeError(f"the width and height must be positive: {text!r}")
-    return x, y, w, h
+        return parse(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"{exc}: {text!r}") from None
+
+
+def rectangle(text: str) -> tuple[int, int, int, int]:
+    """``x,y,w,h`` in a picture's pixels from its top-left corner (rounded), w and h > 0
+    (:func:`usdanim.user_values.rectangle`)."""
+    return _parsed(user_values.rectangle, text)
 
 
 def named_part(text: str) -> tuple[str, str | tuple[int, int, int, int]]:
@@ -85,36 +84,23 @@ def named_part(text: str) -> tuple[str, str | tuple[int, int, int, int]]:
     return name, value
 
 
-#: Frame rates a command accepts: usdanim.motion.resample.FPS_RANGE, written out here because
-#: importing it loads numpy, which --help does not (tests/test_cli_contract.py checks they agree).
-FPS_RANGE = (1.0, 10_000.0)
+#: Frame rates a command accepts (:data:`usdanim.user_values.FPS_RANGE`).
+FPS_RANGE = user_values.FPS_RANGE
 
 
 def frame_rate(text: str) -> float:
-    """Frames per second, in :data:`FPS_RANGE`."""
-    value = _float(text)
-    low, high = FPS_RANGE
-    if not (math.isfinite(value) and low <= value <= high):
-        raise argparse.ArgumentTypeError(
-            f"a frame rate must be between {low:g} and {high:g} frames per second: {text!r}"
-        )
-    return value
+    """Frames per second, in :data:`FPS_RANGE` (:func:`usdanim.user_values.frame_rate`)."""
+    return _parsed(user_values.frame_rate, text)
 
 
-#: The largest side of a rendered image (px).
-MAX_IMAGE_SIDE = 4096
-_SIZE = re.compile(r"^\s*(\d+)\s*[xX]\s*(\d+)\s*$")
+#: The largest side of a rendered image (px; :data:`usdanim.user_values.MAX_IMAGE_SIDE`).
+MAX_IMAGE_SIDE = user_values.MAX_IMAGE_SIDE
 
 
 def image_size(text: str) -> tuple[int, int]:
-    """``WIDTHxHEIGHT`` in pixels, each 1 to :data:`MAX_IMAGE_SIDE`."""
-    m = _SIZE.match(text)
-    if not m:
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT such as 512x512, got {text!r}")
-    w, h = int(m.group(1)), int(m.group(2))
-    if not (1 <= w <= MAX_IMAGE_SIDE and 1 <= h <= MAX_IMAGE_SIDE):
-        raise argparse.ArgumentTypeError(f"width and height must be 1..{MAX_IMAGE_SIDE}: {text!r}")
-    return w, h
+    """``WIDTHxHEIGHT`` in pixels, each 1 to :data:`MAX_IMAGE_SIDE`
+    (:func:`usdanim.user_values.image_size`)."""
+    return _parsed(user_values.image_size, text)
 
 
 def frame_range(text: str) -> tuple[float, float | None, float]:

@@ -14,6 +14,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from usdanim import user_values
 from usdanim.errors import InputError
 from usdanim.skeleton import Motion
 
@@ -32,13 +33,9 @@ def snap_fps(fps: float) -> float:
     return float(fps)
 
 
-#: Frame rates (frames per second) a motion can be resampled to. Below 1 fps a take is
-#: a few stills, not motion: 1e-9 fps turned the 108 frames (3.6 s) of samples/walk.bvh
-#: into one time code that still validated. Above 10,000 fps (beyond any motion
-#: capture: optical systems reach a few thousand) the samples only add size: a minute
-#: is 600,000 frames. The command line accepts the same range
-#: (usdanim.commands._types.FPS_RANGE).
-FPS_RANGE = (1.0, 10_000.0)
+#: Frame rates a motion may be resampled to (:data:`usdanim.user_values.FPS_RANGE`, where the
+#: range is justified; the command line and the jobs file check the same).
+FPS_RANGE = user_values.FPS_RANGE
 
 
 def check_frame_options(fps: float | None, start: int | None, end: int | None) -> None:
