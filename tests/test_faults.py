@@ -437,26 +437,13 @@ def test_python_warnings_and_other_loggers_are_logged(caplog):
 def test_sigterm_stops_a_batch_and_its_workers(tmp_path):
     """bvh2usd DIR -j 2 terminated while both workers are mid-write: exit 143, one line,
     the output folder empty (the items queued behind them are not started either)."""
-    hook = tmp_path / "hook"
-    hook.mkdir()
-    (hook / "sitecustomize.py").write_text(slow_write.HOOK)
     src, out = tmp_path / "in", tmp_path / "out"
     src.mkdir()
     out.mkdir()
     for name in "abcd":
         shutil.copy(SAMPLES / "walk.bvh", src / f"{name}.bvh")
-    env = {**os.environ, "PYTHONPATH": str(hook)}
     argv = [sys.executable, "-m", "usdanim", "bvh2usd", str(src), "-o", f"{out}/", "-j", "2"]
-    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=env)  # fmt: skip
-    staged = 0
-    deadline = time.monotonic() + 240
-    while staged < 2 and time.monotonic() < deadline:
-        line = proc.stdout.readline()
-        if not line:
-            break
-        staged += line.startswith("STAGED")
-    assert staged == 2, proc.communicate()
+    proc = slow_write.start_staged(argv, tmp_path / "hook")
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 143, err

@@ -4,7 +4,6 @@ a killed run's staging folders are removed by the next run writing there (#26)."
 
 from __future__ import annotations
 
-import os
 import shutil
 import signal
 import socket
@@ -42,25 +41,12 @@ def test_a_folder_run_stopped_mid_write_exits_and_leaves_nothing(tmp_path, comma
                                                                  status, word):  # fmt: skip
     import psutil
 
-    hook = tmp_path / "hook"
-    hook.mkdir()
-    (hook / "sitecustomize.py").write_text(slow_write.HOOK)
     src = _inputs(tmp_path, "bvh" if command == "bvh2usd" else "picture")
     out = tmp_path / "made" / "out"  # neither exists: the command makes both
     argv = [sys.executable, "-m", "usdanim", command, str(src), "-o", f"{out}/", "-j", "2"]
     if command == "fit":
         argv[4:5] = ["--image", str(src)]
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(hook), str(REPO)])}
-    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=env, cwd=tmp_path)  # fmt: skip
-    staged = 0
-    deadline = time.monotonic() + 240
-    while staged < 2 and time.monotonic() < deadline:
-        line = proc.stdout.readline()
-        if not line:
-            break
-        staged += line.startswith("STAGED")
-    assert staged == 2, proc.communicate()
+    proc = slow_write.start_staged(argv, tmp_path / "hook", pythonpath=[REPO], cwd=tmp_path)
     children = psutil.Process(proc.pid).children(recursive=True)
     assert children
     proc.send_signal(signum)
