@@ -106,6 +106,7 @@ def main(argv: list[str] | None = None) -> int:
     from usdanim.fit.quality import mesh_edges
     from usdanim.image.io import write_image
     from usdanim.image.palette import palette_distance, picture_palette
+    from usdanim.render.output import sheet_indices
 
     kwargs = {}
     if "shape" in inspect.signature(fit_picture).parameters:
@@ -142,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
                               for f in frames])  # fmt: skip
                 print(f"{Path(bvh).name:34s} {view:14s} {np.median(d):7.3f} {d.max():7.3f} "
                       f"{stretch:8.3%}")  # fmt: skip
-                pick = np.linspace(0, len(frames) - 1, min(6, len(frames))).round().astype(int)
+                pick = sheet_indices(len(frames), 6)
                 rows.append(_row([frames[k] for k in pick], 256))
     if args.sheet:
         width = max(r.shape[1] for r in rows)

@@ -179,7 +179,6 @@ def _animate(job: Job, work: Path) -> list[Path]:
 
 
 def _render(stage_path: Path, target: Path, kind: str, size: str, count: int) -> None:
-    import numpy as np
 
     from usdanim.render import output
     from usdanim.usd.evaluate import time_range
@@ -191,9 +190,8 @@ def _render(stage_path: Path, target: Path, kind: str, size: str, count: int) ->
     times = [start + i for i in range(int(end - start) + 1)]
     if kind == "still":
         times = times[:1]
-    elif kind == "sheet" and count < len(times):
-        pick = np.unique(np.round(np.linspace(0, len(times) - 1, count)).astype(int))
-        times = [times[i] for i in pick]
+    elif kind == "sheet":
+        times = [times[i] for i in output.sheet_indices(len(times), count)]
     w, h = (int(v) for v in size.lower().split("x"))
     session = RenderSession(
         stage, times, size=(w, h), transparent=kind == "still", source=str(stage_path)

@@ -175,7 +175,7 @@ def run_demo(
     start, end = int(stage.GetStartTimeCode()), int(stage.GetEndTimeCode())
     times = [float(t) for t in range(start, end + 1)]
     session = RenderSession(stage, times, transparent=False, source=str(path["animated"]))
-    sheet_pick = set(np.round(np.linspace(0, len(times) - 1, SHEET_FRAMES)).astype(int).tolist())
+    sheet_pick = set(output.sheet_indices(len(times), SHEET_FRAMES))
     sheet: list[tuple[float, np.ndarray]] = []
     import cv2
 

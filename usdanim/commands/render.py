@@ -175,7 +175,6 @@ def _times(args, stage) -> list[float]:
 
 
 def run(args: argparse.Namespace) -> int:
-    import numpy as np
 
     from usdanim import progress
     from usdanim.errors import InputError
@@ -198,9 +197,8 @@ def run(args: argparse.Namespace) -> int:
         )
     if kind == "image":
         times = times[:1]
-    if kind == "sheet" and args.contact_sheet < len(times):
-        pick = np.unique(np.round(np.linspace(0, len(times) - 1, args.contact_sheet)).astype(int))
-        times = [times[i] for i in pick]
+    if kind == "sheet":
+        times = [times[i] for i in output.sheet_indices(len(times), args.contact_sheet)]
     transparent = kind in ("image", "folder")
     session = RenderSession(
         stage,

@@ -52,6 +52,7 @@ __all__ = [
     "MovieWriter",
     "FrameFolderWriter",
     "contact_sheet",
+    "sheet_indices",
     "pad_even",
 ]
 
@@ -439,6 +440,14 @@ def _labelled(tile: np.ndarray, label: str) -> np.ndarray:
     out = tile.astype(np.float32) * (1 - halo[..., None] / 255.0)
     a = text[..., None] / 255.0
     return np.round(out * (1 - a) + 255 * a).astype(np.uint8)
+
+
+def sheet_indices(n: int, count: int) -> list[int]:
+    """Up to ``count`` indices of ``n`` frames, evenly spread from the first to the last
+    (all of them when ``count >= n``): the frames a contact sheet shows."""
+    if count >= n:
+        return list(range(n))
+    return np.unique(np.round(np.linspace(0, n - 1, count)).astype(int)).tolist()
 
 
 def contact_sheet(
