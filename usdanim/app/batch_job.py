@@ -196,17 +196,8 @@ def _render(stage_path: Path, target: Path, kind: str, size: str, count: int) ->
     session = RenderSession(
         stage, times, size=(w, h), transparent=kind == "still", source=str(stage_path)
     )
-    frames = session.frames(times)
-    if kind in ("mp4", "gif"):
-        with output.MovieWriter(target, session.fps) as movie:
-            for _, rgba in frames:
-                movie.write(rgba)
-    elif kind == "sheet":
-        pairs = list(frames)
-        output.contact_sheet(target, [f for _, f in pairs], [f"{t:g}" for t, _ in pairs])
-    else:
-        _, rgba = next(iter(frames))
-        output.write_frame(target, rgba)
+    as_kind = {"mp4": "movie", "gif": "movie", "sheet": "sheet", "still": "image"}[kind]
+    output.write_frames(target, as_kind, session.frames(times), fps=session.fps)
 
 
 def _renders(job: Job, work: Path, stages: list[Path]) -> list[Path]:

@@ -218,28 +218,9 @@ def run(args: argparse.Namespace) -> int:
     # frames drawn two at a time on two cores (session.frames); written in order
     frames = progress.progress(session.frames(times), total=len(times), desc="render")
     w, h = session.size
-    if kind == "movie":
-        fps = session.fps / (times[1] - times[0] if len(times) > 1 else 1.0)
-        with output.MovieWriter(args.output, fps) as movie:
-            for _, rgba in frames:
-                movie.write(rgba)
-        what = f"{movie.count} frames at {fps:g} fps"
-    elif kind == "folder":
-        stem = Path(args.stage).stem
-        with output.FrameFolderWriter(args.output, stem, "." + args.frame_format) as folder:
-            for t, rgba in frames:
-                folder.write(t, rgba)
-        what = f"{len(folder.written)} frames ({folder.name(times[0])} ...)"
-    elif kind == "sheet":
-        pairs = list(frames)
-        sw, sh = output.contact_sheet(
-            args.output, [f for _, f in pairs], [f"{t:g}" for t, _ in pairs]
-        )
-        what = f"contact sheet of {len(pairs)} frames, {sw}x{sh}"
-    else:
-        t, rgba = next(iter(frames))
-        output.write_frame(args.output, rgba)
-        what = f"frame {t:g}"
+    fps = session.fps / (times[1] - times[0] if len(times) > 1 else 1.0)
+    what = output.write_frames(args.output, kind, frames, fps=fps, stem=Path(args.stage).stem,
+                               frame_suffix="." + args.frame_format)  # fmt: skip
     if not args.quiet:
         print(f"wrote {args.output}: {what}, {w}x{h}, camera {session.camera_label}")
     return 0

@@ -29,7 +29,7 @@ import logging
 import math
 import os
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -53,6 +53,7 @@ __all__ = [
     "FrameFolderWriter",
     "contact_sheet",
     "sheet_indices",
+    "write_frames",
     "pad_even",
 ]
 
@@ -440,6 +441,41 @@ def _labelled(tile: np.ndarray, label: str) -> np.ndarray:
     out = tile.astype(np.float32) * (1 - halo[..., None] / 255.0)
     a = text[..., None] / 255.0
     return np.round(out * (1 - a) + 255 * a).astype(np.uint8)
+
+
+def write_frames(
+    target: str | os.PathLike[str],
+    kind: str,
+    frames: Iterable[tuple[float, np.ndarray]],
+    *,
+    fps: float = 24.0,
+    stem: str = "frame",
+    frame_suffix: str = ".png",
+) -> str:
+    """Write ``(time code, premultiplied linear RGBA)`` frames to ``target`` as ``kind``:
+    ``"movie"`` (an .mp4 or .gif at ``fps``, :class:`MovieWriter`), ``"folder"`` (one
+    ``stem.<time>`` image each, :class:`FrameFolderWriter`), ``"sheet"``
+    (:func:`contact_sheet`) or ``"image"`` (the first frame, :func:`write_frame`).
+    Returns what was written, for a message."""
+    if kind == "movie":
+        with MovieWriter(target, fps) as movie:
+            for _, rgba in frames:
+                movie.write(rgba)
+        return f"{movie.count} frames at {fps:g} fps"
+    if kind == "folder":
+        with FrameFolderWriter(target, stem, frame_suffix) as folder:
+            for t, rgba in frames:
+                folder.write(t, rgba)
+        return f"{len(folder.written)} frames ({folder.written[0].name} ...)"
+    if kind == "sheet":
+        pairs = list(frames)
+        sw, sh = contact_sheet(target, [f for _, f in pairs], [f"{t:g}" for t, _ in pairs])
+        return f"contact sheet of {len(pairs)} frames, {sw}x{sh}"
+    if kind == "image":
+        t, rgba = next(iter(frames))
+        write_frame(target, rgba)
+        return f"frame {t:g}"
+    raise ValueError(f"kind must be movie, folder, sheet or image, got {kind!r}")
 
 
 def sheet_indices(n: int, count: int) -> list[int]:
