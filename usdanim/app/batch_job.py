@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from usdanim.app.jobs import file_digest
 from usdanim.errors import InputError, UsdanimError
 
 if TYPE_CHECKING:
@@ -231,12 +232,6 @@ def _export(work: Path, stages: list[Path]) -> list[Path]:
 # -- a job ---------------------------------------------------------------------------
 
 
-def _digest(path: Path) -> str:
-    from usdanim.app.jobs import file_digest
-
-    return file_digest(path)
-
-
 def _place(work: Path, final: Path) -> None:
     """Rename the finished ``work`` folder to ``final``, replacing an earlier one."""
     old = None
@@ -311,7 +306,10 @@ def run_job(
                 "seconds": seconds,
                 "quality": quality,
                 "outputs": {
-                    p.relative_to(work).as_posix(): {"size": p.stat().st_size, "sha256": _digest(p)}
+                    p.relative_to(work).as_posix(): {
+                        "size": p.stat().st_size,
+                        "sha256": file_digest(p),
+                    }
                     for p in files
                 },
             }
@@ -392,7 +390,7 @@ def manifest_problem(folder: Path, key: str) -> str | None:
     for rel, entry in outputs.items():
         path = folder / rel
         try:
-            if path.stat().st_size != entry["size"] or _digest(path) != entry["sha256"]:
+            if path.stat().st_size != entry["size"] or file_digest(path) != entry["sha256"]:
                 return f"{rel} changed"
         except (OSError, KeyError, TypeError):
             return f"{rel} is missing"
